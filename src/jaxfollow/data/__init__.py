@@ -1,0 +1,44 @@
+"""Human motion data: every source yields :class:`MotionClip` s at 10 Hz in metres, z-up.
+
+Sources (thesis §2.1.5): the embedded procedural generator :func:`synthetic`
+(the default, needs no files), Human3.6M positions files :func:`load_h36m`,
+BVH motion capture :func:`load_bvh` / :func:`load_bvh_folder` (CMU and other
+rigs), and the CMU clips the project carries, :func:`embedded_cmu`.
+"""
+
+from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample, validate_joints
+from jaxfollow.data.synthetic import synthetic
+from jaxfollow.data.h36m import H36M_TEST_SUBJECTS, H36M_TRAIN_SUBJECTS, load_h36m
+from jaxfollow.data.bvh import embedded_cmu, load_bvh, load_bvh_folder
+from jaxfollow.data.windows import (
+    NormStats,
+    WindowBatch,
+    WindowIterator,
+    augment,
+    split_clips,
+    to_model_frame,
+    from_model_frame,
+    windows,
+)
+
+__all__ = [
+    "TARGET_FPS",
+    "MotionClip",
+    "resample",
+    "validate_joints",
+    "synthetic",
+    "load_h36m",
+    "H36M_TRAIN_SUBJECTS",
+    "H36M_TEST_SUBJECTS",
+    "load_bvh",
+    "load_bvh_folder",
+    "embedded_cmu",
+    "windows",
+    "to_model_frame",
+    "from_model_frame",
+    "augment",
+    "split_clips",
+    "NormStats",
+    "WindowBatch",
+    "WindowIterator",
+]
