@@ -1,0 +1,25 @@
+# The two commands of the README quick start.  Each sets up .venv (once, and
+# again whenever pyproject.toml changes) and then runs.
+PYTHON ?= python3
+VENV := .venv
+STAMP := $(VENV)/.installed
+
+.PHONY: demo test bench clean-venv
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded data -> runs/demo/
+	$(VENV)/bin/python -m jaxfollow.demo $(ARGS)
+
+test: $(STAMP)   ## the test suite (what CI runs)
+	$(VENV)/bin/python -m pytest -q -n 2 $(ARGS)
+
+bench: $(STAMP)  ## speed benchmarks (not part of CI)
+	$(VENV)/bin/python benchmarks/world_throughput.py
+
+clean-venv:
+	rm -rf $(VENV)

@@ -1,0 +1,373 @@
+"""Prediction windows, the model frame, augmentation, normalisation and batching.
+
+A window is 5 observed frames (0.5 s) and 20 predicted frames (2 s) at 10 Hz
+(thesis §2.3.2.1, following DLow).  Models see the motion split into the hip
+*trajectory* and the hip-relative *pose* (thesis §2.3.1), both expressed
+relative to the hip at the last observed frame (``reference="last"``) or, as
+the published STPOTR did, at the first observed frame (``reference="first"``).
+
+Flow::
+
+    clips --windows()--> past (W, 5, 17, 3), future (W, 20, 17, 3)   world frame
+          --augment()--> same, randomly yawed / mirrored about the reference hip
+          --to_model_frame()--> WindowBatch (trajectory + pose, reference hip at 0)
+          --NormStats.normalize()--> normalised WindowBatch for the network
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Iterator, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxfollow import skeleton
+from jaxfollow.data.clip import MotionClip
+
+PAST: int = 5
+FUTURE: int = 20
+
+
+def windows(
+    clips: Sequence[MotionClip] | MotionClip,
+    past: int = PAST,
+    future: int = FUTURE,
+    stride: int = 1,
+    skip_short: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cut every clip into overlapping (past, future) windows.
+
+    Args:
+      clips: clips at one frame rate (10 Hz).
+      past, future: window lengths in frames.
+      stride: frames between the starts of consecutive windows.
+      skip_short: drop clips shorter than ``past + future`` instead of raising.
+    Returns:
+      past ``(W, past, 17, 3)`` and future ``(W, future, 17, 3)`` float32,
+      world frame, metres.
+    Raises:
+      ValueError: a clip too short for one window (unless ``skip_short``), no
+        windows at all, mixed frame rates, bad lengths.
+    """
+    if isinstance(clips, MotionClip):
+        clips = [clips]
+    if past < 1 or future < 1 or stride < 1:
+        raise ValueError(f"past, future and stride must be >= 1, got {past}, {future}, {stride}")
+    clips = list(clips)
+    if not clips:
+        raise ValueError("no clips given")
+    rates = {c.fps for c in clips}
+    if len(rates) > 1:
+        raise ValueError(f"clips have different frame rates {sorted(rates)}; resample first")
+    length = past + future
+    pasts, futures = [], []
+    for clip in clips:
+        if clip.num_frames < length:
+            if skip_short:
+                continue
+            raise ValueError(
+                f"clip {clip.name!r} has {clip.num_frames} frames, too short for one window of "
+                f"{past}+{future}={length} frames ({length / clip.fps:.1f} s at {clip.fps:g} Hz)"
+            )
+        starts = np.arange(0, clip.num_frames - length + 1, stride)
+        idx = starts[:, None] + np.arange(length)[None, :]
+        win = clip.joints[idx]  # (W, L, 17, 3)
+        pasts.append(win[:, :past])
+        futures.append(win[:, past:])
+    if not pasts:
+        raise ValueError(f"no clip is long enough for one window of {length} frames")
+    return np.concatenate(pasts).astype(np.float32), np.concatenate(futures).astype(np.float32)
+
+
+@struct.dataclass
+class WindowBatch:
+    """Windows in the model frame: the reference hip at the origin.
+
+    Attributes:
+      traj_past: ``(B, P, 3)`` hip positions relative to the reference hip, m.
+      pose_past: ``(B, P, 16, 3)`` hip-relative joints, m.
+      traj_future: ``(B, F, 3)``.
+      pose_future: ``(B, F, 16, 3)``.
+      origin: ``(B, 3)`` world position of the reference hip, m.
+    """
+
+    traj_past: jax.Array
+    pose_past: jax.Array
+    traj_future: jax.Array
+    pose_future: jax.Array
+    origin: jax.Array
+
+    @property
+    def batch_size(self) -> int:
+        return int(self.traj_past.shape[0])
+
+
+def _reference_index(reference: str, past_len: int) -> int:
+    if reference == "last":
+        return past_len - 1
+    if reference == "first":
+        return 0
+    raise ValueError(f"reference must be 'last' or 'first', got {reference!r}")
+
+
+def to_model_frame(past, future=None, reference: str = "last") -> WindowBatch:
+    """World joints -> :class:`WindowBatch` relative to the reference hip.
+
+    Args:
+      past: ``(B, P, 17, 3)`` observed joints, world frame.
+      future: ``(B, F, 17, 3)`` or ``None`` (prediction time: zeros of shape
+        ``(B, 0, ...)`` are stored).
+      reference: ``"last"`` (hip at the last observed frame, default) or
+        ``"first"`` (first observed frame, as the published STPOTR).
+    """
+    xp = skeleton._namespace(past)
+    ref = _reference_index(reference, past.shape[-3])
+    origin = past[..., ref, skeleton.ROOT, :]
+    traj_p, pose_p = skeleton.split_hip(past)
+    if future is None:
+        shape = past.shape[:-3]
+        traj_f = xp.zeros(shape + (0, 3), past.dtype)
+        pose_f = xp.zeros(shape + (0, skeleton.POSE_JOINTS, 3), past.dtype)
+    else:
+        traj_f, pose_f = skeleton.split_hip(future)
+        traj_f = traj_f - origin[..., None, :]
+    return WindowBatch(
+        traj_past=traj_p - origin[..., None, :],
+        pose_past=pose_p,
+        traj_future=traj_f,
+        pose_future=pose_f,
+        origin=origin,
+    )
+
+
+def from_model_frame(trajectory, pose, origin):
+    """Model-frame trajectory ``(..., T, 3)`` and pose ``(..., T, 16, 3)`` -> world joints.
+
+    ``origin`` ``(..., 3)`` is the reference hip the batch was made relative
+    to; extra sample axes between batch and time broadcast (``(B, N, T, ...)``
+    with origin ``(B, 1, 3)``).
+    """
+    return skeleton.merge_hip(trajectory + origin[..., None, :], pose)
+
+
+def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True, reference: str = "last"):
+    """Random rotation about z and left/right mirroring, about the reference hip.
+
+    Both keep the motion physically valid (the published STPOTR mirrored;
+    random yaw removes any preferred walking direction in the data).
+
+    Args:
+      past: ``(B, P, 17, 3)``; future: ``(B, F, 17, 3)``; world frame.
+      key: PRNG key.
+      yaw: rotate each window by an angle uniform in [-pi, pi).
+      mirror: mirror half the windows (y -> -y with left/right swap).
+    Returns:
+      (past, future) with the same shapes, jax arrays.
+    """
+    past = jnp.asarray(past)
+    future = jnp.asarray(future)
+    b = past.shape[0]
+    ref = _reference_index(reference, past.shape[1])
+    center = past[:, ref, skeleton.ROOT][:, None, None, :]  # (B, 1, 1, 3)
+    k_yaw, k_mir = jax.random.split(key)
+    p, f = past - center, future - center
+    if mirror:
+        flip = jax.random.bernoulli(k_mir, 0.5, (b,))[:, None, None, None]
+        p = jnp.where(flip, skeleton.mirror(p), p)
+        f = jnp.where(flip, skeleton.mirror(f), f)
+    if yaw:
+        angle = jax.random.uniform(k_yaw, (b,), minval=-jnp.pi, maxval=jnp.pi)[:, None, None]
+        p = skeleton.rotate_yaw(p, angle)
+        f = skeleton.rotate_yaw(f, angle)
+    return p + center, f + center
+
+
+@struct.dataclass
+class NormStats:
+    """Per-dimension mean and std of the model-frame pose and trajectory.
+
+    Computed on training windows only (the published code's fault of using
+    the test set too is not copied; prediction notes).  Pose stats are per
+    48-D coordinate, trajectory stats per axis; both pool past and future
+    frames.  Saved as a small JSON file beside a model checkpoint.
+    """
+
+    pose_mean: jax.Array  # (16, 3)
+    pose_std: jax.Array  # (16, 3)
+    traj_mean: jax.Array  # (3,)
+    traj_std: jax.Array  # (3,)
+
+    FILENAME = "norm_stats.json"
+
+    @classmethod
+    def from_batch(cls, batch: WindowBatch, min_std: float = 1e-3) -> "NormStats":
+        pose = np.concatenate(
+            [np.asarray(batch.pose_past).reshape(-1, skeleton.POSE_JOINTS, 3),
+             np.asarray(batch.pose_future).reshape(-1, skeleton.POSE_JOINTS, 3)]
+        )
+        traj = np.concatenate(
+            [np.asarray(batch.traj_past).reshape(-1, 3), np.asarray(batch.traj_future).reshape(-1, 3)]
+        )
+        if not (np.isfinite(pose).all() and np.isfinite(traj).all()):
+            raise ValueError("training windows contain NaN/inf; cannot compute normalisation statistics")
+        return cls(
+            pose_mean=jnp.asarray(pose.mean(0), jnp.float32),
+            pose_std=jnp.asarray(np.maximum(pose.std(0), min_std), jnp.float32),
+            traj_mean=jnp.asarray(traj.mean(0), jnp.float32),
+            traj_std=jnp.asarray(np.maximum(traj.std(0), min_std), jnp.float32),
+        )
+
+    def normalize(self, batch: WindowBatch) -> WindowBatch:
+        return batch.replace(
+            traj_past=(batch.traj_past - self.traj_mean) / self.traj_std,
+            pose_past=(batch.pose_past - self.pose_mean) / self.pose_std,
+            traj_future=(batch.traj_future - self.traj_mean) / self.traj_std,
+            pose_future=(batch.pose_future - self.pose_mean) / self.pose_std,
+        )
+
+    def denormalize_traj(self, traj):
+        """``(..., 3)`` normalised -> metres (model frame)."""
+        return traj * self.traj_std + self.traj_mean
+
+    def denormalize_pose(self, pose):
+        """``(..., 16, 3)`` normalised -> metres (hip-relative)."""
+        return pose * self.pose_std + self.pose_mean
+
+    def to_dict(self) -> dict:
+        return {k: np.asarray(getattr(self, k)).tolist() for k in ("pose_mean", "pose_std", "traj_mean", "traj_std")}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "NormStats":
+        try:
+            stats = cls(
+                pose_mean=jnp.asarray(d["pose_mean"], jnp.float32).reshape(skeleton.POSE_JOINTS, 3),
+                pose_std=jnp.asarray(d["pose_std"], jnp.float32).reshape(skeleton.POSE_JOINTS, 3),
+                traj_mean=jnp.asarray(d["traj_mean"], jnp.float32).reshape(3),
+                traj_std=jnp.asarray(d["traj_std"], jnp.float32).reshape(3),
+            )
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"normalisation statistics are malformed: {e}") from None
+        if not all(np.isfinite(np.asarray(v)).all() for v in (stats.pose_mean, stats.pose_std, stats.traj_mean, stats.traj_std)):
+            raise ValueError("normalisation statistics contain NaN/inf")
+        if (np.asarray(stats.pose_std) <= 0).any() or (np.asarray(stats.traj_std) <= 0).any():
+            raise ValueError("normalisation statistics have non-positive std")
+        return stats
+
+    def save(self, directory: str | Path) -> Path:
+        path = Path(directory) / self.FILENAME
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(self.to_dict()))
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load(cls, directory: str | Path) -> "NormStats":
+        path = Path(directory)
+        if path.is_dir():
+            path = path / cls.FILENAME
+        if not path.exists():
+            raise FileNotFoundError(f"no normalisation statistics at {path}")
+        try:
+            d = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise ValueError(f"corrupt normalisation statistics file {path}: {e}") from None
+        return cls.from_dict(d)
+
+
+def split_clips(
+    clips: Sequence[MotionClip],
+    val_fraction: float = 0.1,
+    test_fraction: float = 0.2,
+    seed: int = 0,
+    by: str = "subject",
+) -> tuple[list[MotionClip], list[MotionClip], list[MotionClip]]:
+    """Split clips into disjoint train / validation / test lists.
+
+    ``by="subject"`` keeps all clips of a subject in one split (no person is
+    seen in training and test); ``by="clip"`` splits clips individually.  The
+    split is a deterministic function of ``seed``.  Validation is for model
+    selection, test only for the final numbers (prediction notes: the
+    published code selected on the test set; we do not).
+    """
+    if not 0 <= val_fraction < 1 or not 0 <= test_fraction < 1 or val_fraction + test_fraction >= 1:
+        raise ValueError(f"bad split fractions val={val_fraction} test={test_fraction}")
+    if by not in ("subject", "clip"):
+        raise ValueError(f"by must be 'subject' or 'clip', got {by!r}")
+    clips = list(clips)
+    keys = sorted({c.subject for c in clips}) if by == "subject" else list(range(len(clips)))
+    order = np.random.default_rng(seed).permutation(len(keys))
+    n = len(keys)
+    n_test = int(round(test_fraction * n)) if test_fraction > 0 else 0
+    n_val = int(round(val_fraction * n)) if val_fraction > 0 else 0
+    if test_fraction > 0:
+        n_test = max(n_test, 1)
+    if val_fraction > 0:
+        n_val = max(n_val, 1)
+    if n_test + n_val >= n:
+        raise ValueError(f"{n} {by}s are too few for validation and test splits of {val_fraction}/{test_fraction}")
+    test_keys = {keys[i] for i in order[:n_test]}
+    val_keys = {keys[i] for i in order[n_test : n_test + n_val]}
+    train, val, test = [], [], []
+    for i, c in enumerate(clips):
+        k = c.subject if by == "subject" else i
+        (test if k in test_keys else val if k in val_keys else train).append(c)
+    return train, val, test
+
+
+class WindowIterator:
+    """Shuffled minibatches of world-frame windows, numpy in memory -> device.
+
+    Batch ``i`` is a pure function of ``(key, i)``: epoch ``e = i // steps``
+    uses the permutation drawn from ``fold_in(key, e)``.  So a run resumed at
+    step ``i`` sees exactly the batches an uninterrupted run would.
+
+    Args:
+      past: ``(W, P, 17, 3)``, future: ``(W, F, 17, 3)``, world frame.
+      batch_size: windows per batch (``W >= batch_size``).
+      key: PRNG key for shuffling.
+      shuffle: draw a fresh permutation each epoch (else in order).
+    """
+
+    def __init__(self, past: np.ndarray, future: np.ndarray, batch_size: int, key: jax.Array, shuffle: bool = True):
+        past = np.asarray(past, np.float32)
+        future = np.asarray(future, np.float32)
+        if past.shape[0] != future.shape[0]:
+            raise ValueError(f"past and future have {past.shape[0]} and {future.shape[0]} windows")
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        if past.shape[0] < batch_size:
+            raise ValueError(f"{past.shape[0]} windows are fewer than one batch of {batch_size}")
+        self.past, self.future = past, future
+        self.batch_size = batch_size
+        self.key = key
+        self.shuffle = shuffle
+        self.steps_per_epoch = past.shape[0] // batch_size
+        self._epoch = -1
+        self._perm = None
+
+    def indices(self, step: int) -> np.ndarray:
+        epoch, i = divmod(int(step), self.steps_per_epoch)
+        if epoch != self._epoch:
+            n = self.past.shape[0]
+            if self.shuffle:
+                self._perm = np.asarray(jax.random.permutation(jax.random.fold_in(self.key, epoch), n))
+            else:
+                self._perm = np.arange(n)
+            self._epoch = epoch
+        return self._perm[i * self.batch_size : (i + 1) * self.batch_size]
+
+    def batch(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame (past, future) numpy arrays of batch ``step``."""
+        idx = self.indices(step)
+        return self.past[idx], self.future[idx]
+
+    def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        step = 0
+        while True:
+            yield self.batch(step)
+            step += 1

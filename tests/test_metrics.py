@@ -1,0 +1,119 @@
+"""Metrics against values worked out by hand."""
+import numpy as np
+import jax.numpy as jnp
+import pytest
+
+from jaxfollow import metrics as M
+from jaxfollow import skeleton as sk
+from jaxfollow.models.baselines import BaselinePredictor, constant_velocity, zero_velocity
+from conftest import walking_joints
+
+
+def seq(T=4):
+    rng = np.random.default_rng(0)
+    return rng.normal(size=(T, 17, 3)).astype(np.float32)
+
+
+def test_pose_error_is_norm_of_48d_vector_not_mpjpe():
+    g = seq()
+    p = g.copy()
+    # move two non-hip joints by 3 cm and 4 cm in frame 1 only: the 48-D norm is 5 cm,
+    # MPJPE over 16 joints is (0.03 + 0.04) / 16 in that frame
+    p[1, 2, 0] += 0.03
+    p[1, 5, 1] += 0.04
+    assert M.ade_pose(p, g) == pytest.approx(0.05 / 4, abs=1e-6)
+    assert M.fde_pose(p, g) == pytest.approx(0.0, abs=1e-6)
+    assert M.mpjpe(p, g) == pytest.approx(0.07 / 16 / 4, abs=1e-6)
+    assert M.ade_traj(p, g) == pytest.approx(0.0, abs=1e-6)
+
+
+def test_hip_shift_is_trajectory_error_only():
+    g = seq()
+    p = g + np.array([0.3, 0.4, 0.0], np.float32)  # the whole body moved 0.5 m
+    assert M.ade_traj(p, g) == pytest.approx(0.5, abs=1e-6)
+    assert M.fde_traj(p, g) == pytest.approx(0.5, abs=1e-6)
+    assert M.ade_pose(p, g) == pytest.approx(0.0, abs=1e-5)
+    assert M.mpjpe(p, g, root_relative=False) == pytest.approx(0.5, abs=1e-6)
+    # a linearly growing hip error 0.1, 0.2, 0.3, 0.4 -> ADE 0.25, FDE 0.4
+    q = g.copy()
+    q[:, 0, 2] += np.array([0.1, 0.2, 0.3, 0.4])
+    q[:, 1:, 2] += np.array([0.1, 0.2, 0.3, 0.4])[:, None]
+    assert M.ade_traj(q, g) == pytest.approx(0.25, abs=1e-6)
+    assert M.fde_traj(q, g) == pytest.approx(0.4, abs=1e-6)
+    per = M.per_horizon(q[None], g[None], kind="traj", horizons_s=(0.1, 0.4, 2.0))
+    assert per == pytest.approx({0.1: 0.1, 0.4: 0.4})
+
+
+def test_jax_inputs_and_reduce_false():
+    g = np.stack([seq(), seq()])
+    p = g.copy(); p[1, :, 0, 0] += 1.0; p[1, :, 1:, 0] += 1.0
+    per = M.ade_traj(jnp.asarray(p), jnp.asarray(g), reduce=False)
+    np.testing.assert_allclose(np.asarray(per), [0.0, 1.0], atol=1e-6)
+
+
+def test_best_of_n_and_selection_by_pose():
+    g = seq()
+    s = np.stack([g + 0.0, g + 0.0, g + 0.0])
+    s[0, :, 0, 0] += 1.0  # sample 0: perfect pose except hip moved -> pose err large (all joints rel. move), traj 1
+    s[1, :, 3, 0] += 0.2  # sample 1: pose error 0.2, traj 0
+    s[2, :, 3, 0] += 0.1
+    s[2, :, :, 1] += 0.5  # sample 2: pose error 0.1, traj error 0.5
+    assert M.best_of_n(s, g, M.ade_pose) == pytest.approx(0.1, abs=1e-6)
+    assert M.best_of_n(s, g, M.ade_traj) == pytest.approx(0.0, abs=1e-6)
+    # thesis §2.2.3: pick by pose (sample 2), report its trajectory error
+    assert M.best_of_n(s, g, M.ade_traj, select=M.ade_pose) == pytest.approx(0.5, abs=1e-6)
+    with pytest.raises(ValueError, match="sample"):
+        M.best_of_n(g, g)
+
+
+def test_apd_two_and_three_samples():
+    g = seq(2)
+    a, b = g.copy(), g.copy()
+    b[:, 4, 0] += 0.3  # one joint moved 0.3 m in both frames: flattened distance sqrt(2)*0.3
+    assert M.apd(np.stack([a, b])) == pytest.approx(np.sqrt(2) * 0.3, abs=1e-6)
+    c = g.copy(); c[:, 4, 0] += 0.6
+    # pairwise: ab = .3√2, ac = .6√2, bc = .3√2 -> mean = .4√2
+    assert M.apd(np.stack([a, b, c])) == pytest.approx(0.4 * np.sqrt(2), abs=1e-6)
+    with pytest.raises(ValueError, match="2 samples"):
+        M.apd(a[None])
+
+
+def test_multimodal_ground_truth_and_made():
+    base = seq(5)
+    past = np.stack([base, base, base + 0.0])
+    past[2, -1, 1:, 0] += 1.0  # window 2's last pose is 4 m away in 48-D: not similar
+    groups = M.multimodal_ground_truth(past, threshold=0.5)
+    assert [g.tolist() for g in groups] == [[0, 1], [0, 1], [2]]
+    fut = np.stack([seq(3), seq(3) + 0.0, seq(3)])
+    fut[1, :, 2, 0] += 0.4  # window 1's future differs by 0.4 in one joint
+    samples = fut[:, None]  # each window predicts exactly its own future (N=1)
+    # window 0 vs futures {0, 1}: errors 0 and 0.4 -> 0.2; window 1: 0.4 and 0 -> 0.2; window 2: 0
+    assert M.made(samples, fut, groups) == pytest.approx((0.2 + 0.2 + 0.0) / 3, abs=1e-6)
+    assert M.mfde(samples, fut, groups) == pytest.approx((0.2 + 0.2 + 0.0) / 3, abs=1e-6)
+
+
+def test_shape_errors():
+    with pytest.raises(ValueError, match="frames"):
+        M.ade_pose(seq(4), seq(3))
+    with pytest.raises(ValueError, match="17, 3"):
+        M.ade_pose(np.zeros((4, 16, 3)), np.zeros((4, 16, 3)))
+
+
+def test_baselines_on_constant_walk():
+    j = walking_joints(25, speed=1.2)
+    past, fut = j[None, :5], j[None, 5:]
+    zv = zero_velocity(past)
+    cv = constant_velocity(past, pose="zero")
+    assert zv.shape == cv.shape == (1, 20, 17, 3)
+    np.testing.assert_allclose(zv[0, -1], j[4])
+    # the hip moves 0.12 m a frame: constant velocity gets it exactly, zero velocity is 2.4 m off at 2 s
+    assert M.fde_traj(cv, fut) == pytest.approx(0.0, abs=1e-5)
+    assert M.fde_traj(zv, fut) == pytest.approx(2.4, abs=1e-5)
+    assert M.ade_traj(zv, fut) == pytest.approx(0.12 * np.arange(1, 21).mean(), abs=1e-5)
+    out = BaselinePredictor("constant_velocity").predict(j[:5])
+    assert out.joints.shape == (1, 20, 17, 3) and out.pose.shape == (1, 20, 16, 3)
+    np.testing.assert_allclose(out.trajectory[0, 0], j[5, 0], atol=1e-5)
+    with pytest.raises(ValueError, match="NaN"):
+        zero_velocity(np.full((5, 17, 3), np.nan))
+    with pytest.raises(ValueError, match="unknown baseline"):
+        BaselinePredictor("nope").predict(j[:5])

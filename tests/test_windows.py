@@ -1,0 +1,124 @@
+import jax
+import numpy as np
+import pytest
+
+from jaxfollow import skeleton as sk
+from jaxfollow.data import MotionClip, resample
+from jaxfollow.data.windows import (NormStats, WindowIterator, augment, from_model_frame, split_clips,
+                                    to_model_frame, windows)
+from conftest import walking_joints
+
+
+def clip(frames=40, name="c", subject="s", speed=1.0):
+    return MotionClip(walking_joints(frames, speed), name=name, subject=subject)
+
+
+def test_windows_count_stride_and_content():
+    c = clip(40)
+    past, fut = windows([c], past=5, future=20, stride=3)
+    assert past.shape == (6, 5, 17, 3) and fut.shape == (6, 20, 17, 3)  # starts 0,3,...,15
+    np.testing.assert_array_equal(past[2], c.joints[6:11])
+    np.testing.assert_array_equal(fut[2], c.joints[11:31])
+
+
+def test_windows_too_short_clip_is_named():
+    with pytest.raises(ValueError, match="'short'.*too short"):
+        windows([clip(24, name="short")])
+    past, _ = windows([clip(24, name="short"), clip(25)], skip_short=True)
+    assert past.shape[0] == 1
+
+
+def test_model_frame_last_and_first_reference_roundtrip():
+    past, fut = windows([clip(40)], stride=5)
+    b = to_model_frame(past, fut)
+    np.testing.assert_allclose(b.traj_past[:, -1], 0, atol=1e-6)
+    np.testing.assert_allclose(b.origin, past[:, -1, 0])
+    # the person walks +x at 1 m/s: 2 s after the last observed frame the hip is 2 m ahead
+    np.testing.assert_allclose(b.traj_future[:, -1, 0], 2.0, atol=1e-5)
+    np.testing.assert_allclose(from_model_frame(b.traj_future, b.pose_future, b.origin), fut, atol=1e-5)
+    bf = to_model_frame(past, fut, reference="first")
+    np.testing.assert_allclose(bf.traj_past[:, 0], 0, atol=1e-6)
+    with pytest.raises(ValueError, match="reference"):
+        to_model_frame(past, fut, reference="middle")
+
+
+def test_augment_keeps_reference_hip_bones_and_relative_motion():
+    past, fut = windows([clip(60)], stride=4)
+    p2, f2 = augment(past, fut, jax.random.key(0))
+    p2, f2 = np.asarray(p2), np.asarray(f2)
+    np.testing.assert_allclose(p2[:, -1, 0], past[:, -1, 0], atol=1e-5)  # pivot stays
+    np.testing.assert_allclose(sk.bone_lengths(f2), sk.bone_lengths(fut), atol=1e-5)
+    # walking distance is preserved, its direction is not (random yaw)
+    d0 = np.linalg.norm(fut[:, -1, 0, :2] - past[:, -1, 0, :2], axis=-1)
+    d2 = np.linalg.norm(f2[:, -1, 0, :2] - p2[:, -1, 0, :2], axis=-1)
+    np.testing.assert_allclose(d2, d0, atol=1e-5)
+    heading = np.arctan2(f2[:, -1, 0, 1] - p2[:, -1, 0, 1], f2[:, -1, 0, 0] - p2[:, -1, 0, 0])
+    assert np.ptp(heading) > 0.5
+    # mirror only: each window is either unchanged or the explicit mirror about its pivot hip
+    p3, _ = augment(past, fut, jax.random.key(1), yaw=False)
+    p3 = np.asarray(p3)
+    pivot = past[:, -1:, :1, :]
+    explicit = sk.mirror(past - pivot) + pivot
+    same = np.all(np.isclose(p3, past, atol=1e-5), axis=(1, 2, 3))
+    mirrored = np.all(np.isclose(p3, explicit, atol=1e-5), axis=(1, 2, 3))
+    assert np.all(same | mirrored) and same.any() and mirrored.any()
+
+
+def test_norm_stats_train_only_roundtrip_and_errors(tmp_path):
+    past, fut = windows([clip(60)], stride=2)
+    b = to_model_frame(past, fut)
+    s = NormStats.from_batch(b)
+    n = s.normalize(b)
+    allp = np.concatenate([np.asarray(n.pose_past).reshape(-1, 16, 3), np.asarray(n.pose_future).reshape(-1, 16, 3)])
+    np.testing.assert_allclose(allp.mean(0), 0, atol=1e-2)  # constant dims: std floored at 1 mm
+    np.testing.assert_allclose(np.asarray(s.denormalize_traj(n.traj_future)), b.traj_future, atol=1e-5)
+    s.save(tmp_path)
+    s2 = NormStats.load(tmp_path)
+    np.testing.assert_allclose(s2.pose_std, s.pose_std)
+    (tmp_path / NormStats.FILENAME).write_text("{not json")
+    with pytest.raises(ValueError, match="corrupt"):
+        NormStats.load(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        NormStats.load(tmp_path / "nowhere")
+
+
+def test_split_clips_disjoint_subjects():
+    clips = [clip(30, name=f"c{i}", subject=f"s{i // 2}") for i in range(20)]
+    tr, va, te = split_clips(clips, 0.1, 0.2, seed=0)
+    subj = lambda cs: {c.subject for c in cs}
+    assert not (subj(tr) & subj(te)) and not (subj(tr) & subj(va)) and not (subj(va) & subj(te))
+    assert len(tr) + len(va) + len(te) == 20 and te and va
+    assert [c.name for c in split_clips(clips, 0.1, 0.2, seed=0)[2]] == [c.name for c in te]
+    with pytest.raises(ValueError, match="too few"):
+        split_clips(clips[:2], 0.3, 0.3)
+
+
+def test_iterator_is_deterministic_in_step_and_covers_epoch():
+    past, fut = windows([clip(60)], stride=1)  # 36 windows
+    it = WindowIterator(past, fut, batch_size=8, key=jax.random.key(3))
+    assert it.steps_per_epoch == 4
+    seen = np.concatenate([it.indices(i) for i in range(4)])
+    assert len(set(seen.tolist())) == 32
+    again = WindowIterator(past, fut, batch_size=8, key=jax.random.key(3))
+    np.testing.assert_array_equal(again.batch(6)[0], it.batch(6)[0])  # resume at step 6 sees the same batch
+    assert not np.array_equal(it.indices(0), it.indices(4))  # a new permutation each epoch
+    with pytest.raises(ValueError, match="fewer than one batch"):
+        WindowIterator(past[:3], fut[:3], batch_size=8, key=jax.random.key(0))
+
+
+def test_resample_integer_and_fractional():
+    x = np.arange(11, dtype=np.float32)[:, None]
+    np.testing.assert_array_equal(resample(x, 50, 10)[:, 0], [0, 5, 10])
+    y = resample(np.arange(13, dtype=np.float32)[:, None], 12, 10)  # 1 s at 12 Hz -> 11 frames at 10 Hz
+    np.testing.assert_allclose(y[:, 0], np.arange(11) * 1.2, atol=1e-5)
+
+
+def test_clip_validation_messages():
+    j = walking_joints(30)
+    with pytest.raises(ValueError, match="shape"):
+        MotionClip(j[:, :16])
+    bad = j.copy(); bad[3, 2, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        MotionClip(bad, name="x")
+    with pytest.raises(ValueError, match="millimetres"):
+        MotionClip(j * 1000.0)
