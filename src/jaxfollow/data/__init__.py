@@ -8,33 +8,26 @@ rigs), and the CMU clips the project carries, :func:`embedded_cmu`.
 
 from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample, validate_joints
 
-# The loaders are imported on first use, so that importing one source does not
-# pull in the others (and a broken optional source cannot break the rest).
-_LAZY = {
-    "synthetic": "jaxfollow.data.synthetic",
-    "load_h36m": "jaxfollow.data.h36m",
-    "H36M_TRAIN_SUBJECTS": "jaxfollow.data.h36m",
-    "H36M_TEST_SUBJECTS": "jaxfollow.data.h36m",
-    "load_bvh": "jaxfollow.data.bvh",
-    "load_bvh_folder": "jaxfollow.data.bvh",
-    "embedded_cmu": "jaxfollow.data.bvh",
-    "windows": "jaxfollow.data.windows",
-    "to_model_frame": "jaxfollow.data.windows",
-    "from_model_frame": "jaxfollow.data.windows",
-    "augment": "jaxfollow.data.windows",
-    "split_clips": "jaxfollow.data.windows",
-    "NormStats": "jaxfollow.data.windows",
-    "WindowBatch": "jaxfollow.data.windows",
-    "WindowIterator": "jaxfollow.data.windows",
-}
+# ``synthetic`` is both a submodule and its main function: importing the
+# function here, after the submodule, leaves the package attribute bound to
+# the function whatever is imported later.
+from jaxfollow.data.synthetic import synthetic
+from jaxfollow.data.h36m import H36M_TEST_SUBJECTS, H36M_TRAIN_SUBJECTS, load_h36m
+from jaxfollow.data.bvh import bvh_info, embedded_cmu, embedded_cmu_names, load_bvh, load_bvh_folder
+from jaxfollow.data.windows import (
+    NormStats,
+    WindowBatch,
+    WindowIterator,
+    augment,
+    from_model_frame,
+    split_clips,
+    to_model_frame,
+    windows,
+)
 
-
-def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
-
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'jaxfollow.data' has no attribute {name!r}")
-
-
-__all__ = ["TARGET_FPS", "MotionClip", "resample", "validate_joints", *_LAZY]
+__all__ = [
+    "TARGET_FPS", "MotionClip", "resample", "validate_joints", "synthetic", "load_h36m",
+    "H36M_TRAIN_SUBJECTS", "H36M_TEST_SUBJECTS", "load_bvh", "load_bvh_folder", "bvh_info",
+    "embedded_cmu", "embedded_cmu_names", "windows", "to_model_frame", "from_model_frame",
+    "augment", "split_clips", "NormStats", "WindowBatch", "WindowIterator",
+]

@@ -1,0 +1,243 @@
+"""The procedural motion generator: format, determinism, and that the motion is human-like."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jaxfollow import skeleton as sk
+from jaxfollow.data import MotionClip, synthetic as synthetic_fn
+from jaxfollow.data.synthetic import KINDS, WALKING_KINDS, synthetic, synthetic_with_info
+
+SECONDS = 12.0
+
+
+@pytest.fixture(scope="module")
+def mix():
+    """Two clips of every kind, 12 s each."""
+    return synthetic_with_info(n_clips=2 * len(KINDS), seconds=SECONDS, seed=7)
+
+
+def _by_kind(mix, kinds):
+    clips, info = mix
+    return [(c, i) for c, i in zip(clips, info) if i["kind"] in kinds]
+
+
+def _angle_diff(a, b):
+    return np.abs((a - b + np.pi) % (2 * np.pi) - np.pi)
+
+
+def test_public_name_works_in_any_import_order():
+    import jaxfollow.data
+    import jaxfollow.data.synthetic  # binds the module as the package attribute
+
+    assert callable(synthetic_fn)
+    for _ in range(2):  # the name may hold the function or the (callable) module
+        clips = jaxfollow.data.synthetic(n_clips=1, seconds=0.5, seed=0)
+        assert len(clips) == 1 and clips[0].joints.shape == (5, 17, 3)
+
+
+def test_shapes_dtype_fps_names(mix):
+    clips, info = mix
+    assert len(clips) == len(info) == 2 * len(KINDS)
+    for i, (c, inf) in enumerate(zip(clips, info)):
+        assert isinstance(c, MotionClip)
+        assert c.joints.shape == (round(SECONDS * 10), sk.NUM_JOINTS, 3)
+        assert c.joints.dtype == np.float32
+        assert c.fps == 10.0
+        kind = KINDS[i % len(KINDS)]
+        assert c.action == kind == inf["kind"]
+        assert c.name == f"synthetic_{i:04d}_{kind}"
+        assert c.subject == f"synthetic_{i:04d}"
+        assert np.isfinite(c.joints).all()
+
+
+def test_sized_by_arguments():
+    clips = synthetic(n_clips=3, seconds=2.04, seed=1, fps=25.0)
+    assert len(clips) == 3
+    assert all(c.joints.shape == (51, 17, 3) and c.fps == 25.0 for c in clips)
+    one = synthetic(n_clips=1, seconds=0.1, seed=1, kinds=("circle",))
+    assert one[0].joints.shape == (1, 17, 3)
+
+
+def test_deterministic_by_seed():
+    a = synthetic(n_clips=4, seconds=3.0, seed=11)
+    b = synthetic(n_clips=4, seconds=3.0, seed=11)
+    c = synthetic(n_clips=4, seconds=3.0, seed=12)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x.joints, y.joints)
+    assert all(not np.allclose(x.joints, z.joints) for x, z in zip(a, c))
+    # clip i does not depend on how many clips are asked for
+    more = synthetic(n_clips=6, seconds=3.0, seed=11)
+    np.testing.assert_array_equal(more[3].joints, a[3].joints)
+
+
+def test_10hz_is_the_50hz_simulation_decimated():
+    """The output frames are samples of one internal simulation, whatever the rate."""
+    fast = synthetic(n_clips=len(KINDS), seconds=3.0, seed=2, fps=50.0)
+    slow = synthetic(n_clips=len(KINDS), seconds=3.0, seed=2, fps=10.0)
+    for f, s in zip(fast, slow):
+        np.testing.assert_allclose(f.joints[::5], s.joints, atol=1e-5)
+
+
+def test_kinds_restrict_and_cycle():
+    clips = synthetic(n_clips=5, seconds=2.0, seed=0, kinds=("stand", "circle"))
+    assert [c.action for c in clips] == ["stand", "circle", "stand", "circle", "stand"]
+    assert {c.action for c in synthetic(n_clips=2, seconds=1.0, kinds="u_turn")} == {"u_turn"}
+
+
+def test_every_kind_generates(mix):
+    clips, _ = mix
+    assert {c.action for c in clips} == set(KINDS)
+
+
+def test_bone_lengths_constant_and_human(mix):
+    clips, info = mix
+    for c, inf in zip(clips, info):
+        bl = sk.bone_lengths(c.joints.astype(np.float64))  # (T, 16)
+        assert bl.std(axis=0).max() < 1e-3, c.name
+        assert 0.03 < bl.min() and bl.max() < 0.6, c.name
+    for c, inf in _by_kind(mix, ("stand",)):
+        j = c.joints
+        feet_z = np.minimum(j[:, sk.LEFT_FOOT, 2], j[:, sk.RIGHT_FOOT, 2])
+        height = np.percentile(j[:, sk.HEAD, 2] - feet_z, 90)
+        assert 1.5 <= height <= 2.0, (c.name, height)
+        assert 1.5 <= inf["height"] <= 1.95
+
+
+def test_body_upright_and_ordered(mix):
+    """Head above thorax above hip above knees above feet; arms below shoulders."""
+    clips, _ = mix
+    for c in clips:
+        j = c.joints
+        if c.action in ("sit_to_stand", "stand_to_sit"):
+            continue  # knees come up to hip height when seated
+        z = j[..., 2]
+        assert (z[:, sk.HEAD] > z[:, sk.THORAX]).all()
+        assert (z[:, sk.THORAX] > z[:, sk.HIP]).all()
+        for knee, foot in ((sk.LEFT_KNEE, sk.LEFT_FOOT), (sk.RIGHT_KNEE, sk.RIGHT_FOOT)):
+            assert (z[:, sk.HIP] > z[:, knee]).all() and (z[:, knee] > z[:, foot]).all()
+        for sh, wr in ((sk.LEFT_SHOULDER, sk.LEFT_WRIST), (sk.RIGHT_SHOULDER, sk.RIGHT_WRIST)):
+            assert (z[:, wr] < z[:, sh]).all()
+
+
+def test_walking_speeds(mix):
+    for c, inf in _by_kind(mix, ("straight", "circle", "s_curve", "random_curve", "u_turn", "start_stop")):
+        hip = c.joints[:, sk.HIP, :2].astype(np.float64)
+        speed = np.median(np.linalg.norm(np.diff(hip, axis=0), axis=1)) * c.fps
+        assert 0.3 * 0.95 <= speed <= 1.8 * 1.05, (c.name, speed)
+        if c.action not in ("u_turn", "start_stop"):  # these slow down / stop on purpose
+            assert abs(speed - inf["speed"]) < 0.1 * inf["speed"] + 0.05, (c.name, speed, inf["speed"])
+    for c, _ in _by_kind(mix, ("speed_change",)):
+        hip = c.joints[:, sk.HIP, :2].astype(np.float64)
+        sp = np.linalg.norm(hip[5:] - hip[:-5], axis=1) * c.fps / 5  # over 0.5 s, gait averaged out
+        assert 0.25 < sp.min() and sp.max() < 1.9 and sp.max() - sp.min() > 0.2, c.name
+
+
+def test_feet_near_ground(mix):
+    for c, _ in _by_kind(mix, WALKING_KINDS):
+        fz = c.joints[:, [sk.LEFT_FOOT, sk.RIGHT_FOOT], 2]
+        assert 0.0 <= fz.min() < 0.1, c.name  # the foot joint is the ankle
+        assert (fz > 0.3).mean() < 0.02, c.name
+        # at every frame at least one foot is (nearly) on the ground
+        assert (fz.min(axis=1) < fz.min() + 0.06).all(), c.name
+
+
+def test_planted_feet_do_not_slide(mix):
+    for c, _ in _by_kind(mix, ("straight", "circle", "random_curve", "start_stop")):
+        j = c.joints.astype(np.float64)
+        for foot in (sk.LEFT_FOOT, sk.RIGHT_FOOT):
+            z = j[:, foot, 2]
+            low = (z[1:] < z.min() + 0.005) & (z[:-1] < z.min() + 0.005)
+            step = np.linalg.norm(np.diff(j[:, foot, :2], axis=0), axis=1)
+            assert low.sum() > 10
+            assert np.median(step[low]) < 0.01, c.name  # < 0.1 m/s
+
+
+def test_faces_where_it_walks(mix):
+    for c, _ in _by_kind(mix, WALKING_KINDS):
+        j = c.joints.astype(np.float64)
+        hip = j[:, sk.HIP, :2]
+        vel = (hip[2:] - hip[:-2]) * c.fps / 2
+        moving = np.linalg.norm(vel, axis=1) > 0.2
+        assert moving.sum() > 20, c.name
+        err = _angle_diff(sk.facing_yaw(j[1:-1]), np.arctan2(vel[:, 1], vel[:, 0]))
+        assert np.degrees(np.median(err[moving])) < 20.0, c.name
+
+
+def test_arms_swing_opposite_to_legs(mix):
+    for c, _ in _by_kind(mix, ("straight", "s_curve")):
+        j = c.joints.astype(np.float64)
+        yaw = sk.facing_yaw(j)
+        rel = sk.rotate_yaw(j - j[:, :1] * np.array([1.0, 1.0, 0.0]), -yaw[:, None])  # body frame, x forward
+        arms = rel[:, sk.LEFT_WRIST, 0] - rel[:, sk.RIGHT_WRIST, 0]
+        legs = rel[:, sk.RIGHT_FOOT, 0] - rel[:, sk.LEFT_FOOT, 0]
+        assert np.corrcoef(arms, legs)[0, 1] > 0.5, c.name
+
+
+def test_hip_bobs_while_walking_not_standing(mix):
+    for c, _ in _by_kind(mix, ("straight",)):
+        z = c.joints[:, sk.HIP, 2]
+        assert 0.005 < np.ptp(z) < 0.15, c.name
+
+
+def test_start_stop_stops(mix):
+    for c, _ in _by_kind(mix, ("start_stop",)):
+        hip = c.joints[:, sk.HIP, :2].astype(np.float64)
+        sp = np.linalg.norm(np.diff(hip, axis=0), axis=1) * c.fps
+        assert (sp < 0.05).sum() >= 5 and sp.max() > 0.5, c.name
+        # the stop is smooth: no jump in speed between frames
+        assert np.abs(np.diff(sp)).max() < 0.6, c.name
+
+
+def test_sit_to_stand_and_back(mix):
+    for c, _ in _by_kind(mix, ("sit_to_stand",)):
+        z = c.joints[:, sk.HIP, 2]
+        assert z[-5:].mean() - z[:5].mean() > 0.2, c.name
+        assert 0.3 < z[:5].mean() < 0.75, c.name  # seated on a ~0.45 m chair
+    for c, _ in _by_kind(mix, ("stand_to_sit",)):
+        z = c.joints[:, sk.HIP, 2]
+        assert z[:5].mean() - z[-5:].mean() > 0.2, c.name
+    # the trunk leans forward during the transfer
+    for c, _ in _by_kind(mix, ("sit_to_stand", "stand_to_sit")):
+        trunk = c.joints[:, sk.THORAX] - c.joints[:, sk.HIP]
+        yaw = sk.facing_yaw(c.joints)
+        fwd = trunk[:, 0] * np.cos(yaw) + trunk[:, 1] * np.sin(yaw)
+        lean = np.degrees(np.arctan2(fwd, trunk[:, 2]))
+        assert lean.max() > 15.0, c.name
+
+
+def test_stand_moves_little_but_moves(mix):
+    for c, _ in _by_kind(mix, ("stand",)):
+        j = c.joints.astype(np.float64)
+        disp = np.linalg.norm(j[:, sk.HIP, :2] - j[0, sk.HIP, :2], axis=1)
+        assert disp.max() < 0.3, c.name
+        pose = j - j[:, :1]
+        assert np.abs(pose - pose.mean(0)).max() > 0.02, c.name  # small movements, not a statue
+
+
+def test_no_teleports(mix):
+    clips, _ = mix
+    for c in clips:
+        step = np.linalg.norm(np.diff(c.joints, axis=0), axis=-1)  # (T-1, 17)
+        assert step.max() * c.fps < 8.0, c.name  # no joint faster than 8 m/s (a swinging foot)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(n_clips=0), "n_clips"),
+        (dict(n_clips=2.5), "n_clips"),
+        (dict(seconds=0.0), "frame"),
+        (dict(seconds=float("nan")), "seconds"),
+        (dict(fps=0.0), "fps"),
+        (dict(seed=-1), "seed"),
+        (dict(kinds=("walk",)), "valid kinds: straight, circle"),
+        (dict(kinds=()), "valid kinds"),
+    ],
+)
+def test_errors(kwargs, match):
+    args = dict(n_clips=1, seconds=1.0)
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        synthetic(**args)
