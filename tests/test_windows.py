@@ -122,3 +122,14 @@ def test_clip_validation_messages():
         MotionClip(bad, name="x")
     with pytest.raises(ValueError, match="millimetres"):
         MotionClip(j * 1000.0)
+
+
+def test_iterator_from_clips_matches_cut_windows():
+    clips = [clip(40, name="a"), clip(24, name="short"), clip(33, name="b", speed=0.5)]
+    past, fut = windows(clips, stride=2, skip_short=True)
+    a = WindowIterator(past, fut, batch_size=4, key=jax.random.key(5))
+    b = WindowIterator.from_clips(clips, 5, 20, 2, batch_size=4, key=jax.random.key(5))
+    assert a.num_windows == b.num_windows == past.shape[0]
+    for step in (0, 3, 7):
+        for x, y in zip(a.batch(step), b.batch(step)):
+            np.testing.assert_array_equal(x, y)

@@ -326,6 +326,14 @@ class WindowIterator:
     uses the permutation drawn from ``fold_in(key, e)``.  So a run resumed at
     step ``i`` sees exactly the batches an uninterrupted run would.
 
+    Two ways to build one:
+
+    * ``WindowIterator(past, future, batch_size, key)`` from cut windows;
+    * ``WindowIterator.from_clips(clips, past, future, stride, batch_size, key)``
+      keeps only the clips' frames and each window's start, and cuts windows
+      when a batch is drawn: memory is that of the clips, not of ~25 copies
+      of every frame (Human3.6M at stride 1 would need gigabytes otherwise).
+
     Args:
       past: ``(W, P, 17, 3)``, future: ``(W, F, 17, 3)``, world frame.
       batch_size: windows per batch (``W >= batch_size``).
@@ -338,33 +346,62 @@ class WindowIterator:
         future = np.asarray(future, np.float32)
         if past.shape[0] != future.shape[0]:
             raise ValueError(f"past and future have {past.shape[0]} and {future.shape[0]} windows")
+        length = past.shape[1] + future.shape[1]
+        frames = np.concatenate([past, future], axis=1).reshape((-1,) + past.shape[2:])
+        self._setup(frames, np.arange(past.shape[0]) * length, past.shape[1], future.shape[1], batch_size, key, shuffle)
+
+    @classmethod
+    def from_clips(cls, clips: Sequence[MotionClip], past: int, future: int, stride: int, batch_size: int,
+                   key: jax.Array, shuffle: bool = True) -> "WindowIterator":
+        """Index-based iterator over every ``(past, future)`` window of ``clips`` (clips too short are skipped)."""
+        if stride < 1:
+            raise ValueError(f"stride must be >= 1, got {stride}")
+        length = past + future
+        frames, starts, offset = [], [], 0
+        for clip in clips:
+            if clip.num_frames >= length:
+                frames.append(clip.joints)
+                starts.append(offset + np.arange(0, clip.num_frames - length + 1, stride))
+            offset += clip.num_frames if clip.num_frames >= length else 0
+        if not frames:
+            raise ValueError(f"no clip is long enough for one window of {length} frames")
+        self = cls.__new__(cls)
+        self._setup(np.concatenate(frames).astype(np.float32), np.concatenate(starts), past, future, batch_size, key, shuffle)
+        return self
+
+    def _setup(self, frames, starts, past_len, future_len, batch_size, key, shuffle) -> None:
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
-        if past.shape[0] < batch_size:
-            raise ValueError(f"{past.shape[0]} windows are fewer than one batch of {batch_size}")
-        self.past, self.future = past, future
+        if starts.shape[0] < batch_size:
+            raise ValueError(f"{starts.shape[0]} windows are fewer than one batch of {batch_size}")
+        self._frames, self._starts = frames, starts
+        self.past_len, self.future_len = past_len, future_len
+        self.num_windows = int(starts.shape[0])
         self.batch_size = batch_size
         self.key = key
         self.shuffle = shuffle
-        self.steps_per_epoch = past.shape[0] // batch_size
+        self.steps_per_epoch = self.num_windows // batch_size
         self._epoch = -1
         self._perm = None
+
+    def gather(self, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Windows ``idx`` as world-frame (past ``(n, P, 17, 3)``, future ``(n, F, 17, 3)``)."""
+        win = self._frames[self._starts[np.asarray(idx)][:, None] + np.arange(self.past_len + self.future_len)]
+        return win[:, : self.past_len], win[:, self.past_len :]
 
     def indices(self, step: int) -> np.ndarray:
         epoch, i = divmod(int(step), self.steps_per_epoch)
         if epoch != self._epoch:
-            n = self.past.shape[0]
             if self.shuffle:
-                self._perm = np.asarray(jax.random.permutation(jax.random.fold_in(self.key, epoch), n))
+                self._perm = np.asarray(jax.random.permutation(jax.random.fold_in(self.key, epoch), self.num_windows))
             else:
-                self._perm = np.arange(n)
+                self._perm = np.arange(self.num_windows)
             self._epoch = epoch
         return self._perm[i * self.batch_size : (i + 1) * self.batch_size]
 
     def batch(self, step: int) -> tuple[np.ndarray, np.ndarray]:
         """World-frame (past, future) numpy arrays of batch ``step``."""
-        idx = self.indices(step)
-        return self.past[idx], self.future[idx]
+        return self.gather(self.indices(step))
 
     def __iter__(self) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         step = 0

@@ -1,0 +1,43 @@
+"""Motion predictors behind one training seam (:mod:`jaxfollow.models.task`).
+
+``build_task(config)`` picks the model family by ``config["model"]["name"]``:
+
+* ``"stpotr"`` — :class:`jaxfollow.models.stpotr.STPOTRTask` (thesis §2.3).
+
+Later families (``"dmmgan"``, ...) register here.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+from jaxfollow.models.task import Task, TrainState
+
+
+def _stpotr(config: dict) -> Task:
+    from jaxfollow.models.stpotr import STPOTRTask
+
+    return STPOTRTask(config)
+
+
+#: model name -> factory(config) -> Task
+TASKS: dict[str, Callable[[dict], Task]] = {"stpotr": _stpotr}
+
+
+def build_task(config: dict) -> Task:
+    """The :class:`Task` for ``config["model"]["name"]``.
+
+    Raises:
+      ValueError: no ``model`` section, no name, or an unknown model name.
+    """
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise ValueError("config must be a dict with a 'model' section")
+    name = config["model"].get("name")
+    if name is None:
+        raise ValueError("config model section has no 'name' (e.g. name: stpotr)")
+    if name not in TASKS:
+        raise ValueError(f"unknown model name {name!r}; known: {sorted(TASKS)}")
+    return TASKS[name](config)
+
+
+__all__ = ["build_task", "TASKS", "Task", "TrainState"]

@@ -1,0 +1,35 @@
+"""The shared training infrastructure (DESIGN.md "Two seams": Training).
+
+One loop for every model: :func:`train` (motion models from clips) on top of
+the model-agnostic :func:`fit` (any Task + data pipeline).  Around it:
+configs (:func:`load_config`), the optimiser (:func:`make_optimizer`),
+data parallelism (``sharding``), orbax checkpoints (``checkpoint``),
+logging (``logging``) and the ``--data`` sources (``datasets``).
+"""
+
+from jaxfollow.training.config import DEFAULTS, apply_overrides, load_config, save_config, with_defaults
+from jaxfollow.training.optim import make_optimizer, make_schedule
+from jaxfollow.training.loop import NonFiniteLossError, Pipeline, Task, TrainResult, fit, train
+from jaxfollow.training.datasets import DataSplits, MotionPipeline, load_data, parse_data_specs
+from jaxfollow.training.checkpoint import RunCheckpoints
+
+__all__ = [
+    "DEFAULTS",
+    "apply_overrides",
+    "load_config",
+    "save_config",
+    "with_defaults",
+    "make_optimizer",
+    "make_schedule",
+    "train",
+    "fit",
+    "Task",
+    "Pipeline",
+    "TrainResult",
+    "NonFiniteLossError",
+    "DataSplits",
+    "MotionPipeline",
+    "load_data",
+    "parse_data_specs",
+    "RunCheckpoints",
+]

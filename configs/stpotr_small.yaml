@@ -1,0 +1,44 @@
+# STPOTR, small: the same architecture as configs/stpotr.yaml with narrower
+# streams and two layers, for tests and the CPU demo (thesis §2.3; see
+# configs/stpotr.yaml for the paper size).
+model:
+  name: stpotr
+  d_pose: 128
+  d_traj: 32
+  gcn_hidden: 128
+  gcn_blocks: 1
+  layers: 2
+  heads: 4
+  ffn: 256
+  dropout: 0.1           # paper 0.3; a short CPU run converges faster with less
+  norm: pre
+  decoder_norm: post
+  shared_attention: both
+  end_attention: true
+  decoder_ffn_residual: false
+  query_embedding: broadcast   # embed the last frame once (paper: repeat); ~5x cheaper training step
+  pose_weight: 1.0
+  traj_weight: 1.0
+optim:
+  lr: 1.0e-3
+  weight_decay: 1.0e-5
+  b1: 0.9
+  b2: 0.999
+  warmup_steps: 200
+  clip_norm: 0.1
+train:
+  batch_size: 32
+  steps: 3000
+  eval_every: 250
+  checkpoint_every: 500
+  keep: 3
+  input_noise_std: 0.0
+  seed: 0
+  augment: {yaw: true, mirror: true}
+data:
+  past: 5
+  future: 20
+  stride: 2
+  reference: last
+  val_fraction: 0.1
+  test_fraction: 0.2

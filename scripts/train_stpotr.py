@@ -1,0 +1,59 @@
+#!/usr/bin/env python
+"""Train STPOTR (thesis §2.3) with the shared training loop.
+
+    python scripts/train_stpotr.py --config configs/stpotr_small.yaml --data synthetic,cmu \\
+        --steps 3000 --out runs/demo/stpotr --set train.batch_size=32 --set optim.lr=3e-4
+
+    # paper size on Human3.6M (S1 S5 S6 S7 S8 train, S9 S11 test):
+    python scripts/train_stpotr.py --config configs/stpotr.yaml --data h36m:/data/h36m_positions.npz \\
+        --out runs/h36m/stpotr
+
+Rerunning the same command after an interruption resumes from the latest
+checkpoint in --out.  Data sources: synthetic | synthetic:N | cmu |
+h36m:PATH | bvh:DIR, combined with commas or by repeating --data.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--config", required=True, help="YAML config (configs/stpotr.yaml or configs/stpotr_small.yaml)")
+    ap.add_argument("--data", action="append", default=None, help="data sources (default: synthetic); repeatable")
+    ap.add_argument("--steps", type=int, default=None, help="total training steps (default: train.steps)")
+    ap.add_argument("--out", required=True, help="run directory (checkpoints, logs)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config key, e.g. --set train.batch_size=32 (repeatable)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+
+    from jaxfollow.training import NonFiniteLossError, load_config, load_data, train
+
+    try:
+        config = load_config(args.config, args.overrides)
+        splits = load_data(args.data or ["synthetic"], config)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(splits.describe(), file=sys.stderr)
+    try:
+        res = train(config, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress)
+    except NonFiniteLossError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps({"out": str(res.out_dir), "step": res.step, "resumed_from": res.start_step,
+                      "final_loss": float(res.losses[-1]) if len(res.losses) else None,
+                      "best_step": res.best_step, "best_val": res.best_metric,
+                      "samples_per_s": res.samples_per_s, "stopped_early": res.stopped_early}))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,261 @@
+"""Trained motion predictors behind one call: ``load_predictor`` and ``predict``.
+
+>>> predictor = jaxfollow.load_predictor("runs/demo/stpotr")      # a run directory
+>>> out = jaxfollow.predict(history, model=predictor)             # history (5, 17, 3) or (B, 5, 17, 3)
+>>> out.joints.shape, out.trajectory.shape, out.pose.shape
+((B, 20, 17, 3), (B, 20, 3), (B, 20, 16, 3))
+
+The history is world-frame joints in metres (z-up, the 17-joint order of
+``jaxfollow.skeleton``), 10 Hz; the prediction comes back in the same frame
+(thesis §2.3: the model predicts the hip trajectory and the hip-relative pose
+relative to the last observed hip; ``predict`` undoes that and the
+normalisation).  Each input shape is compiled once and cached on the
+predictor.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any, Mapping
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxfollow import skeleton
+
+#: Coordinates beyond this many metres, or a median bone longer than
+#: ``_MAX_MEDIAN_BONE_M``, mean the input is not in metres (mm or cm).
+_MAX_ABS_M = 100.0
+_MAX_MEDIAN_BONE_M = 3.0
+
+
+def _prediction_cls():
+    from jaxfollow.models.baselines import Prediction
+
+    return Prediction
+
+
+def _identity_stats():
+    from jaxfollow.data.windows import NormStats
+
+    return NormStats(
+        pose_mean=jnp.zeros((skeleton.POSE_JOINTS, 3), jnp.float32),
+        pose_std=jnp.ones((skeleton.POSE_JOINTS, 3), jnp.float32),
+        traj_mean=jnp.zeros(3, jnp.float32),
+        traj_std=jnp.ones(3, jnp.float32),
+    )
+
+
+def check_history(history: Any, past_len: int) -> np.ndarray:
+    """Validate a history and return it as ``(B, past_len, 17, 3)`` float32.
+
+    Raises:
+      ValueError: not an array of numbers, wrong rank/shape, joint count other
+        than 17, frame count other than ``past_len``, empty batch, NaN/inf,
+        or values that look like millimetres/centimetres.
+    """
+    try:
+        h = np.asarray(history, dtype=np.float32)
+    except (TypeError, ValueError) as e:
+        raise ValueError(f"history must be an array of numbers: {e}") from None
+    if h.ndim == 3:
+        h = h[None]
+    if h.ndim != 4 or h.shape[-1] != 3:
+        raise ValueError(
+            f"history must have shape ({past_len}, 17, 3) or (B, {past_len}, 17, 3) "
+            f"(frames, joints, xyz), got {tuple(np.shape(history))}"
+        )
+    if h.shape[2] != skeleton.NUM_JOINTS:
+        raise ValueError(
+            f"history has {h.shape[2]} joints per frame, expected {skeleton.NUM_JOINTS} "
+            "(the Human3.6M order of jaxfollow.skeleton)"
+        )
+    if h.shape[1] != past_len:
+        raise ValueError(f"history has {h.shape[1]} frames, the model observes {past_len} (0.1 s apart)")
+    if h.shape[0] == 0:
+        raise ValueError("history batch is empty")
+    bad = ~np.isfinite(h)
+    if bad.any():
+        raise ValueError(f"history contains {int(bad.sum())} NaN/inf values (in windows {np.unique(np.nonzero(bad)[0]).tolist()[:10]})")
+    amax = float(np.abs(h).max())
+    if amax > _MAX_ABS_M:
+        raise ValueError(f"history has coordinates up to {amax:.1f}: this looks like millimetres; pass metres")
+    bone = float(np.median(skeleton.bone_lengths(h)))
+    if bone > _MAX_MEDIAN_BONE_M:
+        raise ValueError(f"history has a median bone length of {bone:.2f}: this looks like millimetres or centimetres; pass metres")
+    return h
+
+
+@dataclasses.dataclass(eq=False)
+class Predictor:
+    """A motion predictor ready to run: task, weights, normalisation, config.
+
+    Build it with :func:`load_predictor`.  Attributes: ``task`` (the model's
+    Task), ``params``, ``batch_stats``, ``norm_stats``, ``config``, ``path``
+    (the checkpoint directory, ``None`` when randomly initialised), ``step``
+    (training step of the weights), ``which`` (``"best"``, ``"latest"`` or
+    ``"random"``).
+    """
+
+    task: Any
+    params: Any
+    batch_stats: Any
+    norm_stats: Any
+    config: dict
+    path: Path | None = None
+    step: int | None = None
+    which: str = "random"
+    _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    @property
+    def past_len(self) -> int:
+        return int(self.config["data"]["past"])
+
+    @property
+    def future_len(self) -> int:
+        return int(self.config["data"]["future"])
+
+    def _joints_fn(self, params, batch_stats, history):
+        from jaxfollow.data.windows import from_model_frame, to_model_frame
+
+        ns = self.norm_stats
+        b = ns.normalize(to_model_frame(history, None, self.config["data"].get("reference", "last")))
+        traj_n, pose_n = self.task.predict(params, batch_stats, b.traj_past, b.pose_past)
+        return from_model_frame(ns.denormalize_traj(traj_n), ns.denormalize_pose(pose_n), b.origin)
+
+    def compiled(self, shape: tuple[int, ...]):
+        """The compiled ``history -> joints`` function for one input shape (cached here)."""
+        shape = tuple(int(s) for s in shape)
+        fn = self._compiled.get(shape)
+        if fn is None:
+            spec = jax.ShapeDtypeStruct(shape, jnp.float32)
+            fn = jax.jit(self._joints_fn).lower(self.params, self.batch_stats, spec).compile()
+            self._compiled[shape] = fn
+        return fn
+
+    def predict(self, history) -> Any:
+        """World history ``(P, 17, 3)`` / ``(B, P, 17, 3)`` m -> ``Prediction`` (``.joints (B, F, 17, 3)``, ``.trajectory (B, F, 3)``, ``.pose (B, F, 16, 3)``)."""
+        h = check_history(history, self.past_len)
+        joints = np.asarray(self.compiled(h.shape)(self.params, self.batch_stats, jnp.asarray(h)))
+        return _prediction_cls().from_joints(joints)
+
+    __call__ = predict
+
+
+def _read_config(path: Path) -> dict:
+    import yaml
+
+    from jaxfollow.training.config import with_defaults
+
+    cfg_path = path / "config.yaml"
+    if not cfg_path.is_file():
+        raise ValueError(f"{path} is not a jaxfollow checkpoint directory: no config.yaml")
+    try:
+        raw = yaml.safe_load(cfg_path.read_text())
+    except yaml.YAMLError as e:
+        raise ValueError(f"corrupt config {cfg_path}: {e}") from None
+    if not isinstance(raw, dict) or not isinstance(raw.get("model"), dict):
+        raise ValueError(f"corrupt config {cfg_path}: no model section")
+    return with_defaults(raw)
+
+
+def _example_batch(config: Mapping):
+    from jaxfollow.data.windows import WindowBatch
+
+    p, f = int(config["data"]["past"]), int(config["data"]["future"])
+    z = jnp.zeros
+    return WindowBatch(z((1, p, 3)), z((1, p, skeleton.POSE_JOINTS, 3)), z((1, f, 3)), z((1, f, skeleton.POSE_JOINTS, 3)), z((1, 3)))
+
+
+def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Path | None = None,
+                   random_init: bool = False, seed: int = 0, which: str | None = None, task: Any = None) -> Predictor:
+    """Load a trained predictor from a run directory, or build an untrained one.
+
+    Args:
+      path: run directory written by ``training.train`` (``config.yaml``,
+        ``norm_stats.json``, ``best/`` and ``checkpoints/``).
+      config: with ``random_init=True``: a config dict or YAML path.
+      random_init: build fresh random weights (``seed``) with identity
+        normalisation — for benchmarks and tests, predictions are meaningless.
+      which: ``"best"`` (best-by-validation) or ``"latest"``; default best if
+        present, else latest.
+      task: a Task to use instead of ``models.build_task(config)``.
+    Raises:
+      ValueError: missing directory, not a checkpoint directory, missing or
+        corrupt config / normalisation statistics / checkpoint.
+    """
+    from jaxfollow.training.optim import make_optimizer
+
+    if random_init:
+        if config is None:
+            raise ValueError("load_predictor(random_init=True) needs config= (a dict or a YAML path)")
+        if isinstance(config, (str, Path)):
+            from jaxfollow.training.config import load_config
+
+            cfg = load_config(config)
+        else:
+            from jaxfollow.training.config import with_defaults
+
+            cfg = with_defaults(dict(config))
+        if task is None:
+            from jaxfollow.models import build_task
+
+            task = build_task(cfg)
+        state = jax.jit(lambda k: task.init(k, _example_batch(cfg), make_optimizer(cfg["optim"], int(cfg["train"]["steps"]))))(jax.random.PRNGKey(seed))
+        return Predictor(task, state.params, state.batch_stats, _identity_stats(), cfg, None, 0, "random")
+
+    if path is None:
+        raise ValueError("load_predictor needs a checkpoint directory path (or random_init=True with config=)")
+    path = Path(path)
+    if not path.is_dir():
+        raise ValueError(f"checkpoint directory {path} does not exist")
+    cfg = _read_config(path)
+    from jaxfollow.data.windows import NormStats
+    from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
+
+    try:
+        norm = NormStats.load(path)
+    except FileNotFoundError:
+        raise ValueError(f"{path} has no {NormStats.FILENAME}; it is not a complete checkpoint directory") from None
+    if task is None:
+        from jaxfollow.models import build_task
+
+        task = build_task(cfg)
+    tx = make_optimizer(cfg["optim"], int(cfg["train"]["steps"]))
+    abstract = jax.eval_shape(lambda k: task.init(k, _example_batch(cfg), tx), jax.random.PRNGKey(0))
+    ckpts = RunCheckpoints(path, read_only=True)
+    try:
+        if which is None:
+            which = "best" if ckpts.best_step() is not None else "latest"
+        if which not in ("best", "latest"):
+            raise ValueError(f"which must be 'best' or 'latest', got {which!r}")
+        step = ckpts.best_step() if which == "best" else ckpts.latest_step()
+        if step is None:
+            raise ValueError(f"no {which} checkpoint in {path} (looked in {path / ('best' if which == 'best' else 'checkpoints')})")
+        state, meta = ckpts.restore(abstract_like(abstract), step=step, which=which)
+    finally:
+        ckpts.close()
+    return Predictor(task, state.params, state.batch_stats, norm, cfg, path, int(meta.get("step", step)), which)
+
+
+def predict(history, model: Predictor | str | Path | None = None) -> Any:
+    """Predict 2 s of motion from 0.5 s of observed joints.
+
+    Args:
+      history: ``(5, 17, 3)`` or ``(B, 5, 17, 3)`` world joints, metres, 10 Hz.
+      model: a :class:`Predictor` or a checkpoint directory (loaded each call;
+        load once with :func:`load_predictor` to reuse the compiled function).
+    Returns:
+      ``Prediction`` with ``.joints (B, 20, 17, 3)`` world frame,
+      ``.trajectory (B, 20, 3)`` world hip path, ``.pose (B, 20, 16, 3)``
+      hip-relative joints (numpy, metres).
+    """
+    if model is None:
+        raise ValueError("predict needs model= (a predictor from load_predictor, or a checkpoint directory)")
+    if not isinstance(model, Predictor):
+        if hasattr(model, "predict") and not isinstance(model, (str, Path)):
+            return model.predict(history)  # e.g. a baseline predictor
+        model = load_predictor(model)
+    return model.predict(history)

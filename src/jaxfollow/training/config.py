@@ -1,0 +1,207 @@
+"""Configuration: YAML files plus ``--set key.sub=value`` overrides.
+
+A config is a plain nested ``dict`` with four sections (see
+``configs/stpotr.yaml``)::
+
+    model: {name: stpotr, ...}        # read only by the model's Task
+    optim: {lr, weight_decay, warmup_steps, clip_norm, b1, b2}
+    train: {batch_size, steps, eval_every, checkpoint_every, keep, ...}
+    data:  {past, future, stride, reference, val_fraction, test_fraction, ...}
+
+The ``optim``, ``train`` and ``data`` sections belong to the shared training
+infrastructure, so their keys always exist: :data:`DEFAULTS` fills in what a
+YAML file leaves out.  The ``model`` section is whatever the YAML says.
+An override may only set a key that exists after the defaults are merged;
+anything else is a typo and raises ``ValueError`` naming the known keys.
+Override values are parsed as YAML (``1e-4`` -> float, ``true`` -> bool,
+``[1, 2]`` -> list, ``none``/``null`` -> ``None``).
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import yaml
+
+#: Defaults of the sections the training infrastructure owns (thesis §2.3.2.3
+#: for the optimiser: AdamW, lr 1e-4, weight decay 1e-5, warm-up, grad-norm
+#: clip 0.1, batch 16).
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "optim": {
+        "lr": 1.0e-4,
+        "weight_decay": 1.0e-5,
+        "b1": 0.9,
+        "b2": 0.999,
+        "warmup_steps": 10000,
+        "clip_norm": 0.1,
+        "schedule": "constant",  # after warm-up: constant | cosine
+    },
+    "train": {
+        "batch_size": 16,
+        "steps": 50000,
+        "eval_every": 1000,
+        "checkpoint_every": 1000,
+        "keep": 3,
+        "log_every": 50,
+        "val_windows": 2048,  # cap on validation windows per evaluation
+        "select_metric": "loss",  # validation metric used to keep the best checkpoint (lower is better)
+        "input_noise_std": 0.0,  # metres, Gaussian noise on the observed joints (thesis §3.3.1)
+        "early_stop_patience": None,  # stop after this many evaluations without improvement
+        "seed": 0,
+        "augment": {"yaw": True, "mirror": True},
+    },
+    "data": {
+        "past": 5,
+        "future": 20,
+        "stride": 1,
+        "reference": "last",
+        "val_fraction": 0.1,
+        "test_fraction": 0.2,
+        "split_by": "subject",
+        "split_seed": 0,
+        "synthetic_seed": 0,
+        "synthetic_clips": 32,
+        "synthetic_seconds": 20.0,
+    },
+}
+
+
+_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)")
+
+
+def _merge(base: dict, extra: Mapping) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in extra.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def with_defaults(config: Mapping) -> dict:
+    """Return ``config`` with :data:`DEFAULTS` filled in under what it sets."""
+    if not isinstance(config, Mapping):
+        raise ValueError(f"config must be a mapping, got {type(config).__name__}")
+    return _merge(DEFAULTS, config)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``"train.batch_size=32"`` -> (``["train", "batch_size"]``, ``32``)."""
+    if "=" not in text:
+        raise ValueError(f"override {text!r} is not of the form key.sub=value")
+    key, value = text.split("=", 1)
+    key = key.strip()
+    if not key or any(not part for part in key.split(".")):
+        raise ValueError(f"override {text!r} has an empty key")
+    try:
+        parsed = yaml.safe_load(value) if value.strip() else ""
+    except yaml.YAMLError as e:
+        raise ValueError(f"override {text!r}: value is not valid YAML: {e}") from None
+    if isinstance(parsed, str) and _FLOAT.fullmatch(parsed.strip()):
+        parsed = float(parsed)  # PyYAML (YAML 1.1) reads 1e-4 without a dot as a string
+    return key.split("."), parsed
+
+
+def apply_overrides(config: Mapping, overrides: Iterable[str]) -> dict:
+    """Apply ``key.sub=value`` overrides to a copy of ``config``.
+
+    Raises:
+      ValueError: malformed override, or a key the config does not have
+        (the message lists the keys that exist at that level).
+    """
+    out = copy.deepcopy(dict(config))
+    for text in overrides or ():
+        path, value = parse_override(text)
+        node = out
+        for i, part in enumerate(path):
+            if not isinstance(node, dict):
+                raise ValueError(
+                    f"override {text!r}: {'.'.join(path[:i])} is a value, not a section"
+                )
+            if part not in node:
+                where = ".".join(path[:i]) or "the top level"
+                known = ", ".join(sorted(map(str, node))) or "(none)"
+                raise ValueError(
+                    f"override {text!r}: unknown config key {'.'.join(path[: i + 1])!r}; "
+                    f"keys at {where}: {known}"
+                )
+            if i == len(path) - 1:
+                if isinstance(node[part], dict) and not isinstance(value, dict):
+                    raise ValueError(
+                        f"override {text!r}: {'.'.join(path)} is a section; set one of its keys "
+                        f"({', '.join(sorted(node[part]))})"
+                    )
+                node[part] = value
+            else:
+                node = node[part]
+    return out
+
+
+def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
+    """Read a YAML config, fill in the infrastructure defaults, apply overrides.
+
+    Args:
+      path: YAML file (``None``: the defaults alone, no ``model`` section).
+      overrides: strings ``"key.sub=value"`` (``--set`` on the command line).
+    Returns:
+      the config dict.
+    Raises:
+      ValueError: missing or unreadable file, not a mapping, unknown override key.
+    """
+    raw: dict = {}
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"config file {p} does not exist")
+        try:
+            raw = yaml.safe_load(p.read_text()) or {}
+        except yaml.YAMLError as e:
+            raise ValueError(f"config file {p} is not valid YAML: {e}") from None
+        if not isinstance(raw, dict):
+            raise ValueError(f"config file {p} must hold a mapping, got {type(raw).__name__}")
+    return apply_overrides(with_defaults(raw), overrides)
+
+
+def save_config(config: Mapping, path: str | Path) -> Path:
+    """Write ``config`` as YAML (atomically: temp file then rename)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(to_plain(config), sort_keys=False))
+    tmp.replace(p)
+    return p
+
+
+def to_plain(obj: Any) -> Any:
+    """Nested mappings/sequences of numpy scalars -> plain Python for YAML/JSON."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_plain(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):
+        try:
+            return obj.item()
+        except (ValueError, TypeError):
+            pass
+    return obj
+
+
+def diff_configs(a: Mapping, b: Mapping, prefix: str = "") -> list[str]:
+    """Dotted keys whose values differ between two configs."""
+    out = []
+    for k in sorted(set(a) | set(b), key=str):
+        key = f"{prefix}{k}"
+        va, vb = a.get(k, "<missing>"), b.get(k, "<missing>")
+        if isinstance(va, Mapping) and isinstance(vb, Mapping):
+            out += diff_configs(va, vb, key + ".")
+        elif to_plain(va) != to_plain(vb):
+            out.append(key)
+    return out
+
+
+#: Keys that may differ between a run and its resumption.
+CONFIG_DEFAULT_EXCLUDE: tuple[str, ...] = ("train.steps",)

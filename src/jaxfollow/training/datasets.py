@@ -1,0 +1,233 @@
+"""Training data: ``--data`` specs -> train/val/test clips, and the motion data pipeline.
+
+Specs (combine with commas or repeat the flag)::
+
+    synthetic            the embedded procedural generator, data.synthetic_clips clips
+    synthetic:N          N synthetic clips
+    cmu                  the CMU clips the project carries (data.embedded_cmu)
+    h36m:PATH            a Human3.6M positions file: S1 S5 S6 S7 S8 train, S9 S11 test
+                         (thesis §2.3.2.1); validation clips are drawn from the train subjects
+    bvh:DIR              every BVH file in DIR
+
+Sources other than H36M are split with :func:`jaxfollow.data.split_clips`
+(``data.val_fraction``, ``data.test_fraction``, ``data.split_by``,
+``data.split_seed``), per source, so that a test split is the same whatever
+other sources are combined with it.  Everything here is deterministic.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, Iterable, Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxfollow import data as jdata
+from jaxfollow.data.clip import MotionClip
+from jaxfollow.data.windows import NormStats, WindowBatch, WindowIterator, augment, to_model_frame, windows
+
+KINDS = ("synthetic", "cmu", "h36m", "bvh")
+
+
+def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]:
+    """``"synthetic:8,cmu"`` or ``["synthetic", "h36m:/d/x.npz"]`` -> ``[(kind, arg), ...]``.
+
+    Raises:
+      ValueError: empty spec, unknown kind, missing or unexpected argument.
+    """
+    if isinstance(specs, str):
+        specs = [specs]
+    out: list[tuple[str, str | None]] = []
+    for group in specs:
+        for spec in str(group).split(","):
+            spec = spec.strip()
+            if not spec:
+                continue
+            kind, _, arg = spec.partition(":")
+            kind = kind.strip().lower()
+            arg = arg.strip() or None
+            if kind not in KINDS:
+                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, cmu, h36m:PATH, bvh:DIR")
+            if kind in ("h36m", "bvh") and arg is None:
+                raise ValueError(f"data source {spec!r} needs a path: {kind}:PATH")
+            if kind == "cmu" and arg is not None:
+                raise ValueError(f"data source {spec!r}: 'cmu' takes no argument (use bvh:DIR for a folder)")
+            if kind == "synthetic" and arg is not None:
+                try:
+                    n = int(arg)
+                except ValueError:
+                    raise ValueError(f"data source {spec!r}: synthetic:N needs an integer number of clips") from None
+                if n < 1:
+                    raise ValueError(f"data source {spec!r}: number of clips must be >= 1")
+            out.append((kind, arg))
+    if not out:
+        raise ValueError("no data source given")
+    return out
+
+
+@dataclasses.dataclass
+class DataSplits:
+    """Clips per split, overall and per source (``sources[name] = (train, val, test)``)."""
+
+    train: list[MotionClip]
+    val: list[MotionClip]
+    test: list[MotionClip]
+    sources: dict[str, tuple[list[MotionClip], list[MotionClip], list[MotionClip]]]
+
+    def describe(self) -> str:
+        parts = [f"{name}: {len(a)}/{len(b)}/{len(c)}" for name, (a, b, c) in self.sources.items()]
+        return "clips train/val/test — " + "; ".join(parts)
+
+
+def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, list, list]:
+    val_f = float(data_cfg.get("val_fraction", 0.1))
+    test_f = float(data_cfg.get("test_fraction", 0.2))
+    seed = int(data_cfg.get("split_seed", 0))
+    by = data_cfg.get("split_by", "subject")
+    if kind == "h36m":
+        train_s, test_s = tuple(jdata.H36M_TRAIN_SUBJECTS), tuple(jdata.H36M_TEST_SUBJECTS)
+        clips = jdata.load_h36m(arg, subjects=train_s + test_s)
+        train_all = [c for c in clips if c.subject in train_s]
+        test = [c for c in clips if c.subject in test_s]
+        if not train_all:
+            raise ValueError(f"h36m:{arg} holds none of the training subjects {train_s}")
+        if val_f > 0:
+            train, val, _ = jdata.split_clips(train_all, val_f, 0.0, seed, by="clip")
+        else:
+            train, val = train_all, []
+        return train, val, test
+    if kind == "synthetic":
+        n = int(arg) if arg else int(data_cfg.get("synthetic_clips", 32))
+        clips = jdata.synthetic(n_clips=n, seconds=float(data_cfg.get("synthetic_seconds", 20.0)), seed=int(data_cfg.get("synthetic_seed", 0)))
+    elif kind == "cmu":
+        clips = jdata.embedded_cmu()
+    else:  # bvh
+        clips = jdata.load_bvh_folder(arg)
+    clips = list(clips)
+    if not clips:
+        raise ValueError(f"data source {kind}{':' + arg if arg else ''} yielded no clips")
+    return tuple(jdata.split_clips(clips, val_f, test_f, seed, by=by))
+
+
+def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
+    """Load and split every source named in ``specs`` (see module docstring)."""
+    data_cfg = config.get("data", {})
+    train, val, test, sources = [], [], [], {}
+    for kind, arg in parse_data_specs(specs):
+        name = kind if arg is None else f"{kind}:{arg}"
+        a, b, c = _load_source(kind, arg, data_cfg)
+        sources[name] = (list(a), list(b), list(c))
+        train += a
+        val += b
+        test += c
+    if not train:
+        raise ValueError("the data sources give no training clips")
+    return DataSplits(train, val, test, sources)
+
+
+# ----------------------------------------------------------------------------- pipeline
+
+
+class MotionPipeline:
+    """World-frame windows -> normalised :class:`WindowBatch`, for the training loop.
+
+    Host side: :class:`WindowIterator` batches (deterministic in the step).
+    Device side, inside the jitted step (:meth:`prepare`): augmentation
+    (``train.augment``: random yaw, mirroring), Gaussian noise of
+    ``train.input_noise_std`` metres on the observed joints (robustness to
+    pose-estimator noise, thesis §3.3.1), the model frame
+    (``data.reference``) and normalisation.
+
+    Normalisation statistics come from the training windows only (augmented
+    once with a fixed key when augmentation is on, so the statistics match
+    what the model sees); pass ``norm_stats`` to reuse saved ones.
+
+    Args:
+      config: full config.
+      clips_train, clips_val: clip lists (``clips_val`` may be empty).
+      norm_stats: statistics to use instead of computing them.
+      max_stat_windows: cap on windows used for the statistics.
+    """
+
+    def __init__(self, config: Mapping, clips_train: Sequence[MotionClip], clips_val: Sequence[MotionClip] = (),
+                 norm_stats: NormStats | None = None, max_stat_windows: int = 50000):
+        d, t = config["data"], config["train"]
+        self.past_len, self.future_len = int(d["past"]), int(d["future"])
+        self.reference = d.get("reference", "last")
+        self.batch_size = int(t["batch_size"])
+        aug = t.get("augment") or {}
+        self.yaw, self.mirror = bool(aug.get("yaw", False)), bool(aug.get("mirror", False))
+        self.noise_std = float(t.get("input_noise_std", 0.0) or 0.0)
+        if self.noise_std < 0:
+            raise ValueError(f"train.input_noise_std must be >= 0, got {self.noise_std}")
+        seed = int(t.get("seed", 0))
+        stride = int(d.get("stride", 1))
+        if not clips_train:
+            raise ValueError("no training clips")
+        data_key = jax.random.fold_in(jax.random.PRNGKey(seed), 1)
+        try:
+            self.iterator = WindowIterator.from_clips(clips_train, self.past_len, self.future_len, stride,
+                                                      self.batch_size, data_key)
+        except ValueError as e:
+            raise ValueError(f"training data: {e}") from None
+        self.n_train_windows = self.iterator.num_windows
+        if norm_stats is None:
+            n = self.n_train_windows
+            sp, sf = self.iterator.gather(np.linspace(0, n - 1, min(n, max_stat_windows)).astype(int))
+            if self.yaw or self.mirror:
+                aug = jax.jit(lambda p, f, k: augment(p, f, k, self.yaw, self.mirror, self.reference))
+                sp, sf = aug(sp, sf, jax.random.PRNGKey(seed + 2))
+            norm_stats = NormStats.from_batch(to_model_frame(np.asarray(sp), np.asarray(sf), self.reference))
+        self.norm_stats = norm_stats
+        self._val = []
+        if clips_val:
+            try:
+                vp, vf = windows(clips_val, self.past_len, self.future_len, stride, skip_short=True)
+            except ValueError:
+                vp = None
+            if vp is not None:
+                n = min(vp.shape[0], int(t.get("val_windows", 2048)))
+                n = (n // self.batch_size) * self.batch_size
+                if n > 0:
+                    idx = np.linspace(0, vp.shape[0] - 1, n).astype(int)
+                    vp, vf = vp[idx], vf[idx]
+                    self._val = [(vp[i:i + self.batch_size], vf[i:i + self.batch_size]) for i in range(0, n, self.batch_size)]
+        self.n_val_windows = len(self._val) * self.batch_size
+
+    def host_batch(self, step: int) -> tuple[np.ndarray, np.ndarray]:
+        """World (past ``(B, P, 17, 3)``, future ``(B, F, 17, 3)``) of training batch ``step``."""
+        return self.iterator.batch(step)
+
+    def val_batches(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Fixed validation batches (no augmentation, no noise)."""
+        return self._val
+
+    def prepare(self, host_batch, key: jax.Array) -> WindowBatch:
+        """Training batch: augment, add input noise, model frame, normalise (pure, jittable)."""
+        past, future = host_batch
+        past, future = jnp.asarray(past), jnp.asarray(future)
+        k_aug, k_noise = jax.random.split(key)
+        if self.yaw or self.mirror:
+            past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference)
+        if self.noise_std > 0:
+            past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
+        return self.norm_stats.normalize(to_model_frame(past, future, self.reference))
+
+    def prepare_eval(self, host_batch) -> WindowBatch:
+        """Validation batch: model frame and normalisation only (pure, jittable)."""
+        past, future = host_batch
+        return self.norm_stats.normalize(to_model_frame(jnp.asarray(past), jnp.asarray(future), self.reference))
+
+    def example(self) -> tuple[np.ndarray, np.ndarray]:
+        """A host batch of the training shape; ``prepare_eval(example())`` is what ``Task.init`` gets."""
+        return self.host_batch(0)
+
+    def save(self, out_dir) -> None:
+        """Write the normalisation statistics beside the model (``norm_stats.json``)."""
+        self.norm_stats.save(out_dir)
+
+    def describe(self) -> dict[str, Any]:
+        return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,
+                "augment": {"yaw": self.yaw, "mirror": self.mirror}, "input_noise_std": self.noise_std}
