@@ -1,0 +1,236 @@
+"""Follow-ahead world throughput: env-steps per second against the number of parallel episodes.
+
+Runs ``steps`` control steps of B episodes inside one jitted ``lax.scan``
+(no resets inside the timed loop; the episode tables hold ``steps`` rows), for
+B in 1 … 16384, in velocity mode (no optimiser) and in goal mode with the
+trajectory optimiser (``follow.planner.plan_step``) in the step, and compares
+with a plain Python/numpy implementation of the same world (velocity mode;
+checked against the JAX world first).
+
+    .venv/bin/python benchmarks/world_throughput.py --out runs/bench/world.json
+    .venv/bin/python benchmarks/world_throughput.py --quick      # small sizes only
+
+Numbers depend on the machine and on what else runs on it; the JSON records
+the device and the settings.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxfollow.follow import scenarios, world
+from jaxfollow.follow.obs import ANGLE_SCALE, POS_SCALE, VEL_SCALE
+
+
+def _scenarios(B: int, steps: int):
+    sc = scenarios.table3_1(steps=steps)
+    names = ["straight_ahead", "turning_inside", "turning_outside", "trajectory_one"]
+    st = scenarios.stack([sc[n] for n in names])
+    idx = jnp.arange(B) % len(names)
+    return jax.tree_util.tree_map(lambda x: x[idx], st)
+
+
+def make_runner(cfg: world.EnvConfig, B: int, steps: int, shard: bool):
+    sc = _scenarios(B, steps)
+    keys = jax.random.split(jax.random.PRNGKey(0), B)
+    state = world.reset_batch(keys, sc, cfg)
+    if shard and B % len(jax.devices()) == 0:
+        state = world.shard(state)
+    acts = jnp.tile(jnp.array([[0.3, 0.05]], jnp.float32), (B, 1))
+
+    @jax.jit
+    def run(state):
+        def body(s, _):
+            a = acts + 0.1 * jnp.tanh(s.obs.vector[:, :2])  # depends on the state, so nothing is hoisted
+            s = world.step_batch(s, a, cfg)
+            return s, s.reward
+        s, r = jax.lax.scan(body, state, None, length=steps)
+        return s, r.sum()
+
+    return run, state
+
+
+def time_jax(cfg, B, steps, repeats, shard=True):
+    run, state = make_runner(cfg, B, steps, shard)
+    t0 = time.perf_counter()
+    out = run(state)
+    jax.block_until_ready(out)
+    compile_s = time.perf_counter() - t0
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(run(state))
+        best = min(best, time.perf_counter() - t0)
+    return B * steps / best, compile_s
+
+
+# ----------------------------------------------------------------------------- numpy reference world
+
+def _wrap(a):
+    return np.mod(a + np.pi, 2 * np.pi) - np.pi
+
+
+def numpy_world(person, start, actions_fn, steps, cfg: world.EnvConfig):
+    """The same world (velocity mode, no noise) in numpy, batched over the leading axis.
+
+    person ``(B, T+1, 5)``, start ``(B, 3)`` relative robot start. Returns rewards ``(steps, B)``, last pose.
+    """
+    rp = cfg.robot
+    B = person.shape[0]
+    p0 = person[:, 0]
+    c, s = np.cos(p0[:, 2]), np.sin(p0[:, 2])
+    pose = np.stack([p0[:, 0] + c * start[:, 0] - s * start[:, 1], p0[:, 1] + s * start[:, 0] + c * start[:, 1], _wrap(p0[:, 2] + start[:, 2])], -1)
+    vel = np.zeros((B, 2), np.float32)
+    row = np.concatenate([pose, vel, p0], -1)
+    hist = np.repeat(row[:, None], 10, 1)
+    h = cfg.dt / rp.substeps
+    rewards = []
+    for t in range(steps):
+        vec = _obs_vec(hist)
+        a = np.clip(actions_fn(vec), -1, 1)
+        cmd = a * np.array([rp.max_v, rp.max_w])
+        cmd[:, 0] = np.clip(cmd[:, 0], rp.min_v, rp.max_v)
+        cmd[:, 1] = np.clip(cmd[:, 1], -rp.max_w, rp.max_w)
+        for _ in range(rp.substeps):
+            nv = vel[:, 0] + np.clip(cmd[:, 0] - vel[:, 0], -rp.max_acc * h, rp.max_acc * h)
+            nw = vel[:, 1] + np.clip(cmd[:, 1] - vel[:, 1], -rp.max_ang_acc * h, rp.max_ang_acc * h)
+            mv, mw = 0.5 * (vel[:, 0] + nv), 0.5 * (vel[:, 1] + nw)
+            half = 0.5 * mw * h
+            chord = mv * h * np.sinc(half / np.pi)
+            mid = pose[:, 2] + half
+            pose = np.stack([pose[:, 0] + chord * np.cos(mid), pose[:, 1] + chord * np.sin(mid), _wrap(pose[:, 2] + 2 * half)], -1)
+            vel = np.stack([nv, nw], -1)
+        per = person[:, min(t + 1, person.shape[1] - 1)]
+        dx, dy = pose[:, 0] - per[:, 0], pose[:, 1] - per[:, 1]
+        d = np.hypot(dx, dy)
+        cp, sp = np.cos(per[:, 2]), np.sin(per[:, 2])
+        alpha = np.rad2deg(np.arctan2(-sp * dx + cp * dy, cp * dx + sp * dy))
+        rd = np.where((d < 0.5) | (d > 5), -1.0, np.where(d < 1, -(1 - d), np.where(d <= 2, 0.5 * (0.5 - np.abs(d - 1.5)), -0.25 * (d - 1))))
+        ro = np.where(np.abs(alpha) < 25, 0.5 * (25 - np.abs(alpha)) / 25, -0.25 * np.abs(alpha) / 180)
+        rewards.append(np.clip(rd + ro, -1, 1))
+        row = np.concatenate([pose, vel, per], -1)
+        hist = np.concatenate([row[:, None], hist[:, :-1]], 1)
+    return np.array(rewards), pose
+
+
+def _obs_vec(hist):
+    ref = hist[:, 0, 5:8]
+    c, s = np.cos(ref[:, 2])[:, None], np.sin(ref[:, 2])[:, None]
+    out = []
+    for cols in ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9)):
+        dx = hist[:, :, cols[0]] - ref[:, 0:1]
+        dy = hist[:, :, cols[1]] - ref[:, 1:2]
+        out += [(c * dx + s * dy) / POS_SCALE, (-s * dx + c * dy) / POS_SCALE, _wrap(hist[:, :, cols[2]] - ref[:, 2:3]) / float(ANGLE_SCALE),
+                hist[:, :, cols[3]] / VEL_SCALE, hist[:, :, cols[4]] / VEL_SCALE]
+    return np.clip(np.stack(out, -1), -1, 1).reshape(hist.shape[0], -1)
+
+
+def time_numpy(cfg, B, steps):
+    sc = _scenarios(B, steps)
+    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
+    fn = lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2])
+    t0 = time.perf_counter()
+    if B == 1:
+        numpy_world(person, start, fn, steps, cfg)
+    else:
+        numpy_world(person, start, fn, steps, cfg)
+    return B * steps / (time.perf_counter() - t0)
+
+
+def python_loop(cfg, B, steps):
+    """Plain Python: one episode at a time (B numpy worlds of batch 1)."""
+    sc = _scenarios(B, steps)
+    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
+    fn = lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2])
+    t0 = time.perf_counter()
+    for b in range(B):
+        numpy_world(person[b : b + 1], start[b : b + 1], fn, steps, cfg)
+    return B * steps / (time.perf_counter() - t0)
+
+
+def check_same_world(cfg, steps=20):
+    """Rewards of the numpy world equal the JAX world's (velocity mode, no noise)."""
+    B = 4
+    run, state = make_runner(cfg, B, steps, shard=False)
+    sc = _scenarios(B, steps)
+
+    def jax_rewards(state):
+        acts = jnp.tile(jnp.array([[0.3, 0.05]], jnp.float32), (B, 1))
+
+        def body(s, _):
+            s = world.step_batch(s, acts + 0.1 * jnp.tanh(s.obs.vector[:, :2]), cfg)
+            return s, s.reward
+
+        return jax.lax.scan(body, state, None, length=steps)[1]
+
+    rj = np.asarray(jax.jit(jax_rewards)(state))
+    rn, _ = numpy_world(np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64),
+                        lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2]), steps, cfg)
+    return float(np.abs(rj - rn).max())
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--sizes", type=int, nargs="*", default=[1, 16, 256, 1024, 4096, 16384])
+    ap.add_argument("--planner-sizes", type=int, nargs="*", default=None, help="sizes for goal mode (default: same)")
+    ap.add_argument("--steps", type=int, default=80)
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--quick", action="store_true", help="sizes 1, 64, 1024 and 20 steps")
+    ap.add_argument("--no-planner", action="store_true")
+    ap.add_argument("--out", default=None, help="write JSON here")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.sizes, args.steps = [1, 64, 1024], 20
+    psizes = args.planner_sizes if args.planner_sizes is not None else args.sizes
+
+    noiseless = dict(noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+    modes = {
+        "velocity (no optimiser), noiseless": world.EnvConfig(action="velocity", **noiseless),
+        "velocity (no optimiser), obs noise": world.EnvConfig(action="velocity"),
+    }
+    if not args.no_planner:
+        modes["goal + optimiser, obs noise"] = world.EnvConfig(action="goal")
+    err = check_same_world(modes["velocity (no optimiser), noiseless"])
+    rows = []
+    for mode, cfg in modes.items():
+        for B in (psizes if "optimiser," in mode and "goal" in mode else args.sizes):
+            sps, comp = time_jax(cfg, B, args.steps, args.repeats)
+            rows.append({"mode": mode, "episodes": B, "steps_per_s": sps, "compile_s": comp})
+            print(f"{mode:40s} B={B:6d}  {sps:14,.0f} env-steps/s  (compile {comp:.1f} s)", flush=True)
+    np_cfg = modes["velocity (no optimiser), noiseless"]
+    ref = {
+        "python_loop_B16": python_loop(np_cfg, 16, args.steps),
+        "numpy_vectorised_B1024": time_numpy(np_cfg, 1024, args.steps),
+    }
+    best_jax = max(r["steps_per_s"] for r in rows if r["mode"].startswith("velocity (no optimiser), noiseless"))
+    print()
+    print("| mode | episodes | env-steps/s |")
+    print("|---|---|---|")
+    for r in rows:
+        print(f"| {r['mode']} | {r['episodes']} | {r['steps_per_s']:,.0f} |")
+    print(f"| plain Python loop (numpy, one episode at a time) | 16 | {ref['python_loop_B16']:,.0f} |")
+    print(f"| numpy vectorised over episodes | 1024 | {ref['numpy_vectorised_B1024']:,.0f} |")
+    print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / ref['python_loop_B16']:,.0f}x; "
+          f"/ numpy vectorised: {best_jax / ref['numpy_vectorised_B1024']:,.1f}x; numpy-vs-JAX reward max diff {err:.2e}")
+    if args.out:
+        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
+        with open(args.out, "w") as f:
+            json.dump({
+                "rows": rows, "reference": ref, "ratio_vs_python_loop": best_jax / ref["python_loop_B16"],
+                "ratio_vs_numpy_vectorised": best_jax / ref["numpy_vectorised_B1024"], "numpy_jax_max_reward_diff": err,
+                "steps": args.steps, "devices": [str(d) for d in jax.devices()], "cpu_count": os.cpu_count(),
+                "machine": platform.platform(), "jax": jax.__version__,
+            }, f, indent=2)
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()

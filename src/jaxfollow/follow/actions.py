@@ -1,0 +1,50 @@
+"""Action conventions of the follow-ahead world (thesis §3.2.2.1, §3.2.3; follow-notes.md).
+
+* goal mode: ``action`` ``(2,)`` in [-1, 1]; the goal position is
+  ``GOAL_SCALE * action`` (5 m) in the frame of the person pose *as observed*
+  (``obs.person_xy``, ``obs.person_heading``), the goal heading is
+  ``obs.person_heading``.
+* velocity mode: ``action`` ``(2,)`` in [-1, 1] scaled to ``(max_v, max_w)``
+  (E2E, §3.2.3).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+GOAL_SCALE = 5.0  # m, follow-notes.md "Goal action"
+
+
+def action_to_world_goal(action: jax.Array, obs, scale: float = GOAL_SCALE) -> jax.Array:
+    """Goal pose ``(3,)`` (world x, y m; heading rad) for a goal-mode ``action`` ``(2,)``.
+
+    ``obs`` is an :class:`~jaxfollow.follow.obs.Observation` (only
+    ``person_xy`` and ``person_heading`` are read).  The action is clipped to [-1, 1].
+    """
+    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0) * scale
+    h = obs.person_heading
+    c, s = jnp.cos(h), jnp.sin(h)
+    gx = obs.person_xy[..., 0] + c * a[..., 0] - s * a[..., 1]
+    gy = obs.person_xy[..., 1] + s * a[..., 0] + c * a[..., 1]
+    return jnp.stack([gx, gy, h], axis=-1)
+
+
+def world_goal_to_action(goal_xy: jax.Array, obs, scale: float = GOAL_SCALE) -> jax.Array:
+    """Inverse of :func:`action_to_world_goal`: a world goal ``(2,)`` (m) -> action ``(2,)`` in [-1, 1].
+
+    Goals further than ``scale`` m along an axis of the person frame are clipped.
+    """
+    g = jnp.asarray(goal_xy, jnp.float32)
+    h = obs.person_heading
+    c, s = jnp.cos(h), jnp.sin(h)
+    dx = g[..., 0] - obs.person_xy[..., 0]
+    dy = g[..., 1] - obs.person_xy[..., 1]
+    a = jnp.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1) / scale
+    return jnp.clip(a, -1.0, 1.0)
+
+
+def velocity_action_to_cmd(action: jax.Array, max_v: float, max_w: float) -> jax.Array:
+    """Velocity-mode ``action`` ``(2,)`` in [-1, 1] -> command ``(v m/s, w rad/s)``."""
+    a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0)
+    return a * jnp.array([max_v, max_w], jnp.float32)

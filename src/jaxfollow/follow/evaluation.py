@@ -1,0 +1,256 @@
+"""Evaluate a follow-ahead policy on scenario suites (thesis §3.2.3, §3.2.4; follow-notes.md metrics).
+
+``evaluate(policy, suite_or_scenarios, ...)`` runs every setting
+``n_episodes`` times in one jitted, vmapped rollout and returns
+``{setting_name: {metric: value}}``.  Metrics (over the steps before an
+episode ended; angles in degrees, distances in m):
+
+* ``distance_mean``, ``distance_std``, ``angle_mean``, ``angle_std`` — over all
+  valid steps of all episodes of the setting (Table 3.1's "mean ± std");
+* ``reward`` — accumulated episode reward (mean over episodes), and
+  ``discounted_reward`` (γ = 0.99);
+* ``in_band`` — fraction of steps with |d − 1.5| < 0.5 m and |α| < 25°;
+* ``collisions``, ``lost``, ``timeout`` — fraction of episodes that ended by
+  d < 0.5 m, by d > 5 m, or ran to the end;
+* ``min_distance`` — mean over episodes of the smallest distance;
+* ``jerk`` (linear, m/s³) and ``angular_jerk`` (rad/s³) — mean absolute second
+  difference of the robot's velocities over dt²;
+* ``path_length`` (robot, m), ``steps`` (mean episode length).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxfollow.follow import scenarios as scenarios_lib
+from jaxfollow.follow import world
+from jaxfollow.follow.scenarios import Scenario
+
+METRICS = (
+    "distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "discounted_reward", "in_band",
+    "collisions", "lost", "timeout", "min_distance", "jerk", "angular_jerk", "path_length", "steps",
+)
+
+
+def resolve_policy(policy):
+    """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``."""
+    if isinstance(policy, str):
+        try:
+            from jaxfollow.follow import policies
+        except ImportError as e:  # pragma: no cover - depends on the other module being present
+            raise ValueError(f"policy {policy!r}: follow.policies is not available ({e})") from None
+        return policies.get_policy(policy)
+    if not (hasattr(policy, "act") and hasattr(policy, "init_state")):
+        raise ValueError(f"policy must be a name or have act/init_state, got {type(policy).__name__}")
+    return policy
+
+
+def resolve_scenarios(suite_or_scenarios) -> dict[str, Scenario]:
+    """``{name: Scenario}`` from a suite name, a dict, a list of scenarios or one scenario."""
+    x = suite_or_scenarios
+    if isinstance(x, str):
+        return scenarios_lib.get_suite(x)
+    if isinstance(x, Scenario):
+        return {x.name or "scenario": x}
+    if isinstance(x, Mapping):
+        out = dict(x)
+    elif isinstance(x, Sequence):
+        out = {}
+        for i, s in enumerate(x):
+            name = s.name or f"scenario_{i}"
+            if name in out:
+                name = f"{name}_{i}"
+            out[name] = s
+    else:
+        raise ValueError(f"expected a suite name, a Scenario, a dict or a list of them, got {type(x).__name__}")
+    if not out:
+        raise ValueError("no scenarios to evaluate")
+    for k, s in out.items():
+        if not isinstance(s, Scenario):
+            raise ValueError(f"scenario {k!r} is a {type(s).__name__}, not a Scenario")
+        if s.person.ndim != 2:
+            raise ValueError(f"scenario {k!r} is batched (person {s.person.shape}); pass single scenarios")
+    return out
+
+
+def _config(env_config, policy) -> world.EnvConfig:
+    cfg = world.EnvConfig.from_dict(env_config)
+    action_type = getattr(policy, "action_type", cfg.action)
+    if action_type != cfg.action:
+        cfg = cfg.replace(action=action_type)
+    return cfg
+
+
+def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array, steps: int) -> dict:
+    """Run a policy on a batch of scenarios for ``steps`` steps (jit inside).
+
+    Args:
+      policy: a policy object (``act``, ``init_state``, ``params``).
+      scenarios: batched :class:`Scenario` ``(B, ...)``.
+      config: the :class:`EnvConfig`.
+      key: PRNG key.
+      steps: number of steps to simulate (static).
+
+    Returns:
+      dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
+      ``person`` ``(B, steps + 1, 5)``, ``distance``, ``angle``, ``reward``,
+      ``valid`` ``(B, steps)`` (1 where the step happened before the episode
+      ended), ``collision``, ``lost`` ``(B, steps)``, ``action`` ``(B, steps, 2)``.
+
+    The compiled rollout is cached by jax per (policy functions, config,
+    shapes), so evaluating several suites of the same padded size compiles once.
+    """
+    try:
+        hash(config)
+        run = _run_cached
+    except TypeError:  # unhashable settings (e.g. a planner dict): compile without the cache
+        run = jax.jit(_run, static_argnames=("act", "init_state", "config", "steps"))
+    n_dev = len(jax.devices())
+    if n_dev > 1 and scenarios.person.shape[0] % n_dev == 0:
+        scenarios = world.shard(scenarios)  # episodes split over the devices (batch axis)
+    first, out = run(policy.params, scenarios, key, act=policy.act, init_state=policy.init_state, config=config, steps=int(steps))
+    res = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in out.items()}
+    for k in ("robot", "person"):
+        res[k] = np.concatenate([np.asarray(first[k])[:, None], res[k]], axis=1)
+    return res
+
+
+def _run(params, scen, key, *, act, init_state, config, steps):
+    B = scen.person.shape[0]
+    k_reset, k_pol, k_run = jax.random.split(key, 3)
+    ws = world.reset_batch(jax.random.split(k_reset, B), scen, config)
+    ps = jax.vmap(init_state)(jax.random.split(k_pol, B), ws.obs)
+
+    def body(carry, k):
+        ws, ps = carry
+        alive = 1.0 - ws.done
+        acts, ps = jax.vmap(lambda p, o, kk: act(params, p, o, kk))(ps, ws.obs, jax.random.split(k, B))
+        nws = world.step_batch(ws, acts, config)
+        # freeze finished episodes
+        nws = jax.tree_util.tree_map(lambda a, b: jnp.where(alive.reshape((B,) + (1,) * (a.ndim - 1)) > 0, a, b), nws, ws)
+        m = nws.metrics
+        out = dict(
+            robot=jnp.concatenate([nws.robot.pose, nws.robot.vel], -1),
+            person=nws.scenario.person[jnp.arange(B), nws.t],
+            distance=m.distance, angle=m.angle, reward=nws.reward * alive, valid=alive,
+            collision=m.collision * alive, lost=m.lost * alive, action=acts,
+        )
+        return (nws, ps), out
+
+    (_, _), out = jax.lax.scan(body, (ws, ps), jax.random.split(k_run, steps))
+    first = dict(robot=jnp.concatenate([ws.robot.pose, ws.robot.vel], -1), person=ws.scenario.person[:, 0])
+    return first, out
+
+
+_run_cached = jax.jit(_run, static_argnames=("act", "init_state", "config", "steps"))
+
+
+def _padded_size(n: int, minimum: int = 64) -> int:
+    """Next power of two (at least ``minimum``): suites of similar size share one compiled rollout."""
+    return int(max(minimum, 1 << (int(n) - 1).bit_length()))
+
+
+def summarize(res: dict, dt: float, gamma: float = 0.99) -> dict[str, float]:
+    """Metrics (module docstring) from a :func:`rollout` result of one setting's episodes."""
+    valid = res["valid"] > 0
+    n_ep = valid.shape[0]
+    d, a = res["distance"][valid], res["angle"][valid]
+    if d.size == 0:
+        raise ValueError("summarize: no valid steps")
+    steps = valid.sum(1)
+    disc = gamma ** np.arange(valid.shape[1])
+    ended_coll = res["collision"].max(1) > 0
+    ended_lost = res["lost"].max(1) > 0
+    band = (np.abs(d - 1.5) < 0.5) & (np.abs(a) < 25.0)
+    jl, ja, pl, md = [], [], [], []
+    for i in range(n_ep):
+        n = int(steps[i])
+        r = res["robot"][i, : n + 1]
+        pl.append(float(np.linalg.norm(np.diff(r[:, :2], axis=0), axis=1).sum()))
+        md.append(float(res["distance"][i, :n].min()) if n else np.nan)
+        if n >= 3:
+            jl.append(np.abs(np.diff(r[:, 3], 2)).mean() / dt**2)
+            ja.append(np.abs(np.diff(r[:, 4], 2)).mean() / dt**2)
+    return {
+        "distance_mean": float(d.mean()),
+        "distance_std": float(d.std()),
+        "angle_mean": float(a.mean()),
+        "angle_std": float(a.std()),
+        "reward": float(res["reward"].sum(1).mean()),
+        "discounted_reward": float((res["reward"] * disc).sum(1).mean()),
+        "in_band": float(band.mean()),
+        "collisions": float(ended_coll.mean()),
+        "lost": float(ended_lost.mean()),
+        "timeout": float((~ended_coll & ~ended_lost).mean()),
+        "min_distance": float(np.nanmean(md)),
+        "jerk": float(np.mean(jl)) if jl else float("nan"),
+        "angular_jerk": float(np.mean(ja)) if ja else float("nan"),
+        "path_length": float(np.mean(pl)),
+        "steps": float(steps.mean()),
+    }
+
+
+def evaluate(
+    policy,
+    suite_or_scenarios: Any = "table3_1",
+    n_episodes: int = 4,
+    seed: int = 0,
+    env_config=None,
+    return_rollouts: bool = False,
+    suite: Any = None,
+):
+    """Evaluate ``policy`` on every setting of a suite.
+
+    Args:
+      policy: ``"hc"``, ``"heuristic"`` (through ``follow.policies.get_policy``)
+        or a policy object (``act``, ``init_state``, ``params``, ``action_type``).
+      suite_or_scenarios: ``"table3_1"``, ``"table3_2_4"``, a ``{name: Scenario}``
+        dict, a list of scenarios or one scenario.
+      n_episodes: episodes per setting (they differ by the noise keys).
+      seed: PRNG seed.
+      env_config: :class:`EnvConfig` or dict (the action mode follows the policy's ``action_type``).
+      return_rollouts: also return ``{setting: rollout dict}`` (for plots).
+      suite: keyword alias of ``suite_or_scenarios``.
+
+    Returns:
+      ``{setting_name: {metric: value}}`` (and the rollouts when asked).
+    """
+    if suite is not None:
+        suite_or_scenarios = suite
+    if int(n_episodes) < 1:
+        raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
+    policy = resolve_policy(policy)
+    scen = resolve_scenarios(suite_or_scenarios)
+    cfg = _config(env_config, policy)
+    names = list(scen)
+    steps = max(s.num_steps for s in scen.values())
+    flat = [scen[k] for k in names for _ in range(n_episodes)]
+    # pad the batch (repeating the first episode) so suites of similar size share one compilation
+    flat = flat + [flat[0]] * (_padded_size(len(flat)) - len(flat))
+    stacked = scenarios_lib.stack(flat, steps)
+    res = rollout(policy, stacked, cfg, jax.random.PRNGKey(seed), steps)
+    out, rolls = {}, {}
+    for i, name in enumerate(names):
+        sl = slice(i * n_episodes, (i + 1) * n_episodes)
+        part = {k: v[sl] for k, v in res.items()}
+        out[name] = summarize(part, cfg.dt)
+        rolls[name] = part
+    return (out, rolls) if return_rollouts else out
+
+
+def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
+    """A markdown table of :func:`evaluate` results (Table 3.1 style plus the extra metrics)."""
+    lines = [f"### {title}", ""] if title else []
+    lines.append("| setting | distance (m) | angle (deg) | reward | in band | collisions | lost | min dist (m) | jerk (m/s³) |")
+    lines.append("|---|---|---|---|---|---|---|---|---|")
+    for k, m in results.items():
+        lines.append(
+            f"| {k} | {m['distance_mean']:.2f} ± {m['distance_std']:.2f} | {m['angle_mean']:.1f} ± {m['angle_std']:.1f} "
+            f"| {m['reward']:.2f} | {m['in_band']:.2f} | {m['collisions']:.2f} | {m['lost']:.2f} "
+            f"| {m['min_distance']:.2f} | {m['jerk']:.2f} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,144 @@
+"""Relative coordinates and observations of the follow-ahead world (thesis §3.2.1, §3.2.2.1).
+
+Relative coordinates (§3.2.1): a pose is expressed in the frame of the
+person's *current* pose (origin at the person, x along the person's heading).
+The thesis prints the rotation as ``R(+Phi_h)``; the transform into the
+person's frame is ``R(-Phi_h) (p - p_h)`` (what its Figure 3.5 shows and what
+makes ``alpha = atan2(y_r, x_r)`` the person-robot angle), which is what
+:func:`relative_pose` computes.
+
+The network observation (§3.2.2.1) stacks the last 10 relative robot and
+person states at 5 Hz, newest first.  Each frame holds ``F = 10`` numbers
+``[x_r, y_r, phi_r, v_r, w_r, x_h, y_h, phi_h, v_h, w_h]`` (robot, then person,
+both relative to the current measured person pose; ``x_h, y_h, phi_h`` of the
+current frame are 0 by construction), scaled as the published code does
+(positions / 6 m, velocities / 1.8, angles / pi, follow-notes.md) and clipped
+to [-1, 1]: ``vector`` has shape ``(100,)``.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxfollow.follow.robot import wrap_angle
+
+HISTORY = 10          # frames in the observation (§3.2.2.1)
+FRAME_FEATURES = 10   # numbers per frame (see module docstring)
+POS_SCALE = 6.0       # m
+VEL_SCALE = 1.8       # m/s and rad/s
+ANGLE_SCALE = jnp.pi  # rad
+
+
+@struct.dataclass
+class Observation:
+    """What a policy sees at one control step (single episode; batch dims lead when batched).
+
+    Attributes:
+      vector: ``(HISTORY * FRAME_FEATURES,)`` = ``(100,)`` scaled relative history in [-1, 1].
+      robot_pose: ``(3,)`` robot odometry pose, world (x, y m; theta rad).
+      robot_vel: ``(2,)`` robot (v m/s, w rad/s).
+      person_xy: ``(2,)`` measured (noisy) person position, world, m.
+      person_heading: ``()`` measured (noisy) person heading, world, rad.
+      person_joints: ``(17, 3)`` person's current body joints, world frame (zeros without a body).
+      t: ``()`` seconds since reset.
+    """
+
+    vector: jax.Array
+    robot_pose: jax.Array
+    robot_vel: jax.Array
+    person_xy: jax.Array
+    person_heading: jax.Array
+    person_joints: jax.Array
+    t: jax.Array
+
+    @property
+    def person_vel(self) -> jax.Array:
+        """``(2,)`` measured person (v, w), read back from the newest frame of ``vector``."""
+        return self.vector[8:10] * VEL_SCALE
+
+
+def relative_pose(pose: jax.Array, ref: jax.Array) -> jax.Array:
+    """Poses ``(..., 3)`` (world) in the frame of ``ref`` ``(3,)`` (world), §3.2.1.
+
+    Returns ``(..., 3)``: ``R(-ref_theta) (xy - ref_xy)`` and the wrapped
+    heading difference.
+    """
+    c, s = jnp.cos(ref[..., 2]), jnp.sin(ref[..., 2])
+    dx = pose[..., 0] - ref[..., 0]
+    dy = pose[..., 1] - ref[..., 1]
+    return jnp.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose[..., 2] - ref[..., 2])], axis=-1)
+
+
+def from_relative(rel: jax.Array, ref: jax.Array) -> jax.Array:
+    """Inverse of :func:`relative_pose`: relative ``(..., 3)`` in the frame of ``ref`` -> world."""
+    c, s = jnp.cos(ref[..., 2]), jnp.sin(ref[..., 2])
+    x = ref[..., 0] + c * rel[..., 0] - s * rel[..., 1]
+    y = ref[..., 1] + s * rel[..., 0] + c * rel[..., 1]
+    return jnp.stack([x, y, wrap_angle(rel[..., 2] + ref[..., 2])], axis=-1)
+
+
+def person_robot_angle(robot_xy: jax.Array, person_pose: jax.Array) -> jax.Array:
+    """``alpha = atan2(y_r, x_r)`` in radians (§3.2.1): 0 when the robot is straight ahead."""
+    c, s = jnp.cos(person_pose[..., 2]), jnp.sin(person_pose[..., 2])
+    dx = robot_xy[..., 0] - person_pose[..., 0]
+    dy = robot_xy[..., 1] - person_pose[..., 1]
+    return jnp.arctan2(-s * dx + c * dy, c * dx + s * dy)
+
+
+def history_vector(hist: jax.Array) -> jax.Array:
+    """Scaled relative observation vector from a world-frame history.
+
+    Args:
+      hist: ``(HISTORY, 10)`` measured world states, newest first; each row is
+        ``[rx, ry, rtheta, rv, rw, px, py, ptheta, pv, pw]``.
+
+    Returns:
+      ``(HISTORY * 10,)`` float32 in [-1, 1] (module docstring for the layout).
+    """
+    ref = hist[0, 5:8]
+    c, s = jnp.cos(ref[2]), jnp.sin(ref[2])
+    two_pi = 2.0 * jnp.pi
+
+    def rel(col):  # static column slices, no gathers
+        dx, dy = hist[:, col] - ref[0], hist[:, col + 1] - ref[1]
+        d = hist[:, col + 2] - ref[2]  # both wrapped, so d is in (-2 pi, 2 pi)
+        d = d - two_pi * (d > jnp.pi) + two_pi * (d < -jnp.pi)
+        return (c * dx + s * dy) / POS_SCALE, (-s * dx + c * dy) / POS_SCALE, d / ANGLE_SCALE
+
+    rx, ry, rth = rel(0)
+    px, py, pth = rel(5)
+    inv_v = 1.0 / VEL_SCALE
+    out = jnp.stack(
+        [rx, ry, rth, hist[:, 3] * inv_v, hist[:, 4] * inv_v, px, py, pth, hist[:, 8] * inv_v, hist[:, 9] * inv_v],
+        axis=-1,
+    )
+    return jnp.clip(out, -1.0, 1.0).reshape(-1)
+
+
+def measure(
+    key: jax.Array | None,
+    robot: jax.Array,
+    person: jax.Array,
+    noise_pos: float,
+    noise_heading: float,
+    noise_vel: float,
+    noise_on_robot: bool,
+) -> jax.Array:
+    """One measured history row ``(10,)`` from true robot and person states ``(5,)`` each.
+
+    Gaussian noise (std ``noise_pos`` m on x, y; ``noise_heading`` rad on
+    headings; ``noise_vel`` on v, w; §3.2.2.1) is added to the person, and to
+    the robot too when ``noise_on_robot``.  With all noise levels the Python
+    constant 0 no random numbers are drawn and ``key`` may be ``None``.
+    """
+    row = jnp.concatenate([robot, person]).astype(jnp.float32)
+    if noise_pos == 0.0 and noise_heading == 0.0 and noise_vel == 0.0:
+        return row
+    if key is None:
+        raise ValueError("measure: observation noise > 0 needs a PRNG key")
+    std = jnp.array([noise_pos, noise_pos, noise_heading, noise_vel, noise_vel], jnp.float32)
+    std = jnp.concatenate([std if noise_on_robot else jnp.zeros(5, jnp.float32), std])
+    row = row + std * jax.random.normal(key, (10,), jnp.float32)
+    return row.at[jnp.array([2, 7])].set(wrap_angle(row[jnp.array([2, 7])]))

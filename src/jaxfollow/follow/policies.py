@@ -1,0 +1,163 @@
+"""Hand-made follow-ahead policies: the heuristic and the HC baseline (thesis §3.2.3).
+
+A policy is a pure ``act(params, policy_state, obs, key) -> (action, policy_state)``
+with an ``init_state(key, obs)`` (DESIGN.md, "Following").  Both policies here
+output goal-mode actions (``follow.actions.world_goal_to_action``); the world
+drives the trajectory optimiser to the goal.
+
+* :func:`heuristic_policy` — the "supervisor" of the published code: the goal is
+  ``distance`` (1.5 m) ahead of the person's current *observed* heading.
+* :func:`hc_policy` — the HC baseline: "exploits EKF to predict the position of
+  the user and then navigates to a point ahead of the predicted position using
+  a trajectory planner" (§3.2.3).  An EKF on a unicycle person model
+  (:mod:`jaxfollow.follow.ekf`) lives in the policy state; the goal is
+  ``distance`` ahead of the pose predicted ``horizon`` seconds ahead (the
+  thesis gives no horizon; 1.0 s by default).  The policy state also carries
+  the EKF's prediction ``pred`` ``(pred_steps, 2)`` at ``k * pred_dt``
+  (``k = 1..pred_steps``), the ``person_pred`` format of
+  :func:`jaxfollow.follow.planner.plan_step`.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from jaxfollow.follow import ekf as ekf_lib
+from jaxfollow.follow.actions import world_goal_to_action
+
+__all__ = ["Policy", "HCState", "heuristic_policy", "hc_policy", "get_policy"]
+
+
+@struct.dataclass
+class Policy:
+    """A follow-ahead policy (pure functions plus parameters).
+
+    Attributes:
+      act: ``act(params, policy_state, obs, key) -> (action (2,), policy_state)``.
+      init_state: ``init_state(key, obs) -> policy_state``.
+      params: the policy's parameters (network weights; ``None`` for hand-made ones).
+      action_type: ``"goal"`` or ``"velocity"``.
+      name: a label for tables.
+    """
+
+    act: Callable = struct.field(pytree_node=False)
+    init_state: Callable = struct.field(pytree_node=False)
+    params: Any = None
+    action_type: str = struct.field(pytree_node=False, default="goal")
+    name: str = struct.field(pytree_node=False, default="")
+
+
+def _ahead(xy, heading, distance):
+    return xy + distance * jnp.stack([jnp.cos(heading), jnp.sin(heading)])
+
+
+def heuristic_policy(distance: float = 1.5) -> Policy:
+    """Goal ``distance`` m ahead of the person's current observed heading (goal mode).
+
+    The policy state is an empty tuple.  The observed heading is used as is,
+    so a heading that flips when the person stops moves the goal to the far
+    side of them (follow-notes.md); the optimiser keeps clear of the person.
+    """
+    if not distance > 0:
+        raise ValueError(f"heuristic_policy: distance must be > 0 m, got {distance}")
+
+    def init_state(key, obs):
+        del key, obs
+        return ()
+
+    def act(params, state, obs, key):
+        del params, key
+        g = _ahead(obs.person_xy, obs.person_heading, distance)
+        return world_goal_to_action(g, obs), state
+
+    return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="heuristic")
+
+
+@struct.dataclass
+class HCState:
+    """HC policy state.
+
+    Attributes:
+      ekf: the person tracker (:class:`~jaxfollow.follow.ekf.EKFState`).
+      t_prev: ``()`` observation time of the last update, s.
+      pred: ``(pred_steps, 2)`` predicted person positions at ``k * pred_dt``
+        s ahead (``k = 1..pred_steps``), world, m.
+      goal: ``(2,)`` the last world goal, m.
+    """
+
+    ekf: ekf_lib.EKFState
+    t_prev: jax.Array
+    pred: jax.Array
+    goal: jax.Array
+
+
+def hc_policy(
+    distance: float = 1.5,
+    horizon: float = 1.0,
+    ekf_params: ekf_lib.EKFParams | None = None,
+    pred_steps: int = 10,
+    pred_dt: float = 0.3,
+    default_dt: float = 0.2,
+) -> Policy:
+    """The HC baseline (§3.2.3): EKF person tracker, goal ahead of the predicted pose.
+
+    Args:
+      distance: goal distance ahead of the predicted person pose, m.
+      horizon: how far ahead the pose is predicted, s (the thesis gives none).
+      ekf_params: :class:`~jaxfollow.follow.ekf.EKFParams` (defaults: the
+        world's observation noise, 0.1 m and 0.2 rad, heading fused).
+      pred_steps, pred_dt: the prediction kept in the state for the planner
+        (``person_pred``; ``pred_dt`` should equal the planner's ``ref_dt``).
+      default_dt: update interval used when ``obs.t`` does not advance, s.
+
+    The EKF is updated with ``obs.person_xy`` (and ``obs.person_heading``)
+    at each call with ``dt = obs.t - t_prev``.  The goal's heading is the
+    observed heading by the world's goal-action convention.
+    """
+    if not distance > 0:
+        raise ValueError(f"hc_policy: distance must be > 0 m, got {distance}")
+    if not horizon >= 0:
+        raise ValueError(f"hc_policy: horizon must be >= 0 s, got {horizon}")
+    if pred_steps < 1 or not pred_dt > 0:
+        raise ValueError(f"hc_policy: need pred_steps >= 1 and pred_dt > 0, got {pred_steps}, {pred_dt}")
+    ep = ekf_params if ekf_params is not None else ekf_lib.EKFParams()
+
+    def _goal(ekf_state):
+        if horizon > 0:
+            pose = ekf_lib.predict_ahead(ekf_state, 1, horizon)[0]
+        else:
+            pose = ekf_state.mean[:3]
+        return _ahead(pose[:2], pose[2], distance)
+
+    def init_state(key, obs):
+        del key
+        e = ekf_lib.ekf_init(obs.person_xy, obs.person_heading, ep)
+        pred = ekf_lib.predict_ahead(e, pred_steps, pred_dt)[:, :2]
+        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred, goal=_goal(e))
+
+    def act(params, state, obs, key):
+        del params, key
+        t = jnp.asarray(obs.t, jnp.float32)
+        dt = t - state.t_prev
+        dt = jnp.where(dt > 1e-6, dt, default_dt)
+        e = ekf_lib.ekf_step(state.ekf, obs.person_xy, dt, ep, obs.person_heading)
+        g = _goal(e)
+        pred = ekf_lib.predict_ahead(e, pred_steps, pred_dt)[:, :2]
+        return world_goal_to_action(g, obs), HCState(ekf=e, t_prev=t, pred=pred, goal=g)
+
+    return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="hc")
+
+
+def get_policy(name_or_policy, **kwargs) -> Policy:
+    """``"hc"`` | ``"heuristic"`` (keyword arguments go to the constructor) | a :class:`Policy` (returned)."""
+    if isinstance(name_or_policy, Policy):
+        return name_or_policy
+    if name_or_policy == "hc":
+        return hc_policy(**kwargs)
+    if name_or_policy == "heuristic":
+        return heuristic_policy(**kwargs)
+    raise ValueError(f"get_policy: unknown policy {name_or_policy!r}; use 'hc', 'heuristic' or a Policy")

@@ -1,0 +1,395 @@
+"""Scenarios: what the person does in an episode and where the robot starts (thesis §3.2.3, §3.2.4).
+
+A :class:`Scenario` is a pytree holding the person's whole episode as a state
+table (see :mod:`jaxfollow.follow.humans`), optional body joints for clip
+playback, and the robot's start pose relative to the person (§3.2.1 frame).
+Scenarios of one batch share shapes; :func:`stack` pads and stacks them.
+
+Builders:
+
+* :func:`from_path` — a recorded walking path ``(T, 2)`` in metres at any rate
+  (ETH/UCY tracks, hand-drawn paths) becomes a scenario: smooth upsampling
+  (Catmull-Rom, uniform in time; box-filtered first when downsampling),
+  heading from the path velocity, held while the walker is (nearly) stopped
+  and smoothed, so it does not flip when they stop.
+* :func:`from_clip` — playback of a :class:`~jaxfollow.data.clip.MotionClip`:
+  its hip path drives the person and its joints give the body.
+* :func:`table3_1` and :func:`table3_2_4` — the evaluation suites.
+* :func:`load_eth_ucy` — the ETH/UCY text files as a list of paths.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxfollow import skeleton
+from jaxfollow.follow import humans
+
+DT = 0.2  # s, the world's control step (5 Hz)
+
+
+@struct.dataclass
+class Scenario:
+    """One episode's person motion and robot start.
+
+    Attributes:
+      person: ``(T + 1, 5)`` float32 rows ``[x, y, heading, v, w]`` per control
+        step, world frame (m, rad, m/s, rad/s).  Rows past ``length`` repeat
+        the final pose with zero speed.
+      joints: ``(T + 1, 17, 3)`` world-frame body joints (m) for clip playback,
+        or ``(1, 17, 3)`` zeros when the scenario has no body.
+      robot_start: ``(3,)`` robot start pose relative to the person's start pose
+        (x forward, y left, heading offset; m, rad), §3.2.1.
+      length: ``()`` int32, number of control steps the person data covers;
+        the episode is truncated there.
+      name: label (static; :func:`stack` clears it).
+    """
+
+    person: jax.Array
+    joints: jax.Array
+    robot_start: jax.Array
+    length: jax.Array
+    name: str = struct.field(pytree_node=False, default="")
+
+    @property
+    def num_steps(self) -> int:
+        """Static table length minus one (T)."""
+        return int(self.person.shape[-2]) - 1
+
+    @property
+    def has_body(self) -> bool:
+        return int(self.joints.shape[-3]) > 1
+
+
+def robot_start_pose(distance: float, alpha_deg: float, heading_deg: float = 0.0) -> np.ndarray:
+    """Relative robot start ``(3,)`` at ``distance`` m and person-robot angle ``alpha_deg`` (§3.2.1).
+
+    ``heading_deg`` is the robot's heading relative to the person's (0 = same direction).
+    """
+    a = np.deg2rad(alpha_deg)
+    return np.array([distance * np.cos(a), distance * np.sin(a), np.deg2rad(heading_deg)], np.float32)
+
+
+def _as_start(robot_start) -> np.ndarray:
+    rs = np.asarray(robot_start, np.float32).reshape(-1)
+    if rs.shape == (2,):
+        return robot_start_pose(float(rs[0]), float(rs[1]))
+    if rs.shape == (3,):
+        return rs
+    raise ValueError(
+        f"robot_start must be (distance m, alpha deg) or a relative pose (x, y, theta), got shape {rs.shape}"
+    )
+
+
+def make(person, robot_start=(1.5, 0.0), joints=None, length=None, name: str = "") -> Scenario:
+    """A :class:`Scenario` from a person table ``(T + 1, 5)`` (numpy or jax)."""
+    person = np.asarray(person, np.float32)
+    if person.ndim != 2 or person.shape[1] != 5 or person.shape[0] < 2:
+        raise ValueError(f"scenario {name!r}: person table must be (T + 1 >= 2, 5), got {person.shape}")
+    if not np.isfinite(person).all():
+        raise ValueError(f"scenario {name!r}: person table has NaN/inf")
+    if joints is None:
+        joints = np.zeros((1, skeleton.NUM_JOINTS, 3), np.float32)
+    joints = np.asarray(joints, np.float32)
+    if joints.shape[1:] != (skeleton.NUM_JOINTS, 3) or joints.shape[0] not in (1, person.shape[0]):
+        raise ValueError(f"scenario {name!r}: joints must be (1 or T + 1, 17, 3), got {joints.shape}")
+    n = person.shape[0] - 1 if length is None else int(length)
+    return Scenario(
+        person=jnp.asarray(person),
+        joints=jnp.asarray(joints),
+        robot_start=jnp.asarray(_as_start(robot_start)),
+        length=jnp.asarray(n, jnp.int32),
+        name=name,
+    )
+
+
+def pad(sc: Scenario, steps: int, body: bool | None = None) -> Scenario:
+    """Pad a scenario's tables to ``steps + 1`` rows (standing still at the end); never shortens.
+
+    ``body=True`` expands a bodiless scenario's joints to ``(steps + 1, 17, 3)`` zeros.
+    """
+    person = np.asarray(sc.person)
+    extra = steps + 1 - person.shape[0]
+    if extra < 0:
+        raise ValueError(f"scenario {sc.name!r}: has {person.shape[0] - 1} steps, cannot pad to {steps}")
+    if extra:
+        last = person[-1:].copy()
+        last[:, 3:] = 0.0
+        person = np.concatenate([person, np.repeat(last, extra, 0)], 0)
+    joints = np.asarray(sc.joints)
+    has_body = joints.shape[0] > 1
+    if has_body and joints.shape[0] < steps + 1:
+        joints = np.concatenate([joints, np.repeat(joints[-1:], steps + 1 - joints.shape[0], 0)], 0)
+    elif not has_body and body:
+        joints = np.zeros((steps + 1,) + joints.shape[1:], np.float32)
+    return sc.replace(person=jnp.asarray(person), joints=jnp.asarray(joints))
+
+
+def stack(scenarios: Sequence[Scenario], steps: int | None = None) -> Scenario:
+    """Stack scenarios into one batched :class:`Scenario` (leading axis), padding to a common length."""
+    scenarios = list(scenarios)
+    if not scenarios:
+        raise ValueError("stack: no scenarios")
+    n = max(s.num_steps for s in scenarios) if steps is None else int(steps)
+    body = any(s.has_body for s in scenarios)
+    padded = [pad(s, n, body).replace(name="") for s in scenarios]
+    return jax.tree_util.tree_map(lambda *x: jnp.stack(x), *padded)
+
+
+# ----------------------------------------------------------------------------- recorded paths
+
+def _hermite(t_in: np.ndarray, p: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+    """Catmull-Rom (cubic Hermite, finite-difference tangents) through ``p`` ``(T, D)`` at uniform times."""
+    n = len(t_in)
+    h = t_in[1] - t_in[0]
+    m = np.gradient(p, h, axis=0)  # central differences inside, one-sided at the ends
+    i = np.clip(np.floor((t_out - t_in[0]) / h).astype(int), 0, n - 2)
+    u = ((t_out - t_in[i]) / h)[:, None]
+    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+    return h00 * p[i] + h10 * h * m[i] + h01 * p[i + 1] + h11 * h * m[i + 1]
+
+
+def _box(x: np.ndarray, k: int) -> np.ndarray:
+    if k <= 1:
+        return x
+    pad_l, pad_r = k // 2, k - 1 - k // 2
+    if len(x) > max(pad_l, pad_r):  # point reflection at the ends keeps linear trends unbiased
+        left = 2 * x[:1] - x[1 : pad_l + 1][::-1]
+        right = 2 * x[-1:] - x[len(x) - 1 - pad_r : len(x) - 1][::-1]
+    else:
+        left, right = np.repeat(x[:1], pad_l, 0), np.repeat(x[-1:], pad_r, 0)
+    xp = np.concatenate([left, x, right], 0)
+    c = np.cumsum(np.concatenate([np.zeros((1,) + x.shape[1:]), xp], 0), axis=0)
+    return (c[k:] - c[:-k]) / k
+
+
+def resample_path(xy: np.ndarray, fps: float, dt: float = DT) -> np.ndarray:
+    """Smoothly resample a path ``(T, 2)`` recorded at ``fps`` to one sample every ``dt`` s -> ``(M, 2)``."""
+    xy = np.asarray(xy, np.float64)
+    n = xy.shape[0]
+    t_in = np.arange(n) / fps
+    if fps * dt > 1.0:  # downsampling: low-pass first with a centred (odd) box, no time shift
+        xy = _box(xy, 2 * int(round(fps * dt / 2.0)) + 1)
+    m = int(np.floor(t_in[-1] / dt + 1e-9)) + 1
+    return _hermite(t_in, xy, np.arange(m) * dt)
+
+
+def person_table_from_path(
+    xy: np.ndarray, dt: float = DT, stop_speed: float = 0.15, heading_smooth_s: float = 0.6
+) -> np.ndarray:
+    """Person table ``(M, 5)`` from a path sampled every ``dt`` s ``(M, 2)``.
+
+    Heading follows the path velocity; while the speed is below ``stop_speed``
+    m/s the last heading is held (the first moving heading before any motion),
+    then the unwrapped heading is box-smoothed over ``heading_smooth_s``.
+    """
+    vel = np.gradient(xy, dt, axis=0)
+    speed = np.linalg.norm(vel, axis=1)
+    raw = np.arctan2(vel[:, 1], vel[:, 0])
+    moving = speed > stop_speed
+    heading = np.zeros_like(raw)
+    if moving.any():
+        first = int(np.argmax(moving))
+        cur = raw[first]
+        for i in range(len(raw)):
+            if moving[i]:
+                # continue from cur without 2pi jumps
+                cur = cur + (np.mod(raw[i] - cur + np.pi, 2 * np.pi) - np.pi)
+            heading[i] = cur
+    heading = _box(heading[:, None], max(int(round(heading_smooth_s / dt)), 1))[:, 0]
+    w = np.gradient(heading, dt)
+    wrapped = np.mod(heading + np.pi, 2 * np.pi) - np.pi
+    return np.stack([xy[:, 0], xy[:, 1], wrapped, speed, w], axis=-1).astype(np.float32)
+
+
+def from_path(
+    xy,
+    fps: float,
+    name: str = "path",
+    robot_start=(1.5, 0.0),
+    dt: float = DT,
+    max_steps: int | None = None,
+    stop_speed: float = 0.15,
+) -> Scenario:
+    """A recorded walking path ``(T, 2)`` (metres, ``fps`` samples a second) as a :class:`Scenario`.
+
+    Args:
+      xy: ``(T >= 2, 2)`` positions, metres.
+      fps: samples per second of ``xy`` (2.5 for ETH/UCY).
+      name: scenario label.
+      robot_start: ``(distance m, alpha deg)`` or a relative pose ``(x, y, theta)``.
+      dt: control step of the world, s.
+      max_steps: cut the scenario to at most this many steps.
+      stop_speed: below this speed (m/s) the heading is held.
+    """
+    xy = np.asarray(xy, np.float64)
+    if xy.ndim != 2 or xy.shape[1] != 2 or xy.shape[0] < 2:
+        raise ValueError(f"from_path {name!r}: xy must be (T >= 2, 2) metres, got shape {xy.shape}")
+    if not np.isfinite(xy).all():
+        raise ValueError(f"from_path {name!r}: xy has NaN/inf")
+    if not fps > 0:
+        raise ValueError(f"from_path {name!r}: fps must be positive, got {fps}")
+    span = float(np.abs(xy - xy[0]).max())
+    if span > 1.0e4:
+        raise ValueError(f"from_path {name!r}: path spans {span:.0f} units; expected metres (millimetres?)")
+    res = resample_path(xy, fps, dt)
+    if res.shape[0] < 2:
+        raise ValueError(f"from_path {name!r}: path of {(xy.shape[0] - 1) / fps:.2f} s is shorter than one step")
+    table = person_table_from_path(res, dt, stop_speed)
+    if max_steps is not None:
+        table = table[: int(max_steps) + 1]
+    return make(table, robot_start, name=name)
+
+
+def from_clip(clip, robot_start=(1.5, 0.0), name: str | None = None, dt: float = DT, max_steps: int | None = None) -> Scenario:
+    """Playback of a :class:`~jaxfollow.data.clip.MotionClip`: hip path drives the person, joints the body.
+
+    The clip's joints (``(T, 17, 3)`` at ``clip.fps``) are resampled linearly in
+    time onto the world's steps; the person's pose comes from the hip path as
+    in :func:`from_path`.
+    """
+    joints = np.asarray(clip.joints, np.float64)
+    name = clip.name if name is None else name
+    sc = from_path(joints[:, skeleton.ROOT, :2], clip.fps, name=name, robot_start=robot_start, dt=dt, max_steps=max_steps)
+    n = sc.num_steps + 1
+    t_in = np.arange(joints.shape[0]) / clip.fps
+    t_out = np.arange(n) * dt
+    flat = joints.reshape(joints.shape[0], -1)
+    body = np.stack([np.interp(t_out, t_in, flat[:, j]) for j in range(flat.shape[1])], -1)
+    return sc.replace(joints=jnp.asarray(body.reshape(n, skeleton.NUM_JOINTS, 3).astype(np.float32)))
+
+
+def load_eth_ucy(path, min_seconds: float = 8.0, fps: float = 2.5) -> list[np.ndarray]:
+    """Walking paths from ETH/UCY text files (rows ``frame person_id x y``, metres, 2.5 Hz).
+
+    Args:
+      path: a ``.txt`` file or a directory of them.
+      min_seconds: keep tracks lasting at least this long.
+      fps: the annotation rate (2.5 Hz: frames 10 apart are 0.4 s apart).
+
+    Returns:
+      list of ``(T, 2)`` float32 paths at ``fps``, split where a person's
+      frames have gaps; ordered by file then person id.
+    """
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        files = sorted(os.path.join(path, f) for f in os.listdir(path) if f.endswith(".txt"))
+        if not files:
+            raise ValueError(f"load_eth_ucy: no .txt files in {path}")
+    elif os.path.isfile(path):
+        files = [path]
+    else:
+        raise ValueError(f"load_eth_ucy: no such file or directory: {path}")
+    out = []
+    for f in files:
+        try:
+            a = np.loadtxt(f, ndmin=2)
+        except ValueError as e:
+            raise ValueError(f"load_eth_ucy: {f} is not 'frame person_id x y' rows: {e}") from None
+        if a.shape[1] != 4:
+            raise ValueError(f"load_eth_ucy: {f}: expected 4 columns (frame person_id x y), got {a.shape[1]}")
+        frames = np.unique(a[:, 0])
+        step = np.median(np.diff(frames)) if len(frames) > 1 else 1.0
+        for pid in np.unique(a[:, 1]):
+            rows = a[a[:, 1] == pid]
+            rows = rows[np.argsort(rows[:, 0])]
+            cuts = np.nonzero(np.diff(rows[:, 0]) > step * 1.5)[0] + 1
+            for seg in np.split(rows, cuts):
+                if len(seg) >= 2 and (len(seg) - 1) / fps >= min_seconds:
+                    out.append(seg[:, 2:4].astype(np.float32))
+    return out
+
+
+# ----------------------------------------------------------------------------- suites
+
+_EVAL_WAYPOINTS = (  # three drawn paths not in the training library (§3.2.3.3), ~10 m each
+    [(0, 0), (2.0, 0.3), (3.5, 1.5), (4.0, 3.0), (5.5, 4.0), (7.5, 4.0), (9.0, 3.0)],
+    [(0, 0), (2.0, -0.5), (3.0, -2.0), (2.5, -3.5), (1.0, -4.0), (-0.5, -3.5), (-1.5, -2.0)],
+    [(0, 0), (1.5, 1.0), (3.0, 0.0), (4.5, -1.0), (6.0, 0.0), (7.5, 1.0), (9.0, 0.0)],
+)
+
+
+def _play(points: np.ndarray, speed: float, steps: int, dt: float, name: str, start) -> Scenario:
+    """Walk along ``points`` at constant ``speed`` (m/s) then stand; ``steps`` control steps."""
+    p = humans.resample_arclength(humans.catmull_rom(points, 40), 0.01)
+    seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)])
+    q = np.minimum(np.arange(steps + 1) * dt * speed, s[-1])
+    xy = np.stack([np.interp(q, s, p[:, 0]), np.interp(q, s, p[:, 1])], -1)
+    return make(person_table_from_path(xy, dt), start, name=name)
+
+
+def table3_1(dt: float = DT, steps: int = 80) -> dict[str, Scenario]:
+    """Suite of thesis Table 3.1 (§3.2.3): straight, turning and three drawn paths.
+
+    * straight at 0.6 m/s, robot ahead (D 1.5 m, alpha 0°) or behind (alpha 180°);
+    * turning at 0.3 m/s and 0.3 rad/s (left), robot ahead (0°), behind (180°),
+      inside (45°) or outside (-45°) the turn (the thesis text swaps the alphas
+      of ahead and behind; Table 3.1's angles show ahead = 0°);
+    * three drawn paths not in the training library, tracked by the PID at
+      0.6 m/s, robot ahead.
+    """
+    T = steps
+    pose0 = jnp.zeros(3)
+    st = np.asarray(humans.unicycle_rollout(pose0, jnp.full((T,), 0.6), jnp.zeros((T,)), dt))
+    tu = np.asarray(humans.unicycle_rollout(pose0, jnp.full((T,), 0.3), jnp.full((T,), 0.3), dt))
+    out = {
+        "straight_ahead": make(st, (1.5, 0.0), name="straight_ahead"),
+        "straight_behind": make(st, (1.5, 180.0), name="straight_behind"),
+        "turning_ahead": make(tu, (1.5, 0.0), name="turning_ahead"),
+        "turning_behind": make(tu, (1.5, 180.0), name="turning_behind"),
+        "turning_inside": make(tu, (1.5, 45.0), name="turning_inside"),
+        "turning_outside": make(tu, (1.5, -45.0), name="turning_outside"),
+    }
+    lib = humans._pack_paths([np.asarray(w, np.float64) for w in _EVAL_WAYPOINTS], 0.05, reverses=False)
+    for i, label in enumerate(("one", "two", "three")):
+        tab = humans.pid_track(
+            jnp.asarray(lib["xy"][i]), jnp.asarray(lib["s"][i]), jnp.asarray(lib["length"][i]), 0.0, T, dt, speed=0.6
+        )
+        out[f"trajectory_{label}"] = make(np.asarray(tab), (1.5, 0.0), name=f"trajectory_{label}")
+    return out
+
+
+_SETTINGS_STRAIGHT_S = {"ahead": (2.0, 0.0), "ahead_right": (1.5, 45.0), "ahead_left": (1.5, -45.0), "behind": (1.2, 180.0)}
+_SETTINGS_U = {"ahead": (1.7, 0.0), "ahead_left": (2.0, -55.0), "ahead_far_left": (3.6, -75.0), "behind": (1.2, 180.0)}
+
+
+def table3_2_4(dt: float = DT, steps: int = 80, speed: float = 0.6) -> dict[str, Scenario]:
+    """Suite of thesis Tables 3.2–3.4 (§3.2.4): straight 7 m, S-shape and U-turn, four starts each.
+
+    The person walks the path at ``speed`` m/s and stands at its end. Starts
+    (D m, alpha deg) as §3.2.4: straight and S: ahead (2, 0), ahead-right
+    (1.5, 45), ahead-left (1.5, -45), behind (1.2, 180); U-turn: ahead
+    (1.7, 0), ahead-left (2, -55), ahead-far-left (3.6, -75), behind (1.2, 180).
+    """
+    straight = np.array([[0.0, 0.0], [3.5, 0.0], [7.0, 0.0]])
+    xs = np.linspace(0.0, 7.0, 15)
+    s_shape = np.stack([xs, 1.0 * np.sin(2 * np.pi * xs / 7.0)], -1)
+    arc = np.linspace(-np.pi / 2, np.pi / 2, 9)
+    u_turn = np.concatenate(
+        [np.stack([np.linspace(0, 3.0, 4), np.zeros(4)], -1),
+         np.stack([3.0 + 1.0 * np.cos(arc[1:-1]), 1.0 + 1.0 * np.sin(arc[1:-1])], -1),
+         np.stack([np.linspace(3.0, 0.0, 4), np.full(4, 2.0)], -1)]
+    )
+    out = {}
+    for traj, pts, settings in (("straight", straight, _SETTINGS_STRAIGHT_S), ("s_shape", s_shape, _SETTINGS_STRAIGHT_S), ("u_turn", u_turn, _SETTINGS_U)):
+        for k, start in settings.items():
+            name = f"{traj}_{k}"
+            out[name] = _play(pts, speed, steps, dt, name, start)
+    return out
+
+
+SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4}
+
+
+def get_suite(name: str, **kw) -> dict[str, Scenario]:
+    """A suite by name (``"table3_1"`` or ``"table3_2_4"``)."""
+    if name not in SUITES:
+        raise ValueError(f"unknown suite {name!r}; known: {sorted(SUITES)}")
+    return SUITES[name](**kw)

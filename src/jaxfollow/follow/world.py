@@ -1,0 +1,388 @@
+"""The follow-ahead world as pure functions over a state pytree (thesis §3.2.1–3.2.3).
+
+``reset(key, scenario, config) -> WorldState`` and
+``step(state, action, config) -> WorldState`` are pure, single-episode and
+jit/vmap-able; :func:`reset_batch` / :func:`step_batch` are their vmapped
+forms and :func:`shard` places a batch of episodes over all devices
+(``jax.sharding``, a 1-D mesh on the batch axis; one device works too).
+
+Each control step (``config.dt`` = 0.2 s, 5 Hz):
+
+1. the action becomes a velocity command: in goal mode the goal (5 m times
+   the action, in the observed person frame) goes through the trajectory
+   optimiser (:func:`jaxfollow.follow.planner.plan_step`, warm-started from
+   the plan in the state) — or a cheap pursuit controller with
+   ``goal_controller="pursuit"``; in velocity mode the action is scaled to
+   the robot's limits;
+2. the robot integrates it (:func:`jaxfollow.follow.robot.robot_step`);
+3. the person moves to the next row of the scenario's table;
+4. reward, termination (§3.2.2.2) and metrics come from the true states;
+   the observation from the measured (noisy) ones.
+
+:class:`EnvConfig` holds every setting; it is a static (closed-over) Python
+object, so zero-noise settings remove the random draws from the compiled step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxfollow.follow import humans, reward as reward_lib
+from jaxfollow.follow.actions import GOAL_SCALE, action_to_world_goal, velocity_action_to_cmd
+from jaxfollow.follow.obs import HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle
+from jaxfollow.follow.robot import RobotParams, RobotState, robot_init, robot_step, wrap_angle
+from jaxfollow.follow.scenarios import Scenario
+
+MOTIONS = {
+    "straight": (1.0, 0.0, 0.0, 0.0),
+    "circle": (0.0, 1.0, 0.0, 0.0),
+    "curve": (0.0, 0.0, 1.0, 0.0),
+    "path": (0.0, 0.0, 0.0, 1.0),
+    "mixture": (0.25, 0.25, 0.25, 0.25),
+    "curriculum_final": (1 / 6, 1 / 6, 1 / 6, 0.5),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class EnvConfig:
+    """Every setting of the follow-ahead world (static; build from a dict with :meth:`from_dict`).
+
+    Attributes:
+      dt: control step, s (5 Hz, §3.2.2.1).
+      episode_steps: steps per episode (80, follow-notes.md).
+      action: ``"goal"`` (LBGP/HC: a goal for the optimiser) or ``"velocity"`` (E2E).
+      goal_controller: ``"planner"`` (the trajectory optimiser) or ``"pursuit"``
+        (a proportional controller towards the goal; cheap, no obstacle avoidance).
+      goal_scale: m per unit goal action (5 m).
+      reward_variant: ``"thesis"`` (§3.2.2.2) or ``"code"`` (the published code, reward.py).
+      collision_dist: footprint contact distance for the code variant, m.
+      target_distance, band_distance, band_angle_deg: the in-band metric (|d - 1.5| < 0.5, |alpha| < 25°).
+      noise_pos, noise_heading, noise_vel: observation noise std (m, rad, m/s & rad/s), follow-notes.md.
+      noise_on_robot: add the noise to the robot's odometry too.
+      robot: :class:`RobotParams` of the simulated robot.
+      planner: planner settings (a dict of :class:`~jaxfollow.follow.planner.PlannerParams`
+        fields or a ``PlannerParams``); velocity/acceleration limits default to ``robot``'s.
+      motion: person model for generated episodes: a name in ``MOTIONS`` or 4 level probabilities.
+      straight_speed: speed range of the straight model, m/s.
+      spawn_distance: robot spawn distance range for generated episodes, m (§3.2.2.4).
+    """
+
+    dt: float = 0.2
+    episode_steps: int = 80
+    action: str = "goal"
+    goal_controller: str = "planner"
+    goal_scale: float = GOAL_SCALE
+    reward_variant: str = "thesis"
+    collision_dist: float = 0.45
+    target_distance: float = 1.5
+    band_distance: float = 0.5
+    band_angle_deg: float = 25.0
+    noise_pos: float = 0.1
+    noise_heading: float = 0.2
+    noise_vel: float = 0.1
+    noise_on_robot: bool = False
+    robot: RobotParams = dataclasses.field(default_factory=RobotParams)
+    planner: Any = None
+    motion: Any = "mixture"
+    straight_speed: tuple = (0.2, 1.0)
+    spawn_distance: tuple = (1.0, 2.5)
+
+    def __post_init__(self):
+        if isinstance(self.planner, dict):  # hashable, so the config can be a static jit argument
+            object.__setattr__(self, "planner", tuple(sorted(self.planner.items())))
+        if self.action not in ("goal", "velocity"):
+            raise ValueError(f"EnvConfig.action must be 'goal' or 'velocity', got {self.action!r}")
+        if self.goal_controller not in ("planner", "pursuit"):
+            raise ValueError(f"EnvConfig.goal_controller must be 'planner' or 'pursuit', got {self.goal_controller!r}")
+        if self.reward_variant not in ("thesis", "code"):
+            raise ValueError(f"EnvConfig.reward_variant must be 'thesis' or 'code', got {self.reward_variant!r}")
+        if not self.dt > 0 or int(self.episode_steps) < 1:
+            raise ValueError(f"EnvConfig: need dt > 0 and episode_steps >= 1, got {self.dt}, {self.episode_steps}")
+        if isinstance(self.motion, str) and self.motion not in MOTIONS:
+            raise ValueError(f"EnvConfig.motion: unknown {self.motion!r}; known: {sorted(MOTIONS)} or 4 probabilities")
+        if not isinstance(self.motion, str) and len(tuple(self.motion)) != 4:
+            raise ValueError(f"EnvConfig.motion must be a name or 4 level probabilities, got {self.motion!r}")
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "EnvConfig":
+        """From a (YAML-style) dict; ``robot`` may be a dict (``preset: thesis`` allowed)."""
+        if d is None:
+            return cls()
+        if isinstance(d, EnvConfig):
+            return d
+        d = dict(d)
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"EnvConfig: unknown keys {sorted(unknown)}; known: {sorted(names)}")
+        if "robot" in d:
+            d["robot"] = RobotParams.from_dict(d["robot"])
+        for k in ("straight_speed", "spawn_distance"):
+            if k in d:
+                d[k] = tuple(float(x) for x in d[k])
+        if "motion" in d and not isinstance(d["motion"], str):
+            d["motion"] = tuple(float(x) for x in d["motion"])
+        if "episode_steps" in d:
+            d["episode_steps"] = int(d["episode_steps"])
+        return cls(**d)
+
+    def replace(self, **kw) -> "EnvConfig":
+        return dataclasses.replace(self, **kw)
+
+    @property
+    def noisy_obs(self) -> bool:
+        return not (self.noise_pos == 0.0 and self.noise_heading == 0.0 and self.noise_vel == 0.0)
+
+    @property
+    def noisy_robot(self) -> bool:
+        v = self.robot.vel_noise
+        return not (isinstance(v, (int, float)) and v == 0.0)
+
+    def level_probs(self) -> np.ndarray:
+        p = np.asarray(MOTIONS[self.motion] if isinstance(self.motion, str) else self.motion, np.float32)
+        return p / p.sum()
+
+    def planner_params(self):
+        """The :class:`PlannerParams` used in goal mode (limits from ``robot`` unless given)."""
+        from jaxfollow.follow import planner as planner_lib
+
+        if isinstance(self.planner, planner_lib.PlannerParams):
+            return self.planner
+        d = dict(self.planner or ())
+        given = planner_lib.PlannerParams.from_dict(d)  # validates the keys
+        overrides = {k: getattr(given, k) for k in d}
+        overrides.setdefault("cmd_dt", self.dt)
+        return planner_lib.PlannerParams.for_robot(self.robot, **overrides)
+
+
+@struct.dataclass
+class StepMetrics:
+    """Per-step metrics from the true states (scalars per episode).
+
+    Attributes: distance (m), angle (deg, person-robot angle alpha), in_band,
+    collision (d < 0.5 m), lost (d > 5 m), truncated (episode or scenario end), cmd ``(2,)``.
+    """
+
+    distance: jax.Array
+    angle: jax.Array
+    in_band: jax.Array
+    collision: jax.Array
+    lost: jax.Array
+    truncated: jax.Array
+    cmd: jax.Array
+
+
+@struct.dataclass
+class WorldState:
+    """Single-episode world state.
+
+    Attributes:
+      robot: :class:`RobotState` (true).
+      plan: the optimiser's warm start (a ``Plan``) in goal/planner mode, else ``()``.
+      scenario: the episode's :class:`Scenario` (person table, body, start).
+      t: ``()`` int32 control steps since reset.
+      hist: ``(HISTORY, 10)`` measured world states, newest first (obs.py).
+      key: PRNG key for the noise.
+      obs: the current :class:`Observation`.
+      reward: ``()`` float32 reward of the last step (0 after reset).
+      done: ``()`` float32 1.0 when the episode has ended.
+      metrics: :class:`StepMetrics` of the current state.
+    """
+
+    robot: RobotState
+    plan: Any
+    scenario: Scenario
+    t: jax.Array
+    hist: jax.Array
+    key: jax.Array
+    obs: Observation
+    reward: jax.Array
+    done: jax.Array
+    metrics: StepMetrics
+
+    @property
+    def person(self) -> jax.Array:
+        """``(5,)`` true person state ``[x, y, heading, v, w]`` now."""
+        return self.scenario.person[self.t]
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _metrics(robot_pose, person, config: EnvConfig, t, length, cmd):
+    d = jnp.sqrt(jnp.sum((robot_pose[:2] - person[:2]) ** 2))
+    alpha = jnp.rad2deg(person_robot_angle(robot_pose[:2], person[:3]))
+    band = (jnp.abs(d - config.target_distance) < config.band_distance) & (jnp.abs(alpha) < config.band_angle_deg)
+    trunc = (t >= length) | (t >= config.episode_steps)
+    return StepMetrics(
+        distance=d,
+        angle=alpha,
+        in_band=band.astype(jnp.float32),
+        collision=(d < reward_lib.TOO_CLOSE).astype(jnp.float32),
+        lost=(d > reward_lib.TOO_FAR).astype(jnp.float32),
+        truncated=trunc.astype(jnp.float32),
+        cmd=cmd,
+    )
+
+
+def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConfig) -> Observation:
+    if scenario.joints.shape[0] == 1:  # no body: static zeros
+        joints = scenario.joints[0]
+    else:
+        joints = scenario.joints[jnp.minimum(t, scenario.joints.shape[0] - 1)]
+    return Observation(
+        vector=history_vector(hist),
+        robot_pose=hist[0, 0:3],
+        robot_vel=hist[0, 3:5],
+        person_xy=hist[0, 5:7],
+        person_heading=hist[0, 7],
+        person_joints=joints,
+        t=t.astype(jnp.float32) * config.dt,
+    )
+
+
+def _measure(key, robot: RobotState, person, config: EnvConfig):
+    r = jnp.concatenate([robot.pose, robot.vel])
+    if config.noisy_obs:
+        return measure(key, r, person, config.noise_pos, config.noise_heading, config.noise_vel, config.noise_on_robot)
+    return jnp.concatenate([r, person]).astype(jnp.float32)
+
+
+def pursuit_command(robot_pose, goal, robot: RobotParams, k_v: float = 1.0, k_w: float = 2.0):
+    """Proportional controller to a goal ``(3,)``: ``(v, w)`` ``(2,)`` (no obstacle avoidance)."""
+    dx, dy = goal[0] - robot_pose[0], goal[1] - robot_pose[1]
+    dist = jnp.sqrt(dx * dx + dy * dy)
+    err = wrap_angle(jnp.arctan2(dy, dx) - robot_pose[2])
+    # near the goal, turn to its heading instead
+    err = jnp.where(dist < 0.2, wrap_angle(goal[2] - robot_pose[2]), err)
+    v = jnp.clip(k_v * dist * jnp.cos(err), robot.min_v, robot.max_v)
+    w = jnp.clip(k_w * err, -robot.max_w, robot.max_w)
+    return jnp.stack([v, w])
+
+
+def _uses_planner(config: EnvConfig) -> bool:
+    return config.action == "goal" and config.goal_controller == "planner"
+
+
+# ----------------------------------------------------------------------------- reset / step
+
+def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
+    """Start an episode of ``scenario`` (single, unbatched); the robot at its relative start pose."""
+    key, k_obs = jax.random.split(key)
+    person0 = scenario.person[0]
+    pose = from_relative(scenario.robot_start, person0[:3])
+    robot = robot_init(pose, config.robot)
+    row = _measure(k_obs, robot, person0, config)
+    hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
+    t = jnp.zeros((), jnp.int32)
+    obs = _observation(hist, robot, scenario, t, config)
+    if _uses_planner(config):
+        from jaxfollow.follow import planner as planner_lib
+
+        goal = action_to_world_goal(jnp.array([config.target_distance / config.goal_scale, 0.0]), obs, config.goal_scale)
+        plan = planner_lib.plan_init(obs.robot_pose, goal, config.planner_params(), person_xy=obs.person_xy)
+    else:
+        plan = ()
+    metrics = _metrics(robot.pose, person0, config, t, scenario.length, jnp.zeros(2, jnp.float32))
+    return WorldState(
+        robot=robot, plan=plan, scenario=scenario, t=t, hist=hist, key=key, obs=obs,
+        reward=jnp.zeros((), jnp.float32), done=jnp.zeros((), jnp.float32), metrics=metrics,
+    )
+
+
+def command(state: WorldState, action: jax.Array, config: EnvConfig):
+    """The velocity command ``(2,)`` for ``action`` and the new plan (goal mode)."""
+    obs = state.obs
+    if config.action == "velocity":
+        return velocity_action_to_cmd(action, config.robot.max_v, config.robot.max_w), state.plan
+    goal = action_to_world_goal(action, obs, config.goal_scale)
+    if config.goal_controller == "pursuit":
+        return pursuit_command(obs.robot_pose, goal, config.robot), state.plan
+    from jaxfollow.follow import planner as planner_lib
+
+    pv = state.hist[0, 8]
+    person_vel = pv * jnp.stack([jnp.cos(obs.person_heading), jnp.sin(obs.person_heading)])
+    return planner_lib.plan_step(
+        state.plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, config.planner_params()
+    )
+
+
+def step(state: WorldState, action: jax.Array, config: EnvConfig) -> WorldState:
+    """One control step (single episode). ``action`` ``(2,)`` in [-1, 1] (goal or velocity, see config)."""
+    cmd, plan = command(state, action, config)
+    if config.noisy_obs or config.noisy_robot:
+        key, k_robot, k_obs = jax.random.split(state.key, 3)
+    else:
+        key = k_robot = k_obs = state.key
+    robot = robot_step(state.robot, cmd, config.dt, config.robot, k_robot if config.noisy_robot else None)
+    t = state.t + 1
+    T = state.scenario.person.shape[0] - 1
+    person = state.scenario.person[jnp.minimum(t, T)]
+    m = _metrics(robot.pose, person, config, t, state.scenario.length, cmd)
+    r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist)
+    done = term | (m.truncated > 0)
+    row = _measure(k_obs, robot, person, config)
+    hist = jnp.concatenate([row[None], state.hist[:-1]], axis=0)
+    obs = _observation(hist, robot, state.scenario, t, config)
+    return WorldState(
+        robot=robot, plan=plan, scenario=state.scenario, t=t, hist=hist, key=key, obs=obs,
+        reward=r, done=done.astype(jnp.float32), metrics=m,
+    )
+
+
+# ----------------------------------------------------------------------------- generated episodes
+
+def sample_scenario(key: jax.Array, config: EnvConfig, library: dict | None = None) -> Scenario:
+    """A random training episode (§3.2.2.4): person from ``config.motion``, robot spawned
+    1–2.5 m away at a uniformly random angle and heading."""
+    library = humans.drawn_path_library() if library is None else library
+    kp, kd, ka, kh = jax.random.split(key, 4)
+    T = int(config.episode_steps)
+    person = humans.sample_person(kp, config.level_probs(), T, config.dt, library, config.straight_speed)
+    d = jax.random.uniform(kd, (), minval=config.spawn_distance[0], maxval=config.spawn_distance[1])
+    a = jax.random.uniform(ka, (), minval=-jnp.pi, maxval=jnp.pi)
+    h = jax.random.uniform(kh, (), minval=-jnp.pi, maxval=jnp.pi)
+    start = jnp.stack([d * jnp.cos(a), d * jnp.sin(a), h])
+    from jaxfollow import skeleton
+
+    return Scenario(
+        person=person,
+        joints=jnp.zeros((1, skeleton.NUM_JOINTS, 3), jnp.float32),
+        robot_start=start,
+        length=jnp.asarray(T, jnp.int32),
+    )
+
+
+# ----------------------------------------------------------------------------- batches
+
+def reset_batch(keys: jax.Array, scenarios: Scenario, config: EnvConfig) -> WorldState:
+    """vmapped :func:`reset`: ``keys`` ``(B, ...)``, ``scenarios`` batched ``(B, ...)``."""
+    return jax.vmap(lambda k, s: reset(k, s, config))(keys, scenarios)
+
+
+def step_batch(state: WorldState, actions: jax.Array, config: EnvConfig) -> WorldState:
+    """vmapped :func:`step`: ``actions`` ``(B, 2)``."""
+    return jax.vmap(lambda s, a: step(s, a, config))(state, actions)
+
+
+def batch_sharding():
+    """``NamedSharding`` over a 1-D mesh of all devices, splitting the leading (batch) axis."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    mesh = Mesh(np.array(jax.devices()), ("batch",))
+    return NamedSharding(mesh, PartitionSpec("batch"))
+
+
+def shard(tree):
+    """Place a batched pytree (leading axis divisible by the device count) over all devices."""
+    n = len(jax.devices())
+    leaves = jax.tree_util.tree_leaves(tree)
+    for x in leaves:
+        if getattr(x, "ndim", 0) == 0 or x.shape[0] % n:
+            raise ValueError(f"shard: every leaf needs a leading batch axis divisible by {n} devices, got {getattr(x, 'shape', None)}")
+    return jax.device_put(tree, batch_sharding())

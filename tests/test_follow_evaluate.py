@@ -1,0 +1,95 @@
+"""evaluate(): output keys and values on tiny scenarios with in-test policies (no planner compile)."""
+
+from typing import Any, Callable
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from flax import struct
+
+from jaxfollow.follow import actions, evaluation, scenarios
+
+REQUIRED = ("distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "in_band",
+            "collisions", "lost", "min_distance", "jerk")
+FAST = dict(goal_controller="pursuit", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+
+
+@struct.dataclass
+class _Policy:
+    act: Callable = struct.field(pytree_node=False)
+    init_state: Callable = struct.field(pytree_node=False)
+    params: Any = None
+    action_type: str = struct.field(pytree_node=False, default="goal")
+    name: str = struct.field(pytree_node=False, default="")
+
+
+def _ahead(params, state, obs, key):
+    h = obs.person_heading
+    g = obs.person_xy + 1.5 * jnp.stack([jnp.cos(h), jnp.sin(h)])
+    return actions.world_goal_to_action(g, obs), state + 1
+
+
+def _straight(start, steps=10, speed=0.6, name=""):
+    tab = np.zeros((steps + 1, 5), np.float32)
+    tab[:, 0] = np.arange(steps + 1) * 0.2 * speed
+    tab[:, 3] = speed
+    return scenarios.make(tab, start, name=name)
+
+
+def test_evaluate_keys_and_values():
+    pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros((), jnp.int32))
+    sc = {"ahead": _straight((1.5, 0.0)), "side": _straight((1.5, 60.0), steps=8)}
+    res = evaluation.evaluate(pol, sc, n_episodes=2, seed=0, env_config=FAST)
+    assert set(res) == {"ahead", "side"}
+    for m in res.values():
+        assert set(REQUIRED) <= set(m)
+        assert all(np.isfinite(m[k]) for k in REQUIRED)
+        assert 0.0 <= m["in_band"] <= 1.0 and m["min_distance"] <= m["distance_mean"]
+    assert res["ahead"]["steps"] == 10 and res["side"]["steps"] == 8  # each truncated at its own length
+    assert abs(res["ahead"]["angle_mean"]) < 5.0 and res["side"]["angle_mean"] > 10.0
+    assert res["ahead"]["reward"] > res["side"]["reward"]
+    md = evaluation.to_markdown(res, "t")
+    assert "| ahead |" in md and "| side |" in md
+
+
+def test_evaluate_counts_collisions_and_stops_episodes():
+    drive = _Policy(act=lambda p, s, o, k: (jnp.array([1.0, 0.0]), s), init_state=lambda k, o: (), action_type="velocity")
+    sc = [_straight((1.5, 180.0), steps=20, name="behind")]
+    res, roll = evaluation.evaluate(drive, sc, n_episodes=1, env_config=FAST, return_rollouts=True)
+    m = res["behind"]
+    assert m["collisions"] == 1.0 and m["steps"] < 20
+    r = roll["behind"]
+    n = int(r["valid"].sum())
+    assert r["distance"][0, n - 1] < 0.5 and (r["valid"][0, n:] == 0).all()
+    # the reward sums only the steps before the end
+    np.testing.assert_allclose(m["reward"], r["reward"][0, :n].sum(), rtol=1e-6)
+
+
+def test_evaluate_rejects_bad_input():
+    pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros(()))
+    with pytest.raises(ValueError, match="suite"):
+        evaluation.evaluate(pol, "table9")
+    with pytest.raises(ValueError):
+        evaluation.evaluate(pol, {"x": 3})
+    with pytest.raises(ValueError):
+        evaluation.evaluate(object(), "table3_1")
+
+
+def test_named_policies_resolve():
+    policies = pytest.importorskip("jaxfollow.follow.policies")
+    for name in ("hc", "heuristic"):
+        p = evaluation.resolve_policy(name)
+        assert hasattr(p, "act") and p.action_type in ("goal", "velocity")
+
+
+def test_plot_rollouts_writes_png(tmp_path):
+    from jaxfollow.viz_follow import plot_rollouts
+
+    pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros((), jnp.int32))
+    _, rolls = evaluation.evaluate(pol, {"a": _straight((1.5, 0.0)), "b": _straight((1.5, 90.0))}, n_episodes=1,
+                                   env_config=FAST, return_rollouts=True)
+    out = plot_rollouts(rolls, str(tmp_path / "fig.png"), suptitle="t")
+    with open(out, "rb") as f:
+        assert f.read(8) == b"\x89PNG\r\n\x1a\n"
+    with pytest.raises(ValueError):
+        plot_rollouts({}, str(tmp_path / "x.png"))

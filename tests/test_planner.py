@@ -1,0 +1,241 @@
+"""Tests of the TEB-style trajectory optimiser (thesis §3.2.2; follow-notes.md)."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxfollow.follow.planner import Plan, PlannerParams, load_planner_params, plan_init, plan_step
+from jaxfollow.follow.robot import RobotParams, robot_init, robot_step
+
+DT = 0.2  # control step, s (5 Hz)
+ROBOT = RobotParams()
+
+
+T_SIM = 50  # closed-loop steps (10 s); one length so each planner setting compiles once
+
+
+@functools.partial(jax.jit, static_argnames=("params",))
+def _rollout(person_xy, person_vel, pose0, goal, use_ahead, ahead, params):
+    def goal_of(k):
+        h = jnp.arctan2(person_vel[k, 1], person_vel[k, 0])
+        g_ahead = jnp.concatenate([person_xy[k] + ahead * jnp.stack([jnp.cos(h), jnp.sin(h)]), h[None]])
+        return jnp.where(use_ahead, g_ahead, goal)
+
+    rs0 = robot_init(pose0, ROBOT)
+    plan0 = plan_init(rs0.pose, goal_of(0), params, person_xy[0], person_vel[0])
+
+    def body(carry, k):
+        rs, plan = carry
+        cmd, plan = plan_step(plan, rs.pose, rs.vel, goal_of(k), person_xy[k], person_vel[k], params)
+        rs = robot_step(rs, cmd, DT, ROBOT)
+        d = jnp.linalg.norm(rs.pose[:2] - person_xy[k + 1])
+        return (rs, plan), (rs.pose, cmd, d, rs.vel)
+
+    _, out = jax.lax.scan(body, (rs0, plan0), jnp.arange(person_xy.shape[0] - 1))
+    return out
+
+
+def rollout(person_xy, person_vel, pose0, params, goal=None, ahead=None):
+    """Closed loop planner + robot_step (W's robot model) under lax.scan.
+
+    person_xy/person_vel: (T+1, 2) person track; goal (3,) fixed world goal, or
+    ahead = distance for a goal that far ahead of the person's velocity heading.
+    Returns robot poses (T, 3) after each step, commands (T, 2), distance to the
+    person after each step (T,), robot velocities (T, 2).
+    """
+    out = _rollout(
+        jnp.asarray(person_xy, jnp.float32),
+        jnp.asarray(person_vel, jnp.float32),
+        jnp.asarray(pose0, jnp.float32),
+        jnp.asarray(goal if goal is not None else (0.0, 0.0, 0.0), jnp.float32),
+        jnp.asarray(ahead is not None),
+        jnp.asarray(ahead if ahead is not None else 0.0, jnp.float32),
+        params,
+    )
+    return tuple(np.asarray(o) for o in out)
+
+
+def track(T, start, vel):
+    """Constant-velocity person: positions (T+1, 2) and velocities."""
+    t = np.arange(T + 1)[:, None] * DT
+    xy = np.asarray(start)[None] + t * np.asarray(vel)[None]
+    return xy, np.broadcast_to(np.asarray(vel, np.float64), xy.shape).copy()
+
+
+FIXED = PlannerParams(goal_follows_person=False)
+
+
+def test_shapes_jit_vmap():
+    p = PlannerParams()
+    plan = plan_init(jnp.zeros(3), jnp.array([3.0, 1.0, 0.5]), p)
+    assert plan.poses.shape == (p.n_poses, 3) and plan.dts.shape == (p.n_poses - 1,)
+    np.testing.assert_allclose(plan.poses[0], 0.0)
+    f = jax.jit(jax.vmap(lambda pl, g: plan_step(pl, jnp.zeros(3), jnp.zeros(2), g, jnp.array([-5.0, -5.0]), jnp.zeros(2), p)))
+    B = 4
+    plans = jax.tree_util.tree_map(lambda a: jnp.broadcast_to(a, (B,) + a.shape), plan)
+    goals = jnp.stack([jnp.array([3.0, 1.0, 0.5])] * B) + jnp.arange(B)[:, None] * 0.1
+    cmd, new = f(plans, goals)
+    assert cmd.shape == (B, 2) and new.poses.shape == (B, p.n_poses, 3)
+    assert np.all(np.isfinite(np.asarray(cmd)))
+    assert np.all(np.asarray(cmd[:, 0]) > 0.1)  # drives forward towards a goal ahead
+
+
+def test_bad_inputs_raise():
+    p = PlannerParams()
+    plan = plan_init(jnp.zeros(3), jnp.array([1.0, 0.0, 0.0]), p)
+    with pytest.raises(ValueError, match="goal"):
+        plan_step(plan, jnp.zeros(3), jnp.zeros(2), jnp.zeros(2), jnp.zeros(2), jnp.zeros(2), p)
+    with pytest.raises(ValueError, match="n_poses"):
+        plan_step(plan, jnp.zeros(3), jnp.zeros(2), jnp.ones(3), jnp.zeros(2), jnp.zeros(2), p.replace(n_poses=5))
+    with pytest.raises(ValueError, match="person_pred"):
+        plan_step(plan, jnp.zeros(3), jnp.zeros(2), jnp.ones(3), jnp.zeros(2), jnp.zeros(2), p, person_pred=jnp.zeros((4, 3)))
+    with pytest.raises(ValueError, match="unknown keys"):
+        PlannerParams.from_dict({"max_speed": 1.0})
+    with pytest.raises(ValueError, match="min_dt"):
+        PlannerParams.from_dict({"min_dt": 0.5})
+
+
+def test_config_file_loads(tmp_path):
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    p = load_planner_params(os.path.join(root, "configs", "planner.yaml"))
+    assert p == PlannerParams()  # the config spells out the defaults
+    f = tmp_path / "p.yaml"
+    f.write_text("planner:\n  max_v: 1.0\n  n_poses: 10\n")
+    q = load_planner_params(str(f))
+    assert q.max_v == 1.0 and q.n_poses == 10
+    with pytest.raises(ValueError, match="no such file"):
+        load_planner_params(str(tmp_path / "missing.yaml"))
+
+
+def test_reaches_free_goal_within_limits():
+    T = T_SIM
+    far = np.full((T + 1, 2), -20.0)
+    poses, cmds, _, vels = rollout(far, np.zeros_like(far), (0.0, 0.0, 0.0), FIXED, goal=(4.0, 2.0, 0.5))
+    assert np.linalg.norm(poses[-1, :2] - np.array([4.0, 2.0])) < 0.15
+    assert abs(np.angle(np.exp(1j * (poses[-1, 2] - 0.5)))) < 0.3
+    p = FIXED
+    assert np.all(cmds[:, 0] <= p.max_v + 1e-5) and np.all(cmds[:, 0] >= p.min_v - 1e-5)
+    assert np.all(np.abs(cmds[:, 1]) <= p.max_w + 1e-5)
+    assert np.abs(vels[:, 0]).max() > 1.0  # it actually used the speed
+    assert np.all(np.abs(cmds[-10:]) < 0.1)  # and stopped there
+
+
+def test_safety_person_steps_into_path():
+    # (a) the person walks across the robot's path (1 m/s) and stops in it
+    T = T_SIM
+    t = np.arange(T + 1) * DT
+    y = np.minimum(-1.5 + 1.0 * t, 0.0)
+    xy = np.stack([np.full_like(t, 3.0), y], 1)
+    vel = np.stack([np.zeros_like(t), np.where(-1.5 + 1.0 * t < 0.0, 1.0, 0.0)], 1)
+    poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED, goal=(6.0, 0.0, 0.0))
+    print("step-in min distance", d.min())
+    assert d.min() > 0.5
+    assert np.linalg.norm(poses[-1, :2] - np.array([6.0, 0.0])) < 0.5  # and still gets there
+
+
+def test_safety_goal_behind_person():
+    # (b) the goal lies behind a standing person: go around, not through
+    T = T_SIM
+    xy, vel = track(T, (2.5, 0.0), (0.0, 0.0))
+    poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED, goal=(5.0, 0.0, 0.0))
+    print("goal-behind min distance", d.min())
+    assert d.min() > 0.5
+    assert np.linalg.norm(poses[-1, :2] - np.array([5.0, 0.0])) < 0.3
+    assert np.abs(poses[:, 1]).max() > 0.5  # it went around
+
+
+@pytest.mark.parametrize("mode", ["follow", "fixed"])
+def test_safety_head_on(mode):
+    # (c) the person walks straight at the robot at 1.2 m/s
+    T = T_SIM
+    xy, vel = track(T, (6.0, 0.0), (-1.2, 0.0))
+    if mode == "follow":  # goal 1.5 m ahead of the person: the robot must turn and lead
+        poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), PlannerParams(), ahead=1.5)
+        lead = (poses[-1, :2] - xy[-1]) @ np.array([-1.0, 0.0])
+        assert lead > 0.5  # ends in front of the person
+    else:  # a fixed goal on the far side: pass beside
+        poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED, goal=(8.0, 0.0, 0.0))
+        assert np.linalg.norm(poses[-1, :2] - np.array([8.0, 0.0])) < 0.5
+    print("head-on", mode, "min distance", d.min())
+    assert d.min() > 0.5
+
+
+def test_steady_follow_is_smooth():
+    # straight walk at 1.2 m/s, robot starting ahead; after settling the
+    # commands are steady (small jerk) and the robot stays ahead
+    T = T_SIM
+    xy, vel = track(T, (0.0, 0.0), (1.2, 0.0))
+    poses, cmds, d, _ = rollout(xy, vel, (1.5, 0.0, 0.0), PlannerParams(), ahead=1.5)
+    tail = cmds[-25:]
+    jerk_v = np.abs(np.diff(tail[:, 0], 2)).max() / DT**2
+    print("steady follow: v", tail[:, 0].mean(), "std", tail[:, 0].std(), "w std", tail[:, 1].std(), "jerk", jerk_v, "d", d[-25:].mean())
+    assert abs(tail[:, 0].mean() - 1.2) < 0.1
+    assert tail[:, 0].std() < 0.05 and tail[:, 1].std() < 0.05
+    assert jerk_v < 5.0
+    assert np.all(poses[-25:, 0] > xy[-26:-1, 0] + 0.8)  # ahead of the person
+    assert np.abs(poses[-25:, 1]).max() < 0.2  # on the person's line
+
+
+def _grad_setup():
+    p = PlannerParams(goal_follows_person=False, n_poses=6, iterations=4)  # small: float64 compile time
+    pose = jnp.array([0.0, 0.0, 0.1])
+    vel = jnp.array([0.5, 0.1])
+    goal = jnp.array([0.9, 0.3, 0.3])  # near: the command depends on where to stop
+    person = jnp.array([0.8, -0.7])
+    pvel = jnp.array([0.3, 0.2])
+    return p, pose, vel, goal, person, pvel
+
+
+def test_gradients_match_finite_differences():
+    with jax.enable_x64(True):
+        p, pose, vel, goal, person, pvel = _grad_setup()
+        pose, vel, goal, person, pvel = (jnp.asarray(a, jnp.float64) for a in (pose, vel, goal, person, pvel))
+        plan0 = plan_init(pose, goal, p)
+        plan0 = Plan(poses=plan0.poses.astype(jnp.float64), dts=plan0.dts.astype(jnp.float64))
+
+        def f(g_xy, c):
+            g = jnp.concatenate([g_xy, goal[2:]])
+            cmd, _ = plan_step(plan0, pose, vel, g, c, pvel, p)
+            return cmd
+
+        J_goal = jax.jit(jax.jacfwd(f, argnums=0))(goal[:2], person)
+        J_person = jax.jit(jax.jacrev(f, argnums=1))(goal[:2], person)
+        f = jax.jit(f)
+        eps = 1e-5
+
+        def fd(argnum):
+            cols = []
+            for i in range(2):
+                e = jnp.zeros(2).at[i].set(eps)
+                if argnum == 0:
+                    cols.append((f(goal[:2] + e, person) - f(goal[:2] - e, person)) / (2 * eps))
+                else:
+                    cols.append((f(goal[:2], person + e) - f(goal[:2], person - e)) / (2 * eps))
+            return jnp.stack(cols, 1)
+
+        for J, Jfd, name in ((J_goal, fd(0), "goal"), (J_person, fd(1), "person")):
+            err = float(jnp.max(jnp.abs(J - Jfd)))
+            scale = float(jnp.max(jnp.abs(Jfd)))
+            print(f"d cmd / d {name}: max abs err {err:.2e}, max |J| {scale:.3f}")
+            assert scale > 0.05  # the command does depend on it
+            assert err < 1e-4 * max(1.0, scale)
+
+
+def test_person_pred_is_used():
+    # a prediction that puts the person on the robot's path changes the plan
+    p = FIXED
+    pose = jnp.zeros(3)
+    goal = jnp.array([5.0, 0.0, 0.0])
+    person = jnp.array([2.5, -3.0])
+    plan = plan_init(pose, goal, p)
+    step = jax.jit(plan_step, static_argnames=("params",))
+    cmd_cv, _ = step(plan, pose, jnp.zeros(2), goal, person, jnp.zeros(2), params=p)
+    pred = jnp.stack([jnp.full(10, 2.5), jnp.linspace(-2.0, 0.0, 10)], 1)
+    cmd_pred, plan_pred = step(plan, pose, jnp.zeros(2), goal, person, jnp.zeros(2), params=p, person_pred=pred)
+    assert float(jnp.linalg.norm(cmd_cv - cmd_pred)) > 0.05
+    assert np.all(np.isfinite(np.asarray(plan_pred.poses)))
