@@ -16,6 +16,7 @@ model:
   end_attention: true
   decoder_ffn_residual: false   # published decoder returns the FFN output without residual
   query_embedding: repeat        # the 20 query copies go through the embedding (published)
+  traj_residual: last         # published: trajectory offsets from the last observed hip
   pose_weight: 1.0
   traj_weight: 1.0
 optim:

@@ -17,6 +17,7 @@ model:
   end_attention: true
   decoder_ffn_residual: false
   query_embedding: broadcast   # embed the last frame once (paper: repeat); ~5x cheaper training step
+  traj_residual: velocity     # offsets from constant velocity (paper: last); see README
   pose_weight: 1.0
   traj_weight: 1.0
 optim:

@@ -331,3 +331,17 @@ def test_gcn_embedding_eval_is_per_frame():
     last = emb.apply(v, x[:, -1:], train=False)
     assert full.shape == (3, 5, 8)
     np.testing.assert_allclose(full[:, -1:], last, rtol=1e-5, atol=1e-6)
+
+
+def test_velocity_residual_zero_head_is_constant_velocity():
+    """traj_residual=velocity: with a zero trajectory head the hip follows the last observed velocity."""
+    t = build_task(tiny_config(traj_residual="velocity"))
+    batch = random_batch(jax.random.PRNGKey(7), 3)
+    st = t.init(jax.random.PRNGKey(0), batch, optax.adamw(1e-3))
+    params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
+    traj, _ = t.predict(params, st.batch_stats, batch.traj_past, batch.pose_past)
+    last, prev = np.asarray(batch.traj_past[:, -1]), np.asarray(batch.traj_past[:, -2])
+    want = last[:, None] + np.arange(1, F + 1)[None, :, None] * (last - prev)[:, None]
+    np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)
+    with pytest.raises(ValueError, match="traj_residual"):
+        STPOTRConfig.from_config(tiny_config(traj_residual="quadratic"))

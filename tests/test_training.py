@@ -527,3 +527,17 @@ def test_early_stopping_and_rerun_stays_stopped(tmp_path):
     assert res.stopped_early and res.step == 6 and res.best_step == 2
     again = train(cfg, clips[:5], clips[5:], tmp_path / "run", progress=False, task=StandInTask(cfg))
     assert again.stopped_early and again.step == 6 and again.start_step == 6 and len(again.losses) == 0
+
+
+def test_named_test_and_val_clips_override_the_random_split():
+    from jaxfollow.training import load_config, load_data
+
+    cfg = load_config(Path(__file__).resolve().parents[1] / "configs" / "stpotr_small.yaml",
+                      ["data.test_clips=[cmu_16_11, cmu_005_01_iclone]", "data.val_clips=[cmu_003_02_iclone]"])
+    s = load_data(["synthetic:10", "cmu"], cfg)
+    tr, va, te = s.sources["cmu"]
+    assert sorted(c.name for c in te) == ["cmu_005_01_iclone", "cmu_16_11"]
+    assert [c.name for c in va] == ["cmu_003_02_iclone"]
+    assert len(tr) == 5 and not {c.name for c in tr} & {"cmu_16_11", "cmu_005_01_iclone", "cmu_003_02_iclone"}
+    # the synthetic source holds none of the names: its random split is untouched
+    assert len(s.sources["synthetic:10"][2]) == 2

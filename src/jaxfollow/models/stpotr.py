@@ -65,6 +65,7 @@ from jaxfollow.models.task import TrainState
 
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
+TRAJ_RESIDUAL = ("last", "velocity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,6 +92,7 @@ class STPOTRConfig:
     end_attention: bool = True
     decoder_ffn_residual: bool = False
     query_embedding: str = "repeat"  # repeat (published) | broadcast (faster training)
+    traj_residual: str = "last"  # last (published: offsets from the last hip) | velocity (offsets from constant velocity)
     pose_weight: float = 1.0
     traj_weight: float = 1.0
     past: int = PAST
@@ -115,6 +117,8 @@ class STPOTRConfig:
                 raise ValueError(f"model.{name} must be one of {L.NORMS}, got {getattr(self, name)!r}")
         if self.query_embedding not in QUERY_EMBEDDING:
             raise ValueError(f"model.query_embedding must be one of {QUERY_EMBEDDING}, got {self.query_embedding!r}")
+        if self.traj_residual not in TRAJ_RESIDUAL:
+            raise ValueError(f"model.traj_residual must be one of {TRAJ_RESIDUAL}, got {self.traj_residual!r}")
         if self.shared_attention not in SHARED_ATTENTION:
             raise ValueError(f"model.shared_attention must be one of {SHARED_ATTENTION}, got {self.shared_attention!r}")
         for name in ("end_attention", "decoder_ffn_residual"):
@@ -224,7 +228,14 @@ class STPOTR(nn.Module):
         n_l = dec_p.shape[0]
         pose = L.dense(skeleton.POSE_DIM, name="pose_head")(dec_p)  # (L, B, F, 48)
         pose = pose.reshape(n_l, b, f, skeleton.POSE_JOINTS, 3) + q_pose[None]
-        traj = L.dense(3, name="traj_head")(dec_t) + q_hip[None, :, :, 0, :]  # (L, B, F, 3)
+        traj_ref = q_hip[:, :, 0, :]  # (B, F, 3): the last observed hip (published residual)
+        if c.traj_residual == "velocity":
+            # Offsets from the constant-velocity extrapolation of the last two
+            # hips.  Normalisation is one affine map per axis for every frame,
+            # so extrapolating in normalised space is extrapolating in metres.
+            steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
+            traj_ref = traj_ref + steps * (traj_past[:, -1:] - traj_past[:, -2:-1])
+        traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
         return jnp.moveaxis(traj, 0, 1), jnp.moveaxis(pose, 0, 1)
 
 

@@ -62,6 +62,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "test_fraction": 0.2,
         "split_by": "subject",
         "split_seed": 0,
+        "test_clips": [],  # clip names held out for test (overrides the random split of their source)
+        "val_clips": [],  # clip names held out for validation
         "synthetic_seed": 0,
         "synthetic_clips": 32,
         "synthetic_seconds": 20.0,

@@ -11,7 +11,8 @@ Specs (combine with commas or repeat the flag)::
 
 Sources other than H36M are split with :func:`jaxfollow.data.split_clips`
 (``data.val_fraction``, ``data.test_fraction``, ``data.split_by``,
-``data.split_seed``), per source, so that a test split is the same whatever
+``data.split_seed``) — or, for a source holding clips named in
+``data.test_clips`` / ``data.val_clips``, by those names — per source, so that a test split is the same whatever
 other sources are combined with it.  Everything here is deterministic.
 """
 
@@ -108,6 +109,14 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
     clips = list(clips)
     if not clips:
         raise ValueError(f"data source {kind}{':' + arg if arg else ''} yielded no clips")
+    named_test = set(data_cfg.get("test_clips") or ())
+    named_val = set(data_cfg.get("val_clips") or ())
+    if any(c.name in named_test | named_val for c in clips):
+        # the config names the held-out recordings of this source
+        test = [c for c in clips if c.name in named_test]
+        val = [c for c in clips if c.name in named_val and c.name not in named_test]
+        train = [c for c in clips if c.name not in named_test | named_val]
+        return train, val, test
     return tuple(jdata.split_clips(clips, val_f, test_f, seed, by=by))
 
 
