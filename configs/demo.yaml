@@ -1,19 +1,20 @@
-# The main job (`python -m jaxfollow.demo`): what it builds, trains and evaluates.
-# Every key can be overridden: --set synthetic.n_clips=40
+# The main job (`make demo` = `python -m jaxfollow.demo`): what it builds, trains and evaluates.
+# Override any key: make demo ARGS="--set stpotr.steps=300 --set data.specs=[synthetic:40,cmu]"
 out: runs/demo
-seed: 0
-synthetic:            # the embedded procedural dataset (jaxfollow.data.synthetic)
-  n_clips: 160
-  seconds: 20.0
-  seed: 0
-  val_fraction: 0.1
-  test_fraction: 0.2
-cmu:                  # the CMU clips carried in src/jaxfollow/assets/cmu
-  test: [cmu_16_11, cmu_005_01_iclone]     # never trained on
-  val: [cmu_003_02_iclone]
+data:
+  specs: [synthetic:160, cmu]        # training.load_data specs: the embedded synthetic set and the carried CMU clips
+  set:                               # overrides of the model config's data section, shared by every stage
+    - data.synthetic_seconds=20.0
+    - data.test_clips=[cmu_16_11, cmu_005_01_iclone]   # CMU clips never trained on (two rigs)
+    - data.val_clips=[cmu_003_02_iclone]
 windows:
-  past: 5
-  future: 20
-  stride: 2           # evaluation windows
-figures:
-  n_windows: 3
+  stride: 2                          # frames between evaluation windows
+stpotr:
+  config: configs/stpotr_small.yaml
+  steps: 1500
+  set: []                            # extra --set overrides for training
+follow:
+  policies: [hc, heuristic]
+  suites: [table3_1, table3_2_4]
+  paths_per_file: 2                  # longest tracks of each carried ETH/UCY file
+  n_episodes: 4

@@ -23,7 +23,8 @@ from typing import Callable
 
 import numpy as np
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "demo.yaml"
+REPO = Path(__file__).resolve().parents[2]
+DEFAULT_CONFIG = REPO / "configs" / "demo.yaml"
 
 
 # --------------------------------------------------------------------------- context
@@ -53,45 +54,35 @@ class Context:
         return json.loads(p.read_text()) if p.exists() else None
 
     # -- data ---------------------------------------------------------------
-    def synthetic_splits(self):
-        """(train, val, test) synthetic clips, deterministic from the config."""
-        if "synthetic" not in self._cache:
-            from jaxfollow import data
+    def model_config(self) -> dict:
+        """The STPOTR config with the demo's data overrides: its data section defines every split."""
+        if "model_config" not in self._cache:
+            from jaxfollow.training import load_config
 
-            cfg = self.config["synthetic"]
-            clips = data.synthetic(n_clips=int(cfg["n_clips"]), seconds=float(cfg["seconds"]), seed=int(cfg["seed"]))
-            self._cache["synthetic"] = data.split_clips(
-                clips, float(cfg["val_fraction"]), float(cfg["test_fraction"]), seed=int(cfg["seed"]), by="subject"
-            )
-        return self._cache["synthetic"]
+            cfg = self.config
+            overrides = list(cfg["data"].get("set") or []) + list(cfg["stpotr"].get("set") or [])
+            self._cache["model_config"] = load_config(REPO / cfg["stpotr"]["config"], overrides)
+        return self._cache["model_config"]
 
-    def cmu_splits(self):
-        """(train, val, test) of the embedded CMU clips, split by the clip names in the config."""
-        if "cmu" not in self._cache:
-            from jaxfollow import data
+    def splits(self):
+        """``training.DataSplits`` of the demo's data specs, exactly as training sees them."""
+        if "splits" not in self._cache:
+            from jaxfollow.training import load_data
 
-            cfg = self.config["cmu"]
-            clips = data.embedded_cmu()
-            names = {c.name for c in clips}
-            for key in ("test", "val"):
-                missing = set(cfg[key]) - names
-                if missing:
-                    raise ValueError(f"cmu.{key} names clips that are not embedded: {sorted(missing)}; have {sorted(names)}")
-            test = [c for c in clips if c.name in cfg["test"]]
-            val = [c for c in clips if c.name in cfg["val"]]
-            train = [c for c in clips if c.name not in cfg["test"] and c.name not in cfg["val"]]
-            self._cache["cmu"] = (train, val, test)
-        return self._cache["cmu"]
+            self._cache["splits"] = load_data(list(self.config["data"]["specs"]), self.model_config())
+        return self._cache["splits"]
 
     def test_sets(self) -> dict:
-        """name -> (past, future) world windows of each evaluation set."""
+        """source name -> (past, future) world windows of its test split."""
         if "test_sets" not in self._cache:
             from jaxfollow import data
 
-            w = self.config["windows"]
+            d = self.model_config()["data"]
             sets = {}
-            for name, clips in (("synthetic_test", self.synthetic_splits()[2]), ("cmu_test", self.cmu_splits()[2])):
-                sets[name] = data.windows(clips, past=int(w["past"]), future=int(w["future"]), stride=int(w["stride"]), skip_short=True)
+            for name, (_, _, test) in self.splits().sources.items():
+                if test:
+                    sets[name] = data.windows(test, past=int(d["past"]), future=int(d["future"]),
+                                              stride=int(self.config["windows"]["stride"]), skip_short=True)
             self._cache["test_sets"] = sets
         return self._cache["test_sets"]
 
@@ -108,14 +99,13 @@ def stage_data(ctx: Context) -> dict:
     from jaxfollow import skeleton, viz
     from jaxfollow.data import windows
 
-    w = ctx.config["windows"]
+    d = ctx.model_config()["data"]
     t0 = time.perf_counter()
-    syn = ctx.synthetic_splits()
-    t_syn = time.perf_counter() - t0
-    cmu = ctx.cmu_splits()
+    splits = ctx.splits()
+    t_load = time.perf_counter() - t0
     rows = []
-    for source, splits in (("synthetic", syn), ("cmu", cmu)):
-        for split, clips in zip(("train", "val", "test"), splits):
+    for source, parts in splits.sources.items():
+        for split, clips in zip(("train", "val", "test"), parts):
             if not clips:
                 continue
             joints = [c.joints for c in clips]
@@ -123,31 +113,36 @@ def stage_data(ctx: Context) -> dict:
                 [np.linalg.norm(np.diff(j[:, skeleton.ROOT, :2], axis=0), axis=-1) * c.fps for j, c in zip(joints, clips)]
             )
             height = [float(np.median(j[:, skeleton.HEAD, 2] - np.minimum(j[:, skeleton.LEFT_FOOT, 2], j[:, skeleton.RIGHT_FOOT, 2]))) for j in joints]
-            past, _ = windows(clips, past=int(w["past"]), future=int(w["future"]), stride=1, skip_short=True)
+            try:
+                n_win = int(windows(clips, past=int(d["past"]), future=int(d["future"]), stride=1, skip_short=True)[0].shape[0])
+            except ValueError:
+                n_win = 0
             rows.append(
                 {
                     "source": source,
                     "split": split,
                     "clips": len(clips),
                     "seconds": float(sum(c.seconds for c in clips)),
-                    "windows": int(past.shape[0]),
+                    "windows": n_win,
                     "speed_median": float(np.median(speed)),
                     "speed_p95": float(np.percentile(speed, 95)),
                     "height_median": float(np.median(height)),
                     "actions": sorted({c.action for c in clips if c.action}),
+                    "names": [c.name for c in clips] if source == "cmu" else [],
                 }
             )
     _log(_markdown_table(rows, ["source", "split", "clips", "seconds", "windows", "speed_median", "speed_p95", "height_median"]))
     # figures: a few skeleton sequences of different kinds with their hip paths
     by_kind = {}
-    for c in syn[0]:
-        by_kind.setdefault(c.action, c)
-    picks = list(by_kind.values())[:6] + cmu[2][:2]
+    for c in splits.train:
+        if c.subject.startswith("synthetic"):
+            by_kind.setdefault(c.action, c)
+    picks = list(by_kind.values())[:6] + [c for c in splits.test if not c.subject.startswith("synthetic")][:2]
     fig = viz.plot_clips(picks, seconds=3.0, every=5)
     fig.savefig(ctx.path("figures", "skeletons.png"), dpi=90)
-    fig = viz.plot_hip_paths(syn[0][:20] + cmu[0])
+    fig = viz.plot_hip_paths(splits.train[:20] + [c for c in splits.train if not c.subject.startswith("synthetic")])
     fig.savefig(ctx.path("figures", "hip_paths.png"), dpi=90)
-    result = {"rows": rows, "synthetic_build_seconds": t_syn, "figures": ["figures/skeletons.png", "figures/hip_paths.png"]}
+    result = {"rows": rows, "load_seconds": t_load, "figures": ["figures/skeletons.png", "figures/hip_paths.png"]}
     ctx.save_json("data.json", result)
     return result
 
@@ -157,7 +152,7 @@ def stage_baselines(ctx: Context) -> dict:
     from jaxfollow import metrics, viz
     from jaxfollow.models.baselines import constant_velocity, zero_velocity
 
-    future = int(ctx.config["windows"]["future"])
+    future = int(ctx.model_config()["data"]["future"])
     methods = {
         "zero_velocity": lambda p: zero_velocity(p, future),
         "constant_velocity": lambda p: constant_velocity(p, future),
@@ -178,6 +173,75 @@ def stage_baselines(ctx: Context) -> dict:
     return result
 
 
+def _script(name: str):
+    """The module of ``scripts/<name>.py``: the demo runs the same entry points a user would."""
+    import importlib.util
+
+    path = REPO / "scripts" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(f"jaxfollow_script_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def _data_args(ctx: Context) -> list[str]:
+    args = []
+    for spec in ctx.config["data"]["specs"]:
+        args += ["--data", str(spec)]
+    return args
+
+
+def _set_args(items) -> list[str]:
+    return [a for item in items or [] for a in ("--set", str(item))]
+
+
+def stage_stpotr(ctx: Context) -> dict:
+    """Train STPOTR (small config) on the embedded data -> ``stpotr/`` (resumes if interrupted)."""
+    cfg = ctx.config["stpotr"]
+    argv = ["--config", str(REPO / cfg["config"]), *_data_args(ctx), "--steps", str(int(cfg["steps"])),
+            "--out", str(ctx.out / "stpotr"), *_set_args(list(ctx.config["data"].get("set") or []) + list(cfg.get("set") or []))]
+    if not ctx.progress:
+        argv.append("--no-progress")
+    t0 = time.perf_counter()
+    rc = _script("train_stpotr").main(argv)
+    if rc != 0:
+        raise RuntimeError(f"STPOTR training failed (exit code {rc}); see the messages above")
+    result = {"out": "stpotr", "steps": int(cfg["steps"]), "seconds": time.perf_counter() - t0}
+    ctx.save_json("stpotr.json", result)
+    return result
+
+
+def stage_motion_eval(ctx: Context) -> dict:
+    """STPOTR against zero/constant velocity on every test split -> ``motion_eval/``."""
+    ck = ctx.out / "stpotr"
+    if not (ck / "config.yaml").exists():
+        raise RuntimeError(f"no trained STPOTR in {ck}: run the stpotr stage first")
+    rc = _script("evaluate_motion").main(["--checkpoint", f"{ck}=STPOTR", *_data_args(ctx), "--stride",
+                                          str(int(ctx.config["windows"]["stride"])), "--out", str(ctx.out / "motion_eval")])
+    if rc != 0:
+        raise RuntimeError(f"motion evaluation failed (exit code {rc})")
+    result = json.loads((ctx.out / "motion_eval" / "motion_table.json").read_text())
+    ctx.save_json("motion_eval.json", result)
+    return result
+
+
+def stage_follow(ctx: Context) -> dict:
+    """HC and the heuristic on the Table 3.1 and §3.2.4 suites and on real ETH/UCY paths -> ``follow/``."""
+    import importlib.resources
+
+    cfg = ctx.config["follow"]
+    with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as paths:
+        argv = ["--policy", *cfg["policies"], "--suite", *cfg["suites"], "--paths", str(paths),
+                "--paths-per-file", str(int(cfg["paths_per_file"])), "--n-episodes", str(int(cfg["n_episodes"])),
+                "--out", str(ctx.out / "follow")]
+        rc = _script("evaluate_follow").main(argv)
+    if rc != 0:
+        raise RuntimeError(f"follow evaluation failed (exit code {rc})")
+    result = json.loads((ctx.out / "follow" / "results.json").read_text())
+    ctx.save_json("follow.json", result)
+    return result
+
+
 def stage_report(ctx: Context) -> dict:
     """Gather every stage's results into ``report.md``."""
     lines = ["# jaxfollow demo report", "", f"Config: `{ctx.config.get('_source', 'configs/demo.yaml')}`", ""]
@@ -193,6 +257,15 @@ def stage_report(ctx: Context) -> dict:
         for set_name, table in base.items():
             lines += [f"### {set_name}", "", _metric_table(table), ""]
         lines += ["![baselines per horizon](figures/baselines_horizon.png)", ""]
+    motion_md = ctx.out / "motion_eval" / "motion_table.md"
+    if ctx.load_json("motion_eval.json") and motion_md.exists():
+        lines += ["## STPOTR against the baselines", "", f"Checkpoint: `stpotr/` (trained by the stpotr stage).", ""]
+        lines += [_demote_headings(motion_md.read_text()), ""]
+        lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
+    follow_md = ctx.out / "follow" / "results.md"
+    if ctx.load_json("follow.json") and follow_md.exists():
+        text = _demote_headings(follow_md.read_text()).replace("](", "](follow/")
+        lines += ["## Following ahead: HC and the heuristic", "", text, ""]
     stages_done = [p.stem for p in sorted((ctx.out / "results").glob("*.json"))]
     lines += ["---", f"Stages with results: {', '.join(stages_done)}."]
     ctx.path("report.md").write_text("\n".join(lines) + "\n")
@@ -203,6 +276,9 @@ def stage_report(ctx: Context) -> dict:
 STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "data": (stage_data, "dataset statistics -> results/data.json, figures/skeletons.png, figures/hip_paths.png"),
     "baselines": (stage_baselines, "zero/constant velocity on synthetic test + CMU test -> results/baselines.json"),
+    "stpotr": (stage_stpotr, "train STPOTR (small config) -> stpotr/ (checkpoints, norm stats, logs)"),
+    "motion_eval": (stage_motion_eval, "STPOTR vs baselines -> motion_eval/ (tables, figures)"),
+    "follow": (stage_follow, "HC + heuristic on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
     "report": (stage_report, "everything above -> report.md"),
 }
 
@@ -216,6 +292,11 @@ def _fmt(v) -> str:
     if isinstance(v, (list, tuple)):
         return ", ".join(map(str, v))
     return str(v)
+
+
+def _demote_headings(md: str) -> str:
+    """Nest another file's markdown headings under the report's sections."""
+    return "\n".join("##" + line if line.startswith("#") else line for line in md.splitlines())
 
 
 def _markdown_table(rows: list[dict], cols: list[str]) -> str:
@@ -237,22 +318,11 @@ def _metric_table(table: dict[str, dict]) -> str:
 def _load_config(path: Path, overrides: list[str]) -> dict:
     import yaml
 
+    from jaxfollow.training.config import apply_overrides
+
     if not path.exists():
         raise FileNotFoundError(f"config file {path} not found")
-    cfg = yaml.safe_load(path.read_text()) or {}
-    for item in overrides:
-        if "=" not in item:
-            raise ValueError(f"--set expects key=value, got {item!r}")
-        key, value = item.split("=", 1)
-        node = cfg
-        parts = key.split(".")
-        for p in parts[:-1]:
-            if p not in node or not isinstance(node[p], dict):
-                raise ValueError(f"unknown config key {key!r}")
-            node = node[p]
-        if parts[-1] not in node:
-            raise ValueError(f"unknown config key {key!r}")
-        node[parts[-1]] = yaml.safe_load(value)
+    cfg = apply_overrides(yaml.safe_load(path.read_text()) or {}, overrides)
     cfg["_source"] = str(path)
     return cfg
 
@@ -270,7 +340,11 @@ def main(argv: list[str] | None = None) -> int:
         for name, (_, what) in STAGES.items():
             print(f"{name:12s} {what}")
         return 0
-    config = _load_config(args.config, args.set)
+    try:
+        config = _load_config(args.config, args.set)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     out = args.out or Path(config.get("out", "runs/demo"))
     ctx = Context(config=config, out=out, progress=not args.no_progress)
     out.mkdir(parents=True, exist_ok=True)
