@@ -459,8 +459,8 @@ def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
     proc = _run_worker(out, steps, over, wait=False, extra_env={"WORKER_STEP_SLEEP": "0.01"})
     ck = out / "checkpoints"
     try:
-        deadline = time.time() + 120
-        while time.time() < deadline and proc.poll() is None:
+        deadline = time.monotonic() + 120  # a wait limit, not a speed check
+        while time.monotonic() < deadline and proc.poll() is None:
             done = [int(p.name) for p in ck.iterdir() if p.name.isdigit()] if ck.exists() else []
             if done and max(done) >= 40:
                 break
