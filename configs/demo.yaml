@@ -8,10 +8,10 @@ data:
     - data.test_clips=[cmu_16_11, cmu_005_01_iclone]   # CMU clips never trained on (two rigs)
     - data.val_clips=[cmu_003_02_iclone]
 windows:
-  stride: 2                          # frames between evaluation windows
+  stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:
   config: configs/stpotr_small.yaml
-  steps: 1500
+  steps: 2000
   set: []                            # extra --set overrides for training
 follow:
   policies: [hc, heuristic]

@@ -19,17 +19,18 @@ model:
   query_embedding: broadcast   # embed the last frame once (paper: repeat); ~5x cheaper training step
   traj_residual: velocity     # offsets from constant velocity (paper: last); see README
   pose_weight: 1.0
-  traj_weight: 1.0
+  traj_weight: 2.0            # paper 1.0; weighs the hip path up in a short run
 optim:
   lr: 1.0e-3
   weight_decay: 1.0e-5
   b1: 0.9
   b2: 0.999
   warmup_steps: 200
+  schedule: cosine           # decay to 0 at train.steps (paper: constant after warm-up)
   clip_norm: 0.1
 train:
   batch_size: 32
-  steps: 3000
+  steps: 2000
   eval_every: 250
   checkpoint_every: 500
   keep: 3
