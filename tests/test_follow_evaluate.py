@@ -93,3 +93,40 @@ def test_plot_rollouts_writes_png(tmp_path):
         assert f.read(8) == b"\x89PNG\r\n\x1a\n"
     with pytest.raises(ValueError):
         plot_rollouts({}, str(tmp_path / "x.png"))
+
+
+@struct.dataclass
+class _PredState:
+    pred: Any
+
+
+def test_rollout_compiled_once_and_prediction_handover():
+    """Equal fresh policies reuse one compiled rollout; pass_prediction needs a `pred` state."""
+    import dataclasses
+
+    @dataclasses.dataclass(frozen=True)
+    class Ahead:
+        d: float
+
+        def __call__(self, params, state, obs, key):
+            return _ahead(params, state, obs, key)
+
+    def mk():
+        return _Policy(act=Ahead(1.5), init_state=_zero_state)
+
+    sc = {"a": _straight((1.5, 0.0)), "b": _straight((1.5, 30.0), steps=7)}
+    r1 = evaluation.evaluate(mk(), sc, n_episodes=1, env_config=FAST)
+    n = evaluation._run_cached._cache_size()
+    r2 = evaluation.evaluate(mk(), {"c": _straight((1.5, 90.0), steps=10)}, n_episodes=2, env_config=FAST)
+    assert evaluation._run_cached._cache_size() == n  # same padded batch and length: no recompilation
+    assert r1["a"]["steps"] == 10 and r2["c"]["steps"] == 10
+    with pytest.raises(ValueError, match="pred"):
+        evaluation.evaluate(mk(), sc, n_episodes=1, env_config=FAST, pass_prediction=True)
+    # a state with a prediction is accepted (pursuit mode ignores it)
+    pol = _Policy(act=lambda p, s, o, k: (jnp.zeros(2), s), init_state=lambda k, o: _PredState(pred=jnp.zeros((10, 2))))
+    res = evaluation.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True)
+    assert set(res) == {"a", "b"}
+
+
+def _zero_state(k, o):
+    return jnp.zeros((), jnp.int32)

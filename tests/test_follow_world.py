@@ -232,7 +232,6 @@ def test_brax_wrappers():
     assert "distance" in s.metrics and s.info["episode_metrics"]["sum_reward"].shape == (2,)
 
 
-@pytest.mark.slow
 def test_shard_over_two_host_devices():
     import subprocess
     import sys
@@ -250,3 +249,17 @@ def test_shard_over_two_host_devices():
     env = dict(__import__("os").environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-2000:]
+
+
+def test_person_pred_reaches_the_planner():
+    """world.step(..., person_pred) hands the prediction to plan_step (a prediction into the band changes it)."""
+    cfg = world.EnvConfig(action="goal", planner={"n_poses": 4, "iterations": 1}, **NOISELESS)
+    s = world.reset(jax.random.PRNGKey(0), _straight((1.5, 0.0)), cfg)
+    a = jnp.array([0.6, 0.0])
+    step = jax.jit(lambda s, pp: world.step(s, a, cfg, pp))
+    p = s.obs.person_xy
+    cv = p[None] + jnp.arange(1, 11)[:, None] * 0.3 * jnp.array([0.6, 0.0])  # the constant-velocity prediction
+    into_band = p[None] + jnp.arange(1, 11)[:, None] * 0.3 * jnp.array([4.0, 0.0])  # walks through the robot's path
+    s_cv, s_pp = step(s, cv), step(s, into_band)
+    assert np.isfinite(np.asarray(s_pp.plan.poses)).all()
+    assert float(jnp.abs(s_cv.plan.poses - s_pp.plan.poses).max()) > 1e-3

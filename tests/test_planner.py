@@ -239,3 +239,25 @@ def test_person_pred_is_used():
     cmd_pred, plan_pred = step(plan, pose, jnp.zeros(2), goal, person, jnp.zeros(2), params=p, person_pred=pred)
     assert float(jnp.linalg.norm(cmd_cv - cmd_pred)) > 0.05
     assert np.all(np.isfinite(np.asarray(plan_pred.poses)))
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(free_goal_vel=True), dict(goal_follows_person=False), dict(n_poses=5)])
+def test_structured_jacobian_matches_jacfwd(kw):
+    """The coloured-jvp Jacobian used by the solver equals jax.jacfwd of the residuals (hinges active)."""
+    from jaxfollow.follow import planner as pl
+
+    p = PlannerParams(**kw)
+    K = p.n_poses
+    for i in range(6):
+        ks = jax.random.split(jax.random.PRNGKey(i), 6)
+        poses = jax.random.normal(ks[0], (K, 3)) * jnp.array([1.5, 1.5, 2.0])
+        dts = jax.random.uniform(ks[1], (K - 1,), minval=0.05, maxval=0.6)
+        pred = jax.random.normal(ks[5], (6, 2)) if i % 2 else None
+        ctx = (jax.random.normal(ks[2], (2,)), 2 * jax.random.normal(ks[3], (3,)), jax.random.normal(ks[4], (2,)),
+               jax.random.normal(ks[5], (2,)), pred)
+        x = pl._pack(Plan(poses=poses, dts=dts))
+        J0 = jax.jacfwd(lambda x: pl._residuals(*pl._unpack(x, poses[0], K), ctx, p))(x)
+        r, J = pl._jacobian(x, poses[0], ctx, p)
+        assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
+        np.testing.assert_allclose(np.asarray(J), np.asarray(J0), rtol=1e-4, atol=1e-4 * float(jnp.abs(J0).max()))
+        np.testing.assert_allclose(np.asarray(r), np.asarray(pl._residuals(poses, dts, ctx, p)), rtol=1e-5, atol=1e-5)

@@ -97,3 +97,20 @@ def test_get_policy_and_vmap():
     a, st1 = jax.jit(jax.vmap(lambda s, o: pol.act(None, s, o, None)))(st, obs1)
     assert a.shape == (B, 2) and st1.pred.shape == (B, 10, 2)
     assert isinstance(pol, Policy)
+
+
+def test_policies_are_value_equal_for_jit_caching():
+    """Fresh policies with the same settings have equal, hashable functions (one compiled rollout)."""
+    a, b = get_policy("hc"), get_policy("hc")
+    assert a.act == b.act and hash(a.act) == hash(b.act) and a.init_state == b.init_state
+    assert hc_policy(distance=2.0).act != a.act
+    assert heuristic_policy(1.5).act == get_policy("heuristic").act
+    assert heuristic_policy(2.0).act != heuristic_policy(1.5).act
+    f = jax.jit(lambda o, act: act(None, (), o, None)[0], static_argnames="act")
+    obs = make_obs(np.array([1.0, 0.0]), 0.0, 0.0)
+    f(obs, act=heuristic_policy(1.5).act)
+    n = f._cache_size()
+    f(obs, act=heuristic_policy(1.5).act)  # a fresh but equal policy: no recompilation
+    assert f._cache_size() == n
+    f(obs, act=heuristic_policy(2.0).act)
+    assert f._cache_size() == n + 1

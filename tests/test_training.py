@@ -436,7 +436,6 @@ def test_batch_size_must_divide_devices_message():
 # ----------------------------------------------------------------------------- subprocess tests
 
 
-@pytest.mark.slow
 def test_data_parallel_two_devices_matches_one(tmp_path, full_run):
     one, _ = full_run  # the same config and data on this process's single device
     assert len(jax.devices()) == 1
@@ -448,7 +447,6 @@ def test_data_parallel_two_devices_matches_one(tmp_path, full_run):
     np.testing.assert_allclose(two["params"], _params_flat(one.state), rtol=1e-3, atol=1e-5)
 
 
-@pytest.mark.slow
 def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
     steps = 300
     over = ["train.checkpoint_every=20", "train.eval_every=50", "train.log_every=10", "train.keep=2"]

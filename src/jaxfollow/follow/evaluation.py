@@ -85,7 +85,8 @@ def _config(env_config, policy) -> world.EnvConfig:
     return cfg
 
 
-def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array, steps: int) -> dict:
+def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array, steps: int,
+            pass_prediction: bool = False) -> dict:
     """Run a policy on a batch of scenarios for ``steps`` steps (jit inside).
 
     Args:
@@ -94,6 +95,10 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       config: the :class:`EnvConfig`.
       key: PRNG key.
       steps: number of steps to simulate (static).
+      pass_prediction: hand the policy state's person prediction
+        (``policy_state.pred`` ``(H, 2)``, e.g. the HC policy's EKF prediction)
+        to the trajectory optimiser as ``person_pred`` each step (goal mode
+        with the planner); ``ValueError`` if the policy state has no ``pred``.
 
     Returns:
       dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
@@ -108,30 +113,37 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
         hash(config)
         run = _run_cached
     except TypeError:  # unhashable settings (e.g. a planner dict): compile without the cache
-        run = jax.jit(_run, static_argnames=("act", "init_state", "config", "steps"))
+        run = jax.jit(_run, static_argnames=_STATIC)
     n_dev = len(jax.devices())
     if n_dev > 1 and scenarios.person.shape[0] % n_dev == 0:
         scenarios = world.shard(scenarios)  # episodes split over the devices (batch axis)
-    first, out = run(policy.params, scenarios, key, act=policy.act, init_state=policy.init_state, config=config, steps=int(steps))
+    first, out = run(policy.params, scenarios, key, act=policy.act, init_state=policy.init_state, config=config,
+                     steps=int(steps), pass_prediction=bool(pass_prediction))
     res = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in out.items()}
     for k in ("robot", "person"):
         res[k] = np.concatenate([np.asarray(first[k])[:, None], res[k]], axis=1)
     return res
 
 
-def _run(params, scen, key, *, act, init_state, config, steps):
+def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=False):
     B = scen.person.shape[0]
     k_reset, k_pol, k_run = jax.random.split(key, 3)
     ws = world.reset_batch(jax.random.split(k_reset, B), scen, config)
     ps = jax.vmap(init_state)(jax.random.split(k_pol, B), ws.obs)
+    if pass_prediction and not hasattr(ps, "pred"):
+        raise ValueError("pass_prediction=True needs a policy state with a `pred` (H, 2) field (e.g. the HC policy)")
 
     def body(carry, k):
         ws, ps = carry
         alive = 1.0 - ws.done
         acts, ps = jax.vmap(lambda p, o, kk: act(params, p, o, kk))(ps, ws.obs, jax.random.split(k, B))
-        nws = world.step_batch(ws, acts, config)
-        # freeze finished episodes
-        nws = jax.tree_util.tree_map(lambda a, b: jnp.where(alive.reshape((B,) + (1,) * (a.ndim - 1)) > 0, a, b), nws, ws)
+        nws = world.step_batch(ws, acts, config, ps.pred if pass_prediction else None)
+        # freeze finished episodes (the scenario tables never change: not copied)
+        frozen = jax.tree_util.tree_map(
+            lambda a, b: jnp.where(alive.reshape((B,) + (1,) * (a.ndim - 1)) > 0, a, b),
+            nws.replace(scenario=()), ws.replace(scenario=()),
+        )
+        nws = frozen.replace(scenario=ws.scenario)
         m = nws.metrics
         out = dict(
             robot=jnp.concatenate([nws.robot.pose, nws.robot.vel], -1),
@@ -146,7 +158,12 @@ def _run(params, scen, key, *, act, init_state, config, steps):
     return first, out
 
 
-_run_cached = jax.jit(_run, static_argnames=("act", "init_state", "config", "steps"))
+_STATIC = ("act", "init_state", "config", "steps", "pass_prediction")
+# jax's jit cache keys on the static arguments: the policies' ``act`` /
+# ``init_state`` are hashable, value-equal objects (follow.policies), so
+# every evaluation of one policy, config, batch shape and length reuses one
+# compiled rollout, also across suites and fresh ``get_policy`` calls.
+_run_cached = jax.jit(_run, static_argnames=_STATIC)
 
 
 def _padded_size(n: int, minimum: int = 64) -> int:
@@ -202,6 +219,7 @@ def evaluate(
     env_config=None,
     return_rollouts: bool = False,
     suite: Any = None,
+    pass_prediction: bool = False,
 ):
     """Evaluate ``policy`` on every setting of a suite.
 
@@ -215,6 +233,8 @@ def evaluate(
       env_config: :class:`EnvConfig` or dict (the action mode follows the policy's ``action_type``).
       return_rollouts: also return ``{setting: rollout dict}`` (for plots).
       suite: keyword alias of ``suite_or_scenarios``.
+      pass_prediction: hand the policy's person prediction (``policy_state.pred``,
+        HC) to the trajectory optimiser (:func:`rollout`); off by default.
 
     Returns:
       ``{setting_name: {metric: value}}`` (and the rollouts when asked).
@@ -232,7 +252,7 @@ def evaluate(
     # pad the batch (repeating the first episode) so suites of similar size share one compilation
     flat = flat + [flat[0]] * (_padded_size(len(flat)) - len(flat))
     stacked = scenarios_lib.stack(flat, steps)
-    res = rollout(policy, stacked, cfg, jax.random.PRNGKey(seed), steps)
+    res = rollout(policy, stacked, cfg, jax.random.PRNGKey(seed), steps, pass_prediction=pass_prediction)
     out, rolls = {}, {}
     for i, name in enumerate(names):
         sl = slice(i * n_episodes, (i + 1) * n_episodes)

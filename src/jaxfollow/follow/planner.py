@@ -19,8 +19,11 @@ small, fixed-size, differentiable re-implementation of the same idea
   a minimum distance plus an inflation zone, checked at the poses and at the
   midpoints of the segments, and the goal pose (position and heading) at the
   end of the band;
-* solver: a fixed number of Levenberg–Marquardt iterations (Jacobian by
-  ``jax.jacfwd``, Marquardt-damped normal equations solved by Cholesky, a
+* solver: a fixed number of Levenberg–Marquardt iterations in one
+  ``lax.scan`` (structured forward-mode Jacobian: each residual touches only
+  neighbouring poses / intervals once the pose times are separate variables,
+  so 13 coloured ``jvp`` directions replace ``jax.jacfwd``'s 28 at K = 8,
+  :func:`_jacobian`; Marquardt-damped normal equations solved by Cholesky, a
   four-point backtracking search along the step), warm-started from the
   previous plan advanced in time by one control period, with a sanity reset
   to a fresh band (bent around the person's current and predicted position
@@ -414,8 +417,16 @@ def _hinge_interval(x, lo, hi):
     return jnp.maximum(0.0, x - hi) + jnp.maximum(0.0, lo - x)
 
 
-def _residuals(poses, dts, ctx, params: PlannerParams):
-    """All weighted residuals (a flat vector); the cost is their squared sum."""
+def _residuals(poses, dts, ctx, params: PlannerParams, times=None):
+    """All weighted residuals (a flat vector); the cost is their squared sum.
+
+    ``times`` ``(K - 1,)``: the pose times ``t_1..t_{K-1}`` (s); by default
+    ``cumsum(dts)``.  Passing them separately makes every residual depend on
+    at most a few neighbouring variables (the structured Jacobian,
+    :func:`_jacobian`).
+    """
+    if times is None:
+        times = jnp.cumsum(dts)
     robot_vel, goal, person_xy, person_vel, person_pred = ctx
     sq = jnp.sqrt
     eps = params.penalty_eps
@@ -432,7 +443,7 @@ def _residuals(poses, dts, ctx, params: PlannerParams):
     # the goal moves with the person (follow-ahead goals live in the person's
     # frame): at the band's end time it has moved by the person's predicted
     # displacement, and the band should end at the goal's speed
-    t_end = jnp.sum(dts)
+    t_end = times[-1]
     if params.goal_follows_person:
         tt2 = jnp.stack([t_end, t_end + 0.1])
         pe = _person_at(tt2, person_xy, person_vel, person_pred, params.ref_dt)
@@ -453,7 +464,7 @@ def _residuals(poses, dts, ctx, params: PlannerParams):
     r_acc = sq(params.w_acc) * _hinge_interval(a, -amax, amax)
     r_alp = sq(params.w_ang_acc) * _hinge_interval(al, -almax, almax)
     # distance to the person: at the poses 1..K-1 and the segment midpoints
-    t = jnp.concatenate([jnp.zeros((1,), dts.dtype), jnp.cumsum(dts)])
+    t = jnp.concatenate([jnp.zeros((1,), dts.dtype), times])
     pts = jnp.concatenate([poses[1:, :2], 0.5 * (poses[1:, :2] + poses[:-1, :2])], axis=0)
     pts_t = jnp.concatenate([t[1:], 0.5 * (t[1:] + t[:-1])])
     pp = _person_at(pts_t, person_xy, person_vel, person_pred, params.ref_dt)
@@ -528,6 +539,106 @@ def _shift(plan: Plan, robot_pose, goal, params: PlannerParams, person_xy, perso
     return Plan(poses=poses, dts=jnp.clip(dts, params.min_dt, params.max_dt))
 
 
+def _jac_structure(K: int, free_goal_vel: bool, goal_follows_person: bool):
+    """Sparsity pattern and column colouring of the residual Jacobian (numpy, static).
+
+    The Jacobian is taken with respect to ``z = [poses[1:] (3 (K-1)), dts
+    (K-1), times (K-1)]`` where ``times`` are the pose times treated as
+    independent variables; then each residual touches at most three
+    neighbouring poses, two neighbouring intervals and two neighbouring
+    times, so columns ``i`` and ``i + 3`` (poses; per component) or ``i + 2``
+    (intervals, times) never share a row and can share one ``jvp``
+    direction (a colouring: 9 + 2 + 2 = 13 directions instead of 28).
+
+    Returns ``(pattern (R, 5 (K-1)) bool, colour (5 (K-1),) int, n_colours)``.
+    Row layout: that of :func:`_residuals`.
+    """
+    import numpy as np
+
+    S = K - 1  # segments / free poses / intervals / times
+    n_acc = S if free_goal_vel else S + 1
+    sizes = [("kin", S), ("fwd", S), ("time", S), ("v", S), ("w", S), ("acc", n_acc), ("alp", n_acc),
+             ("pp", 2 * S), ("pn", 2 * S), ("goal", 2), ("gth", 1)]
+    off, o = {}, 0
+    for name, n in sizes:
+        off[name] = o
+        o += n
+    R = o
+    n_col = 5 * S
+    pat = np.zeros((R, n_col), bool)
+    colour = np.zeros((n_col,), np.int64)
+
+    def rows(name, idx):
+        n = dict(sizes)[name]
+        return [off[name] + i for i in idx if 0 <= i < n]
+
+    for i in range(1, K):  # pose i (poses[0] is fixed)
+        segs = [i - 1, i] if i <= K - 2 else [i - 1]
+        r = []
+        for nm in ("kin", "fwd", "v", "w"):
+            r += rows(nm, segs)
+        r += rows("acc", [i - 1, i, i + 1]) + rows("alp", [i - 1, i, i + 1])
+        for nm in ("pp", "pn"):
+            r += rows(nm, [i - 1]) + rows(nm, [S + s for s in segs])
+        if i == K - 1:
+            r += rows("goal", [0, 1]) + rows("gth", [0])
+        for c in range(3):
+            col = 3 * (i - 1) + c
+            pat[r, col] = True
+            colour[col] = 3 * c + (i - 1) % 3
+    for j in range(S):  # interval j, times fixed
+        r = rows("time", [j]) + rows("v", [j]) + rows("w", [j]) + rows("acc", [j, j + 1]) + rows("alp", [j, j + 1])
+        col = 3 * S + j
+        pat[r, col] = True
+        colour[col] = 9 + j % 2
+    for k in range(1, K):  # time of pose k
+        segs = [k - 1, k] if k <= K - 2 else [k - 1]
+        r = []
+        for nm in ("pp", "pn"):
+            r += rows(nm, [k - 1]) + rows(nm, [S + s for s in segs])
+        if k == K - 1 and goal_follows_person:
+            r += rows("goal", [0, 1]) + (rows("acc", [S]) if not free_goal_vel else [])
+        col = 4 * S + k - 1
+        pat[r, col] = True
+        colour[col] = 11 + (k - 1) % 2
+    n_colours = 13
+    # the colouring must be valid: no two columns of one colour share a row
+    for c in range(n_colours):
+        assert pat[:, colour == c].sum(1).max() <= 1, "planner: invalid Jacobian colouring"
+    return pat, colour, n_colours
+
+
+def _jacobian(x, pose0, ctx, params: PlannerParams):
+    """Residuals ``r`` ``(R,)`` and their Jacobian ``(R, 4 (K-1))`` at ``x`` (packed band).
+
+    Structured forward mode (:func:`_jac_structure`): 13 ``jvp`` directions
+    over ``(poses, dts, times)``, decompressed with the static sparsity
+    pattern, then the chain rule ``times = cumsum(dts)`` (a reverse cumulative
+    sum over the time columns) gives the interval columns.  Equal to
+    ``jax.jacfwd`` of the residuals (tested) at about half the cost.
+    """
+    import numpy as np
+
+    K = params.n_poses
+    S = K - 1
+    pat, colour, n_c = _jac_structure(K, params.free_goal_vel, params.goal_follows_person)
+    poses, dts = _unpack(x, pose0, K)
+    times = jnp.cumsum(dts)
+    z = jnp.concatenate([x, times])
+
+    def f(z):
+        p, d = _unpack(z[: 4 * S], pose0, K)
+        return _residuals(p, d, ctx, params, times=z[4 * S :])
+
+    seeds = jnp.asarray((colour[None, :] == np.arange(n_c)[:, None]).astype(np.float32), z.dtype)  # (C, n)
+    r, jv = jax.vmap(lambda t: jax.jvp(f, (z,), (t,)), out_axes=(None, 0))(seeds)  # (R,), (C, R)
+    Jz = jnp.take(jv.T, jnp.asarray(colour), axis=1) * jnp.asarray(pat, z.dtype)  # (R, 5 S)
+    Jt = Jz[:, 4 * S :]
+    Jt_rev = jnp.cumsum(Jt[:, ::-1], axis=1)[:, ::-1]  # d r / d dts_j through t_k, k > j
+    J = jnp.concatenate([Jz[:, : 3 * S], Jz[:, 3 * S : 4 * S] + Jt_rev], axis=1)
+    return r, J
+
+
 _ALPHAS = (1.0, 0.5, 0.25, 0.1)
 
 
@@ -551,11 +662,13 @@ def _lm(plan: Plan, ctx, params: PlannerParams) -> Plan:
 
     def body(carry, _):
         x, lam, c = carry
-        J, r = jax.jacfwd(res, has_aux=True)(x)
+        r, J = _jacobian(x, pose0, ctx, params)
         H = J.T @ J
         g = J.T @ r
         D = jnp.diagonal(H) + 1e-3
         A = H + lam * jnp.diag(D)
+        # Cholesky (measured: faster than a vectorised Gauss-Jordan loop at K = 8;
+        # the normal equations are dense because the times couple all intervals)
         L = jnp.linalg.cholesky(A)
         y = jax.scipy.linalg.solve_triangular(L, -g, lower=True)
         dx = jax.scipy.linalg.solve_triangular(L.T, y, lower=False)

@@ -20,6 +20,7 @@ drives the trajectory optimiser to the goal.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Callable
 
 import jax
@@ -65,14 +66,8 @@ def heuristic_policy(distance: float = 1.5) -> Policy:
     if not distance > 0:
         raise ValueError(f"heuristic_policy: distance must be > 0 m, got {distance}")
 
-    def init_state(key, obs):
-        del key, obs
-        return ()
-
-    def act(params, state, obs, key):
-        del params, key
-        g = _ahead(obs.person_xy, obs.person_heading, distance)
-        return world_goal_to_action(g, obs), state
+    act = _HeuristicAct(float(distance))
+    init_state = _empty_state
 
     return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="heuristic")
 
@@ -126,30 +121,74 @@ def hc_policy(
         raise ValueError(f"hc_policy: need pred_steps >= 1 and pred_dt > 0, got {pred_steps}, {pred_dt}")
     ep = ekf_params if ekf_params is not None else ekf_lib.EKFParams()
 
-    def _goal(ekf_state):
-        if horizon > 0:
-            pose = ekf_lib.predict_ahead(ekf_state, 1, horizon)[0]
-        else:
-            pose = ekf_state.mean[:3]
-        return _ahead(pose[:2], pose[2], distance)
+    act = _HCAct(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt), float(default_dt))
+    init_state = _HCInit(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt))
 
-    def init_state(key, obs):
+    return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="hc")
+
+
+# The policies' functions are frozen dataclasses (hashable, equal by their
+# settings) rather than closures: two ``hc_policy()`` / ``get_policy("hc")``
+# calls give equal ``act`` / ``init_state``, so a jitted rollout that takes
+# them as static arguments (``follow.evaluation``) is compiled once and reused.
+
+
+def _empty_state(key, obs):
+    del key, obs
+    return ()
+
+
+@dataclasses.dataclass(frozen=True)
+class _HeuristicAct:
+    distance: float
+
+    def __call__(self, params, state, obs, key):
+        del params, key
+        g = _ahead(obs.person_xy, obs.person_heading, self.distance)
+        return world_goal_to_action(g, obs), state
+
+
+def _hc_goal(ekf_state, distance, horizon):
+    if horizon > 0:
+        pose = ekf_lib.predict_ahead(ekf_state, 1, horizon)[0]
+    else:
+        pose = ekf_state.mean[:3]
+    return _ahead(pose[:2], pose[2], distance)
+
+
+@dataclasses.dataclass(frozen=True)
+class _HCInit:
+    distance: float
+    horizon: float
+    ep: Any
+    pred_steps: int
+    pred_dt: float
+
+    def __call__(self, key, obs):
         del key
-        e = ekf_lib.ekf_init(obs.person_xy, obs.person_heading, ep)
-        pred = ekf_lib.predict_ahead(e, pred_steps, pred_dt)[:, :2]
-        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred, goal=_goal(e))
+        e = ekf_lib.ekf_init(obs.person_xy, obs.person_heading, self.ep)
+        pred = ekf_lib.predict_ahead(e, self.pred_steps, self.pred_dt)[:, :2]
+        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred, goal=_hc_goal(e, self.distance, self.horizon))
 
-    def act(params, state, obs, key):
+
+@dataclasses.dataclass(frozen=True)
+class _HCAct:
+    distance: float
+    horizon: float
+    ep: Any
+    pred_steps: int
+    pred_dt: float
+    default_dt: float
+
+    def __call__(self, params, state, obs, key):
         del params, key
         t = jnp.asarray(obs.t, jnp.float32)
         dt = t - state.t_prev
-        dt = jnp.where(dt > 1e-6, dt, default_dt)
-        e = ekf_lib.ekf_step(state.ekf, obs.person_xy, dt, ep, obs.person_heading)
-        g = _goal(e)
-        pred = ekf_lib.predict_ahead(e, pred_steps, pred_dt)[:, :2]
+        dt = jnp.where(dt > 1e-6, dt, self.default_dt)
+        e = ekf_lib.ekf_step(state.ekf, obs.person_xy, dt, self.ep, obs.person_heading)
+        g = _hc_goal(e, self.distance, self.horizon)
+        pred = ekf_lib.predict_ahead(e, self.pred_steps, self.pred_dt)[:, :2]
         return world_goal_to_action(g, obs), HCState(ekf=e, t_prev=t, pred=pred, goal=g)
-
-    return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="hc")
 
 
 def get_policy(name_or_policy, **kwargs) -> Policy:

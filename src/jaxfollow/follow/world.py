@@ -295,8 +295,14 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     )
 
 
-def command(state: WorldState, action: jax.Array, config: EnvConfig):
-    """The velocity command ``(2,)`` for ``action`` and the new plan (goal mode)."""
+def command(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None):
+    """The velocity command ``(2,)`` for ``action`` and the new plan (goal mode).
+
+    ``person_pred``: optional ``(H, 2)`` predicted person positions (world, m)
+    at ``k * ref_dt`` s ahead, ``k = 1..H`` (e.g. the HC policy's EKF
+    prediction, ``HCState.pred``), handed to the trajectory optimiser instead
+    of its constant-velocity prediction; ignored outside goal/planner mode.
+    """
     obs = state.obs
     if config.action == "velocity":
         return velocity_action_to_cmd(action, config.robot.max_v, config.robot.max_w), state.plan
@@ -308,13 +314,17 @@ def command(state: WorldState, action: jax.Array, config: EnvConfig):
     pv = state.hist[0, 8]
     person_vel = pv * jnp.stack([jnp.cos(obs.person_heading), jnp.sin(obs.person_heading)])
     return planner_lib.plan_step(
-        state.plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, config.planner_params()
+        state.plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, config.planner_params(),
+        person_pred=person_pred,
     )
 
 
-def step(state: WorldState, action: jax.Array, config: EnvConfig) -> WorldState:
-    """One control step (single episode). ``action`` ``(2,)`` in [-1, 1] (goal or velocity, see config)."""
-    cmd, plan = command(state, action, config)
+def step(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None) -> WorldState:
+    """One control step (single episode). ``action`` ``(2,)`` in [-1, 1] (goal or velocity, see config).
+
+    ``person_pred``: optional ``(H, 2)`` person prediction for the optimiser (see :func:`command`).
+    """
+    cmd, plan = command(state, action, config, person_pred)
     if config.noisy_obs or config.noisy_robot:
         key, k_robot, k_obs = jax.random.split(state.key, 3)
     else:
@@ -365,9 +375,11 @@ def reset_batch(keys: jax.Array, scenarios: Scenario, config: EnvConfig) -> Worl
     return jax.vmap(lambda k, s: reset(k, s, config))(keys, scenarios)
 
 
-def step_batch(state: WorldState, actions: jax.Array, config: EnvConfig) -> WorldState:
-    """vmapped :func:`step`: ``actions`` ``(B, 2)``."""
-    return jax.vmap(lambda s, a: step(s, a, config))(state, actions)
+def step_batch(state: WorldState, actions: jax.Array, config: EnvConfig, person_pred=None) -> WorldState:
+    """vmapped :func:`step`: ``actions`` ``(B, 2)``; ``person_pred`` ``(B, H, 2)`` or None."""
+    if person_pred is None:
+        return jax.vmap(lambda s, a: step(s, a, config))(state, actions)
+    return jax.vmap(lambda s, a, pp: step(s, a, config, pp))(state, actions, person_pred)
 
 
 def batch_sharding():
