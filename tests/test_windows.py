@@ -133,3 +133,12 @@ def test_iterator_from_clips_matches_cut_windows():
     for step in (0, 3, 7):
         for x, y in zip(a.batch(step), b.batch(step)):
             np.testing.assert_array_equal(x, y)
+
+
+def test_count_windows_matches_cut_windows():
+    from jaxfollow.data.windows import count_windows
+
+    clips = [clip(40, name="a"), clip(24, name="short"), clip(33, name="b")]
+    for stride in (1, 2, 5):
+        assert count_windows(clips, stride=stride) == windows(clips, stride=stride, skip_short=True)[0].shape[0]
+    assert count_windows([clip(24)]) == 0

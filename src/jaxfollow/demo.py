@@ -97,7 +97,7 @@ def _log(msg: str) -> None:
 def stage_data(ctx: Context) -> dict:
     """Build the synthetic dataset, load the CMU clips, print statistics, draw skeletons."""
     from jaxfollow import skeleton, viz
-    from jaxfollow.data import windows
+    from jaxfollow.data.windows import count_windows
 
     d = ctx.model_config()["data"]
     t0 = time.perf_counter()
@@ -113,10 +113,7 @@ def stage_data(ctx: Context) -> dict:
                 [np.linalg.norm(np.diff(j[:, skeleton.ROOT, :2], axis=0), axis=-1) * c.fps for j, c in zip(joints, clips)]
             )
             height = [float(np.median(j[:, skeleton.HEAD, 2] - np.minimum(j[:, skeleton.LEFT_FOOT, 2], j[:, skeleton.RIGHT_FOOT, 2]))) for j in joints]
-            try:
-                n_win = int(windows(clips, past=int(d["past"]), future=int(d["future"]), stride=1, skip_short=True)[0].shape[0])
-            except ValueError:
-                n_win = 0
+            n_win = count_windows(clips, past=int(d["past"]), future=int(d["future"]), stride=1)
             rows.append(
                 {
                     "source": source,

@@ -100,15 +100,7 @@ KINDS: tuple[str, ...] = (
 )
 
 #: Kinds in which the person walks (most of the time).
-WALKING_KINDS: tuple[str, ...] = (
-    "straight",
-    "circle",
-    "s_curve",
-    "u_turn",
-    "random_curve",
-    "start_stop",
-    "speed_change",
-)
+WALKING_KINDS: tuple[str, ...] = tuple(k for k in KINDS if k not in ("stand", "sit_to_stand", "stand_to_sit"))
 
 #: Walking speed range, m/s.
 SPEED_RANGE: tuple[float, float] = (0.3, 1.8)

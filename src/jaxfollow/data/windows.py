@@ -32,6 +32,16 @@ PAST: int = 5
 FUTURE: int = 20
 
 
+def window_starts(num_frames: int, length: int, stride: int = 1) -> np.ndarray:
+    """First frames of every window of ``length`` frames in a clip of ``num_frames`` (empty if too short)."""
+    return np.arange(0, max(num_frames - length + 1, 0), stride)
+
+
+def count_windows(clips: Sequence[MotionClip], past: int = PAST, future: int = FUTURE, stride: int = 1) -> int:
+    """How many windows :func:`windows` would cut (clips too short count 0), without cutting them."""
+    return int(sum(window_starts(c.num_frames, past + future, stride).shape[0] for c in clips))
+
+
 def windows(
     clips: Sequence[MotionClip] | MotionClip,
     past: int = PAST,
@@ -73,7 +83,7 @@ def windows(
                 f"clip {clip.name!r} has {clip.num_frames} frames, too short for one window of "
                 f"{past}+{future}={length} frames ({length / clip.fps:.1f} s at {clip.fps:g} Hz)"
             )
-        starts = np.arange(0, clip.num_frames - length + 1, stride)
+        starts = window_starts(clip.num_frames, length, stride)
         idx = starts[:, None] + np.arange(length)[None, :]
         win = clip.joints[idx]  # (W, L, 17, 3)
         pasts.append(win[:, :past])
@@ -361,7 +371,7 @@ class WindowIterator:
         for clip in clips:
             if clip.num_frames >= length:
                 frames.append(clip.joints)
-                starts.append(offset + np.arange(0, clip.num_frames - length + 1, stride))
+                starts.append(offset + window_starts(clip.num_frames, length, stride))
             offset += clip.num_frames if clip.num_frames >= length else 0
         if not frames:
             raise ValueError(f"no clip is long enough for one window of {length} frames")
