@@ -248,16 +248,52 @@ def test_structured_jacobian_matches_jacfwd(kw):
 
     p = PlannerParams(**kw)
     K = p.n_poses
-    for i in range(6):
-        ks = jax.random.split(jax.random.PRNGKey(i), 6)
-        poses = jax.random.normal(ks[0], (K, 3)) * jnp.array([1.5, 1.5, 2.0])
-        dts = jax.random.uniform(ks[1], (K - 1,), minval=0.05, maxval=0.6)
-        pred = jax.random.normal(ks[5], (6, 2)) if i % 2 else None
-        ctx = (jax.random.normal(ks[2], (2,)), 2 * jax.random.normal(ks[3], (3,)), jax.random.normal(ks[4], (2,)),
-               jax.random.normal(ks[5], (2,)), pred)
-        x = pl._pack(Plan(poses=poses, dts=dts))
-        J0 = jax.jacfwd(lambda x: pl._residuals(*pl._unpack(x, poses[0], K), ctx, p))(x)
-        r, J = pl._jacobian(x, poses[0], ctx, p)
-        assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
-        np.testing.assert_allclose(np.asarray(J), np.asarray(J0), rtol=1e-4, atol=1e-4 * float(jnp.abs(J0).max()))
-        np.testing.assert_allclose(np.asarray(r), np.asarray(pl._residuals(poses, dts, ctx, p)), rtol=1e-5, atol=1e-5)
+    N = 3  # lanes (episodes)
+    for i in range(4):
+        ks = jax.random.split(jax.random.PRNGKey(i), 7)
+        poses = jax.random.normal(ks[0], (N, K, 3)) * jnp.array([1.5, 1.5, 2.0])
+        dts = jax.random.uniform(ks[1], (N, K - 1), minval=0.05, maxval=0.6)
+        pred = jax.random.normal(ks[6], (N, 6, 2)) if i % 2 else None
+        c = pl._ctx_lanes(jax.random.normal(ks[2], (N, 2)), 2 * jax.random.normal(ks[3], (N, 3)),
+                          jax.random.normal(ks[4], (N, 2)), jax.random.normal(ks[5], (N, 2)), pred, jnp.float32)
+        X, Y, TH, DT = pl._band_lanes(Plan(poses=poses, dts=dts), jnp.float32)
+        xv = pl._pack(X, Y, TH, DT)
+        r, J = pl._jacobian(xv, X[0], Y[0], TH[0], c, p)  # (R, N), (N, n, R)
+        for b in range(N):
+            cb = jax.tree_util.tree_map(lambda a: a[..., b : b + 1], c)
+
+            def res(x, b=b, cb=cb):
+                return pl._residuals(*pl._unpack(x[:, None], X[0, b : b + 1], Y[0, b : b + 1], TH[0, b : b + 1], K),
+                                     cb, p)[:, 0]
+
+            J0 = jax.jacfwd(res)(xv[:, b])  # (R, n)
+            assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
+            np.testing.assert_allclose(np.asarray(J[b].T), np.asarray(J0), rtol=1e-4, atol=1e-4 * float(jnp.abs(J0).max()))
+            np.testing.assert_allclose(np.asarray(r[:, b]), np.asarray(res(xv[:, b])), rtol=1e-5, atol=1e-5)
+
+
+@pytest.mark.parametrize("with_pred", [False, True])
+def test_batch_matches_single_episodes(with_pred):
+    """plan_step_batch (episodes as lanes) gives each episode what plan_step gives it alone."""
+    from jaxfollow.follow.planner import plan_init_batch, plan_step_batch
+
+    p = PlannerParams(n_poses=6, iterations=3)
+    B = 24
+    ks = jax.random.split(jax.random.PRNGKey(3), 6)
+    pose = jnp.concatenate([jnp.zeros((B, 2)), jax.random.uniform(ks[0], (B, 1), minval=-3, maxval=3)], 1)
+    vel = jax.random.uniform(ks[1], (B, 2), minval=-0.5, maxval=1.0)
+    goal = jnp.concatenate([jax.random.uniform(ks[2], (B, 2), minval=-4.0, maxval=4.0), jnp.zeros((B, 1))], 1)
+    person = jax.random.uniform(ks[3], (B, 2), minval=-3.0, maxval=3.0)
+    pvel = jax.random.uniform(ks[4], (B, 2), minval=-1.0, maxval=1.0)
+    pred = person[:, None] + jnp.arange(1, 9)[None, :, None] * 0.3 * pvel[:, None] if with_pred else None
+    plans = plan_init_batch(pose, goal, p, person_xy=person)
+    cmd, new = jax.jit(lambda *a: plan_step_batch(*a, p, person_pred=pred))(plans, pose, vel, goal, person, pvel)
+    assert cmd.shape == (B, 2) and new.poses.shape == (B, 6, 3) and new.dts.shape == (B, 5)
+    single = jax.jit(lambda pl_, *a, pp=None: plan_step(pl_, *a, p, person_pred=pp))
+    for b in range(0, B, 5):
+        one = jax.tree_util.tree_map(lambda a: a[b], plans)
+        c1, n1 = single(one, pose[b], vel[b], goal[b], person[b], pvel[b], pp=None if pred is None else pred[b])
+        np.testing.assert_allclose(np.asarray(cmd[b]), np.asarray(c1), atol=1e-4)
+        np.testing.assert_allclose(np.asarray(new.poses[b]), np.asarray(n1.poses), atol=1e-3)
+    with pytest.raises(ValueError, match="robot_vel"):
+        plan_step_batch(plans, pose, vel[:3], goal, person, pvel, p)

@@ -46,26 +46,33 @@ the goal and the person's position is available.  Single episode; batch with
 
 from __future__ import annotations
 
-from typing import Any, Mapping
+import functools
+from typing import Any, Mapping, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 __all__ = [
     "PlannerParams",
     "Plan",
     "plan_init",
+    "plan_init_batch",
     "plan_step",
+    "plan_step_batch",
     "plan_cost",
     "plan_velocities",
     "load_planner_params",
 ]
 
 
+_TWO_PI = 2.0 * np.pi
+
+
 def _wrap(a):
-    """Wrap angles to (-pi, pi]; derivative 1 almost everywhere."""
-    return jnp.arctan2(jnp.sin(a), jnp.cos(a))
+    """Wrap angles to [-pi, pi]; derivative 1 almost everywhere (cheaper than ``atan2(sin, cos)``)."""
+    return a - _TWO_PI * jnp.round(a / _TWO_PI)
 
 
 @struct.dataclass
@@ -118,6 +125,8 @@ class PlannerParams:
         the person will walk through, and the band swerves aside (static).
       n_poses: ``K``, poses in the band (static).
       iterations: Levenberg–Marquardt iterations per :func:`plan_step` (static).
+      line_search: how many of the step sizes 1, 0.5, 0.25, 0.1 each LM
+        iteration tries along its step (1..4; static).
       lm_lambda: initial LM damping (relative to ``diag(J^T J)``).
       cmd_dt: the command is the band's mean velocity over its first
         ``cmd_dt`` seconds (the control period, 0.2 s at 5 Hz); when the
@@ -166,6 +175,7 @@ class PlannerParams:
     goal_follows_person: bool = struct.field(pytree_node=False, default=True)
     n_poses: int = struct.field(pytree_node=False, default=8)
     iterations: int = struct.field(pytree_node=False, default=6)
+    line_search: int = struct.field(pytree_node=False, default=4)
     lm_lambda: float = 0.1
     cmd_dt: float = 0.2
     safety_filter: bool = struct.field(pytree_node=False, default=True)
@@ -193,7 +203,7 @@ class PlannerParams:
         unknown = set(d) - names
         if unknown:
             raise ValueError(f"PlannerParams: unknown keys {sorted(unknown)}; known: {sorted(names)}")
-        for k in ("n_poses", "iterations"):
+        for k in ("n_poses", "iterations", "line_search"):
             if k in d:
                 d[k] = int(d[k])
         flags = ("free_goal_vel", "goal_follows_person", "safety_filter")
@@ -201,7 +211,7 @@ class PlannerParams:
             if k in d:
                 d[k] = bool(d[k])
         for k, v in d.items():
-            if k not in ("n_poses", "iterations") + flags:
+            if k not in ("n_poses", "iterations", "line_search") + flags:
                 d[k] = float(v)
         p = cls(**d)
         p.validate()
@@ -226,6 +236,8 @@ class PlannerParams:
             raise ValueError(f"PlannerParams: n_poses must be >= 3, got {self.n_poses}")
         if self.iterations < 1:
             raise ValueError(f"PlannerParams: iterations must be >= 1, got {self.iterations}")
+        if not 1 <= self.line_search <= 4:
+            raise ValueError(f"PlannerParams: line_search must be 1..4, got {self.line_search}")
         try:
             checks = [
                 (float(self.max_v) > 0, "max_v must be > 0"),
@@ -270,15 +282,33 @@ class Plan:
 
 
 # ----------------------------------------------------------------------------
-# band initialisation
+# lanes: the batch is the trailing axis
 # ----------------------------------------------------------------------------
+#
+# Every internal function works on "lanes": arrays whose last axis runs over
+# episodes (N of them; N = 1 for a single plan).  Band quantities are
+# ``(K, N)`` (one row per pose) or ``(K - 1, N)`` (per interval), scalars per
+# episode are ``(N,)``.  XLA then vectorises every operation along the
+# episodes, and the small linear algebra of the solver (normal equations,
+# Cholesky) is unrolled over the band's few variables as element-wise
+# operations on ``(N,)`` rows instead of thousands of tiny batched matrix
+# calls.  :func:`plan_step` (one episode) and :func:`plan_step_batch` (a
+# leading batch axis) are thin wrappers around the same lanes code.
 
 
-def _check_vec(name, x, n):
-    x = jnp.asarray(x)
-    if x.shape != (n,):
-        raise ValueError(f"planner: {name} must have shape ({n},), got {x.shape}")
-    return x.astype(jnp.float32) if not jnp.issubdtype(x.dtype, jnp.floating) else x
+class _Ctx(NamedTuple):
+    """What a band is optimised against, per lane: ``(N,)`` each, ``pred`` ``(H, 2, N)`` or None."""
+
+    v0: Any  # current robot linear velocity, m/s
+    w0: Any  # current robot angular velocity, rad/s
+    gx: Any  # goal pose, world (m, m, rad)
+    gy: Any
+    gth: Any
+    px: Any  # person position now, m
+    py: Any
+    pvx: Any  # person velocity now, m/s
+    pvy: Any
+    pred: Any  # predicted person positions at k * ref_dt, k = 1..H, m; or None
 
 
 def _move_time(dist, vmax, amax):
@@ -286,176 +316,154 @@ def _move_time(dist, vmax, amax):
     return jnp.where(dist < vmax**2 / amax, 2.0 * jnp.sqrt(dist / amax + 1e-12), dist / vmax + vmax / amax)
 
 
-def _goal_at(t, goal, person_xy, person_vel, person_pred, params: PlannerParams):
-    """Goal position ``(2,)`` at time ``t`` s: moved with the person's predicted
-    displacement if ``params.goal_follows_person``, else fixed."""
+def _person_at(times, c: _Ctx, ref_dt):
+    """Person position at ``times`` ``(M, N)`` s: constant velocity, or the prediction
+    interpolated linearly (held after its last sample).  Returns ``(x, y)``, ``(M, N)`` each."""
+    if c.pred is None:
+        return c.px + times * c.pvx, c.py + times * c.pvy
+    path = jnp.concatenate([jnp.stack([c.px, c.py])[None], c.pred], axis=0)  # (H+1, 2, N)
+    H1 = path.shape[0]
+    u = jnp.clip(times / ref_dt, 0.0, H1 - 1.0)
+    i0 = jax.lax.stop_gradient(jnp.clip(jnp.floor(u), 0.0, H1 - 2.0))
+    f = (u - i0)[:, None]  # (M, 1, N)
+    h = jnp.arange(H1, dtype=times.dtype)[None, :, None]
+    w = jnp.where(h == i0[:, None], 1.0 - f, 0.0) + jnp.where(h == i0[:, None] + 1.0, f, 0.0)  # (M, H+1, N)
+    return jnp.sum(w * path[None, :, 0], axis=1), jnp.sum(w * path[None, :, 1], axis=1)
+
+
+def _goal_at(t, c: _Ctx, params: PlannerParams):
+    """Goal position at time ``t`` ``(N,)`` s: moved with the person's predicted
+    displacement if ``params.goal_follows_person``, else fixed.  ``(x, y)``, ``(N,)`` each."""
     if not params.goal_follows_person:
-        return goal[:2]
-    pe = _person_at(jnp.reshape(t, (1,)), person_xy, person_vel, person_pred, params.ref_dt)[0]
-    return goal[:2] + pe - person_xy
+        return c.gx, c.gy
+    ex, ey = _person_at(t[None], c, params.ref_dt)
+    return c.gx + ex[0] - c.px, c.gy + ey[0] - c.py
 
 
-def _fresh_band(robot_pose, goal, person_xy, params: PlannerParams, person_vel=None, person_pred=None) -> Plan:
+def _select(onehot, a):
+    """``a[idx]`` along axis 0 for a per-lane index given as a one-hot ``(K, N)`` mask."""
+    return jnp.sum(jnp.where(onehot, a, 0.0), axis=0)
+
+
+def _fresh_band(x0, y0, th0, c: _Ctx, params: PlannerParams):
     """Straight band robot -> goal, bent around the person when it passes close.
 
     Interior poses are pushed sideways (to the side of the line away from the
     person at their closest approach) by ``max(0, R - dist)`` with ``R`` the
     inflation distance and ``dist`` the smaller of the distances to the
     person now and to their predicted position at the pose's time (constant
-    velocity or ``person_pred``), so that a band through the person starts on
+    velocity or the prediction), so that a band through the person starts on
     one side of them instead of in a symmetric dead end.  Headings follow the
     direction of travel; the intervals are equal, summing to the duration of
     a rest-to-rest move (accelerate, cruise, brake) over the band's length
-    and turning.
+    and turning.  Lanes: ``x0, y0, th0`` ``(N,)``; returns ``(X, Y, TH, DT)``.
     """
     K = params.n_poses
-    s = jnp.linspace(0.0, 1.0, K, dtype=robot_pose.dtype)[:, None]
-    if person_vel is None:
-        person_vel = jnp.zeros((2,), robot_pose.dtype)
-    start = robot_pose[:2]
-    # duration of the move (a rest-to-rest move; two fixed-point steps when the
-    # goal moves with the person) and the goal at the band's end
-    end = goal[:2]
+    dtype = x0.dtype
+    s = jnp.linspace(0.0, 1.0, K, dtype=dtype)[:, None]  # (K, 1)
+    # duration of the move (two fixed-point steps when the goal moves with the
+    # person) and the goal at the band's end
+    ex, ey = c.gx, c.gy
+    T0 = None
     for _ in range(2 if params.goal_follows_person else 1):
-        L = jnp.sqrt(jnp.sum((end - start) ** 2) + 1e-12)
+        L = jnp.sqrt((ex - x0) ** 2 + (ey - y0) ** 2 + 1e-12)
         T0 = _move_time(L, params.max_v, params.max_acc)
-        end = _goal_at(T0, goal, person_xy, person_vel, person_pred, params)
-    line = start[None] + s * (end - start)[None]  # (K, 2)
-    d = end - start
-    L = jnp.sqrt(jnp.sum(d**2) + 1e-12)
-    u = d / L
-    n = jnp.stack([-u[1], u[0]])  # left normal
-    # times along the straight band: uniform over the move
-    times = s[:, 0] * T0
-    pp = _person_at(times, person_xy, person_vel, person_pred, params.ref_dt)
+        ex, ey = _goal_at(T0, c, params)
+    dx, dy = ex - x0, ey - y0
+    L = jnp.sqrt(dx**2 + dy**2 + 1e-12)
+    nx, ny = -dy / L, dx / L  # left normal
+    lx, ly = x0 + s * dx, y0 + s * dy  # (K, N)
+    ppx, ppy = _person_at(s * T0, c, params.ref_dt)
     R = params.inflation_dist
-    d_now = jnp.sqrt(jnp.sum((line - person_xy[None]) ** 2, -1) + 1e-12)
-    d_pred = jnp.sqrt(jnp.sum((line - pp) ** 2, -1) + 1e-12)
-    closest = jnp.where(jnp.min(d_pred) < jnp.min(d_now), pp[jnp.argmin(d_pred)], person_xy)
-    side = jnp.cross(d, closest - start)  # > 0: person to the left
+    d_now = jnp.sqrt((lx - c.px) ** 2 + (ly - c.py) ** 2 + 1e-12)
+    d_pred = jnp.sqrt((lx - ppx) ** 2 + (ly - ppy) ** 2 + 1e-12)
+    k = jnp.arange(K)[:, None]
+    closest = k == jnp.argmin(d_pred, axis=0)[None]
+    use_pred = jnp.min(d_pred, 0) < jnp.min(d_now, 0)
+    cx = jnp.where(use_pred, _select(closest, ppx), c.px)
+    cy = jnp.where(use_pred, _select(closest, ppy), c.py)
+    side = dx * (cy - y0) - dy * (cx - x0)  # > 0: person to the left
     sgn = jnp.where(side > 0, -1.0, 1.0)
-    push = jnp.maximum(0.0, R - jnp.minimum(d_now, d_pred))
-    interior = (jnp.arange(K) > 0) & (jnp.arange(K) < K - 1)
-    xy = line + (sgn * push * interior)[:, None] * n[None]
-    seg = xy[1:] - xy[:-1]
-    seg_len = jnp.sqrt(jnp.sum(seg**2, -1) + 1e-12)
-    travel = jnp.arctan2(seg[:, 1], seg[:, 0])
-    # keep headings continuous with the start heading (unwrapped band)
-    th0 = robot_pose[2]
-    far = L > 0.2
-    travel_th = th0 + jnp.cumsum(_wrap(jnp.diff(jnp.concatenate([th0[None], travel]))))
-    interp_th = th0 + s[:, 0] * _wrap(goal[2] - th0)
-    th_int = jnp.where(far, travel_th[:-1], interp_th[1:-1])
-    th_end = th0 + _wrap(goal[2] - th0)
-    th_end = th_int[-1] + _wrap(th_end - th_int[-1]) if K > 2 else th_end
-    th = jnp.concatenate([th0[None], th_int, th_end[None]])
-    # time of a rest-to-rest move over the band (accelerate, cruise, brake),
-    # linear and angular, spread uniformly over the intervals
-    Ltot = jnp.sum(seg_len)
-    Ath = jnp.sum(jnp.abs(jnp.diff(th)))
-    T = jnp.maximum(_move_time(Ltot, params.max_v, params.max_acc), _move_time(Ath, params.max_w, params.max_ang_acc))
-    dts = jnp.full((K - 1,), 1.0, xy.dtype) * T / (K - 1)
-    dts = jnp.clip(dts, params.min_dt, params.max_dt)
-    poses = jnp.concatenate([xy, th[:, None]], axis=1)
-    poses = poses.at[0].set(robot_pose)
-    return Plan(poses=poses, dts=dts)
-
-
-def plan_init(robot_pose, goal, params: PlannerParams, person_xy=None, person_vel=None) -> Plan:
-    """A fresh band from ``robot_pose`` ``(3,)`` to ``goal`` ``(3,)`` (x, y m; theta rad).
-
-    Straight line with headings along the direction of travel (bent around
-    ``person_xy`` ``(2,)`` if given and close to the line); ``dt`` from the
-    segment length at half speed.
-    """
-    robot_pose = _check_vec("robot_pose", robot_pose, 3)
-    goal = _check_vec("goal", goal, 3).astype(robot_pose.dtype)
-    if person_xy is None:
-        person_xy = robot_pose[:2] + 1e6  # far away: no bend
-    person_xy = _check_vec("person_xy", person_xy, 2).astype(robot_pose.dtype)
-    if person_vel is not None:
-        person_vel = _check_vec("person_vel", person_vel, 2).astype(robot_pose.dtype)
-    return _fresh_band(robot_pose, goal, person_xy, params, person_vel)
-
-
-# ----------------------------------------------------------------------------
-# residuals
-# ----------------------------------------------------------------------------
-
-
-def _person_at(times, person_xy, person_vel, person_pred, ref_dt):
-    """Person position at ``times`` ``(N,)`` s: constant velocity or interpolated prediction.
-
-    ``person_pred`` ``(H, 2)``: positions at ``k * ref_dt`` for ``k = 1..H``
-    (the current position ``person_xy`` is at ``t = 0``); held constant after
-    the last sample.
-    """
-    if person_pred is None:
-        return person_xy[None] + times[:, None] * person_vel[None]
-    path = jnp.concatenate([person_xy[None], person_pred], axis=0)  # (H+1, 2)
-    H1 = path.shape[0]
-    u = jnp.clip(times / ref_dt, 0.0, H1 - 1.0)
-    i0 = jnp.clip(jnp.floor(u).astype(jnp.int32), 0, H1 - 2)
-    f = (u - i0)[:, None]
-    return path[i0] * (1.0 - f) + path[i0 + 1] * f
-
-
-def _segment_vel(poses, dts):
-    """Signed linear (projected on the start heading) and angular velocity per segment."""
-    d = poses[1:, :2] - poses[:-1, :2]
-    th = poses[:-1, 2]
-    proj = d[:, 0] * jnp.cos(th) + d[:, 1] * jnp.sin(th)
-    dist = jnp.sqrt(jnp.sum(d**2, -1) + 1e-9)
-    # TEB: |ds| / dt with the sign of the projection (smooth sign)
-    sign = jnp.tanh(proj / 1e-3)
-    v = sign * dist / dts
-    w = _wrap(poses[1:, 2] - poses[:-1, 2]) / dts
-    return v, w
+    push = jnp.maximum(0.0, R - jnp.minimum(d_now, d_pred)) * ((k > 0) & (k < K - 1))
+    X = lx + sgn * push * nx
+    Y = ly + sgn * push * ny
+    sx, sy = X[1:] - X[:-1], Y[1:] - Y[:-1]
+    seg_len = jnp.sqrt(sx**2 + sy**2 + 1e-12)
+    travel = jnp.arctan2(sy, sx)  # (K-1, N)
+    # headings continuous with the start heading (unwrapped band)
+    travel_th = th0 + jnp.cumsum(_wrap(jnp.diff(jnp.concatenate([th0[None], travel]), axis=0)), axis=0)
+    interp_th = th0 + s * _wrap(c.gth - th0)
+    th_int = jnp.where(L > 0.2, travel_th[:-1], interp_th[1:-1])  # (K-2, N)
+    th_end = th0 + _wrap(c.gth - th0)
+    if K > 2:
+        th_end = th_int[-1] + _wrap(th_end - th_int[-1])
+    TH = jnp.concatenate([th0[None], th_int, th_end[None]])
+    # time of a rest-to-rest move over the band, linear and angular, spread
+    # uniformly over the intervals
+    T = jnp.maximum(
+        _move_time(jnp.sum(seg_len, 0), params.max_v, params.max_acc),
+        _move_time(jnp.sum(jnp.abs(jnp.diff(TH, axis=0)), 0), params.max_w, params.max_ang_acc),
+    )
+    DT = jnp.clip(jnp.broadcast_to(T / (K - 1), (K - 1,) + T.shape), params.min_dt, params.max_dt)
+    return X, Y, TH, DT
 
 
 def _hinge_interval(x, lo, hi):
     return jnp.maximum(0.0, x - hi) + jnp.maximum(0.0, lo - x)
 
 
-def _residuals(poses, dts, ctx, params: PlannerParams, times=None):
-    """All weighted residuals (a flat vector); the cost is their squared sum.
+def _segment_vel(X, Y, TH, DT, cth=None, sth=None):
+    """Signed linear (|ds| / dt with the sign of the projection on the start
+    heading, as TEB) and angular velocity per segment, ``(K - 1, N)`` each."""
+    if cth is None:
+        cth, sth = jnp.cos(TH), jnp.sin(TH)
+    dx, dy = X[1:] - X[:-1], Y[1:] - Y[:-1]
+    proj = dx * cth[:-1] + dy * sth[:-1]
+    dist = jnp.sqrt(dx**2 + dy**2 + 1e-9)
+    v = jnp.tanh(proj / 1e-3) * dist / DT
+    w = _wrap(TH[1:] - TH[:-1]) / DT
+    return v, w, proj
 
-    ``times`` ``(K - 1,)``: the pose times ``t_1..t_{K-1}`` (s); by default
-    ``cumsum(dts)``.  Passing them separately makes every residual depend on
-    at most a few neighbouring variables (the structured Jacobian,
-    :func:`_jacobian`).
+
+def _residuals(X, Y, TH, DT, c: _Ctx, params: PlannerParams, T=None):
+    """All weighted residuals ``(R, N)``; the cost is their squared sum per lane.
+
+    ``X, Y, TH`` ``(K, N)`` (row 0 = the current robot pose), ``DT``
+    ``(K - 1, N)``.  ``T`` ``(K - 1, N)``: the pose times ``t_1..t_{K-1}`` (s),
+    by default ``cumsum(DT)``; passing them separately makes every residual
+    depend on at most a few neighbouring variables (:func:`_jac_structure`).
+    Row layout: kinematics, forward, time, v, w (K - 1 each), linear and
+    angular acceleration (K each, K - 1 with ``free_goal_vel``), distance to
+    the predicted and to the current person (2 (K - 1) each: poses 1..K-1,
+    then the segment midpoints), goal position (2), goal heading (1).
     """
-    if times is None:
-        times = jnp.cumsum(dts)
-    robot_vel, goal, person_xy, person_vel, person_pred = ctx
-    sq = jnp.sqrt
+    if T is None:
+        T = jnp.cumsum(DT, axis=0)
+    sq = np.sqrt
     eps = params.penalty_eps
-    v, w = _segment_vel(poses, dts)
-    d = poses[1:, :2] - poses[:-1, :2]
-    c1, s1 = jnp.cos(poses[:-1, 2]), jnp.sin(poses[:-1, 2])
-    c2, s2 = jnp.cos(poses[1:, 2]), jnp.sin(poses[1:, 2])
-    r_kin = sq(params.w_kinematics) * ((c1 + c2) * d[:, 1] - (s1 + s2) * d[:, 0])
-    r_fwd = sq(params.w_forward) * jnp.maximum(0.0, -(c1 * d[:, 0] + s1 * d[:, 1]))
-    r_time = sq(params.w_time) * dts
+    cth, sth = jnp.cos(TH), jnp.sin(TH)
+    v, w, proj = _segment_vel(X, Y, TH, DT, cth, sth)
+    dx, dy = X[1:] - X[:-1], Y[1:] - Y[:-1]
+    r_kin = sq(params.w_kinematics) * ((cth[:-1] + cth[1:]) * dy - (sth[:-1] + sth[1:]) * dx)
+    r_fwd = sq(params.w_forward) * jnp.maximum(0.0, -proj)
+    r_time = sq(params.w_time) * DT
     r_v = sq(params.w_v) * _hinge_interval(v, params.min_v * (1 - eps), params.max_v * (1 - eps))
     r_w = sq(params.w_w) * _hinge_interval(w, -params.max_w * (1 - eps), params.max_w * (1 - eps))
-    # accelerations: start (from the measured velocity), interior, goal (to rest)
-    # the goal moves with the person (follow-ahead goals live in the person's
+    # accelerations: start (from the measured velocity), interior, goal; the
+    # goal moves with the person (follow-ahead goals live in the person's
     # frame): at the band's end time it has moved by the person's predicted
     # displacement, and the band should end at the goal's speed
-    t_end = times[-1]
+    t_end = T[-1]
     if params.goal_follows_person:
-        tt2 = jnp.stack([t_end, t_end + 0.1])
-        pe = _person_at(tt2, person_xy, person_vel, person_pred, params.ref_dt)
-        goal_xy = goal[:2] + pe[0] - person_xy
-        gvel = (pe[1] - pe[0]) / 0.1
-        v_goal = gvel[0] * jnp.cos(poses[-1, 2]) + gvel[1] * jnp.sin(poses[-1, 2])
+        ex, ey = _person_at(jnp.stack([t_end, t_end + 0.1]), c, params.ref_dt)
+        gx, gy = c.gx + ex[0] - c.px, c.gy + ey[0] - c.py
+        v_goal = ((ex[1] - ex[0]) * cth[-1] + (ey[1] - ey[0]) * sth[-1]) / 0.1
     else:
-        goal_xy = goal[:2]
-        v_goal = jnp.zeros((), v.dtype)
-    vv = jnp.concatenate([robot_vel[:1], v, v_goal[None]])
-    ww = jnp.concatenate([robot_vel[1:2], w, jnp.zeros((1,), w.dtype)])
-    tt = jnp.concatenate([dts[:1], 0.5 * (dts[1:] + dts[:-1]), dts[-1:]])
+        gx, gy = c.gx, c.gy
+        v_goal = jnp.zeros_like(t_end)
+    vv = jnp.concatenate([c.v0[None], v, v_goal[None]])
+    ww = jnp.concatenate([c.w0[None], w, jnp.zeros_like(w[:1])])
+    tt = jnp.concatenate([DT[:1], 0.5 * (DT[1:] + DT[:-1]), DT[-1:]])
     if params.free_goal_vel:
         vv, ww, tt = vv[:-1], ww[:-1], tt[:-1]
     a = (vv[1:] - vv[:-1]) / tt
@@ -463,13 +471,14 @@ def _residuals(poses, dts, ctx, params: PlannerParams, times=None):
     amax, almax = params.max_acc * (1 - eps), params.max_ang_acc * (1 - eps)
     r_acc = sq(params.w_acc) * _hinge_interval(a, -amax, amax)
     r_alp = sq(params.w_ang_acc) * _hinge_interval(al, -almax, almax)
-    # distance to the person: at the poses 1..K-1 and the segment midpoints
-    t = jnp.concatenate([jnp.zeros((1,), dts.dtype), times])
-    pts = jnp.concatenate([poses[1:, :2], 0.5 * (poses[1:, :2] + poses[:-1, :2])], axis=0)
-    pts_t = jnp.concatenate([t[1:], 0.5 * (t[1:] + t[:-1])])
-    pp = _person_at(pts_t, person_xy, person_vel, person_pred, params.ref_dt)
-    dist_pred = jnp.sqrt(jnp.sum((pts - pp) ** 2, -1) + 1e-6)
-    dist_now = jnp.sqrt(jnp.sum((pts - person_xy[None]) ** 2, -1) + 1e-6)
+    # distance to the person at the poses 1..K-1 and the segment midpoints
+    t = jnp.concatenate([jnp.zeros_like(T[:1]), T])
+    qx = jnp.concatenate([X[1:], 0.5 * (X[1:] + X[:-1])])
+    qy = jnp.concatenate([Y[1:], 0.5 * (Y[1:] + Y[:-1])])
+    qt = jnp.concatenate([t[1:], 0.5 * (t[1:] + t[:-1])])
+    ppx, ppy = _person_at(qt, c, params.ref_dt)
+    dist_pred = jnp.sqrt((qx - ppx) ** 2 + (qy - ppy) ** 2 + 1e-6)
+    dist_now = jnp.sqrt((qx - c.px) ** 2 + (qy - c.py) ** 2 + 1e-6)
     dmin, dinf = params.min_person_dist, params.inflation_dist
     r_pp = jnp.sqrt(
         params.w_person * jnp.maximum(0.0, dmin - dist_pred) ** 2
@@ -481,81 +490,46 @@ def _residuals(poses, dts, ctx, params: PlannerParams, times=None):
         + params.w_person_now_inflation * jnp.maximum(0.0, dinf - dist_now) ** 2
         + 1e-12
     )
-    # goal pose at the end of the band
-    r_goal = sq(params.w_goal) * (poses[-1, :2] - goal_xy)
-    r_gth = sq(params.w_goal_theta) * _wrap(poses[-1, 2] - goal[2])[None]
+    r_goal = sq(params.w_goal) * jnp.stack([X[-1] - gx, Y[-1] - gy])
+    r_gth = sq(params.w_goal_theta) * _wrap(TH[-1] - c.gth)[None]
     return jnp.concatenate([r_kin, r_fwd, r_time, r_v, r_w, r_acc, r_alp, r_pp, r_pn, r_goal, r_gth])
 
 
-def _unpack(x, pose0, K):
-    poses = jnp.concatenate([pose0[None], x[: 3 * (K - 1)].reshape(K - 1, 3)], axis=0)
-    return poses, x[3 * (K - 1) :]
+def _unpack(xv, x0, y0, th0, K):
+    """Packed variables ``(4 (K-1), N)`` = ``[x_1.., y_1.., theta_1.., dt..]`` -> ``(X, Y, TH, DT)``."""
+    S = K - 1
+    X = jnp.concatenate([x0[None], xv[:S]])
+    Y = jnp.concatenate([y0[None], xv[S : 2 * S]])
+    TH = jnp.concatenate([th0[None], xv[2 * S : 3 * S]])
+    return X, Y, TH, xv[3 * S :]
 
 
-def _pack(plan: Plan):
-    return jnp.concatenate([plan.poses[1:].reshape(-1), plan.dts])
-
-
-def plan_cost(plan: Plan, robot_vel, goal, person_xy, person_vel, params: PlannerParams, person_pred=None):
-    """Total cost (sum of squared weighted residuals) of ``plan``; scalar."""
-    ctx = (robot_vel, goal, person_xy, person_vel, person_pred)
-    r = _residuals(plan.poses, plan.dts, ctx, params)
-    return jnp.sum(r**2)
-
-
-def plan_velocities(plan: Plan):
-    """Per-segment ``(v, w)`` of a band, ``(K - 1, 2)`` m/s, rad/s."""
-    v, w = _segment_vel(plan.poses, plan.dts)
-    return jnp.stack([v, w], -1)
+def _pack(X, Y, TH, DT):
+    return jnp.concatenate([X[1:], Y[1:], TH[1:], DT])
 
 
 # ----------------------------------------------------------------------------
-# solver
+# structured normal equations
 # ----------------------------------------------------------------------------
 
 
-def _shift(plan: Plan, robot_pose, goal, params: PlannerParams, person_xy, person_vel, person_pred) -> Plan:
-    """Warm start: the old band advanced in time by ``cmd_dt``.
-
-    The old band is resampled at ``K`` equally spaced times from ``cmd_dt``
-    (what the robot should have driven since) to its end, so the velocity
-    profile carries over; then its first pose is replaced by the current robot
-    pose and its last by the (possibly moved) goal.  Headings are unwrapped
-    relative to the current robot heading so that the band stays continuous.
-    """
-    K = plan.poses.shape[0]
-    t = jnp.concatenate([jnp.zeros((1,), plan.dts.dtype), jnp.cumsum(plan.dts)])
-    T_old = t[-1]
-    s0 = jnp.minimum(params.cmd_dt, 0.5 * T_old)
-    tau = s0 + jnp.arange(K, dtype=t.dtype) * (T_old - s0) / (K - 1)
-    poses = jax.vmap(lambda c: jnp.interp(tau, t, c), in_axes=1, out_axes=1)(plan.poses)
-    dts = jnp.full((K - 1,), 1.0, t.dtype) * (T_old - s0) / (K - 1)
-    off = robot_pose[2] + _wrap(poses[1, 2] - robot_pose[2]) - poses[1, 2]
-    poses = poses.at[:, 2].add(off)
-    g_th = poses[-2, 2] + _wrap(goal[2] - poses[-2, 2])
-    poses = poses.at[0].set(robot_pose)
-    g_xy = _goal_at(T_old - s0, goal, person_xy, person_vel, person_pred, params)
-    poses = poses.at[-1].set(jnp.concatenate([g_xy, g_th[None]]))
-    return Plan(poses=poses, dts=jnp.clip(dts, params.min_dt, params.max_dt))
-
-
+@functools.lru_cache(maxsize=None)
 def _jac_structure(K: int, free_goal_vel: bool, goal_follows_person: bool):
-    """Sparsity pattern and column colouring of the residual Jacobian (numpy, static).
+    """Static sparsity pattern and column colouring of the residual Jacobian (numpy).
 
-    The Jacobian is taken with respect to ``z = [poses[1:] (3 (K-1)), dts
-    (K-1), times (K-1)]`` where ``times`` are the pose times treated as
-    independent variables; then each residual touches at most three
-    neighbouring poses, two neighbouring intervals and two neighbouring
-    times, so columns ``i`` and ``i + 3`` (poses; per component) or ``i + 2``
-    (intervals, times) never share a row and can share one ``jvp``
-    direction (a colouring: 9 + 2 + 2 = 13 directions instead of 28).
+    The Jacobian is taken with respect to ``z = [x_1..x_S, y_1..y_S,
+    theta_1..theta_S, dt_1..dt_S, t_1..t_S]`` (``S = K - 1``) where the pose
+    times ``t`` are treated as independent variables; then each residual
+    touches at most three neighbouring poses, two neighbouring intervals and
+    two neighbouring times, so columns ``i`` and ``i + 3`` (poses, per
+    component) or ``i + 2`` (intervals, times) never share a row and can
+    share one ``jvp`` direction (a colouring: 9 + 2 + 2 = 13 directions
+    instead of 5 S).
 
-    Returns ``(pattern (R, 5 (K-1)) bool, colour (5 (K-1),) int, n_colours)``.
-    Row layout: that of :func:`_residuals`.
+    Returns ``(pattern (R, 5 S) bool, colour (5 S,) int, n_colours)``; row
+    layout: that of :func:`_residuals`.
     """
-    import numpy as np
-
-    S = K - 1  # segments / free poses / intervals / times
+    S = K - 1
     n_acc = S if free_goal_vel else S + 1
     sizes = [("kin", S), ("fwd", S), ("time", S), ("v", S), ("w", S), ("acc", n_acc), ("alp", n_acc),
              ("pp", 2 * S), ("pn", 2 * S), ("goal", 2), ("gth", 1)]
@@ -564,15 +538,15 @@ def _jac_structure(K: int, free_goal_vel: bool, goal_follows_person: bool):
         off[name] = o
         o += n
     R = o
-    n_col = 5 * S
-    pat = np.zeros((R, n_col), bool)
-    colour = np.zeros((n_col,), np.int64)
+    nz = 5 * S
+    pat = np.zeros((R, nz), bool)
+    colour = np.zeros((nz,), np.int64)
 
     def rows(name, idx):
         n = dict(sizes)[name]
         return [off[name] + i for i in idx if 0 <= i < n]
 
-    for i in range(1, K):  # pose i (poses[0] is fixed)
+    for i in range(1, K):  # pose i (pose 0 is fixed)
         segs = [i - 1, i] if i <= K - 2 else [i - 1]
         r = []
         for nm in ("kin", "fwd", "v", "w"):
@@ -582,10 +556,10 @@ def _jac_structure(K: int, free_goal_vel: bool, goal_follows_person: bool):
             r += rows(nm, [i - 1]) + rows(nm, [S + s for s in segs])
         if i == K - 1:
             r += rows("goal", [0, 1]) + rows("gth", [0])
-        for c in range(3):
-            col = 3 * (i - 1) + c
+        for comp in range(3):
+            col = comp * S + (i - 1)
             pat[r, col] = True
-            colour[col] = 3 * c + (i - 1) % 3
+            colour[col] = 3 * comp + (i - 1) % 3
     for j in range(S):  # interval j, times fixed
         r = rows("time", [j]) + rows("v", [j]) + rows("w", [j]) + rows("acc", [j, j + 1]) + rows("alp", [j, j + 1])
         col = 3 * S + j
@@ -602,150 +576,344 @@ def _jac_structure(K: int, free_goal_vel: bool, goal_follows_person: bool):
         pat[r, col] = True
         colour[col] = 11 + (k - 1) % 2
     n_colours = 13
-    # the colouring must be valid: no two columns of one colour share a row
-    for c in range(n_colours):
-        assert pat[:, colour == c].sum(1).max() <= 1, "planner: invalid Jacobian colouring"
+    for cc in range(n_colours):  # the colouring must be valid
+        assert pat[:, colour == cc].sum(1).max() <= 1, "planner: invalid Jacobian colouring"
     return pat, colour, n_colours
 
 
-def _jacobian(x, pose0, ctx, params: PlannerParams):
-    """Residuals ``r`` ``(R,)`` and their Jacobian ``(R, 4 (K-1))`` at ``x`` (packed band).
+def _jacobian(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
+    """Residuals and their Jacobian at the packed band ``xv`` ``(n, N)``, ``n = 4 (K - 1)``.
 
     Structured forward mode (:func:`_jac_structure`): 13 ``jvp`` directions
-    over ``(poses, dts, times)``, decompressed with the static sparsity
-    pattern, then the chain rule ``times = cumsum(dts)`` (a reverse cumulative
-    sum over the time columns) gives the interval columns.  Equal to
-    ``jax.jacfwd`` of the residuals (tested) at about half the cost.
+    over ``(poses, dts, times)`` on the lanes (the primal is shared), then
+    decompressed with the static pattern and the chain rule ``times =
+    cumsum(dts)`` (a reverse cumulative sum over the time columns gives the
+    interval columns).  Returns ``r`` ``(R, N)`` and ``J`` batch-major
+    ``(N, n, R)`` (``J[b, i, r] = d r_r / d x_i`` of episode ``b``), ready for
+    the batched ``J J^T`` and Cholesky of the solver.  Equal to ``jax.jacfwd``
+    (tested).
     """
-    import numpy as np
-
     K = params.n_poses
     S = K - 1
     pat, colour, n_c = _jac_structure(K, params.free_goal_vel, params.goal_follows_person)
-    poses, dts = _unpack(x, pose0, K)
-    times = jnp.cumsum(dts)
-    z = jnp.concatenate([x, times])
+    z = jnp.concatenate([xv, jnp.cumsum(xv[3 * S :], axis=0)])  # (5 S, N)
 
     def f(z):
-        p, d = _unpack(z[: 4 * S], pose0, K)
-        return _residuals(p, d, ctx, params, times=z[4 * S :])
+        X, Y, TH, DT = _unpack(z[: 4 * S], x0, y0, th0, K)
+        return _residuals(X, Y, TH, DT, c, params, T=z[4 * S :])
 
-    seeds = jnp.asarray((colour[None, :] == np.arange(n_c)[:, None]).astype(np.float32), z.dtype)  # (C, n)
-    r, jv = jax.vmap(lambda t: jax.jvp(f, (z,), (t,)), out_axes=(None, 0))(seeds)  # (R,), (C, R)
-    Jz = jnp.take(jv.T, jnp.asarray(colour), axis=1) * jnp.asarray(pat, z.dtype)  # (R, 5 S)
-    Jt = Jz[:, 4 * S :]
-    Jt_rev = jnp.cumsum(Jt[:, ::-1], axis=1)[:, ::-1]  # d r / d dts_j through t_k, k > j
-    J = jnp.concatenate([Jz[:, : 3 * S], Jz[:, 3 * S : 4 * S] + Jt_rev], axis=1)
+    # one jvp per colour (measured: a Python loop is ~2x faster than vmap
+    # over the directions here; XLA shares the primal)
+    jv = []
+    r = None
+    for cc in range(n_c):
+        seed = jnp.asarray((colour == cc).astype(np.float32), z.dtype)[:, None]
+        r, t = jax.jvp(f, (z,), (jnp.broadcast_to(seed, z.shape),))
+        jv.append(t)
+    jvT = jnp.transpose(jnp.stack(jv), (2, 0, 1))  # (N, C, R)
+    Jz = jnp.take(jvT, jnp.asarray(colour), axis=1) * jnp.asarray(pat.T, z.dtype)[None]  # (N, 5 S, R)
+    J = jnp.concatenate([Jz[:, : 3 * S], Jz[:, 3 * S : 4 * S] + _rev_cumsum(Jz[:, 4 * S :], 1)], axis=1)
     return r, J
+
+
+def _rev_cumsum(a, axis):
+    """``out[j] = sum_{k >= j} a[k]`` along ``axis``."""
+    return jnp.flip(jnp.cumsum(jnp.flip(a, axis), axis), axis)
+
+
+def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
+    """The Levenberg–Marquardt step ``(n, N)``: ``(J^T J + lam diag(J^T J)) dx = -J^T r``.
+
+    The normal equations are dense (the pose times couple all intervals) and
+    small (``n = 4 (K - 1)``); they are formed and solved batch-major (a
+    batched matrix product and Cholesky: measured faster on the CPU than an
+    unrolled element-wise factorisation over the lanes).
+    """
+    r, J = _jacobian(xv, x0, y0, th0, c, params)
+    H = jnp.einsum("bir,bjr->bij", J, J)
+    g = jnp.einsum("bir,rb->bi", J, r)
+    D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
+    n = H.shape[-1]
+    A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
+    L = jnp.linalg.cholesky(A)
+    y = jax.scipy.linalg.solve_triangular(L, -g[..., None], lower=True)
+    dx = jax.scipy.linalg.solve_triangular(jnp.swapaxes(L, 1, 2), y, lower=False)[..., 0]
+    return dx.T
 
 
 _ALPHAS = (1.0, 0.5, 0.25, 0.1)
 
 
-def _lm(plan: Plan, ctx, params: PlannerParams) -> Plan:
+def _lm(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
+    """``params.iterations`` Levenberg–Marquardt steps from the packed band ``xv`` ``(n, N)``."""
     K = params.n_poses
-    pose0 = plan.poses[0]
-
-    def res(x):
-        poses, dts = _unpack(x, pose0, K)
-        r = _residuals(poses, dts, ctx, params)
-        return r, r
-
-    def cost(x):
-        return jnp.sum(res(x)[0] ** 2)
-
-    n = 3 * (K - 1) + (K - 1)
-    is_dt = jnp.arange(n) >= 3 * (K - 1)
+    S = K - 1
+    n = 4 * S
+    is_dt = (np.arange(n) >= 3 * S)[:, None]
 
     def project(x):
         return jnp.where(is_dt, jnp.clip(x, params.min_dt, params.max_dt), x)
 
+    def cost(x):
+        X, Y, TH, DT = _unpack(x, x0, y0, th0, K)
+        return jnp.sum(_residuals(X, Y, TH, DT, c, params) ** 2, axis=0)
+
+    alphas = _ALPHAS[: params.line_search]
+
     def body(carry, _):
-        x, lam, c = carry
-        r, J = _jacobian(x, pose0, ctx, params)
-        H = J.T @ J
-        g = J.T @ r
-        D = jnp.diagonal(H) + 1e-3
-        A = H + lam * jnp.diag(D)
-        # Cholesky (measured: faster than a vectorised Gauss-Jordan loop at K = 8;
-        # the normal equations are dense because the times couple all intervals)
-        L = jnp.linalg.cholesky(A)
-        y = jax.scipy.linalg.solve_triangular(L, -g, lower=True)
-        dx = jax.scipy.linalg.solve_triangular(L.T, y, lower=False)
+        x, lam, cst = carry
+        dx = _lm_direction(x, lam, x0, y0, th0, c, params)
         # a short backtracking search along the LM step: hinge penalties make
         # the full Gauss-Newton step overshoot often; residual evaluations are
         # cheap next to the Jacobian
-        alphas = jnp.asarray(_ALPHAS, x.dtype)
-        cands = jax.vmap(lambda a: project(x + a * dx))(alphas)
-        costs = jax.vmap(cost)(cands)
+        cands = [project(x + a * dx) for a in alphas]
+        costs = jnp.stack([cost(xc) for xc in cands])  # (A, N)
         costs = jnp.where(jnp.isfinite(costs), costs, jnp.inf)
-        best = jnp.argmin(costs)
-        c_new, x_new = costs[best], cands[best]
-        ok = c_new < c
+        best = jnp.argmin(costs, axis=0)
+        c_new = jnp.min(costs, axis=0)
+        x_new = cands[0]
+        for i in range(1, len(cands)):
+            x_new = jnp.where(best == i, cands[i], x_new)
+        ok = c_new < cst
         x = jnp.where(ok, x_new, x)
-        c = jnp.where(ok, c_new, c)
+        cst = jnp.where(ok, c_new, cst)
         lam = jnp.where(ok, jnp.where(best == 0, lam * 0.3, lam), lam * 10.0)
         lam = jnp.clip(lam, 1e-6, 1e6)
-        return (x, lam, c), None
+        return (x, lam, cst), None
 
-    x0 = project(_pack(plan))
-    c0 = cost(x0)
-    lam0 = jnp.asarray(params.lm_lambda, x0.dtype)
-    (x, _, _), _ = jax.lax.scan(body, (x0, lam0, c0), None, length=params.iterations)
-    poses, dts = _unpack(x, pose0, K)
-    return Plan(poses=poses, dts=dts)
+    x = project(xv)
+    lam = jnp.full(x.shape[-1:], params.lm_lambda, x.dtype)
+    (x, _, _), _ = jax.lax.scan(body, (x, lam, cost(x)), None, length=params.iterations)
+    return x
 
 
-def _command(plan: Plan, params: PlannerParams):
-    """Mean (v, w) along the band over its first ``cmd_dt`` seconds.
+def _shift(X, Y, TH, DT, x0, y0, th0, c: _Ctx, params: PlannerParams):
+    """Warm start: the old band advanced in time by ``cmd_dt``.
+
+    The old band is resampled at ``K`` equally spaced times from ``cmd_dt``
+    (what the robot should have driven since) to its end, so the velocity
+    profile carries over; then its first pose is replaced by the current robot
+    pose and its last by the (possibly moved) goal.  Headings are unwrapped
+    relative to the current robot heading so that the band stays continuous.
+    """
+    K = params.n_poses
+    t = jnp.concatenate([jnp.zeros_like(DT[:1]), jnp.cumsum(DT, axis=0)])  # (K, N)
+    T_old = t[-1]
+    s0 = jnp.minimum(params.cmd_dt, 0.5 * T_old)
+    tau = s0 + jnp.arange(K, dtype=t.dtype)[:, None] * (T_old - s0) / (K - 1)  # (K, N)
+    # piecewise-linear interpolation of each component at tau (t is increasing)
+    seg = jnp.clip(jnp.sum(t[None, 1:-1] <= tau[:, None], axis=1), 0, K - 2)  # (K, N)
+    k = jnp.arange(K)[None, :, None]
+    oh0, oh1 = k == seg[:, None], k == seg[:, None] + 1  # (K, K, N)
+    t0, t1 = _select_rows(oh0, t), _select_rows(oh1, t)
+    f = jnp.clip((tau - t0) / jnp.maximum(t1 - t0, 1e-9), 0.0, 1.0)
+
+    def interp(a):
+        return _select_rows(oh0, a) * (1.0 - f) + _select_rows(oh1, a) * f
+
+    Xn, Yn, THn = interp(X), interp(Y), interp(TH)
+    DTn = jnp.broadcast_to((T_old - s0) / (K - 1), DT.shape)
+    THn = THn + (th0 + _wrap(THn[1] - th0) - THn[1])
+    g_th = THn[-2] + _wrap(c.gth - THn[-2])
+    gx, gy = _goal_at(T_old - s0, c, params)
+    Xn = jnp.concatenate([x0[None], Xn[1:-1], gx[None]])
+    Yn = jnp.concatenate([y0[None], Yn[1:-1], gy[None]])
+    THn = jnp.concatenate([th0[None], THn[1:-1], g_th[None]])
+    return Xn, Yn, THn, jnp.clip(DTn, params.min_dt, params.max_dt)
+
+
+def _select_rows(onehot, a):
+    """``out[m] = a[idx[m]]`` per lane for a one-hot ``(M, K, N)`` and ``a`` ``(K, N)``."""
+    return jnp.sum(jnp.where(onehot, a[None], 0.0), axis=1)
+
+
+def _command(X, Y, TH, DT, params: PlannerParams):
+    """Mean (v, w) along the band over its first ``cmd_dt`` seconds, ``(N,)`` each.
 
     The band pose at ``t = cmd_dt`` is interpolated linearly in time (held at
     the band's end); ``v`` is the displacement projected on the mean heading,
     ``w`` the heading change, both divided by ``cmd_dt``.
     """
-    t = jnp.concatenate([jnp.zeros((1,), plan.dts.dtype), jnp.cumsum(plan.dts)])
+    K = X.shape[0]
+    t = jnp.concatenate([jnp.zeros_like(DT[:1]), jnp.cumsum(DT, axis=0)])
     T = params.cmd_dt
-    K = plan.poses.shape[0]
-    i = jnp.clip(jnp.sum(t[1:-1] <= T), 0, K - 2)
-    f = jnp.clip((T - t[i]) / plan.dts[i], 0.0, 1.0)
-    p0, p1 = plan.poses[i], plan.poses[i + 1]
-    dth = _wrap(p1[2] - p0[2])
-    pT = jnp.concatenate([p0[:2] + f * (p1[:2] - p0[:2]), (p0[2] + f * dth)[None]])
-    start = plan.poses[0]
-    d = pT[:2] - start[:2]
-    dth_T = pT[2] - start[2]
-    mid = start[2] + 0.5 * dth_T
-    v = (d[0] * jnp.cos(mid) + d[1] * jnp.sin(mid)) / T
-    w = dth_T / T
-    return v, w
+    i = jnp.clip(jnp.sum(t[1:-1] <= T, axis=0), 0, K - 2)
+    k = jnp.arange(K)[:, None]
+    oh0, oh1 = k == i[None], k == i[None] + 1
+    f = jnp.clip((T - _select(oh0, t)) / _select(oh0[:-1], DT), 0.0, 1.0)
+    x0, y0, th0 = _select(oh0, X), _select(oh0, Y), _select(oh0, TH)
+    x1, y1, th1 = _select(oh1, X), _select(oh1, Y), _select(oh1, TH)
+    px = x0 + f * (x1 - x0)
+    py = y0 + f * (y1 - y0)
+    pth = th0 + f * _wrap(th1 - th0)
+    dth = pth - TH[0]
+    mid = TH[0] + 0.5 * dth
+    v = ((px - X[0]) * jnp.cos(mid) + (py - Y[0]) * jnp.sin(mid)) / T
+    return v, dth / T
 
 
-def _safety_filter(cmd, robot_pose, robot_vel, person_xy, person_vel, params: PlannerParams):
-    """Cap ``v`` so the closing speed to the person stays brakeable.
+def _safety_filter(v, w, rx, ry, rth, v_now, c: _Ctx, params: PlannerParams):
+    """Cap ``v`` so the closing speed to the person stays brakeable (lanes ``(N,)``).
 
     With ``d`` the distance to the person and ``u`` the unit vector to them,
     the robot's closing speed ``v (cos th, sin th) . u - person_vel . u`` must
     not exceed ``sqrt(2 max_acc (d - safety_dist - v_now cmd_dt))`` (zero
-    inside the safety distance; one control period of reaction).  Only forward (towards the person) commands are capped; the
-    cap may become a reverse command, clipped at ``min_v``.
+    inside the safety distance; one control period of reaction).  Only
+    forward (towards the person) commands are capped; the cap may become a
+    reverse command, clipped at ``min_v``.
     """
-    rel = person_xy - robot_pose[:2]
-    d = jnp.sqrt(jnp.sum(rel**2) + 1e-9)
-    u = rel / d
-    c = jnp.cos(robot_pose[2]) * u[0] + jnp.sin(robot_pose[2]) * u[1]  # heading . u
-    # one control period of reaction at the current speed before braking
-    gap = d - params.safety_dist - jnp.maximum(robot_vel[0], 0.0) * params.cmd_dt
+    relx, rely = c.px - rx, c.py - ry
+    d = jnp.sqrt(relx**2 + rely**2 + 1e-9)
+    ux, uy = relx / d, rely / d
+    ch, sh = jnp.cos(rth), jnp.sin(rth)
+    cosang = ch * ux + sh * uy  # heading . u
+    gap = d - params.safety_dist - jnp.maximum(v_now, 0.0) * params.cmd_dt
     allowed = jnp.sqrt(2.0 * params.max_acc * jnp.maximum(gap, 0.0) + 1e-9)
-    vmax_dir = (allowed + jnp.dot(person_vel, u)) / jnp.maximum(c, 1e-3)
-    capped = jnp.clip(jnp.minimum(cmd[0], vmax_dir), params.min_v, params.max_v)
+    vmax_dir = (allowed + c.pvx * ux + c.pvy * uy) / jnp.maximum(cosang, 1e-3)
+    capped = jnp.clip(jnp.minimum(v, vmax_dir), params.min_v, params.max_v)
     # only when, at the commanded velocity, the closest approach within the
     # horizon comes inside the safety distance
-    vr = cmd[0] * jnp.stack([jnp.cos(robot_pose[2]), jnp.sin(robot_pose[2])])
-    vrel = person_vel - vr
-    t_cpa = jnp.clip(-jnp.dot(rel, vrel) / (jnp.dot(vrel, vrel) + 1e-6), 0.0, params.safety_horizon)
-    miss = jnp.sqrt(jnp.sum((rel + vrel * t_cpa) ** 2) + 1e-9)
-    v = jnp.where((c > 0.05) & (miss < params.safety_dist), capped, cmd[0])
-    return jnp.stack([v, cmd[1]])
+    vrx, vry = c.pvx - v * ch, c.pvy - v * sh
+    t_cpa = jnp.clip(-(relx * vrx + rely * vry) / (vrx**2 + vry**2 + 1e-6), 0.0, params.safety_horizon)
+    miss = jnp.sqrt((relx + vrx * t_cpa) ** 2 + (rely + vry * t_cpa) ** 2 + 1e-9)
+    return jnp.where((cosang > 0.05) & (miss < params.safety_dist), capped, v)
+
+
+def _plan_cost_lanes(X, Y, TH, DT, c: _Ctx, params: PlannerParams):
+    return jnp.sum(_residuals(X, Y, TH, DT, c, params) ** 2, axis=0)
+
+
+def _plan_step_lanes(band, robot, c: _Ctx, params: PlannerParams):
+    """One planning cycle on lanes: ``band = (X, Y, TH, DT)``, ``robot = (x, y, th)``
+    ``(N,)`` each.  Returns ``((v, w), band)``."""
+    X, Y, TH, DT = band
+    rx, ry, rth = robot
+    K = params.n_poses
+    # warm start vs. fresh band (sanity reset)
+    warm = _shift(X, Y, TH, DT, rx, ry, rth, c, params)
+    fresh = _fresh_band(rx, ry, rth, c, params)
+    finite = jnp.all(jnp.isfinite(jnp.concatenate(warm)), axis=0)
+    warm = tuple(jnp.where(finite, a, b) for a, b in zip(warm, fresh))
+    near_start = jnp.sqrt((X[1] - rx) ** 2 + (Y[1] - ry) ** 2) < params.reset_start_dist
+    near_goal = jnp.sqrt((X[-1] - c.gx) ** 2 + (Y[-1] - c.gy) ** 2) < params.reset_goal_dist
+    use_warm = finite & near_start & near_goal & (_plan_cost_lanes(*warm, c, params) <= _plan_cost_lanes(*fresh, c, params))
+    init = tuple(jnp.where(use_warm, a, b) for a, b in zip(warm, fresh))
+    xv = _lm(_pack(*init), rx, ry, rth, c, params)
+    new = _unpack(xv, rx, ry, rth, K)
+    v, w = _command(*new, params)
+    v = jnp.clip(v, params.min_v, params.max_v)
+    w = jnp.clip(w, -params.max_w, params.max_w)
+    if params.safety_filter:
+        v = _safety_filter(v, w, rx, ry, rth, c.v0, c, params)
+    ok = jnp.isfinite(v) & jnp.isfinite(w) & jnp.all(jnp.isfinite(xv), axis=0)
+    v, w = jnp.where(ok, v, 0.0), jnp.where(ok, w, 0.0)
+    new = tuple(jnp.where(ok, a, b) for a, b in zip(new, fresh))
+    return (v, w), new
+
+
+# ----------------------------------------------------------------------------
+# public API: one episode, or a leading batch axis
+# ----------------------------------------------------------------------------
+
+
+def _float(x):
+    x = jnp.asarray(x)
+    return x if jnp.issubdtype(x.dtype, jnp.floating) else x.astype(jnp.float32)
+
+
+def _check(name, x, shape, fn):
+    x = _float(x)
+    if x.shape != shape:
+        raise ValueError(f"{fn}: {name} must have shape {shape}, got {x.shape}")
+    return x
+
+
+def _ctx_lanes(robot_vel, goal, person_xy, person_vel, person_pred, dtype):
+    """Lanes context from batch-major arrays ``(N, 2)``, ``(N, 3)``, ``(N, 2)``, ``(N, 2)``, ``(N, H, 2)``."""
+    rv, g, p, pv = (jnp.asarray(a, dtype).T for a in (robot_vel, goal, person_xy, person_vel))
+    pred = None if person_pred is None else jnp.transpose(jnp.asarray(person_pred, dtype), (1, 2, 0))
+    return _Ctx(v0=rv[0], w0=rv[1], gx=g[0], gy=g[1], gth=g[2], px=p[0], py=p[1], pvx=pv[0], pvy=pv[1], pred=pred)
+
+
+def _band_lanes(plan: Plan, dtype):
+    """``Plan`` with poses ``(N, K, 3)``, dts ``(N, K - 1)`` -> lanes ``(X, Y, TH, DT)``."""
+    P = jnp.asarray(plan.poses, dtype)
+    return P[..., 0].T, P[..., 1].T, P[..., 2].T, jnp.asarray(plan.dts, dtype).T
+
+
+def _band_plan(band) -> Plan:
+    X, Y, TH, DT = band
+    return Plan(poses=jnp.stack([X.T, Y.T, TH.T], -1), dts=DT.T)
+
+
+def plan_init_batch(robot_pose, goal, params: PlannerParams, person_xy=None, person_vel=None) -> Plan:
+    """Fresh bands for a batch: ``robot_pose`` / ``goal`` ``(B, 3)``, ``person_xy`` /
+    ``person_vel`` ``(B, 2)`` or None; returns a ``Plan`` with poses ``(B, K, 3)``."""
+    robot_pose = _float(robot_pose)
+    dtype = robot_pose.dtype
+    if robot_pose.ndim != 2 or robot_pose.shape[-1] != 3:
+        raise ValueError(f"plan_init_batch: robot_pose must have shape (B, 3), got {robot_pose.shape}")
+    B = robot_pose.shape[0]
+    goal = _check("goal", goal, (B, 3), "plan_init_batch").astype(dtype)
+    if person_xy is None:
+        person_xy = robot_pose[:, :2] + 1e6  # far away: no bend
+    person_xy = _check("person_xy", person_xy, (B, 2), "plan_init_batch").astype(dtype)
+    person_vel = jnp.zeros((B, 2), dtype) if person_vel is None else _check("person_vel", person_vel, (B, 2), "plan_init_batch")
+    c = _ctx_lanes(jnp.zeros((B, 2), dtype), goal, person_xy, person_vel, None, dtype)
+    r = robot_pose.T
+    return _band_plan(_fresh_band(r[0], r[1], r[2], c, params))
+
+
+def plan_init(robot_pose, goal, params: PlannerParams, person_xy=None, person_vel=None) -> Plan:
+    """A fresh band from ``robot_pose`` ``(3,)`` to ``goal`` ``(3,)`` (x, y m; theta rad).
+
+    Straight line with headings along the direction of travel (bent around
+    ``person_xy`` ``(2,)`` if given and close to the line); intervals from a
+    rest-to-rest move over the band.  Batched form: :func:`plan_init_batch`.
+    """
+    robot_pose = _check("robot_pose", robot_pose, (3,), "plan_init")
+    goal = _check("goal", goal, (3,), "plan_init")
+    px = None if person_xy is None else _check("person_xy", person_xy, (2,), "plan_init")[None]
+    pv = None if person_vel is None else _check("person_vel", person_vel, (2,), "plan_init")[None]
+    plan = plan_init_batch(robot_pose[None], goal[None], params, px, pv)
+    return jax.tree_util.tree_map(lambda a: a[0], plan)
+
+
+def plan_step_batch(plan: Plan, robot_pose, robot_vel, goal, person_xy, person_vel, params: PlannerParams,
+                    person_pred=None):
+    """:func:`plan_step` for ``B`` episodes at once (the fast path for batched worlds).
+
+    Args as :func:`plan_step` with a leading batch axis: ``plan`` poses
+    ``(B, K, 3)`` / dts ``(B, K - 1)``, ``robot_pose`` / ``goal`` ``(B, 3)``,
+    ``robot_vel`` / ``person_xy`` / ``person_vel`` ``(B, 2)``, ``person_pred``
+    ``(B, H, 2)`` or None.  Returns ``cmd`` ``(B, 2)`` and the new ``Plan``.
+    Same result as ``jax.vmap(plan_step)`` (tested), many times faster: the
+    episodes run as the trailing "lane" axis of every operation.
+    """
+    robot_pose = _float(robot_pose)
+    if robot_pose.ndim != 2 or robot_pose.shape[-1] != 3:
+        raise ValueError(f"plan_step_batch: robot_pose must have shape (B, 3), got {robot_pose.shape}")
+    dtype = robot_pose.dtype
+    B = robot_pose.shape[0]
+    fn = "plan_step_batch"
+    robot_vel = _check("robot_vel", robot_vel, (B, 2), fn)
+    goal = _check("goal", goal, (B, 3), fn)
+    person_xy = _check("person_xy", person_xy, (B, 2), fn)
+    person_vel = _check("person_vel", person_vel, (B, 2), fn)
+    K = params.n_poses
+    if plan.poses.shape != (B, K, 3) or plan.dts.shape != (B, K - 1):
+        raise ValueError(
+            f"{fn}: plan has poses {plan.poses.shape} / dts {plan.dts.shape}, "
+            f"expected ({B}, {K}, 3) / ({B}, {K - 1}) for params.n_poses={K}"
+        )
+    if person_pred is not None:
+        person_pred = _float(person_pred)
+        if person_pred.ndim != 3 or person_pred.shape[0] != B or person_pred.shape[-1] != 2 or person_pred.shape[1] < 1:
+            raise ValueError(f"{fn}: person_pred must have shape (B, H, 2), got {person_pred.shape}")
+    c = _ctx_lanes(robot_vel, goal, person_xy, person_vel, person_pred, dtype)
+    r = robot_pose.T
+    (v, w), band = _plan_step_lanes(_band_lanes(plan, dtype), (r[0], r[1], r[2]), c, params)
+    return jnp.stack([v, w], -1), _band_plan(band)
 
 
 def plan_step(
@@ -778,46 +946,45 @@ def plan_step(
       ``(cmd, plan)``: ``cmd`` ``(2,)`` = (v m/s, w rad/s) from the first
       segment of the optimised band, clipped to the limits (zero if the
       solution is not finite), and the optimised band (warm start for the
-      next call).
+      next call).  Many episodes: :func:`plan_step_batch` (``jax.vmap`` of
+      this function works too, but is much slower).
     """
-    robot_pose = _check_vec("robot_pose", robot_pose, 3)
-    dtype = robot_pose.dtype
-    robot_vel = _check_vec("robot_vel", robot_vel, 2).astype(dtype)
-    goal = _check_vec("goal", goal, 3).astype(dtype)
-    person_xy = _check_vec("person_xy", person_xy, 2).astype(dtype)
-    person_vel = _check_vec("person_vel", person_vel, 2).astype(dtype)
+    fn = "plan_step"
+    robot_pose = _check("robot_pose", robot_pose, (3,), fn)
+    robot_vel = _check("robot_vel", robot_vel, (2,), fn)
+    goal = _check("goal", goal, (3,), fn)
+    person_xy = _check("person_xy", person_xy, (2,), fn)
+    person_vel = _check("person_vel", person_vel, (2,), fn)
     K = params.n_poses
     if plan.poses.shape != (K, 3) or plan.dts.shape != (K - 1,):
         raise ValueError(
-            f"plan_step: plan has poses {plan.poses.shape} / dts {plan.dts.shape}, "
+            f"{fn}: plan has poses {plan.poses.shape} / dts {plan.dts.shape}, "
             f"expected ({K}, 3) / ({K - 1},) for params.n_poses={K}"
         )
     if person_pred is not None:
-        person_pred = jnp.asarray(person_pred, dtype)
+        person_pred = _float(person_pred)
         if person_pred.ndim != 2 or person_pred.shape[-1] != 2 or person_pred.shape[0] < 1:
-            raise ValueError(f"plan_step: person_pred must have shape (H, 2), got {person_pred.shape}")
-    ctx = (robot_vel, goal, person_xy, person_vel, person_pred)
-    plan = Plan(poses=plan.poses.astype(dtype), dts=plan.dts.astype(dtype))
+            raise ValueError(f"{fn}: person_pred must have shape (H, 2), got {person_pred.shape}")
+        person_pred = person_pred[None]
+    plan1 = jax.tree_util.tree_map(lambda a: a[None], plan)
+    cmd, new = plan_step_batch(plan1, robot_pose[None], robot_vel[None], goal[None], person_xy[None],
+                               person_vel[None], params, person_pred)
+    return cmd[0], jax.tree_util.tree_map(lambda a: a[0], new)
 
-    # warm start vs. fresh band (sanity reset)
-    warm = _shift(plan, robot_pose, goal, params, person_xy, person_vel, person_pred)
-    fresh = _fresh_band(robot_pose, goal, person_xy, params, person_vel, person_pred)
-    finite = jnp.all(jnp.isfinite(warm.poses)) & jnp.all(jnp.isfinite(warm.dts))
-    near_start = jnp.linalg.norm(plan.poses[1, :2] - robot_pose[:2]) < params.reset_start_dist
-    near_goal = jnp.linalg.norm(plan.poses[-1, :2] - goal[:2]) < params.reset_goal_dist
-    warm_safe = jnp.where(finite, warm.poses, fresh.poses), jnp.where(finite, warm.dts, fresh.dts)
-    warm = Plan(poses=warm_safe[0], dts=warm_safe[1])
-    c_warm = plan_cost(warm, robot_vel, goal, person_xy, person_vel, params, person_pred)
-    c_fresh = plan_cost(fresh, robot_vel, goal, person_xy, person_vel, params, person_pred)
-    use_warm = finite & near_start & near_goal & (c_warm <= c_fresh)
-    init = jax.tree_util.tree_map(lambda a, b: jnp.where(use_warm, a, b), warm, fresh)
 
-    new = _lm(init, ctx, params)
-    v, w = _command(new, params)
-    cmd = jnp.stack([jnp.clip(v, params.min_v, params.max_v), jnp.clip(w, -params.max_w, params.max_w)])
-    if params.safety_filter:
-        cmd = _safety_filter(cmd, robot_pose, robot_vel, person_xy, person_vel, params)
-    ok = jnp.all(jnp.isfinite(cmd)) & jnp.all(jnp.isfinite(new.poses)) & jnp.all(jnp.isfinite(new.dts))
-    cmd = jnp.where(ok, cmd, jnp.zeros_like(cmd))
-    new = jax.tree_util.tree_map(lambda a, b: jnp.where(ok, a, b), new, fresh)
-    return cmd, new
+def plan_cost(plan: Plan, robot_vel, goal, person_xy, person_vel, params: PlannerParams, person_pred=None):
+    """Total cost (sum of squared weighted residuals) of ``plan`` (one episode); scalar."""
+    dtype = _float(plan.poses).dtype
+    pred = None if person_pred is None else _float(person_pred)[None]
+    c = _ctx_lanes(_float(robot_vel)[None], _float(goal)[None], _float(person_xy)[None], _float(person_vel)[None],
+                   pred, dtype)
+    band = _band_lanes(jax.tree_util.tree_map(lambda a: a[None], plan), dtype)
+    return _plan_cost_lanes(*band, c, params)[0]
+
+
+def plan_velocities(plan: Plan):
+    """Per-segment ``(v, w)`` of a band, ``(..., K - 1, 2)`` m/s, rad/s (any leading batch axes)."""
+    P = jnp.moveaxis(jnp.asarray(plan.poses), -2, 0)  # (K, ..., 3)
+    DT = jnp.moveaxis(jnp.asarray(plan.dts), -1, 0)
+    v, w, _ = _segment_vel(P[..., 0], P[..., 1], P[..., 2], DT)
+    return jnp.moveaxis(jnp.stack([v, w], -1), 0, -2)
