@@ -40,6 +40,7 @@ planner:
   # solver
   n_poses: 8
   iterations: 6
+  line_search: 4        # step sizes tried per LM iteration (1, 0.5, 0.25, 0.1: the first N)
   lm_lambda: 0.1
   # command and safety filter
   cmd_dt: 0.2           # s, control period
