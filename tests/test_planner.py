@@ -258,18 +258,19 @@ def test_structured_jacobian_matches_jacfwd(kw):
                           jax.random.normal(ks[4], (N, 2)), jax.random.normal(ks[5], (N, 2)), pred, jnp.float32)
         X, Y, TH, DT = pl._band_lanes(Plan(poses=poses, dts=dts), jnp.float32)
         xv = pl._pack(X, Y, TH, DT)
-        r, J = pl._jacobian(xv, X[0], Y[0], TH[0], c, p)  # (R, N), (N, n, R)
-        for b in range(N):
-            cb = jax.tree_util.tree_map(lambda a: a[..., b : b + 1], c)
+        r, J = jax.jit(lambda xv, c: pl._jacobian(xv, X[0], Y[0], TH[0], c, p))(xv, c)  # (R, N), (N, n, R)
 
-            def res(x, b=b, cb=cb):
-                return pl._residuals(*pl._unpack(x[:, None], X[0, b : b + 1], Y[0, b : b + 1], TH[0, b : b + 1], K),
-                                     cb, p)[:, 0]
+        def res_one(x, x0, y0, th0, cb):  # one episode: packed band (n,) -> residuals (R,)
+            return pl._residuals(*pl._unpack(x[:, None], x0[None], y0[None], th0[None], K), cb, p)[:, 0]
 
-            J0 = jax.jacfwd(res)(xv[:, b])  # (R, n)
-            assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
-            np.testing.assert_allclose(np.asarray(J[b].T), np.asarray(J0), rtol=1e-4, atol=1e-4 * float(jnp.abs(J0).max()))
-            np.testing.assert_allclose(np.asarray(r[:, b]), np.asarray(res(xv[:, b])), rtol=1e-5, atol=1e-5)
+        # reference: jax.jacfwd of the residuals, episode by episode (vmapped)
+        lane = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a[..., None], -2, 0), c)  # leading episode axis
+        J0 = jax.jit(jax.vmap(jax.jacfwd(res_one)))(xv.T, X[0], Y[0], TH[0], lane)  # (N, R, n)
+        r0 = jax.jit(jax.vmap(res_one))(xv.T, X[0], Y[0], TH[0], lane)  # (N, R)
+        assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
+        np.testing.assert_allclose(np.asarray(jnp.swapaxes(J, 1, 2)), np.asarray(J0), rtol=1e-4,
+                                   atol=1e-4 * float(jnp.abs(J0).max()))
+        np.testing.assert_allclose(np.asarray(r.T), np.asarray(r0), rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("with_pred", [False, True])

@@ -602,15 +602,13 @@ def _jacobian(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
         X, Y, TH, DT = _unpack(z[: 4 * S], x0, y0, th0, K)
         return _residuals(X, Y, TH, DT, c, params, T=z[4 * S :])
 
-    # one jvp per colour (measured: a Python loop is ~2x faster than vmap
-    # over the directions here; XLA shares the primal)
-    jv = []
-    r = None
-    for cc in range(n_c):
-        seed = jnp.asarray((colour == cc).astype(np.float32), z.dtype)[:, None]
-        r, t = jax.jvp(f, (z,), (jnp.broadcast_to(seed, z.shape),))
-        jv.append(t)
-    jvT = jnp.transpose(jnp.stack(jv), (2, 0, 1))  # (N, C, R)
+    # the colours' directions batched with vmap (the primal is computed once;
+    # a Python loop of jvps ran ~2x faster but compiled ~10x slower under
+    # reverse-mode differentiation of the solver)
+    seeds = (colour[None, :] == np.arange(n_c)[:, None]).astype(np.float32)  # (C, 5S)
+    tangents = jnp.broadcast_to(jnp.asarray(seeds, z.dtype)[:, :, None], seeds.shape + z.shape[-1:])
+    r, jv = jax.vmap(lambda t: jax.jvp(f, (z,), (t,)), out_axes=(None, 0))(tangents)  # (R, N), (C, R, N)
+    jvT = jnp.transpose(jv, (2, 0, 1))  # (N, C, R)
     Jz = jnp.take(jvT, jnp.asarray(colour), axis=1) * jnp.asarray(pat.T, z.dtype)[None]  # (N, 5 S, R)
     J = jnp.concatenate([Jz[:, : 3 * S], Jz[:, 3 * S : 4 * S] + _rev_cumsum(Jz[:, 4 * S :], 1)], axis=1)
     return r, J
