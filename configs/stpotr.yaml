@@ -40,5 +40,6 @@ data:
   future: 20
   stride: 1
   reference: last
+  canonical: none          # model-frame heading: none (world axes, paper) | facing | velocity
   val_fraction: 0.1
   test_fraction: 0.2

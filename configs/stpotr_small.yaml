@@ -42,5 +42,6 @@ data:
   future: 20
   stride: 2
   reference: last
+  canonical: none          # model-frame heading: none (world axes, paper) | facing | velocity
   val_fraction: 0.1
   test_fraction: 0.2

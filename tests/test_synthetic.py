@@ -241,3 +241,67 @@ def test_errors(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         synthetic(**args)
+
+
+# ----------------------------------------------------------------------------- walking along given paths
+
+
+def _arc_path(seconds=14.0, fps=2.5, radius=4.0, speed=1.2, stop=None):
+    """A quarter-circle-ish arc at ``speed`` m/s (optionally standing during ``stop=(t0, t1)``), (T, 2)."""
+    t = np.arange(int(seconds * fps) + 1) / fps
+    s = speed * t
+    if stop is not None:
+        t0, t1 = stop
+        s = speed * (np.minimum(t, t0) + np.maximum(t - t1, 0.0))
+    a = s / radius
+    return np.stack([radius * np.sin(a), radius * (1.0 - np.cos(a))], -1) + np.array([2.0, -1.0])
+
+
+def test_along_paths_follows_the_path_speed_and_heading():
+    from jaxfollow.data.synthetic import synthetic_along_paths
+
+    paths = [_arc_path(), _arc_path(radius=-3.0, speed=0.8), _arc_path(stop=(4.0, 7.0))]
+    clips = synthetic_along_paths(paths, seconds=6.0, seed=3)
+    # 14 s at 2.5 Hz = 35 intervals; 6 s pieces = 15 intervals: two pieces per path
+    assert [c.name for c in clips] == [f"path_{i:04d}_{j:02d}" for i in range(3) for j in range(2)]
+    assert {c.subject for c in clips} == {"path_0000", "path_0001", "path_0002"}
+    for c in clips:
+        assert c.joints.shape == (60, 17, 3) and c.fps == 10.0 and c.action == "path"
+        assert np.isfinite(c.joints).all()
+        bones = sk.bone_lengths(c.joints)
+        np.testing.assert_allclose(bones, bones[:1].repeat(len(bones), 0), atol=1e-4)
+    for c in clips:
+        i, j = int(c.name[5:9]), int(c.name[10:])
+        piece = paths[i][j * 15:j * 15 + 16]
+        hip = c.joints[::4, sk.ROOT, :2]  # 10 Hz -> 2.5 Hz
+        assert np.linalg.norm(hip - piece[: len(hip)], axis=1).max() < 0.25, c.name
+    # it faces where it walks on the arc (not while standing)
+    c = clips[0]
+    vel = np.diff(c.joints[:, sk.ROOT, :2], axis=0)
+    heading = np.arctan2(vel[:, 1], vel[:, 0])
+    facing = sk.facing_yaw(c.joints[1:])
+    assert np.median(_angle_diff(heading, facing)) < 0.25
+    # speeds: 1.2 m/s on path 0, standing for part of path 2's first piece
+    speed = lambda c: np.linalg.norm(np.diff(c.joints[:, sk.ROOT, :2], axis=0), axis=1) * 10  # noqa: E731
+    assert abs(np.median(speed(clips[0])) - 1.2) < 0.1
+    assert np.mean(speed(clips[4]) < 0.15) > 0.2
+    again = synthetic_along_paths(paths, seconds=6.0, seed=3)
+    np.testing.assert_array_equal(again[2].joints, clips[2].joints)
+    assert len(synthetic_along_paths(paths, seconds=6.0, max_clips=4)) == 4
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (dict(paths=[np.zeros((40, 3))]), r"\(T, 2\)"),
+        (dict(paths=[np.full((40, 2), np.nan)]), "NaN"),
+        (dict(paths=[np.zeros((5, 2))]), "long enough"),
+        (dict(paths=[np.zeros((40, 2))], path_fps=0.0), "path_fps"),
+        (dict(paths=[np.zeros((40, 2))], max_clips=0), "max_clips"),
+    ],
+)
+def test_along_paths_errors(args, match):
+    from jaxfollow.data.synthetic import synthetic_along_paths
+
+    with pytest.raises(ValueError, match=match):
+        synthetic_along_paths(seconds=6.0, **args)

@@ -4,8 +4,8 @@ import pytest
 
 from jaxfollow import skeleton as sk
 from jaxfollow.data import MotionClip, resample
-from jaxfollow.data.windows import (NormStats, WindowIterator, augment, from_model_frame, split_clips,
-                                    to_model_frame, windows)
+from jaxfollow.data.windows import (CANONICAL, NormStats, WindowIterator, augment, canonical_yaw, from_model_frame,
+                                    split_clips, to_model_frame, windows)
 from conftest import walking_joints
 
 
@@ -40,6 +40,69 @@ def test_model_frame_last_and_first_reference_roundtrip():
     np.testing.assert_allclose(bf.traj_past[:, 0], 0, atol=1e-6)
     with pytest.raises(ValueError, match="reference"):
         to_model_frame(past, fut, reference="middle")
+
+
+def _turning_windows(seed=0, n=12):
+    """Windows of a walker on a curve, randomly placed, yawed and mirrored (not axis-aligned)."""
+    past, fut = windows([MotionClip(walking_joints(60, 1.2), name="w", subject="w")], stride=3)
+    k = jax.random.key(seed)
+    past, fut = augment(past, fut, k)
+    # a gentle left turn over the future, so the trajectory is not a straight line
+    t = np.arange(fut.shape[1])[None, :, None]
+    fut = np.asarray(fut).copy()
+    fut[..., 1] += 0.01 * t**2 / 20 * np.cos(np.arange(fut.shape[0]))[:, None, None]
+    return np.asarray(past)[:n] + np.array([3.0, -2.0, 0.0], np.float32), fut[:n] + np.array([3.0, -2.0, 0.0], np.float32)
+
+
+@pytest.mark.parametrize("canonical", CANONICAL)
+def test_canonical_frame_roundtrips(canonical):
+    past, fut = _turning_windows()
+    for xp_past, xp_fut in ((past, fut), (jax.numpy.asarray(past), jax.numpy.asarray(fut))):
+        b = to_model_frame(xp_past, xp_fut, canonical=canonical)
+        back = from_model_frame(b.traj_future, b.pose_future, b.origin, b.yaw)
+        np.testing.assert_allclose(np.asarray(back), fut, atol=2e-5)
+        back_p = from_model_frame(b.traj_past, b.pose_past, b.origin, b.yaw)
+        np.testing.assert_allclose(np.asarray(back_p), past, atol=2e-5)
+        np.testing.assert_allclose(np.asarray(b.traj_past[:, -1]), 0, atol=1e-6)
+
+
+@pytest.mark.parametrize("canonical", ["facing", "velocity"])
+def test_canonical_frame_is_rotation_invariant_and_faces_plus_x(canonical):
+    past, fut = _turning_windows(seed=1)
+    b = to_model_frame(past, fut, canonical=canonical)
+    angle = np.linspace(-3.0, 3.0, past.shape[0]).astype(np.float32)[:, None, None]
+    pivot = np.array([-1.0, 4.0, 0.0], np.float32)
+    rp = sk.rotate_yaw(past - pivot, angle) + pivot
+    rf = sk.rotate_yaw(fut - pivot, angle) + pivot
+    r = to_model_frame(rp, rf, canonical=canonical)
+    # the same windows seen from any direction give the same model-frame input and target
+    for a, c in ((b.traj_past, r.traj_past), (b.pose_past, r.pose_past), (b.traj_future, r.traj_future),
+                 (b.pose_future, r.pose_future)):
+        np.testing.assert_allclose(np.asarray(c), np.asarray(a), atol=2e-5)
+    d = np.angle(np.exp(1j * (np.asarray(r.yaw) - np.asarray(b.yaw) - angle[:, 0, 0])))
+    np.testing.assert_allclose(d, 0, atol=1e-5)
+    # in the canonical frame the person faces / walks along +x
+    if canonical == "facing":
+        last = sk.merge_hip(np.zeros((past.shape[0], 3), np.float32), np.asarray(b.pose_past[:, -1]))
+        np.testing.assert_allclose(sk.facing_yaw(last), 0, atol=1e-5)
+    else:
+        disp = b.traj_past[:, -1] - b.traj_past[:, 0]
+        assert np.all(disp[:, 0] > 0.3) and np.all(np.abs(disp[:, 1]) < 1e-4)
+    # without a canonical frame the world axes stay (the model input rotates with the person)
+    n0 = to_model_frame(past, fut)
+    n1 = to_model_frame(rp, rf)
+    assert np.abs(np.asarray(n1.traj_future) - np.asarray(n0.traj_future)).max() > 0.1
+    np.testing.assert_array_equal(np.asarray(n0.yaw), 0)
+
+
+def test_canonical_velocity_falls_back_to_facing_when_standing():
+    past, fut = _turning_windows(seed=2)
+    still = np.repeat(past[:, -1:], past.shape[1], axis=1)  # no hip motion at all
+    np.testing.assert_allclose(canonical_yaw(still, "velocity"), canonical_yaw(still, "facing"), atol=1e-5)
+    with pytest.raises(ValueError, match="canonical"):
+        canonical_yaw(past, "heading")
+    with pytest.raises(ValueError, match="canonical"):
+        to_model_frame(past, fut, canonical="north")
 
 
 def test_augment_keeps_reference_hip_bones_and_relative_motion():

@@ -8,7 +8,8 @@
 The history is world-frame joints in metres (z-up, the 17-joint order of
 ``jaxfollow.skeleton``), 10 Hz; the prediction comes back in the same frame
 (thesis §2.3: the model predicts the hip trajectory and the hip-relative pose
-relative to the last observed hip; ``predict`` undoes that and the
+relative to the last observed hip, turned to the person's heading when the
+config's ``data.canonical`` says so; ``predict`` undoes that and the
 normalisation).  Each input shape is compiled once and cached on the
 predictor.
 """
@@ -121,9 +122,10 @@ class Predictor:
         from jaxfollow.data.windows import from_model_frame, to_model_frame
 
         ns = self.norm_stats
-        b = ns.normalize(to_model_frame(history, None, self.config["data"].get("reference", "last")))
+        d = self.config["data"]
+        b = ns.normalize(to_model_frame(history, None, d.get("reference", "last"), d.get("canonical", "none") or "none"))
         traj_n, pose_n = self.task.predict(params, batch_stats, b.traj_past, b.pose_past)
-        return from_model_frame(ns.denormalize_traj(traj_n), ns.denormalize_pose(pose_n), b.origin)
+        return from_model_frame(ns.denormalize_traj(traj_n), ns.denormalize_pose(pose_n), b.origin, b.yaw)
 
     def compiled(self, shape: tuple[int, ...]):
         """The compiled ``history -> joints`` function for one input shape (cached here)."""

@@ -212,6 +212,124 @@ def synthetic_with_info(
     return clips, info
 
 
+def synthetic_along_paths(
+    paths: Sequence[np.ndarray],
+    seconds: float = 10.0,
+    seed: int = 0,
+    path_fps: float = 2.5,
+    max_clips: int | None = None,
+    fps: float = TARGET_FPS,
+    smooth_s: float = 0.4,
+) -> list[MotionClip]:
+    """The procedural body walking along given ground paths (e.g. real pedestrian tracks).
+
+    Each path is cut into consecutive pieces of ``seconds``; the walker of a
+    piece follows the piece's speed ``v(t)`` and heading: the path is
+    interpolated (cubic) to the internal rate, its velocity smoothed with a
+    Gaussian of ``smooth_s`` seconds (annotation jitter), and ``v`` and the
+    yaw rate ``omega`` fed to the same gait simulation as :func:`synthetic`
+    (speed clipped to 0-1.8 m/s; the yaw rate fades out below 0.3 m/s, where
+    a track's direction is noise, and is clipped to 1.5 rad/s).  So the clip
+    has the path's real turns, stops and speed changes with a gait that
+    matches them (the path is re-integrated from ``v`` and ``omega``: it
+    follows the track's shape, not exactly its points).  Used with the
+    ETH/UCY tracks the project carries (thesis §3.2.3).
+
+    Args:
+      paths: ground paths ``(T_i, 2)`` metres at ``path_fps`` Hz.
+      seconds: length of each clip (pieces shorter than this are dropped).
+      seed: body, gait phase and standing movements per clip.
+      path_fps: sampling rate of ``paths`` (ETH/UCY annotations: 2.5 Hz).
+      max_clips: keep at most this many pieces (evenly spread over all).
+      fps: output frame rate.
+      smooth_s: standard deviation of the velocity smoothing, seconds.
+    Returns:
+      ``list[MotionClip]`` named ``path_{i:04d}_{j:02d}`` (path ``i``, piece
+      ``j``), ``subject=f"path_{i:04d}"`` (pieces of one track stay in one
+      split), ``action="path"``.
+    Raises:
+      ValueError: bad arguments, a path not ``(T, 2)`` / not finite, or no
+        path long enough for one clip.
+    """
+    _, n_frames, seed, _, fps = _validate(1, seconds, seed, None, fps)
+    if not (math.isfinite(float(path_fps)) and path_fps > 0):
+        raise ValueError(f"path_fps must be a positive number, got {path_fps!r}")
+    if smooth_s < 0:
+        raise ValueError(f"smooth_s must be >= 0, got {smooth_s}")
+    k = max(1, int(math.ceil(_MIN_SIM_RATE / fps - 1e-9)))
+    dt = 1.0 / (fps * k)
+    n_pre = int(round(_PAD_S / dt))
+    n_int = n_pre + (n_frames - 1) * k + 1 + n_pre
+    duration = n_frames / fps
+    t_int = (np.arange(n_int) - n_pre) * dt
+    out_idx = n_pre + k * np.arange(n_frames)
+    piece_len = int(math.ceil(duration * path_fps)) + 1  # path samples covering one clip
+    pieces = []
+    for i, path in enumerate(paths):
+        path = np.asarray(path, dtype=np.float64)
+        if path.ndim != 2 or path.shape[1] != 2:
+            raise ValueError(f"path {i} must have shape (T, 2), got {path.shape}")
+        if not np.isfinite(path).all():
+            raise ValueError(f"path {i} contains NaN/inf")
+        for j in range((path.shape[0] - 1) // (piece_len - 1)):
+            lo = j * (piece_len - 1)
+            pieces.append((i, j, path[lo:lo + piece_len]))
+    if not pieces:
+        raise ValueError(f"no path is long enough for one clip of {seconds} s ({piece_len} samples at {path_fps} Hz)")
+    if max_clips is not None:
+        if max_clips < 1:
+            raise ValueError(f"max_clips must be >= 1, got {max_clips}")
+        if len(pieces) > max_clips:
+            pieces = [pieces[q] for q in np.linspace(0, len(pieces) - 1, max_clips).astype(int)]
+    controls, fidgets, bodies, names = [], [], [], []
+    for i, j, piece in pieces:
+        rng = np.random.default_rng([seed, i, j, len(KINDS)])
+        c = _path_controls(piece, path_fps, t_int, smooth_s)
+        c["phase0"] = rng.uniform(0.0, 1.0)
+        controls.append(c)
+        bodies.append(_draw_body(rng))
+        fidgets.append(_fidget(rng, t_int[out_idx]))
+        names.append((i, j))
+    joints = np.empty((len(pieces), n_frames, sk.NUM_JOINTS, 3), dtype=np.float32)
+    for lo in range(0, len(pieces), _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        body = {key: np.array([b[key] for b in bodies[sl]], dtype=np.float64) for key in bodies[0]}
+        joints[sl] = _simulate(controls[sl], fidgets[sl], body, dt, n_pre, out_idx)
+    return [
+        MotionClip(joints=joints[q], fps=float(fps), name=f"path_{i:04d}_{j:02d}", subject=f"path_{i:04d}", action="path")
+        for q, (i, j) in enumerate(names)
+    ]
+
+
+def _path_controls(piece: np.ndarray, path_fps: float, t: np.ndarray, smooth_s: float) -> dict:
+    """Speed and yaw rate at internal times ``t`` (s, 0 = first clip frame) following ``piece (n, 2)``.
+
+    Times outside the piece hold its end velocities (the padding simulated
+    before and after a clip).
+    """
+    from scipy.interpolate import CubicSpline
+    from scipy.ndimage import gaussian_filter1d
+
+    tp = np.arange(piece.shape[0]) / path_fps
+    spline = CubicSpline(tp, piece, axis=0)
+    dt = float(t[1] - t[0]) if t.size > 1 else 1.0
+    tc = np.clip(t, 0.0, tp[-1])
+    vel = spline(tc, 1)  # (Ti, 2) m/s
+    if smooth_s > 0:
+        vel = gaussian_filter1d(vel, smooth_s / dt, axis=0, mode="nearest")
+    speed = np.hypot(vel[:, 0], vel[:, 1])
+    psi = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]))
+    moving = _smoothstep(speed / 0.3)
+    omega = np.clip(np.gradient(psi, dt) * moving, -1.5, 1.5)
+    c = _base(t)
+    c["v"] = np.clip(speed, 0.0, SPEED_RANGE[1])
+    c["omega"] = omega
+    i0 = int(np.argmin(np.abs(t)))
+    c["start_xy"] = piece[0].copy()
+    c["start_heading"] = float(psi[i0])
+    return c
+
+
 # --------------------------------------------------------------------------
 # argument checks
 # --------------------------------------------------------------------------

@@ -10,7 +10,8 @@ Flow::
 
     clips --windows()--> past (W, 5, 17, 3), future (W, 20, 17, 3)   world frame
           --augment()--> same, randomly yawed / mirrored about the reference hip
-          --to_model_frame()--> WindowBatch (trajectory + pose, reference hip at 0)
+          --to_model_frame()--> WindowBatch (trajectory + pose, reference hip at 0,
+                                 optionally turned so the heading is +x: data.canonical)
           --NormStats.normalize()--> normalised WindowBatch for the network
 """
 
@@ -103,6 +104,10 @@ class WindowBatch:
       traj_future: ``(B, F, 3)``.
       pose_future: ``(B, F, 16, 3)``.
       origin: ``(B, 3)`` world position of the reference hip, m.
+      yaw: ``(B,)`` radians: the model frame is the world frame translated by
+        ``-origin`` and then rotated about z by ``-yaw`` (the heading of the
+        canonical frame, see :func:`canonical_yaw`; zeros for
+        ``canonical="none"``).  ``None`` in hand-built batches means 0.
     """
 
     traj_past: jax.Array
@@ -110,10 +115,23 @@ class WindowBatch:
     traj_future: jax.Array
     pose_future: jax.Array
     origin: jax.Array
+    yaw: jax.Array | None = None
 
     @property
     def batch_size(self) -> int:
         return int(self.traj_past.shape[0])
+
+
+#: Model-frame orientations (``data.canonical``): ``none`` keeps the world axes;
+#: ``facing`` turns the body's facing direction at the reference frame
+#: (:func:`jaxfollow.skeleton.facing_yaw`) to +x; ``velocity`` turns the hip's
+#: horizontal displacement over the observed frames to +x, falling back
+#: smoothly to the facing direction when the person barely moves.
+CANONICAL = ("none", "facing", "velocity")
+
+#: ``velocity`` canonical frame: below this hip displacement over the history
+#: (metres) the facing direction dominates the heading.
+_VELOCITY_BLEND_M = 0.05
 
 
 def _reference_index(reference: str, past_len: int) -> int:
@@ -124,7 +142,46 @@ def _reference_index(reference: str, past_len: int) -> int:
     raise ValueError(f"reference must be 'last' or 'first', got {reference!r}")
 
 
-def to_model_frame(past, future=None, reference: str = "last") -> WindowBatch:
+def canonical_yaw(past, canonical: str = "none", reference: str = "last"):
+    """Heading (radians about z) of the model frame for each history.
+
+    Args:
+      past: ``(..., P, 17, 3)`` observed joints, world frame, metres.
+      canonical: one of :data:`CANONICAL`.
+      reference: which observed frame the facing direction is taken at.
+    Returns:
+      ``(...)`` angles; rotating the history by ``-yaw`` about the reference
+      hip puts the heading on +x.  The map is rotation-equivariant: histories
+      rotated by ``a`` about z get ``yaw + a`` (mod 2 pi).
+    Raises:
+      ValueError: unknown ``canonical`` or ``reference``.
+    """
+    xp = skeleton._namespace(past)
+    ref = _reference_index(reference, past.shape[-3])
+    if canonical == "none":
+        return xp.zeros(past.shape[:-3], past.dtype)
+    if canonical not in CANONICAL:
+        raise ValueError(f"data.canonical must be one of {CANONICAL}, got {canonical!r}")
+    face = skeleton.facing_yaw(past[..., ref, :, :])
+    if canonical == "facing":
+        return face
+    hip = past[..., skeleton.ROOT, :2]
+    d = hip[..., -1, :] - hip[..., 0, :]  # (..., 2) displacement over the history
+    hx = d[..., 0] + _VELOCITY_BLEND_M * xp.cos(face)
+    hy = d[..., 1] + _VELOCITY_BLEND_M * xp.sin(face)
+    return xp.arctan2(hy, hx)
+
+
+def _rotate(points, yaw, xp):
+    """Rotate ``(B, ..., 3)`` points about z by ``yaw (B,)`` radians."""
+    c, s = xp.cos(yaw), xp.sin(yaw)
+    shape = c.shape + (1,) * (points.ndim - 1 - c.ndim)
+    c, s = c.reshape(shape), s.reshape(shape)
+    x, y = points[..., 0], points[..., 1]
+    return xp.stack([c * x - s * y, s * x + c * y, points[..., 2]], axis=-1)
+
+
+def to_model_frame(past, future=None, reference: str = "last", canonical: str = "none") -> WindowBatch:
     """World joints -> :class:`WindowBatch` relative to the reference hip.
 
     Args:
@@ -133,10 +190,17 @@ def to_model_frame(past, future=None, reference: str = "last") -> WindowBatch:
         ``(B, 0, ...)`` are stored).
       reference: ``"last"`` (hip at the last observed frame, default) or
         ``"first"`` (first observed frame, as the published STPOTR).
+      canonical: orientation of the model frame (:data:`CANONICAL`):
+        ``"none"`` keeps the world axes (the published STPOTR); ``"facing"``
+        / ``"velocity"`` rotate every window about z so that the person's
+        heading is +x (:func:`canonical_yaw`), which removes the walking
+        direction from what the network has to learn.  The angle is stored
+        in ``WindowBatch.yaw`` for :func:`from_model_frame`.
     """
     xp = skeleton._namespace(past)
     ref = _reference_index(reference, past.shape[-3])
     origin = past[..., ref, skeleton.ROOT, :]
+    yaw = canonical_yaw(past, canonical, reference)
     traj_p, pose_p = skeleton.split_hip(past)
     if future is None:
         shape = past.shape[:-3]
@@ -145,22 +209,34 @@ def to_model_frame(past, future=None, reference: str = "last") -> WindowBatch:
     else:
         traj_f, pose_f = skeleton.split_hip(future)
         traj_f = traj_f - origin[..., None, :]
+    traj_p = traj_p - origin[..., None, :]
+    if canonical != "none":
+        traj_p, pose_p = _rotate(traj_p, -yaw, xp), _rotate(pose_p, -yaw, xp)
+        if future is not None:
+            traj_f, pose_f = _rotate(traj_f, -yaw, xp), _rotate(pose_f, -yaw, xp)
     return WindowBatch(
-        traj_past=traj_p - origin[..., None, :],
+        traj_past=traj_p,
         pose_past=pose_p,
         traj_future=traj_f,
         pose_future=pose_f,
         origin=origin,
+        yaw=yaw,
     )
 
 
-def from_model_frame(trajectory, pose, origin):
+def from_model_frame(trajectory, pose, origin, yaw=None):
     """Model-frame trajectory ``(..., T, 3)`` and pose ``(..., T, 16, 3)`` -> world joints.
 
     ``origin`` ``(..., 3)`` is the reference hip the batch was made relative
-    to; extra sample axes between batch and time broadcast (``(B, N, T, ...)``
-    with origin ``(B, 1, 3)``).
+    to and ``yaw`` ``(...)`` (radians, ``None`` = 0) the heading of its
+    canonical frame (``WindowBatch.origin`` / ``.yaw``); extra sample axes
+    between batch and time broadcast (``(B, N, T, ...)`` with origin
+    ``(B, 1, 3)`` and yaw ``(B, 1)``).
     """
+    if yaw is not None:
+        xp = skeleton._namespace(pose)
+        trajectory = _rotate(trajectory, yaw, xp)
+        pose = _rotate(pose, yaw, xp)
     return skeleton.merge_hip(trajectory + origin[..., None, :], pose)
 
 

@@ -67,6 +67,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "synthetic_seed": 0,
         "synthetic_clips": 32,
         "synthetic_seconds": 20.0,
+        "canonical": "none",  # model frame yaw: none | facing | velocity (data.windows.canonical_yaw)
+        "path_seconds": 6.0,  # length of the clips the `paths` data spec walks along the ETH/UCY tracks, s
     },
 }
 

@@ -5,6 +5,10 @@ Specs (combine with commas or repeat the flag)::
     synthetic            the embedded procedural generator, data.synthetic_clips clips
     synthetic:N          N synthetic clips
     cmu                  the CMU clips the project carries (data.embedded_cmu)
+    paths                the procedural body walking along the ETH/UCY pedestrian tracks the
+                         project carries (real turns, stops and speed changes; pieces of
+                         data.path_seconds, default 6 s; data.synthetic_seed)
+    paths:N              at most N such clips
     h36m:PATH            a Human3.6M positions file: S1 S5 S6 S7 S8 train, S9 S11 test
                          (thesis §2.3.2.1); validation clips are drawn from the train subjects
     bvh:DIR              every BVH file in DIR
@@ -27,9 +31,12 @@ import numpy as np
 
 from jaxfollow import data as jdata
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.data.windows import NormStats, WindowBatch, WindowIterator, augment, to_model_frame, windows
+from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, to_model_frame, windows
 
-KINDS = ("synthetic", "cmu", "h36m", "bvh")
+KINDS = ("synthetic", "cmu", "h36m", "bvh", "paths")
+
+#: Default length (s) of one ``paths`` clip (``data.path_seconds``).
+PATH_SECONDS = 6.0
 
 
 def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]:
@@ -50,16 +57,16 @@ def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]
             kind = kind.strip().lower()
             arg = arg.strip() or None
             if kind not in KINDS:
-                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, cmu, h36m:PATH, bvh:DIR")
+                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, paths, paths:N, cmu, h36m:PATH, bvh:DIR")
             if kind in ("h36m", "bvh") and arg is None:
                 raise ValueError(f"data source {spec!r} needs a path: {kind}:PATH")
             if kind == "cmu" and arg is not None:
                 raise ValueError(f"data source {spec!r}: 'cmu' takes no argument (use bvh:DIR for a folder)")
-            if kind == "synthetic" and arg is not None:
+            if kind in ("synthetic", "paths") and arg is not None:
                 try:
                     n = int(arg)
                 except ValueError:
-                    raise ValueError(f"data source {spec!r}: synthetic:N needs an integer number of clips") from None
+                    raise ValueError(f"data source {spec!r}: {kind}:N needs an integer number of clips") from None
                 if n < 1:
                     raise ValueError(f"data source {spec!r}: number of clips must be >= 1")
             out.append((kind, arg))
@@ -102,6 +109,8 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
     if kind == "synthetic":
         n = int(arg) if arg else int(data_cfg.get("synthetic_clips", 32))
         clips = jdata.synthetic(n_clips=n, seconds=float(data_cfg.get("synthetic_seconds", 20.0)), seed=int(data_cfg.get("synthetic_seed", 0)))
+    elif kind == "paths":
+        clips = _path_clips(int(arg) if arg else None, data_cfg)
     elif kind == "cmu":
         clips = jdata.embedded_cmu()
     else:  # bvh
@@ -118,6 +127,19 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
         train = [c for c in clips if c.name not in named_test | named_val]
         return train, val, test
     return tuple(jdata.split_clips(clips, val_f, test_f, seed, by=by))
+
+
+def _path_clips(max_clips: int | None, data_cfg: Mapping) -> list[MotionClip]:
+    """The ``paths`` source: synthetic walkers on the carried ETH/UCY tracks (thesis §3.2.3 data)."""
+    import importlib.resources
+
+    from jaxfollow.data.synthetic import synthetic_along_paths
+    from jaxfollow.follow.scenarios import load_eth_ucy
+
+    seconds = float(data_cfg.get("path_seconds", PATH_SECONDS))
+    with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as folder:
+        tracks = load_eth_ucy(folder, min_seconds=seconds)
+    return synthetic_along_paths(tracks, seconds=seconds, seed=int(data_cfg.get("synthetic_seed", 0)), max_clips=max_clips)
 
 
 def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
@@ -147,7 +169,8 @@ class MotionPipeline:
     (``train.augment``: random yaw, mirroring), Gaussian noise of
     ``train.input_noise_std`` metres on the observed joints (robustness to
     pose-estimator noise, thesis §3.3.1), the model frame
-    (``data.reference``) and normalisation.
+    (``data.reference``; ``data.canonical`` turns each window so the person's
+    heading is +x) and normalisation.
 
     Normalisation statistics come from the training windows only (augmented
     once with a fixed key when augmentation is on, so the statistics match
@@ -165,6 +188,9 @@ class MotionPipeline:
         d, t = config["data"], config["train"]
         self.past_len, self.future_len = int(d["past"]), int(d["future"])
         self.reference = d.get("reference", "last")
+        self.canonical = d.get("canonical", "none") or "none"
+        if self.canonical not in CANONICAL:
+            raise ValueError(f"data.canonical must be one of {CANONICAL}, got {self.canonical!r}")
         self.batch_size = int(t["batch_size"])
         aug = t.get("augment") or {}
         self.yaw, self.mirror = bool(aug.get("yaw", False)), bool(aug.get("mirror", False))
@@ -188,7 +214,7 @@ class MotionPipeline:
             if self.yaw or self.mirror:
                 aug = jax.jit(lambda p, f, k: augment(p, f, k, self.yaw, self.mirror, self.reference))
                 sp, sf = aug(sp, sf, jax.random.PRNGKey(seed + 2))
-            norm_stats = NormStats.from_batch(to_model_frame(np.asarray(sp), np.asarray(sf), self.reference))
+            norm_stats = NormStats.from_batch(to_model_frame(np.asarray(sp), np.asarray(sf), self.reference, self.canonical))
         self.norm_stats = norm_stats
         self._val = []
         if clips_val:
@@ -222,12 +248,12 @@ class MotionPipeline:
             past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference)
         if self.noise_std > 0:
             past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
-        return self.norm_stats.normalize(to_model_frame(past, future, self.reference))
+        return self.norm_stats.normalize(to_model_frame(past, future, self.reference, self.canonical))
 
     def prepare_eval(self, host_batch) -> WindowBatch:
         """Validation batch: model frame and normalisation only (pure, jittable)."""
         past, future = host_batch
-        return self.norm_stats.normalize(to_model_frame(jnp.asarray(past), jnp.asarray(future), self.reference))
+        return self.norm_stats.normalize(to_model_frame(jnp.asarray(past), jnp.asarray(future), self.reference, self.canonical))
 
     def example(self) -> tuple[np.ndarray, np.ndarray]:
         """A host batch of the training shape; ``prepare_eval(example())`` is what ``Task.init`` gets."""
@@ -239,4 +265,5 @@ class MotionPipeline:
 
     def describe(self) -> dict[str, Any]:
         return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,
-                "augment": {"yaw": self.yaw, "mirror": self.mirror}, "input_noise_std": self.noise_std}
+                "augment": {"yaw": self.yaw, "mirror": self.mirror}, "input_noise_std": self.noise_std,
+                "canonical": self.canonical}
