@@ -9,6 +9,14 @@ checked against the JAX world first).
 
     .venv/bin/python benchmarks/world_throughput.py --out runs/bench/world.json
     .venv/bin/python benchmarks/world_throughput.py --quick      # small sizes only
+    .venv/bin/python benchmarks/world_throughput.py --host-devices 2   # batch sharded over 2 CPU devices
+
+By default jax sees one CPU device (XLA still splits some loops over two
+threads); ``--host-devices N`` sets ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
+before jax starts, and the episodes are then sharded over the N devices
+(``world.shard``), one thread each.  Besides wall-clock env-steps/s (best of
+``--repeats``) each row records the process CPU time per env-step, which is
+less disturbed by other work on a shared machine.
 
 Numbers depend on the machine and on what else runs on it; the JSON records
 the device and the settings.
@@ -20,14 +28,31 @@ import argparse
 import json
 import os
 import platform
+import sys
 import time
 
-import jax
-import jax.numpy as jnp
-import numpy as np
 
-from jaxfollow.follow import scenarios, world
-from jaxfollow.follow.obs import ANGLE_SCALE, POS_SCALE, VEL_SCALE
+def _host_devices(argv) -> int:
+    """``--host-devices N`` from the command line (0 when absent); read before jax is imported."""
+    for i, a in enumerate(argv):
+        if a == "--host-devices" and i + 1 < len(argv):
+            return int(argv[i + 1])
+        if a.startswith("--host-devices="):
+            return int(a.split("=", 1)[1])
+    return 0
+
+
+if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 0:
+    os.environ["XLA_FLAGS"] = (
+        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_host_devices(sys.argv[1:])}"
+    ).strip()
+
+import jax  # noqa: E402  (after XLA_FLAGS)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+from jaxfollow.follow import scenarios, world  # noqa: E402
+from jaxfollow.follow.obs import ANGLE_SCALE, POS_SCALE, VEL_SCALE  # noqa: E402
 
 
 def _scenarios(B: int, steps: int):
@@ -64,12 +89,13 @@ def time_jax(cfg, B, steps, repeats, shard=True):
     out = run(state)
     jax.block_until_ready(out)
     compile_s = time.perf_counter() - t0
-    best = float("inf")
+    best = best_cpu = float("inf")
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         jax.block_until_ready(run(state))
         best = min(best, time.perf_counter() - t0)
-    return B * steps / best, compile_s
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    return B * steps / best, compile_s, best_cpu / (B * steps) * 1e9
 
 
 # ----------------------------------------------------------------------------- numpy reference world
@@ -186,6 +212,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="sizes 1, 64, 1024 and 20 steps")
     ap.add_argument("--no-planner", action="store_true")
     ap.add_argument("--out", default=None, help="write JSON here")
+    ap.add_argument("--host-devices", type=int, default=0,
+                    help="expose N CPU devices (XLA_FLAGS, set before jax starts) and shard the episodes over them")
     args = ap.parse_args(argv)
     if args.quick:
         args.sizes, args.steps = [1, 64, 1024], 20
@@ -202,9 +230,10 @@ def main(argv=None):
     rows = []
     for mode, cfg in modes.items():
         for B in (psizes if "optimiser," in mode and "goal" in mode else args.sizes):
-            sps, comp = time_jax(cfg, B, args.steps, args.repeats)
-            rows.append({"mode": mode, "episodes": B, "steps_per_s": sps, "compile_s": comp})
-            print(f"{mode:40s} B={B:6d}  {sps:14,.0f} env-steps/s  (compile {comp:.1f} s)", flush=True)
+            sps, comp, cpu_ns = time_jax(cfg, B, args.steps, args.repeats)
+            rows.append({"mode": mode, "episodes": B, "steps_per_s": sps, "compile_s": comp, "cpu_ns_per_step": cpu_ns})
+            print(f"{mode:40s} B={B:6d}  {sps:14,.0f} env-steps/s  {cpu_ns:8.1f} CPU-ns/env-step  (compile {comp:.1f} s)",
+                  flush=True)
     np_cfg = modes["velocity (no optimiser), noiseless"]
     ref = {
         "python_loop_B16": python_loop(np_cfg, 16, args.steps),
@@ -212,10 +241,11 @@ def main(argv=None):
     }
     best_jax = max(r["steps_per_s"] for r in rows if r["mode"].startswith("velocity (no optimiser), noiseless"))
     print()
-    print("| mode | episodes | env-steps/s |")
-    print("|---|---|---|")
+    print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}")
+    print("| mode | episodes | env-steps/s | CPU-ns/env-step |")
+    print("|---|---|---|---|")
     for r in rows:
-        print(f"| {r['mode']} | {r['episodes']} | {r['steps_per_s']:,.0f} |")
+        print(f"| {r['mode']} | {r['episodes']} | {r['steps_per_s']:,.0f} | {r['cpu_ns_per_step']:.0f} |")
     print(f"| plain Python loop (numpy, one episode at a time) | 16 | {ref['python_loop_B16']:,.0f} |")
     print(f"| numpy vectorised over episodes | 1024 | {ref['numpy_vectorised_B1024']:,.0f} |")
     print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / ref['python_loop_B16']:,.0f}x; "
@@ -227,6 +257,7 @@ def main(argv=None):
                 "rows": rows, "reference": ref, "ratio_vs_python_loop": best_jax / ref["python_loop_B16"],
                 "ratio_vs_numpy_vectorised": best_jax / ref["numpy_vectorised_B1024"], "numpy_jax_max_reward_diff": err,
                 "steps": args.steps, "devices": [str(d) for d in jax.devices()], "cpu_count": os.cpu_count(),
+                "xla_flags": os.environ.get("XLA_FLAGS", ""),
                 "machine": platform.platform(), "jax": jax.__version__,
             }, f, indent=2)
         print(f"wrote {args.out}")

@@ -152,6 +152,53 @@ def test_observation_noise():
     assert float(a.metrics.distance) == pytest.approx(1.5, abs=1e-6)
 
 
+def test_noise_draws_equal_jax_random():
+    """obs.split_key / normal_entries (unrolled threefry) give jax.random's exact numbers, any key kind."""
+    keys = jax.random.split(jax.random.PRNGKey(7), 64)
+    ref_n = jax.vmap(lambda k: jax.random.normal(k, (10,), jnp.float32))(keys)
+    got_n = jax.jit(jax.vmap(lambda k: obs_lib.normal_entries(k, 10, range(5, 10))))(keys)
+    np.testing.assert_array_equal(np.asarray(got_n), np.asarray(ref_n[:, 5:]))
+    ref_k = jax.vmap(lambda k: jax.random.split(k, 3))(keys)
+    got_k = jax.jit(jax.vmap(lambda k: jnp.stack(obs_lib.split_key(k, 3, (0, 2)))))(keys)
+    np.testing.assert_array_equal(np.asarray(got_k), np.asarray(ref_k[:, jnp.array([0, 2])]))
+    assert np.abs(np.asarray(ref_n)).max() > 1.0  # really normal draws, not zeros
+    for impl in ("threefry2x32", "rbg"):  # typed keys: the fast path and the jax.random fallback
+        k = jax.random.key(3, impl=impl)
+        np.testing.assert_array_equal(np.asarray(obs_lib.normal_entries(k, 10, [1, 7])),
+                                      np.asarray(jax.random.normal(k, (10,))[jnp.array([1, 7])]))
+        np.testing.assert_array_equal(np.asarray(jax.random.key_data(obs_lib.split_key(k, 3)[2])),
+                                      np.asarray(jax.random.key_data(jax.random.split(k, 3)[2])))
+    with pytest.raises(ValueError):
+        obs_lib.split_key(jax.random.PRNGKey(0), 3, (3,))
+
+
+def test_measure_matches_jax_random_noise():
+    """measure(): std * jax.random.normal(key, (10,)) on the person (and robot) entries, headings wrapped."""
+    key = jax.random.PRNGKey(11)
+    robot_s = jnp.array([1.0, 2.0, 3.1, 0.5, -0.2])
+    person = jnp.array([-1.0, 0.5, -3.1, 0.8, 0.3])
+    n = np.asarray(jax.random.normal(key, (10,), jnp.float32))
+    std = np.array([0.1, 0.1, 0.2, 0.1, 0.1], np.float32)
+    for on_robot in (False, True):
+        row = np.asarray(obs_lib.measure(key, robot_s, person, 0.1, 0.2, 0.1, on_robot))
+        want = np.concatenate([robot_s, person]) + np.concatenate([std if on_robot else 0 * std, std]) * n
+        want[[2, 7]] = (want[[2, 7]] + np.pi) % (2 * np.pi) - np.pi
+        np.testing.assert_allclose(row, want, atol=2e-6)
+        assert -np.pi <= row[2] < np.pi and -np.pi <= row[7] < np.pi
+
+
+def test_noisy_world_keys_follow_jax_random_split():
+    """The world's key chain is jax.random.split(key, 3)[0] per step; the noise comes from split(...)[2]."""
+    cfg = world.EnvConfig(action="velocity")
+    s0 = world.reset(jax.random.PRNGKey(0), _straight((1.5, 0.0)), cfg)
+    s1 = jax.jit(lambda s: world.step(s, jnp.zeros(2), cfg))(s0)
+    k_next, _, k_obs = jax.random.split(s0.key, 3)
+    np.testing.assert_array_equal(np.asarray(s1.key), np.asarray(k_next))
+    true_person = np.asarray(s0.scenario.person[1])
+    noise = np.asarray(jax.random.normal(k_obs, (10,)))[5:7] * cfg.noise_pos
+    np.testing.assert_allclose(np.asarray(s1.obs.person_xy), true_person[:2] + noise, atol=1e-6)
+
+
 def test_termination_lost_and_collision():
     cfg = world.EnvConfig(action="velocity", **NOISELESS)
     step = jax.jit(lambda s, a: world.step(s, a, cfg))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 from jaxfollow.follow.robot import wrap_angle
@@ -117,6 +118,94 @@ def history_vector(hist: jax.Array) -> jax.Array:
     return jnp.clip(out, -1.0, 1.0).reshape(-1)
 
 
+def push_history(hist: jax.Array, row: jax.Array) -> jax.Array:
+    """``(HISTORY, F)`` history with ``row`` ``(F,)`` as the newest frame (the oldest dropped)."""
+    return jnp.concatenate([row[None], hist[:-1]], axis=0)
+
+
+# ----------------------------------------------------------------------------- noise draws
+#
+# jax.random's threefry on CPU is lowered as a rolled 5-iteration loop, which
+# XLA cannot fuse with anything around it; per control step that loop was most
+# of the world's cost with observation noise.  The helpers below compute the
+# *same* numbers as ``jax.random.split`` / ``jax.random.normal`` (threefry-2x32,
+# the partitionable counter layout that jax uses by default) as plain unrolled
+# uint32 arithmetic, and only for the entries that are needed; with any other
+# key type or PRNG setting they fall back to ``jax.random``.
+
+_THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
+
+
+def _threefry2x32(k1, k2, x1, x2):
+    """Threefry-2x32 (20 rounds) of counters ``(x1, x2)`` under key ``(k1, k2)``; uint32, broadcasting."""
+    ks = (k1, k2, k1 ^ k2 ^ np.uint32(0x1BD11BDA))
+    x1, x2 = x1 + ks[0], x2 + ks[1]
+    for i in range(5):
+        for r in _THREEFRY_ROTATIONS[i % 2]:
+            x1 = x1 + x2
+            x2 = (x2 << np.uint32(r)) | (x2 >> np.uint32(32 - r))
+            x2 = x1 ^ x2
+        x1 = x1 + ks[(i + 1) % 3]
+        x2 = x2 + ks[(i + 2) % 3] + np.uint32(i + 1)
+    return x1, x2
+
+
+def _fast_threefry(key) -> bool:
+    """Whether ``key`` (one key) can take the unrolled path with jax.random's exact stream."""
+    if not (jax.config.jax_threefry_partitionable and jax.config.jax_default_prng_impl == "threefry2x32"):
+        return False
+    if jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key):
+        return key.shape == () and "threefry2x32" in str(jax.random.key_impl(key))
+    return key.dtype == jnp.uint32 and key.shape == (2,)
+
+
+def _words(key):
+    typed = jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key)
+    data = jax.random.key_data(key) if typed else key
+    return data[0], data[1], typed
+
+
+def split_key(key: jax.Array, num: int, which=None) -> list:
+    """``[jax.random.split(key, num)[i] for i in which]`` (all ``num`` by default), one key.
+
+    Same values as ``jax.random.split``; the unused keys are not computed.
+    """
+    which = range(num) if which is None else which
+    if not _fast_threefry(key):
+        ks = jax.random.split(key, num)
+        return [ks[i] for i in which]
+    k1, k2, typed = _words(key)
+    out = []
+    for i in which:
+        if not 0 <= i < num:
+            raise ValueError(f"split_key: index {i} outside 0..{num - 1}")
+        b1, b2 = _threefry2x32(k1, k2, np.uint32(0), np.uint32(i))
+        k = jnp.stack([b1, b2])
+        out.append(jax.random.wrap_key_data(k, impl=jax.random.key_impl(key)) if typed else k)
+    return out
+
+
+def normal_entries(key: jax.Array, num: int, which) -> jax.Array:
+    """``jax.random.normal(key, (num,), float32)[which]`` ``(len(which),)``, one key.
+
+    Same values as ``jax.random.normal``; only the entries in ``which`` (static) are drawn.
+    """
+    which = list(which)
+    if not _fast_threefry(key):
+        return jax.random.normal(key, (num,), jnp.float32)[np.asarray(which, int)]
+    if any(not 0 <= i < num for i in which):
+        raise ValueError(f"normal_entries: indices {which} outside 0..{num - 1}")
+    k1, k2, _ = _words(key)
+    b1, b2 = _threefry2x32(k1, k2, np.uint32(0), np.asarray(which, np.uint32))
+    bits = b1 ^ b2
+    # jax.random.uniform on [nextafter(-1, 0), 1), then sqrt(2) erfinv (jax.random.normal)
+    lo = np.nextafter(np.float32(-1.0), np.float32(0.0), dtype=np.float32)
+    one = np.array(1.0, np.float32)
+    u = jax.lax.bitcast_convert_type((bits >> np.uint32(9)) | one.view(np.uint32), jnp.float32) - one
+    u = jnp.maximum(lo, u * (one - lo) + lo)
+    return np.float32(np.sqrt(2)) * jax.lax.erf_inv(u)
+
+
 def measure(
     key: jax.Array | None,
     robot: jax.Array,
@@ -132,6 +221,8 @@ def measure(
     headings; ``noise_vel`` on v, w; §3.2.2.1) is added to the person, and to
     the robot too when ``noise_on_robot``.  With all noise levels the Python
     constant 0 no random numbers are drawn and ``key`` may be ``None``.
+    The draws are ``jax.random.normal(key, (10,))`` (:func:`normal_entries`;
+    the robot's five are skipped when they are not used).
     """
     row = jnp.concatenate([robot, person]).astype(jnp.float32)
     if noise_pos == 0.0 and noise_heading == 0.0 and noise_vel == 0.0:
@@ -139,6 +230,8 @@ def measure(
     if key is None:
         raise ValueError("measure: observation noise > 0 needs a PRNG key")
     std = jnp.array([noise_pos, noise_pos, noise_heading, noise_vel, noise_vel], jnp.float32)
-    std = jnp.concatenate([std if noise_on_robot else jnp.zeros(5, jnp.float32), std])
-    row = row + std * jax.random.normal(key, (10,), jnp.float32)
-    return row.at[jnp.array([2, 7])].set(wrap_angle(row[jnp.array([2, 7])]))
+    if noise_on_robot:
+        row = row + jnp.concatenate([std, std]) * normal_entries(key, 10, range(10))
+    else:  # the robot's entries of the draw have std 0: not drawn (the person's are the same numbers)
+        row = jnp.concatenate([row[:5], row[5:] + std * normal_entries(key, 10, range(5, 10))])
+    return jnp.concatenate([row[:2], wrap_angle(row[2:3]), row[3:7], wrap_angle(row[7:8]), row[8:]])

@@ -35,7 +35,9 @@ from flax import struct
 
 from jaxfollow.follow import humans, reward as reward_lib
 from jaxfollow.follow.actions import GOAL_SCALE, action_to_world_goal, velocity_action_to_cmd
-from jaxfollow.follow.obs import HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle
+from jaxfollow.follow.obs import (
+    HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
+)
 from jaxfollow.follow.robot import RobotParams, RobotState, robot_init, robot_step, wrap_angle
 from jaxfollow.follow.scenarios import Scenario
 
@@ -326,18 +328,22 @@ def step(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=No
     """
     cmd, plan = command(state, action, config, person_pred)
     if config.noisy_obs or config.noisy_robot:
-        key, k_robot, k_obs = jax.random.split(state.key, 3)
+        # = jax.random.split(state.key, 3), computing only the keys that are used (obs.split_key)
+        if config.noisy_robot:
+            key, k_robot, k_obs = split_key(state.key, 3)
+        else:
+            (key, k_obs), k_robot = split_key(state.key, 3, (0, 2)), None
     else:
         key = k_robot = k_obs = state.key
     robot = robot_step(state.robot, cmd, config.dt, config.robot, k_robot if config.noisy_robot else None)
     t = state.t + 1
     T = state.scenario.person.shape[0] - 1
     person = state.scenario.person[jnp.minimum(t, T)]
+    row = _measure(k_obs, robot, person, config)
     m = _metrics(robot.pose, person, config, t, state.scenario.length, cmd)
     r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist)
     done = term | (m.truncated > 0)
-    row = _measure(k_obs, robot, person, config)
-    hist = jnp.concatenate([row[None], state.hist[:-1]], axis=0)
+    hist = push_history(state.hist, row)
     obs = _observation(hist, robot, state.scenario, t, config)
     return WorldState(
         robot=robot, plan=plan, scenario=state.scenario, t=t, hist=hist, key=key, obs=obs,
