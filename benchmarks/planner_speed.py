@@ -3,8 +3,9 @@
 Compares, on the same random problems and in the same process,
 
 * ``lanes``: :func:`jaxfollow.follow.planner.plan_step_batch` (episodes as the
-  trailing axis of every operation; what the batched world uses), and
-* ``vmap``: ``jax.vmap(plan_step)`` (the single-episode function mapped),
+  trailing axis of the element-wise work), and
+* ``vmap``: ``jax.vmap(plan_step)`` (the single-episode function mapped; what
+  the batched world's ``step_batch`` does),
 
 and checks they agree.  Also times one unbatched call (a robot's control loop).
 

@@ -226,10 +226,13 @@ def main(argv=None):
     }
     if not args.no_planner:
         modes["goal + optimiser, obs noise"] = world.EnvConfig(action="goal")
+        # a cheaper optimiser setting (5 poses, 2 LM iterations, 2 step sizes; configs/planner.yaml keys)
+        modes["goal + optimiser K=5 it=2, obs noise"] = world.EnvConfig(
+            action="goal", planner=dict(n_poses=5, iterations=2, line_search=2))
     err = check_same_world(modes["velocity (no optimiser), noiseless"])
     rows = []
     for mode, cfg in modes.items():
-        for B in (psizes if "optimiser," in mode and "goal" in mode else args.sizes):
+        for B in (psizes if mode.startswith("goal") else args.sizes):
             sps, comp, cpu_ns = time_jax(cfg, B, args.steps, args.repeats)
             rows.append({"mode": mode, "episodes": B, "steps_per_s": sps, "compile_s": comp, "cpu_ns_per_step": cpu_ns})
             print(f"{mode:40s} B={B:6d}  {sps:14,.0f} env-steps/s  {cpu_ns:8.1f} CPU-ns/env-step  (compile {comp:.1f} s)",

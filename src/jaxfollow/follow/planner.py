@@ -40,8 +40,8 @@ fixed world goal.
 
 Everything is pure, ``jit``/``vmap``-able and differentiable (the iterations
 are unrolled through ``lax.scan``), so the command's gradient with respect to
-the goal and the person's position is available.  Single episode; batch with
-``jax.vmap``.
+the goal and the person's position is available.  :func:`plan_step` plans
+for one robot; batch it with ``jax.vmap`` or call :func:`plan_step_batch`.
 """
 
 from __future__ import annotations
@@ -288,12 +288,15 @@ class Plan:
 # Every internal function works on "lanes": arrays whose last axis runs over
 # episodes (N of them; N = 1 for a single plan).  Band quantities are
 # ``(K, N)`` (one row per pose) or ``(K - 1, N)`` (per interval), scalars per
-# episode are ``(N,)``.  XLA then vectorises every operation along the
-# episodes, and the small linear algebra of the solver (normal equations,
-# Cholesky) is unrolled over the band's few variables as element-wise
-# operations on ``(N,)`` rows instead of thousands of tiny batched matrix
-# calls.  :func:`plan_step` (one episode) and :func:`plan_step_batch` (a
-# leading batch axis) are thin wrappers around the same lanes code.
+# episode are ``(N,)``, so the element-wise work (residuals, band set-up,
+# warm start, command) runs along the episodes; the normal equations and
+# their Cholesky solve go batch-major (:func:`_lm_direction`; unrolling them
+# over the lanes was measured slower on the CPU).  :func:`plan_step` (one
+# episode) and :func:`plan_step_batch` (a leading batch axis) are thin
+# wrappers around the same lanes code.  Measured (benchmarks/planner_speed.py,
+# 2-core CPU): ``plan_step_batch`` runs at 0.85-0.93x the speed of
+# ``jax.vmap(plan_step)`` and gives the same commands (to 1e-4 m/s); the
+# rewrite's gain over the previous vmapped planner was ~1.5x.
 
 
 class _Ctx(NamedTuple):
@@ -879,14 +882,14 @@ def plan_init(robot_pose, goal, params: PlannerParams, person_xy=None, person_ve
 
 def plan_step_batch(plan: Plan, robot_pose, robot_vel, goal, person_xy, person_vel, params: PlannerParams,
                     person_pred=None):
-    """:func:`plan_step` for ``B`` episodes at once (the fast path for batched worlds).
+    """:func:`plan_step` for ``B`` episodes at once.
 
     Args as :func:`plan_step` with a leading batch axis: ``plan`` poses
     ``(B, K, 3)`` / dts ``(B, K - 1)``, ``robot_pose`` / ``goal`` ``(B, 3)``,
     ``robot_vel`` / ``person_xy`` / ``person_vel`` ``(B, 2)``, ``person_pred``
     ``(B, H, 2)`` or None.  Returns ``cmd`` ``(B, 2)`` and the new ``Plan``.
-    Same result as ``jax.vmap(plan_step)`` (tested), many times faster: the
-    episodes run as the trailing "lane" axis of every operation.
+    Same result as ``jax.vmap(plan_step)`` (tested) and about as fast (the
+    episodes run as the trailing "lane" axis; see the module notes).
     """
     robot_pose = _float(robot_pose)
     if robot_pose.ndim != 2 or robot_pose.shape[-1] != 3:
@@ -944,8 +947,8 @@ def plan_step(
       ``(cmd, plan)``: ``cmd`` ``(2,)`` = (v m/s, w rad/s) from the first
       segment of the optimised band, clipped to the limits (zero if the
       solution is not finite), and the optimised band (warm start for the
-      next call).  Many episodes: :func:`plan_step_batch` (``jax.vmap`` of
-      this function works too, but is much slower).
+      next call).  Many episodes: ``jax.vmap`` of this function (what the
+      batched world does) or :func:`plan_step_batch`.
     """
     fn = "plan_step"
     robot_pose = _check("robot_pose", robot_pose, (3,), fn)
