@@ -35,9 +35,6 @@ from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIter
 
 KINDS = ("synthetic", "cmu", "h36m", "bvh", "paths")
 
-#: Default length (s) of one ``paths`` clip (``data.path_seconds``).
-PATH_SECONDS = 6.0
-
 
 def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]:
     """``"synthetic:8,cmu"`` or ``["synthetic", "h36m:/d/x.npz"]`` -> ``[(kind, arg), ...]``.
@@ -136,7 +133,9 @@ def _path_clips(max_clips: int | None, data_cfg: Mapping) -> list[MotionClip]:
     from jaxfollow.data.synthetic import synthetic_along_paths
     from jaxfollow.follow.scenarios import load_eth_ucy
 
-    seconds = float(data_cfg.get("path_seconds", PATH_SECONDS))
+    from jaxfollow.training.config import DEFAULTS
+
+    seconds = float(data_cfg.get("path_seconds", DEFAULTS["data"]["path_seconds"]))
     with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as folder:
         tracks = load_eth_ucy(folder, min_seconds=seconds)
     return synthetic_along_paths(tracks, seconds=seconds, seed=int(data_cfg.get("synthetic_seed", 0)), max_clips=max_clips)
