@@ -344,3 +344,24 @@ def test_velocity_residual_zero_head_is_constant_velocity():
     np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)
     with pytest.raises(ValueError, match="traj_residual"):
         STPOTRConfig.from_config(tiny_config(traj_residual="quadratic"))
+
+
+@pytest.mark.parametrize("kind", ["mean_velocity", "mixed_velocity"])
+def test_ground_velocity_residuals_with_zero_head(kind):
+    """mean_velocity / mixed_velocity (at its initial uniform mix): with a zero trajectory
+    head the hip moves on at the average ground-plane velocity, its height held."""
+    t = build_task(tiny_config(traj_residual=kind))
+    batch = random_batch(jax.random.PRNGKey(8), 3)
+    st = t.init(jax.random.PRNGKey(0), batch, optax.adamw(1e-3))
+    params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
+    traj, _ = t.predict(params, st.batch_stats, batch.traj_past, batch.pose_past)
+    h = np.asarray(batch.traj_past)
+    if kind == "mean_velocity":
+        vel = (h[:, -1] - h[:, 0]) / (P - 1)
+    else:
+        vel = np.mean([(h[:, -1] - h[:, -1 - k]) / k for k in range(1, P)], axis=0)
+        assert st.params["traj_velocity_mix"].shape == (P - 1,)
+    vel[:, 2] = 0.0
+    want = h[:, -1][:, None] + np.arange(1, F + 1)[None, :, None] * vel[:, None]
+    np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(traj)[..., 2], np.repeat(h[:, -1:, 2], F, 1), atol=1e-6)

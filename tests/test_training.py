@@ -554,3 +554,20 @@ def test_named_test_and_val_clips_override_the_random_split():
     assert len(tr) == 5 and not {c.name for c in tr} & {"cmu_16_11", "cmu_005_01_iclone", "cmu_003_02_iclone"}
     # the synthetic source holds none of the names: its random split is untouched
     assert len(s.sources["synthetic:10"][2]) == 2
+
+
+def test_oversample_repeats_only_the_training_clips_of_a_source():
+    from jaxfollow.training import load_config, load_data
+
+    base = ["data.test_clips=[cmu_16_11, cmu_005_01_iclone]", "data.val_clips=[cmu_003_02_iclone]"]
+    path = Path(__file__).resolve().parents[1] / "configs" / "stpotr_small.yaml"
+    plain = load_data(["synthetic:10", "cmu"], load_config(path, base))
+    more = load_data(["synthetic:10", "cmu"], load_config(path, base + ["data.oversample={cmu: 3}"]))
+    n_syn = len(plain.sources["synthetic:10"][0])
+    assert len(plain.train) == n_syn + 5 and len(more.train) == n_syn + 3 * 5
+    assert [c.name for c in more.train].count("cmu_002_01_iclone") == 3
+    assert more.val == plain.val and more.test == plain.test  # held-out clips never repeated
+    assert more.sources == plain.sources
+    for bad, msg in (("{cmu: 0}", "integer >= 1"), ("{cmu: 1.5}", "integer >= 1"), ("{mocap: 2}", "unknown data source")):
+        with pytest.raises(ValueError, match=msg):
+            load_data(["cmu"], load_config(path, base + [f"data.oversample={bad}"]))

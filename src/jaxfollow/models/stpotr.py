@@ -65,7 +65,7 @@ from jaxfollow.models.task import TrainState
 
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
-TRAJ_RESIDUAL = ("last", "velocity")
+TRAJ_RESIDUAL = ("last", "velocity", "mean_velocity", "mixed_velocity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +92,11 @@ class STPOTRConfig:
     end_attention: bool = True
     decoder_ffn_residual: bool = False
     query_embedding: str = "repeat"  # repeat (published) | broadcast (faster training)
-    traj_residual: str = "last"  # last (published: offsets from the last hip) | velocity (offsets from constant velocity)
+    # last (published: offsets from the last hip) | velocity (offsets from the
+    # last observed velocity) | mean_velocity (offsets from the mean horizontal
+    # velocity over the observed frames, height held) | mixed_velocity (a learned
+    # mix of the ground-plane velocities over 1..P-1 frames, height held)
+    traj_residual: str = "last"
     pose_weight: float = 1.0
     traj_weight: float = 1.0
     past: int = PAST
@@ -235,6 +239,28 @@ class STPOTR(nn.Module):
             # so extrapolating in normalised space is extrapolating in metres.
             steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
             traj_ref = traj_ref + steps * (traj_past[:, -1:] - traj_past[:, -2:-1])
+        elif c.traj_residual == "mean_velocity":
+            # Offsets from constant velocity at the mean ground-plane velocity
+            # of the observed hips (z, the height, held at its last value):
+            # the last-frame difference carries the gait's sway and bob, which
+            # extrapolated over 2 s costs more than it tells (on the carried
+            # CMU walks the mean horizontal velocity extrapolates 11-30 % better).
+            steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
+            vel = (traj_past[:, -1:] - traj_past[:, :1]) / max(traj_past.shape[1] - 1, 1)
+            vel = vel * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
+            traj_ref = traj_ref + steps * vel
+        elif c.traj_residual == "mixed_velocity":
+            # Offsets from constant velocity at a learned convex mix of the
+            # ground-plane velocities over the last k = 1..P-1 frames (height
+            # held): the last difference follows speed changes, the longer
+            # ones average out the gait's sway; training picks the balance.
+            p = traj_past.shape[1]
+            logits = self.param("traj_velocity_mix", nn.initializers.zeros, (max(p - 1, 1),), jnp.float32)
+            w = jax.nn.softmax(logits).astype(traj_past.dtype)
+            lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
+            vel = jnp.einsum("k,kbd->bd", w, jnp.stack(lags)) * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
+            steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
+            traj_ref = traj_ref + steps * vel[:, None]
         traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
         return jnp.moveaxis(traj, 0, 1), jnp.moveaxis(pose, 0, 1)
 

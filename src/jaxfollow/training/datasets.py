@@ -17,7 +17,10 @@ Sources other than H36M are split with :func:`jaxfollow.data.split_clips`
 (``data.val_fraction``, ``data.test_fraction``, ``data.split_by``,
 ``data.split_seed``) — or, for a source holding clips named in
 ``data.test_clips`` / ``data.val_clips``, by those names — per source, so that a test split is the same whatever
-other sources are combined with it.  Everything here is deterministic.
+other sources are combined with it.  ``data.oversample`` (``{kind: k}``)
+repeats a source's training clips k times, so a small real set is not
+drowned by a large synthetic one; validation and test clips are never
+repeated.  Everything here is deterministic.
 """
 
 from __future__ import annotations
@@ -141,15 +144,28 @@ def _path_clips(max_clips: int | None, data_cfg: Mapping) -> list[MotionClip]:
     return synthetic_along_paths(tracks, seconds=seconds, seed=int(data_cfg.get("synthetic_seed", 0)), max_clips=max_clips)
 
 
+def _oversample(spec: Mapping | None) -> dict[str, int]:
+    """``data.oversample`` -> ``{kind: repeats}``, checked (known kinds, integers >= 1)."""
+    out = {}
+    for kind, k in dict(spec or {}).items():
+        if kind not in KINDS:
+            raise ValueError(f"data.oversample: unknown data source {kind!r}; use one of {KINDS}")
+        if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+            raise ValueError(f"data.oversample.{kind} must be an integer >= 1, got {k!r}")
+        out[kind] = k
+    return out
+
+
 def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
     """Load and split every source named in ``specs`` (see module docstring)."""
     data_cfg = config.get("data", {})
+    oversample = _oversample(data_cfg.get("oversample"))
     train, val, test, sources = [], [], [], {}
     for kind, arg in parse_data_specs(specs):
         name = kind if arg is None else f"{kind}:{arg}"
         a, b, c = _load_source(kind, arg, data_cfg)
         sources[name] = (list(a), list(b), list(c))
-        train += a
+        train += list(a) * oversample.get(kind, 1)
         val += b
         test += c
     if not train:
