@@ -13,6 +13,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from jaxfollow.follow.fastmath import sincos
+
 GOAL_SCALE = 5.0  # m, follow-notes.md "Goal action"
 
 
@@ -24,7 +26,7 @@ def action_to_world_goal(action: jax.Array, obs, scale: float = GOAL_SCALE) -> j
     """
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0) * scale
     h = obs.person_heading
-    c, s = jnp.cos(h), jnp.sin(h)
+    s, c = sincos(h)
     gx = obs.person_xy[..., 0] + c * a[..., 0] - s * a[..., 1]
     gy = obs.person_xy[..., 1] + s * a[..., 0] + c * a[..., 1]
     return jnp.stack([gx, gy, h], axis=-1)
@@ -37,7 +39,7 @@ def world_goal_to_action(goal_xy: jax.Array, obs, scale: float = GOAL_SCALE) -> 
     """
     g = jnp.asarray(goal_xy, jnp.float32)
     h = obs.person_heading
-    c, s = jnp.cos(h), jnp.sin(h)
+    s, c = sincos(h)
     dx = g[..., 0] - obs.person_xy[..., 0]
     dy = g[..., 1] - obs.person_xy[..., 1]
     a = jnp.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1) / scale

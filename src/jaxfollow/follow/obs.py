@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxfollow.follow.fastmath import arctan2, sincos
 from jaxfollow.follow.robot import wrap_angle
 
 HISTORY = 10          # frames in the observation (§3.2.2.1)
@@ -66,7 +67,7 @@ def relative_pose(pose: jax.Array, ref: jax.Array) -> jax.Array:
     Returns ``(..., 3)``: ``R(-ref_theta) (xy - ref_xy)`` and the wrapped
     heading difference.
     """
-    c, s = jnp.cos(ref[..., 2]), jnp.sin(ref[..., 2])
+    s, c = sincos(ref[..., 2])
     dx = pose[..., 0] - ref[..., 0]
     dy = pose[..., 1] - ref[..., 1]
     return jnp.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose[..., 2] - ref[..., 2])], axis=-1)
@@ -74,7 +75,7 @@ def relative_pose(pose: jax.Array, ref: jax.Array) -> jax.Array:
 
 def from_relative(rel: jax.Array, ref: jax.Array) -> jax.Array:
     """Inverse of :func:`relative_pose`: relative ``(..., 3)`` in the frame of ``ref`` -> world."""
-    c, s = jnp.cos(ref[..., 2]), jnp.sin(ref[..., 2])
+    s, c = sincos(ref[..., 2])
     x = ref[..., 0] + c * rel[..., 0] - s * rel[..., 1]
     y = ref[..., 1] + s * rel[..., 0] + c * rel[..., 1]
     return jnp.stack([x, y, wrap_angle(rel[..., 2] + ref[..., 2])], axis=-1)
@@ -82,10 +83,10 @@ def from_relative(rel: jax.Array, ref: jax.Array) -> jax.Array:
 
 def person_robot_angle(robot_xy: jax.Array, person_pose: jax.Array) -> jax.Array:
     """``alpha = atan2(y_r, x_r)`` in radians (§3.2.1): 0 when the robot is straight ahead."""
-    c, s = jnp.cos(person_pose[..., 2]), jnp.sin(person_pose[..., 2])
+    s, c = sincos(person_pose[..., 2])
     dx = robot_xy[..., 0] - person_pose[..., 0]
     dy = robot_xy[..., 1] - person_pose[..., 1]
-    return jnp.arctan2(-s * dx + c * dy, c * dx + s * dy)
+    return arctan2(-s * dx + c * dy, c * dx + s * dy)
 
 
 def history_vector(hist: jax.Array) -> jax.Array:
@@ -99,7 +100,7 @@ def history_vector(hist: jax.Array) -> jax.Array:
       ``(HISTORY * 10,)`` float32 in [-1, 1] (module docstring for the layout).
     """
     ref = hist[0, 5:8]
-    c, s = jnp.cos(ref[2]), jnp.sin(ref[2])
+    s, c = sincos(ref[2])
     two_pi = 2.0 * jnp.pi
 
     def rel(col):  # static column slices, no gathers

@@ -23,6 +23,8 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxfollow.follow import fastmath
+
 
 @struct.dataclass
 class RobotParams:
@@ -99,8 +101,8 @@ class RobotState:
 
 
 def wrap_angle(a: jax.Array) -> jax.Array:
-    """Wrap angles (rad) to [-pi, pi)."""
-    return jnp.mod(a + jnp.pi, 2.0 * jnp.pi) - jnp.pi
+    """Wrap angles (rad) to [-pi, pi) (:func:`jaxfollow.follow.fastmath.wrap_angle`: no ``fmod``)."""
+    return fastmath.wrap_angle(a)
 
 
 def robot_init(pose: jax.Array, params: RobotParams, vel: jax.Array | None = None) -> RobotState:
@@ -187,7 +189,7 @@ def robot_step(
     # the small substep angles (Taylor series; |w h| <= max_w dt / substeps), so
     # one cos/sin pair per control step is all the trigonometry.
     x, y, th = state.pose[0], state.pose[1], state.pose[2]
-    c, s = jnp.cos(th), jnp.sin(th)
+    s, c = fastmath.sincos(th)
     big = float(params.max_w) * h > 0.4 if isinstance(params.max_w, (int, float)) else False
     for _ in range(n):
         new_v = vel[0] + jnp.clip(applied[0] - vel[0], -dv, dv)

@@ -35,6 +35,7 @@ from flax import struct
 
 from jaxfollow.follow import humans, reward as reward_lib
 from jaxfollow.follow.actions import GOAL_SCALE, action_to_world_goal, velocity_action_to_cmd
+from jaxfollow.follow.fastmath import arctan2, sincos
 from jaxfollow.follow.obs import (
     HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
 )
@@ -259,10 +260,10 @@ def pursuit_command(robot_pose, goal, robot: RobotParams, k_v: float = 1.0, k_w:
     """Proportional controller to a goal ``(3,)``: ``(v, w)`` ``(2,)`` (no obstacle avoidance)."""
     dx, dy = goal[0] - robot_pose[0], goal[1] - robot_pose[1]
     dist = jnp.sqrt(dx * dx + dy * dy)
-    err = wrap_angle(jnp.arctan2(dy, dx) - robot_pose[2])
+    err = wrap_angle(arctan2(dy, dx) - robot_pose[2])
     # near the goal, turn to its heading instead
     err = jnp.where(dist < 0.2, wrap_angle(goal[2] - robot_pose[2]), err)
-    v = jnp.clip(k_v * dist * jnp.cos(err), robot.min_v, robot.max_v)
+    v = jnp.clip(k_v * dist * sincos(err)[1], robot.min_v, robot.max_v)
     w = jnp.clip(k_w * err, -robot.max_w, robot.max_w)
     return jnp.stack([v, w])
 
@@ -314,7 +315,8 @@ def command(state: WorldState, action: jax.Array, config: EnvConfig, person_pred
     from jaxfollow.follow import planner as planner_lib
 
     pv = state.hist[0, 8]
-    person_vel = pv * jnp.stack([jnp.cos(obs.person_heading), jnp.sin(obs.person_heading)])
+    ps, pc = sincos(obs.person_heading)
+    person_vel = pv * jnp.stack([pc, ps])
     return planner_lib.plan_step(
         state.plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, config.planner_params(),
         person_pred=person_pred,
