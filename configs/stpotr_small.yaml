@@ -17,7 +17,7 @@ model:
   end_attention: true
   decoder_ffn_residual: false
   query_embedding: broadcast   # embed the last frame once (paper: repeat); ~5x cheaper training step
-  traj_residual: velocity     # offsets from constant velocity (paper: last); see README
+  traj_residual: mixed_velocity  # offsets from constant velocity at a learned mix of 1-4 frame ground velocities (paper: last); see README
   pose_weight: 1.0
   traj_weight: 2.0            # paper 1.0; weighs the hip path up in a short run
 optim:
