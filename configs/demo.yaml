@@ -7,7 +7,7 @@ data:
     - data.synthetic_seconds=20.0
     - data.test_clips=[cmu_16_11, cmu_005_01_iclone]   # CMU clips never trained on (two rigs)
     - data.val_clips=[cmu_003_02_iclone]
-    - data.oversample={cmu: 20}          # the 5 real training clips weigh ~9 % of the windows instead of 0.5 %
+    - "data.oversample={cmu: 20}"        # the 5 real training clips weigh ~9 % of the windows instead of 0.5 %
 windows:
   stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:
