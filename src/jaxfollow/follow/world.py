@@ -233,9 +233,9 @@ def _metrics(robot_pose, person, config: EnvConfig, t, length, cmd):
     )
 
 
-def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConfig) -> Observation:
-    if scenario.joints.shape[0] == 1:  # no body: static zeros
-        joints = scenario.joints[0]
+def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConfig, prev: Observation | None = None) -> Observation:
+    if scenario.joints.shape[0] == 1:  # no body: static zeros, handed on unchanged (no per-step copy in a scan)
+        joints = scenario.joints[0] if prev is None else prev.person_joints
     else:
         joints = scenario.joints[jnp.minimum(t, scenario.joints.shape[0] - 1)]
     return Observation(
@@ -346,7 +346,7 @@ def step(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=No
     r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist)
     done = term | (m.truncated > 0)
     hist = push_history(state.hist, row)
-    obs = _observation(hist, robot, state.scenario, t, config)
+    obs = _observation(hist, robot, state.scenario, t, config, prev=state.obs)
     return WorldState(
         robot=robot, plan=plan, scenario=state.scenario, t=t, hist=hist, key=key, obs=obs,
         reward=r, done=done.astype(jnp.float32), metrics=m,
