@@ -7,11 +7,13 @@ re-evaluates fused element-wise work for every element a kernel writes, one
 heading's ``cos`` that feeds ten numbers of an observation is ten calls.
 
 The functions here compute the same values from multiplies, adds, rounding
-and selects, which XLA vectorises.  Measured in one process against the
-previous library calls (this 2-core CPU): the trajectory optimiser's batched
-step 1.06-1.2x faster (256-1024 episodes); the world's velocity-mode step
-0.98-1.13x, i.e. trigonometry was not what bounds it (the profile is spread
-over ~30 small kernels, see ``benchmarks/world_throughput.py``).
+and selects, which XLA vectorises.  Used by the world's step, the
+observation and the robot (measured in one process against the library
+calls on this 2-core CPU: the velocity-mode step 0.98-1.13x, so trigonometry
+is not what bounds it; its time is spread over ~30 small kernels).  The
+trajectory optimiser keeps ``jnp``'s functions: with these its batched form
+ran 1.14-1.22x faster alone but the vmapped form inside the world's step
+0.88x, and the world vmaps it.
 
 * :func:`sincos`: quadrant reduction (``x = q pi/2 + r``, ``|r| <= pi/4``,
   with pi/2 split in two parts) and least-squares polynomials of ``r``

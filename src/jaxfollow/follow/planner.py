@@ -54,8 +54,6 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxfollow.follow.fastmath import arctan2, sincos
-
 __all__ = [
     "PlannerParams",
     "Plan",
@@ -394,7 +392,7 @@ def _fresh_band(x0, y0, th0, c: _Ctx, params: PlannerParams):
     Y = ly + sgn * push * ny
     sx, sy = X[1:] - X[:-1], Y[1:] - Y[:-1]
     seg_len = jnp.sqrt(sx**2 + sy**2 + 1e-12)
-    travel = arctan2(sy, sx)  # (K-1, N)
+    travel = jnp.arctan2(sy, sx)  # (K-1, N)
     # headings continuous with the start heading (unwrapped band)
     travel_th = th0 + jnp.cumsum(_wrap(jnp.diff(jnp.concatenate([th0[None], travel]), axis=0)), axis=0)
     interp_th = th0 + s * _wrap(c.gth - th0)
@@ -421,7 +419,7 @@ def _segment_vel(X, Y, TH, DT, cth=None, sth=None):
     """Signed linear (|ds| / dt with the sign of the projection on the start
     heading, as TEB) and angular velocity per segment, ``(K - 1, N)`` each."""
     if cth is None:
-        sth, cth = sincos(TH)
+        cth, sth = jnp.cos(TH), jnp.sin(TH)
     dx, dy = X[1:] - X[:-1], Y[1:] - Y[:-1]
     proj = dx * cth[:-1] + dy * sth[:-1]
     dist = jnp.sqrt(dx**2 + dy**2 + 1e-9)
@@ -446,7 +444,7 @@ def _residuals(X, Y, TH, DT, c: _Ctx, params: PlannerParams, T=None):
         T = jnp.cumsum(DT, axis=0)
     sq = np.sqrt
     eps = params.penalty_eps
-    sth, cth = sincos(TH)
+    cth, sth = jnp.cos(TH), jnp.sin(TH)
     v, w, proj = _segment_vel(X, Y, TH, DT, cth, sth)
     dx, dy = X[1:] - X[:-1], Y[1:] - Y[:-1]
     r_kin = sq(params.w_kinematics) * ((cth[:-1] + cth[1:]) * dy - (sth[:-1] + sth[1:]) * dx)
@@ -751,8 +749,7 @@ def _command(X, Y, TH, DT, params: PlannerParams):
     pth = th0 + f * _wrap(th1 - th0)
     dth = pth - TH[0]
     mid = TH[0] + 0.5 * dth
-    smid, cmid = sincos(mid)
-    v = ((px - X[0]) * cmid + (py - Y[0]) * smid) / T
+    v = ((px - X[0]) * jnp.cos(mid) + (py - Y[0]) * jnp.sin(mid)) / T
     return v, dth / T
 
 
@@ -769,7 +766,7 @@ def _safety_filter(v, w, rx, ry, rth, v_now, c: _Ctx, params: PlannerParams):
     relx, rely = c.px - rx, c.py - ry
     d = jnp.sqrt(relx**2 + rely**2 + 1e-9)
     ux, uy = relx / d, rely / d
-    sh, ch = sincos(rth)
+    ch, sh = jnp.cos(rth), jnp.sin(rth)
     cosang = ch * ux + sh * uy  # heading . u
     gap = d - params.safety_dist - jnp.maximum(v_now, 0.0) * params.cmd_dt
     allowed = jnp.sqrt(2.0 * params.max_acc * jnp.maximum(gap, 0.0) + 1e-9)
