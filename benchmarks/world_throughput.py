@@ -10,6 +10,7 @@ checked against the JAX world first).
     .venv/bin/python benchmarks/world_throughput.py --out runs/bench/world.json
     .venv/bin/python benchmarks/world_throughput.py --quick      # small sizes only
     .venv/bin/python benchmarks/world_throughput.py --host-devices 2   # batch sharded over 2 CPU devices
+    .venv/bin/python benchmarks/world_throughput.py --profile 4096     # where a step's time goes, per XLA kernel
 
 By default jax sees one CPU device (XLA still splits some loops over two
 threads); ``--host-devices N`` sets ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
@@ -203,6 +204,39 @@ def check_same_world(cfg, steps=20):
     return float(np.abs(rj - rn).max())
 
 
+def profile_kernels(cfg, B: int, steps: int, top: int = 25) -> list[tuple[str, float]]:
+    """Per-kernel wall time (ns per env-step) of the jitted scan, from a jax.profiler trace.
+
+    Reads the trace with jaxlib's ProfileData (``jax._src.lib``; not a stable
+    API): every XLA kernel of the step appears as an event on the host plane.
+    """
+    import collections
+    import glob
+    import tempfile
+
+    from jax._src.lib import _profile_data
+
+    run, state = make_runner(cfg, B, steps, shard=False)
+    jax.block_until_ready(run(state))
+    reps = 3
+    with tempfile.TemporaryDirectory() as d:
+        jax.profiler.start_trace(d)
+        for _ in range(reps):
+            jax.block_until_ready(run(state))
+        jax.profiler.stop_trace()
+        files = sorted(glob.glob(os.path.join(d, "**", "*.xplane.pb"), recursive=True))
+        data = _profile_data.ProfileData.from_file(files[-1])
+    total = collections.Counter()
+    skip = ("ThunkExecutor", "block_until_ready", "stop_trace", "PjitFunction", "while")
+    for plane in data.planes:
+        for line in plane.lines:
+            for ev in line.events:
+                if not any(ev.name.startswith(k) or k in ev.name for k in skip):
+                    total[ev.name] += ev.duration_ns
+    n = reps * steps * B
+    return [(name, ns / n) for name, ns in total.most_common(top)]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[1, 16, 256, 1024, 4096, 16384])
@@ -214,7 +248,17 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="write JSON here")
     ap.add_argument("--host-devices", type=int, default=0,
                     help="expose N CPU devices (XLA_FLAGS, set before jax starts) and shard the episodes over them")
+    ap.add_argument("--profile", type=int, default=0, metavar="B",
+                    help="only print the per-kernel time of the velocity-mode step (noiseless) at B episodes")
     args = ap.parse_args(argv)
+    if args.profile:
+        cfg = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+        rows = profile_kernels(cfg, args.profile, args.steps)
+        print(f"velocity mode, noiseless, B={args.profile}: kernels by wall time (ns per env-step)")
+        for name, ns in rows:
+            print(f"{ns:8.1f}  {name}")
+        print(f"{sum(ns for _, ns in rows):8.1f}  sum of these")
+        return
     if args.quick:
         args.sizes, args.steps = [1, 64, 1024], 20
     psizes = args.planner_sizes if args.planner_sizes is not None else args.sizes

@@ -566,8 +566,9 @@ def test_oversample_repeats_only_the_training_clips_of_a_source():
     n_syn = len(plain.sources["synthetic:10"][0])
     assert len(plain.train) == n_syn + 5 and len(more.train) == n_syn + 3 * 5
     assert [c.name for c in more.train].count("cmu_002_01_iclone") == 3
-    assert more.val == plain.val and more.test == plain.test  # held-out clips never repeated
-    assert more.sources == plain.sources
+    names = lambda clips: [c.name for c in clips]  # noqa: E731
+    assert names(more.val) == names(plain.val) and names(more.test) == names(plain.test)  # never repeated
+    assert {k: [names(x) for x in v] for k, v in more.sources.items()} == {k: [names(x) for x in v] for k, v in plain.sources.items()}
     for bad, msg in (("{cmu: 0}", "integer >= 1"), ("{cmu: 1.5}", "integer >= 1"), ("{mocap: 2}", "unknown data source")):
         with pytest.raises(ValueError, match=msg):
             load_data(["cmu"], load_config(path, base + [f"data.oversample={bad}"]))
