@@ -346,11 +346,12 @@ def test_velocity_residual_zero_head_is_constant_velocity():
         STPOTRConfig.from_config(tiny_config(traj_residual="quadratic"))
 
 
-@pytest.mark.parametrize("kind", ["mean_velocity", "mixed_velocity"])
-def test_ground_velocity_residuals_with_zero_head(kind):
-    """mean_velocity / mixed_velocity (at its initial uniform mix): with a zero trajectory
-    head the hip moves on at the average ground-plane velocity, its height held."""
-    t = build_task(tiny_config(traj_residual=kind))
+@pytest.mark.parametrize("kind,gate", [("mean_velocity", False), ("mixed_velocity", False), ("mixed_velocity", True)])
+def test_ground_velocity_residuals_with_zero_head(kind, gate):
+    """mean_velocity / mixed_velocity (at its initial uniform mix, with or without the
+    zero-initialised per-window gate): with a zero trajectory head the hip moves on at the
+    average ground-plane velocity, its height held."""
+    t = build_task(tiny_config(traj_residual=kind, traj_mix_gate=gate))
     batch = random_batch(jax.random.PRNGKey(8), 3)
     st = t.init(jax.random.PRNGKey(0), batch, optax.adamw(1e-3))
     params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
@@ -361,6 +362,7 @@ def test_ground_velocity_residuals_with_zero_head(kind):
     else:
         vel = np.mean([(h[:, -1] - h[:, -1 - k]) / k for k in range(1, P)], axis=0)
         assert st.params["traj_velocity_mix"].shape == (P - 1,)
+        assert ("traj_mix_gate" in st.params) == gate
     vel[:, 2] = 0.0
     want = h[:, -1][:, None] + np.arange(1, F + 1)[None, :, None] * vel[:, None]
     np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)

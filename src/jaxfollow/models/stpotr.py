@@ -97,6 +97,7 @@ class STPOTRConfig:
     # velocity over the observed frames, height held) | mixed_velocity (a learned
     # mix of the ground-plane velocities over 1..P-1 frames, height held)
     traj_residual: str = "last"
+    traj_mix_gate: bool = False  # mixed_velocity: mix weights per window from the observed hips (a linear gate)
     pose_weight: float = 1.0
     traj_weight: float = 1.0
     past: int = PAST
@@ -125,7 +126,7 @@ class STPOTRConfig:
             raise ValueError(f"model.traj_residual must be one of {TRAJ_RESIDUAL}, got {self.traj_residual!r}")
         if self.shared_attention not in SHARED_ATTENTION:
             raise ValueError(f"model.shared_attention must be one of {SHARED_ATTENTION}, got {self.shared_attention!r}")
-        for name in ("end_attention", "decoder_ffn_residual"):
+        for name in ("end_attention", "decoder_ffn_residual", "traj_mix_gate"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"model.{name} must be true or false, got {getattr(self, name)!r}")
         if self.pose_weight < 0 or self.traj_weight < 0:
@@ -256,9 +257,14 @@ class STPOTR(nn.Module):
             # ones average out the gait's sway; training picks the balance.
             p = traj_past.shape[1]
             logits = self.param("traj_velocity_mix", nn.initializers.zeros, (max(p - 1, 1),), jnp.float32)
-            w = jax.nn.softmax(logits).astype(traj_past.dtype)
+            if c.traj_mix_gate:
+                # per window: the observed hips shift the mix (zero-initialised, so training starts at the global mix)
+                logits = logits + nn.Dense(max(p - 1, 1), kernel_init=nn.initializers.zeros, name="traj_mix_gate")(
+                    traj_past.reshape(b, -1).astype(jnp.float32))
+            w = jax.nn.softmax(logits, axis=-1).astype(traj_past.dtype)
             lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
-            vel = jnp.einsum("k,kbd->bd", w, jnp.stack(lags)) * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
+            w = jnp.broadcast_to(w, (b, len(lags)))
+            vel = jnp.einsum("bk,kbd->bd", w, jnp.stack(lags)) * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
             steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
             traj_ref = traj_ref + steps * vel[:, None]
         traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
