@@ -263,8 +263,8 @@ class STPOTR(nn.Module):
                     traj_past.reshape(b, -1).astype(jnp.float32))
             w = jax.nn.softmax(logits, axis=-1).astype(traj_past.dtype)
             lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
-            w = jnp.broadcast_to(w, (b, len(lags)))
-            vel = jnp.einsum("bk,kbd->bd", w, jnp.stack(lags)) * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
+            mix = jnp.einsum("bk,kbd->bd" if c.traj_mix_gate else "k,kbd->bd", w, jnp.stack(lags))
+            vel = mix * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
             steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
             traj_ref = traj_ref + steps * vel[:, None]
         traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
