@@ -234,11 +234,12 @@ class STPOTR(nn.Module):
         pose = L.dense(skeleton.POSE_DIM, name="pose_head")(dec_p)  # (L, B, F, 48)
         pose = pose.reshape(n_l, b, f, skeleton.POSE_JOINTS, 3) + q_pose[None]
         traj_ref = q_hip[:, :, 0, :]  # (B, F, 3): the last observed hip (published residual)
+        steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]  # frames ahead, for the velocity references
+        ground = jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)  # keeps x, y; holds the height
         if c.traj_residual == "velocity":
             # Offsets from the constant-velocity extrapolation of the last two
             # hips.  Normalisation is one affine map per axis for every frame,
             # so extrapolating in normalised space is extrapolating in metres.
-            steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
             traj_ref = traj_ref + steps * (traj_past[:, -1:] - traj_past[:, -2:-1])
         elif c.traj_residual == "mean_velocity":
             # Offsets from constant velocity at the mean ground-plane velocity
@@ -246,9 +247,8 @@ class STPOTR(nn.Module):
             # the last-frame difference carries the gait's sway and bob, which
             # extrapolated over 2 s costs more than it tells (on the carried
             # CMU walks the mean horizontal velocity extrapolates 11-30 % better).
-            steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
             vel = (traj_past[:, -1:] - traj_past[:, :1]) / max(traj_past.shape[1] - 1, 1)
-            vel = vel * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
+            vel = vel * ground
             traj_ref = traj_ref + steps * vel
         elif c.traj_residual == "mixed_velocity":
             # Offsets from constant velocity at a learned convex mix of the
@@ -264,8 +264,7 @@ class STPOTR(nn.Module):
             w = jax.nn.softmax(logits, axis=-1).astype(traj_past.dtype)
             lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
             mix = jnp.einsum("bk,kbd->bd" if c.traj_mix_gate else "k,kbd->bd", w, jnp.stack(lags))
-            vel = mix * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
-            steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]
+            vel = mix * ground
             traj_ref = traj_ref + steps * vel[:, None]
         traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
         return jnp.moveaxis(traj, 0, 1), jnp.moveaxis(pose, 0, 1)
