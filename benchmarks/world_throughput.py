@@ -5,7 +5,10 @@ Runs ``steps`` control steps of B episodes inside one jitted ``lax.scan``
 B in 1 … 16384, in velocity mode (no optimiser) and in goal mode with the
 trajectory optimiser (``follow.planner.plan_step``) in the step, and compares
 with a plain Python/numpy implementation of the same world (velocity mode;
-checked against the JAX world first).
+checked against the JAX world first), and — with numba installed (``pip
+install -e .[bench]``) — with the same world compiled as a scalar loop per
+episode over all cores (``numba_world.py``), the speed of ordinary compiled
+code on this machine.
 
     .venv/bin/python benchmarks/world_throughput.py --out runs/bench/world.json
     .venv/bin/python benchmarks/world_throughput.py --quick      # small sizes only
@@ -183,6 +186,37 @@ def python_loop(cfg, B, steps):
     return B * steps / (time.perf_counter() - t0)
 
 
+def time_numba(cfg, B, steps, repeats, parallel=True):
+    """The compiled-loop world (benchmarks/numba_world.py), best of ``repeats``; None without numba."""
+    import numba_world
+
+    if not numba_world.available():
+        return None
+    sc = _scenarios(B, steps)
+    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
+    numba_world.run(person, start, steps, cfg, parallel)  # compile
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        numba_world.run(person, start, steps, cfg, parallel)
+        best = min(best, time.perf_counter() - t0)
+    return B * steps / best
+
+
+def check_numba_world(cfg, steps=20):
+    """Reward sums of the numba world against the numpy reference (None without numba)."""
+    import numba_world
+
+    if not numba_world.available():
+        return None
+    B = 4
+    sc = _scenarios(B, steps)
+    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
+    rn, _ = numpy_world(person, start, lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2]), steps, cfg)
+    tot, _ = numba_world.run(person, start, steps, cfg)
+    return float(np.abs(rn.sum(0) - tot).max())
+
+
 def check_same_world(cfg, steps=20):
     """Rewards of the numpy world equal the JAX world's (velocity mode, no noise)."""
     B = 4
@@ -286,6 +320,10 @@ def main(argv=None):
         "python_loop_B16": python_loop(np_cfg, 16, args.steps),
         "numpy_vectorised_B1024": time_numpy(np_cfg, 1024, args.steps),
     }
+    nb_err = check_numba_world(np_cfg)
+    if nb_err is not None:  # numba installed (pip install -e .[bench])
+        for B in (1024, 16384):
+            ref[f"numba_compiled_loop_B{B}"] = time_numba(np_cfg, B, args.steps, args.repeats)
     best_jax = max(r["steps_per_s"] for r in rows if r["mode"].startswith("velocity (no optimiser), noiseless"))
     print()
     print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}")
@@ -295,14 +333,23 @@ def main(argv=None):
         print(f"| {r['mode']} | {r['episodes']} | {r['steps_per_s']:,.0f} | {r['cpu_ns_per_step']:.0f} |")
     print(f"| plain Python loop (numpy, one episode at a time) | 16 | {ref['python_loop_B16']:,.0f} |")
     print(f"| numpy vectorised over episodes | 1024 | {ref['numpy_vectorised_B1024']:,.0f} |")
+    numba_best = max((v for k, v in ref.items() if k.startswith("numba")), default=None)
+    for k, v in ref.items():
+        if k.startswith("numba"):
+            print(f"| numba-compiled loop, all cores (benchmarks/numba_world.py) | {k.rsplit('B', 1)[1]} | {v:,.0f} |")
     print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / ref['python_loop_B16']:,.0f}x; "
           f"/ numpy vectorised: {best_jax / ref['numpy_vectorised_B1024']:,.1f}x; numpy-vs-JAX reward max diff {err:.2e}")
+    if numba_best is not None:
+        print(f"best JAX / numba-compiled loop: {best_jax / numba_best:.2f}x (numba-vs-numpy reward-sum diff {nb_err:.1e})")
+    else:
+        print("numba not installed (pip install -e .[bench]): no compiled-loop reference")
     if args.out:
         os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         with open(args.out, "w") as f:
             json.dump({
                 "rows": rows, "reference": ref, "ratio_vs_python_loop": best_jax / ref["python_loop_B16"],
                 "ratio_vs_numpy_vectorised": best_jax / ref["numpy_vectorised_B1024"], "numpy_jax_max_reward_diff": err,
+                "ratio_vs_numba_loop": None if numba_best is None else best_jax / numba_best,
                 "steps": args.steps, "devices": [str(d) for d in jax.devices()], "cpu_count": os.cpu_count(),
                 "xla_flags": os.environ.get("XLA_FLAGS", ""),
                 "machine": platform.platform(), "jax": jax.__version__,
