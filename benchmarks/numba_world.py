@@ -1,18 +1,23 @@
-"""The follow-ahead world (velocity mode, noiseless) as a compiled scalar loop: the machine's own limit.
+"""The follow-ahead world (velocity mode, noiseless) as compiled loops: what ordinary compiled code reaches here.
 
 A reference for ``world_throughput.py``: the same world as its numpy
 reference (``numpy_world``: diff-drive robot with ``substeps`` exact-arc
 sub-steps and acceleration limits, the §3.2.2.2 reward, the 10-frame
 relative observation scaled to [-1, 1], an action that depends on the
-observation), written as one loop per episode and compiled by numba, with
-the episodes spread over all cores (``prange``).  Everything an episode
-needs lives in registers or a 100-number history; each step writes the
-episode's 100-number observation, as the JAX world does.  This is about as
-fast as this world can run on the machine's CPU without hand-written SIMD,
-so ``JAX / numba`` says how much of the machine the JAX world uses.
+observation; each step writes every episode's 100-number observation, as the
+JAX world does), compiled by numba over all cores (``prange``), in two forms:
 
-numba is optional (``pip install -e .[bench]``); without it :func:`available`
-is False and the benchmark skips this row.
+* :func:`run`: one float64 loop per episode with library trigonometry (what
+  a straightforward C or numba port would be; equals the numpy world);
+* :func:`run_lanes`: float32, the episodes as the innermost loop (vectorised
+  by LLVM), polynomial sin/cos/atan2 (``follow.fastmath``'s), the heading
+  propagated by small rotations (``robot.robot_step``) and the history as a
+  ring buffer: the fastest form written here, a practical ceiling for this
+  world on the machine.
+
+``JAX / numba`` says how much of the machine the JAX world uses.  numba is
+optional (``pip install -e .[bench]``); without it :func:`available` is False
+and the benchmark skips these rows.
 """
 
 from __future__ import annotations
@@ -126,7 +131,166 @@ def _run(person, start, steps, limits, obs_out):
     return total
 
 
+# ----------------------------------------------------------------------------- lanes (SIMD) form
+#
+# The same world with the episodes as the innermost loop (float32 "lanes"),
+# polynomial sin/cos/atan2 (the coefficients of jaxfollow.follow.fastmath),
+# the robot's heading propagated by small rotations (robot.robot_step), and
+# the history as a ring buffer: loops LLVM vectorises, the fastest form of
+# this world written here.
+
+_S = (-0.1666666662657209, 0.008333328130150877, -0.00019839018057412114, 2.715820920684445e-06)
+_C = (0.04166666662105097, -0.001388888362735001, 2.4799491647384036e-05, -2.720819024095989e-07)
+_A = (-0.3333297907461934, 0.1999020691900182, -0.14184420994656524, 0.10567822669120382,
+      -0.07353759843051441, 0.04097022350671762, -0.015040093076670437, 0.002599342967311755)
+
+
+def _sincos(x):
+    q = np.float32(round(x * np.float32(2.0 / math.pi)))
+    r = x - q * np.float32(math.pi / 2)
+    r2 = r * r
+    sp = r + r * r2 * (np.float32(_S[0]) + r2 * (np.float32(_S[1]) + r2 * (np.float32(_S[2]) + r2 * np.float32(_S[3]))))
+    cp = np.float32(1.0) - np.float32(0.5) * r2 + r2 * r2 * (
+        np.float32(_C[0]) + r2 * (np.float32(_C[1]) + r2 * (np.float32(_C[2]) + r2 * np.float32(_C[3]))))
+    k = int(q) & 3
+    sn = sp if k == 0 else (cp if k == 1 else (-sp if k == 2 else -cp))
+    cs = cp if k == 0 else (-sp if k == 1 else (-cp if k == 2 else sp))
+    return sn, cs
+
+
+def _atan2(y, x):
+    ax, ay = abs(x), abs(y)
+    hi, lo = max(ax, ay), min(ax, ay)
+    a = lo / (hi if hi > 0 else np.float32(1.0))
+    a2 = a * a
+    p = np.float32(_A[7])
+    for i in range(6, -1, -1):
+        p = p * a2 + np.float32(_A[i])
+    t = a + a * a2 * p
+    t = np.float32(0.5 * math.pi) - t if ay > ax else t
+    t = np.float32(math.pi) - t if x < 0 else t
+    return -t if y < 0 else t
+
+
+def _wrapf(a):
+    return a - np.float32(2 * math.pi) * np.float32(math.floor((a + np.float32(math.pi)) * np.float32(0.5 / math.pi)))
+
+
+def _clipf(x, lo, hi):
+    return min(max(x, lo), hi)
+
+
+def _run_lanes_chunk(pers, sx, sy, sth, steps, lim, obs, tot):
+    """One chunk of L episodes: ``pers (T1, 5, L)`` float32, start ``(L,)`` each, ``obs (100, L)``, ``tot (L,)``."""
+    max_v, min_v, max_w, max_acc, max_ang_acc, dt = lim[0], lim[1], lim[2], lim[3], lim[4], lim[5]
+    n_sub = int(lim[6])
+    h = np.float32(dt / n_sub)
+    L = pers.shape[2]
+    T1 = pers.shape[0]
+    f32 = np.float32
+    x = np.empty(L, np.float32)
+    y = np.empty(L, np.float32)
+    th = np.empty(L, np.float32)
+    v = np.zeros(L, np.float32)
+    w = np.zeros(L, np.float32)
+    hist = np.empty((10, 10, L), np.float32)  # ring buffer over its first axis
+    cr = np.empty(L, np.float32)
+    sr = np.empty(L, np.float32)
+    for l in range(L):
+        s0, c0 = _sincos(pers[0, 2, l])
+        x[l] = pers[0, 0, l] + c0 * sx[l] - s0 * sy[l]
+        y[l] = pers[0, 1, l] + s0 * sx[l] + c0 * sy[l]
+        th[l] = _wrapf(pers[0, 2, l] + sth[l])
+    for k in range(10):
+        for l in range(L):
+            hist[k, 0, l] = x[l]
+            hist[k, 1, l] = y[l]
+            hist[k, 2, l] = th[l]
+            hist[k, 3, l] = f32(0.0)
+            hist[k, 4, l] = f32(0.0)
+        for j in range(5):
+            for l in range(L):
+                hist[k, 5 + j, l] = pers[0, j, l]
+    head = 0
+    inv_p, inv_v, inv_a = f32(1.0 / POS_SCALE), f32(1.0 / VEL_SCALE), f32(1.0 / ANGLE_SCALE)
+    for t in range(steps):
+        for l in range(L):
+            sr[l], cr[l] = _sincos(hist[head, 7, l])
+        for k in range(10):
+            slot = (head - k) % 10
+            for who in range(2):
+                o = 5 * who
+                base = 10 * k + o
+                for l in range(L):
+                    dx = hist[slot, o, l] - hist[head, 5, l]
+                    dy = hist[slot, o + 1, l] - hist[head, 6, l]
+                    obs[base, l] = _clipf((cr[l] * dx + sr[l] * dy) * inv_p, f32(-1.0), f32(1.0))
+                    obs[base + 1, l] = _clipf((-sr[l] * dx + cr[l] * dy) * inv_p, f32(-1.0), f32(1.0))
+                    obs[base + 2, l] = _clipf(_wrapf(hist[slot, o + 2, l] - hist[head, 7, l]) * inv_a, f32(-1.0), f32(1.0))
+                    obs[base + 3, l] = _clipf(hist[slot, o + 3, l] * inv_v, f32(-1.0), f32(1.0))
+                    obs[base + 4, l] = _clipf(hist[slot, o + 4, l] * inv_v, f32(-1.0), f32(1.0))
+        tp = min(t + 1, T1 - 1)
+        head = (head + 1) % 10
+        for l in range(L):
+            a0 = _clipf(f32(0.3) + f32(0.1) * math.tanh(obs[0, l]), f32(-1.0), f32(1.0))
+            a1 = _clipf(f32(0.05) + f32(0.1) * math.tanh(obs[1, l]), f32(-1.0), f32(1.0))
+            cv = _clipf(a0 * max_v, min_v, max_v)
+            cw = _clipf(a1 * max_w, -max_w, max_w)
+            s, c = _sincos(th[l])
+            xl, yl, tl, vl, wl = x[l], y[l], th[l], v[l], w[l]
+            for _ in range(n_sub):
+                nv = vl + _clipf(cv - vl, -max_acc * h, max_acc * h)
+                nw = wl + _clipf(cw - wl, -max_ang_acc * h, max_ang_acc * h)
+                mv, mw = f32(0.5) * (vl + nv), f32(0.5) * (wl + nw)
+                half = f32(0.5) * mw * h
+                x2 = half * half
+                ch = f32(1.0) - x2 * (f32(0.5) - x2 * (f32(1.0 / 24.0) - x2 * f32(1.0 / 720.0)))
+                sx_ = f32(1.0) - x2 * (f32(1.0 / 6.0) - x2 * (f32(1.0 / 120.0) - x2 * f32(1.0 / 5040.0)))
+                sh = half * sx_
+                chord = mv * h * sx_
+                cm, sm = c * ch - s * sh, s * ch + c * sh
+                xl += chord * cm
+                yl += chord * sm
+                c, s = cm * ch - sm * sh, sm * ch + cm * sh
+                tl += f32(2.0) * half
+                vl, wl = nv, nw
+            tl = _wrapf(tl)
+            x[l], y[l], th[l], v[l], w[l] = xl, yl, tl, vl, wl
+            qx, qy, qt = pers[tp, 0, l], pers[tp, 1, l], pers[tp, 2, l]
+            dx, dy = xl - qx, yl - qy
+            d = math.sqrt(dx * dx + dy * dy)
+            sp_, cp_ = _sincos(qt)
+            alpha = _atan2(-sp_ * dx + cp_ * dy, cp_ * dx + sp_ * dy) * f32(180.0 / math.pi)
+            rd = f32(-1.0) if (d < 0.5 or d > 5.0) else (-(f32(1.0) - d) if d < 1.0 else (
+                f32(0.5) * (f32(0.5) - abs(d - f32(1.5))) if d <= 2.0 else f32(-0.25) * (d - f32(1.0))))
+            ro = f32(0.5) * (f32(25.0) - abs(alpha)) * f32(1.0 / 25.0) if abs(alpha) < 25.0 else f32(-0.25 / 180.0) * abs(alpha)
+            tot[l] += _clipf(rd + ro, f32(-1.0), f32(1.0))
+            hist[head, 0, l] = xl
+            hist[head, 1, l] = yl
+            hist[head, 2, l] = tl
+            hist[head, 3, l] = vl
+            hist[head, 4, l] = wl
+        for j in range(5):
+            for l in range(L):
+                hist[head, 5 + j, l] = pers[tp, j, l]
+
+
+def _run_lanes(pers, sx, sy, sth, steps, lim, obs, tot, chunk):
+    """All episodes, ``chunk`` lanes per task, tasks over the cores (``pers (T1, 5, B)``; ``obs (100, B)``)."""
+    B = pers.shape[2]
+    n = (B + chunk - 1) // chunk
+    for i in numba.prange(n):
+        a, b = i * chunk, min(B, (i + 1) * chunk)
+        _run_lanes_chunk(pers[:, :, a:b], sx[a:b], sy[a:b], sth[a:b], steps, lim, obs[:, a:b], tot[a:b])
+
+
 if numba is not None:
+    _sincos = numba.njit(inline="always", fastmath=True)(_sincos)
+    _atan2 = numba.njit(inline="always", fastmath=True)(_atan2)
+    _wrapf = numba.njit(inline="always", fastmath=True)(_wrapf)
+    _clipf = numba.njit(inline="always", fastmath=True)(_clipf)
+    _run_lanes_chunk = numba.njit(fastmath=True)(_run_lanes_chunk)
+    _run_lanes = numba.njit(parallel=True, fastmath=True)(_run_lanes)
     _wrap = numba.njit(inline="always")(_wrap)
     _clip = numba.njit(inline="always")(_clip)
     _run_jit = numba.njit(parallel=True, fastmath=False, cache=False)(_run)
@@ -143,3 +307,19 @@ def run(person: np.ndarray, start: np.ndarray, steps: int, cfg, parallel: bool =
     f = _run_jit if parallel else _run_serial
     total = f(np.ascontiguousarray(person, np.float64), np.ascontiguousarray(start, np.float64), int(steps), limits, obs)
     return total, obs
+
+
+def run_lanes(person: np.ndarray, start: np.ndarray, steps: int, cfg, chunk: int = 256):
+    """The lanes form (float32): reward sums ``(B,)`` and last observations ``(B, 100)``."""
+    if numba is None:
+        raise RuntimeError("numba is not installed: pip install -e .[bench]")
+    rp = cfg.robot
+    lim = np.array([rp.max_v, rp.min_v, rp.max_w, rp.max_acc, rp.max_ang_acc, cfg.dt, rp.substeps], np.float32)
+    pers = np.ascontiguousarray(np.transpose(person, (1, 2, 0)), np.float32)
+    st = np.asarray(start, np.float32)
+    B = person.shape[0]
+    obs = np.zeros((100, B), np.float32)
+    tot = np.zeros(B, np.float32)
+    _run_lanes(pers, np.ascontiguousarray(st[:, 0]), np.ascontiguousarray(st[:, 1]), np.ascontiguousarray(st[:, 2]),
+               int(steps), lim, obs, tot, int(chunk))
+    return tot, obs.T

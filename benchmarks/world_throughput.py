@@ -186,19 +186,24 @@ def python_loop(cfg, B, steps):
     return B * steps / (time.perf_counter() - t0)
 
 
-def time_numba(cfg, B, steps, repeats, parallel=True):
-    """The compiled-loop world (benchmarks/numba_world.py), best of ``repeats``; None without numba."""
+def time_numba(cfg, B, steps, repeats, form="scalar"):
+    """The compiled-loop world (benchmarks/numba_world.py), env-steps/s, best of ``repeats``; None without numba.
+
+    ``form``: ``"scalar"`` (one float64 loop per episode, library trigonometry)
+    or ``"lanes"`` (float32, episodes innermost, polynomial trigonometry).
+    """
     import numba_world
 
     if not numba_world.available():
         return None
     sc = _scenarios(B, steps)
     person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    numba_world.run(person, start, steps, cfg, parallel)  # compile
+    f = numba_world.run if form == "scalar" else numba_world.run_lanes
+    f(person, start, steps, cfg)  # compile
     best = float("inf")
     for _ in range(repeats):
         t0 = time.perf_counter()
-        numba_world.run(person, start, steps, cfg, parallel)
+        f(person, start, steps, cfg)
         best = min(best, time.perf_counter() - t0)
     return B * steps / best
 
@@ -214,7 +219,8 @@ def check_numba_world(cfg, steps=20):
     person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
     rn, _ = numpy_world(person, start, lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2]), steps, cfg)
     tot, _ = numba_world.run(person, start, steps, cfg)
-    return float(np.abs(rn.sum(0) - tot).max())
+    tot_lanes, _ = numba_world.run_lanes(person, start, steps, cfg)
+    return max(float(np.abs(rn.sum(0) - tot).max()), float(np.abs(rn.sum(0) - tot_lanes).max()))
 
 
 def check_same_world(cfg, steps=20):
@@ -322,8 +328,9 @@ def main(argv=None):
     }
     nb_err = check_numba_world(np_cfg)
     if nb_err is not None:  # numba installed (pip install -e .[bench])
-        for B in (1024, 16384):
-            ref[f"numba_compiled_loop_B{B}"] = time_numba(np_cfg, B, args.steps, args.repeats)
+        for B in (1024, 4096, 16384):
+            ref[f"numba_scalar_loop_B{B}"] = time_numba(np_cfg, B, args.steps, args.repeats, "scalar")
+            ref[f"numba_lanes_loop_B{B}"] = time_numba(np_cfg, B, args.steps, args.repeats, "lanes")
     best_jax = max(r["steps_per_s"] for r in rows if r["mode"].startswith("velocity (no optimiser), noiseless"))
     print()
     print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}")
@@ -333,14 +340,17 @@ def main(argv=None):
         print(f"| {r['mode']} | {r['episodes']} | {r['steps_per_s']:,.0f} | {r['cpu_ns_per_step']:.0f} |")
     print(f"| plain Python loop (numpy, one episode at a time) | 16 | {ref['python_loop_B16']:,.0f} |")
     print(f"| numpy vectorised over episodes | 1024 | {ref['numpy_vectorised_B1024']:,.0f} |")
-    numba_best = max((v for k, v in ref.items() if k.startswith("numba")), default=None)
+    numba_best = max((v for k, v in ref.items() if k.startswith("numba_lanes")), default=None)
+    numba_scalar = max((v for k, v in ref.items() if k.startswith("numba_scalar")), default=None)
     for k, v in ref.items():
         if k.startswith("numba"):
-            print(f"| numba-compiled loop, all cores (benchmarks/numba_world.py) | {k.rsplit('B', 1)[1]} | {v:,.0f} |")
+            form = "float32 lanes, polynomial trig" if "lanes" in k else "one float64 loop per episode"
+            print(f"| numba-compiled, all cores, {form} (benchmarks/numba_world.py) | {k.rsplit('B', 1)[1]} | {v:,.0f} |")
     print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / ref['python_loop_B16']:,.0f}x; "
           f"/ numpy vectorised: {best_jax / ref['numpy_vectorised_B1024']:,.1f}x; numpy-vs-JAX reward max diff {err:.2e}")
     if numba_best is not None:
-        print(f"best JAX / numba-compiled loop: {best_jax / numba_best:.2f}x (numba-vs-numpy reward-sum diff {nb_err:.1e})")
+        print(f"best JAX / numba scalar loop: {best_jax / numba_scalar:.2f}x; / numba lanes loop: {best_jax / numba_best:.2f}x "
+              f"(numba-vs-numpy reward-sum diff {nb_err:.1e})")
     else:
         print("numba not installed (pip install -e .[bench]): no compiled-loop reference")
     if args.out:
@@ -349,7 +359,8 @@ def main(argv=None):
             json.dump({
                 "rows": rows, "reference": ref, "ratio_vs_python_loop": best_jax / ref["python_loop_B16"],
                 "ratio_vs_numpy_vectorised": best_jax / ref["numpy_vectorised_B1024"], "numpy_jax_max_reward_diff": err,
-                "ratio_vs_numba_loop": None if numba_best is None else best_jax / numba_best,
+                "ratio_vs_numba_scalar_loop": None if numba_scalar is None else best_jax / numba_scalar,
+                "ratio_vs_numba_lanes_loop": None if numba_best is None else best_jax / numba_best,
                 "steps": args.steps, "devices": [str(d) for d in jax.devices()], "cpu_count": os.cpu_count(),
                 "xla_flags": os.environ.get("XLA_FLAGS", ""),
                 "machine": platform.platform(), "jax": jax.__version__,

@@ -22,4 +22,5 @@ def test_numpy_reference_world_matches_jax():
 
 def test_numba_reference_world_matches_numpy():
     pytest.importorskip("numba")
-    assert world_throughput.check_numba_world(NOISELESS, steps=12) < 1e-9
+    # float64 scalar form exact; the float32 lanes form to float32 rounding over 12 steps
+    assert world_throughput.check_numba_world(NOISELESS, steps=12) < 1e-4
