@@ -145,54 +145,88 @@ _A = (-0.3333297907461934, 0.1999020691900182, -0.14184420994656524, 0.105678226
       -0.07353759843051441, 0.04097022350671762, -0.015040093076670437, 0.002599342967311755)
 
 
+def _floorf(x):
+    """floor (|x| < 2**31) by truncation and a select: branch-free, vectorisable."""
+    t = np.float32(np.int32(x))
+    return t - np.float32(1.0) if t > x else t
+
+
 def _sincos(x):
-    q = np.float32(round(x * np.float32(2.0 / math.pi)))
+    q = _floorf(x * np.float32(2.0 / math.pi) + np.float32(0.5))
     r = x - q * np.float32(math.pi / 2)
     r2 = r * r
     sp = r + r * r2 * (np.float32(_S[0]) + r2 * (np.float32(_S[1]) + r2 * (np.float32(_S[2]) + r2 * np.float32(_S[3]))))
     cp = np.float32(1.0) - np.float32(0.5) * r2 + r2 * r2 * (
         np.float32(_C[0]) + r2 * (np.float32(_C[1]) + r2 * (np.float32(_C[2]) + r2 * np.float32(_C[3]))))
-    k = int(q) & 3
-    sn = sp if k == 0 else (cp if k == 1 else (-sp if k == 2 else -cp))
-    cs = cp if k == 0 else (-sp if k == 1 else (-cp if k == 2 else sp))
+    k = np.int32(q) & 3  # quadrant (two's complement: -1 & 3 = 3)
+    odd = (k & 1) == 1
+    sn = cp if odd else sp
+    cs = sp if odd else cp
+    sn = -sn if k >= 2 else sn
+    cs = -cs if (k == 1) | (k == 2) else cs
     return sn, cs
 
 
 def _atan2(y, x):
     ax, ay = abs(x), abs(y)
     hi, lo = max(ax, ay), min(ax, ay)
-    a = lo / (hi if hi > 0 else np.float32(1.0))
+    a = lo / max(hi, np.float32(1e-30))
     a2 = a * a
     p = np.float32(_A[7])
-    for i in range(6, -1, -1):
-        p = p * a2 + np.float32(_A[i])
+    p = p * a2 + np.float32(_A[6])
+    p = p * a2 + np.float32(_A[5])
+    p = p * a2 + np.float32(_A[4])
+    p = p * a2 + np.float32(_A[3])
+    p = p * a2 + np.float32(_A[2])
+    p = p * a2 + np.float32(_A[1])
+    p = p * a2 + np.float32(_A[0])
     t = a + a * a2 * p
     t = np.float32(0.5 * math.pi) - t if ay > ax else t
     t = np.float32(math.pi) - t if x < 0 else t
     return -t if y < 0 else t
 
 
+def _tanh1(x):
+    """tanh on [-1, 1] (the observation is clipped there): the [7/6] Pade form, error < 1e-7."""
+    x2 = x * x
+    return x * (np.float32(135135.0) + x2 * (np.float32(17325.0) + x2 * (np.float32(378.0) + x2))) / (
+        np.float32(135135.0) + x2 * (np.float32(62370.0) + x2 * (np.float32(3150.0) + x2 * np.float32(28.0))))
+
+
 def _wrapf(a):
-    return a - np.float32(2 * math.pi) * np.float32(math.floor((a + np.float32(math.pi)) * np.float32(0.5 / math.pi)))
+    return a - np.float32(2 * math.pi) * _floorf((a + np.float32(math.pi)) * np.float32(0.5 / math.pi))
 
 
 def _clipf(x, lo, hi):
     return min(max(x, lo), hi)
 
 
-def _run_lanes_chunk(pers, sx, sy, sth, steps, lim, obs, tot):
-    """One chunk of L episodes: ``pers (T1, 5, L)`` float32, start ``(L,)`` each, ``obs (100, L)``, ``tot (L,)``."""
+def _run_lanes_chunk(pers_all, sx_all, sy_all, sth_all, steps, lim, obs_all, tot_all, a0_, L):
+    """One chunk of L episodes: ``pers (T1, 5, L)`` float32, start ``(L,)`` each, ``obs (100, L)``, ``tot (L,)``.
+
+    Every inner loop runs over the lanes and is branch-free (selects), so LLVM vectorises it.
+    """
     max_v, min_v, max_w, max_acc, max_ang_acc, dt = lim[0], lim[1], lim[2], lim[3], lim[4], lim[5]
     n_sub = int(lim[6])
     h = np.float32(dt / n_sub)
-    L = pers.shape[2]
-    T1 = pers.shape[0]
+    dv, dw = max_acc * h, max_ang_acc * h
+    T1 = pers_all.shape[0]
+    # contiguous copies of this chunk's lanes (slices of the lane axis lose the unit stride LLVM vectorises on)
+    pers = np.ascontiguousarray(pers_all[:, :, a0_:a0_ + L])
+    obs = np.empty((100, L), np.float32)
+    tot = np.zeros(L, np.float32)
+    sx, sy, sth = sx_all[a0_:a0_ + L].copy(), sy_all[a0_:a0_ + L].copy(), sth_all[a0_:a0_ + L].copy()
     f32 = np.float32
+    one = f32(1.0)
     x = np.empty(L, np.float32)
     y = np.empty(L, np.float32)
     th = np.empty(L, np.float32)
     v = np.zeros(L, np.float32)
     w = np.zeros(L, np.float32)
+    cv = np.empty(L, np.float32)
+    cw = np.empty(L, np.float32)
+    c = np.empty(L, np.float32)
+    s = np.empty(L, np.float32)
     hist = np.empty((10, 10, L), np.float32)  # ring buffer over its first axis
     cr = np.empty(L, np.float32)
     sr = np.empty(L, np.float32)
@@ -224,55 +258,58 @@ def _run_lanes_chunk(pers, sx, sy, sth, steps, lim, obs, tot):
                 for l in range(L):
                     dx = hist[slot, o, l] - hist[head, 5, l]
                     dy = hist[slot, o + 1, l] - hist[head, 6, l]
-                    obs[base, l] = _clipf((cr[l] * dx + sr[l] * dy) * inv_p, f32(-1.0), f32(1.0))
-                    obs[base + 1, l] = _clipf((-sr[l] * dx + cr[l] * dy) * inv_p, f32(-1.0), f32(1.0))
-                    obs[base + 2, l] = _clipf(_wrapf(hist[slot, o + 2, l] - hist[head, 7, l]) * inv_a, f32(-1.0), f32(1.0))
-                    obs[base + 3, l] = _clipf(hist[slot, o + 3, l] * inv_v, f32(-1.0), f32(1.0))
-                    obs[base + 4, l] = _clipf(hist[slot, o + 4, l] * inv_v, f32(-1.0), f32(1.0))
+                    obs[base, l] = _clipf((cr[l] * dx + sr[l] * dy) * inv_p, -one, one)
+                    obs[base + 1, l] = _clipf((-sr[l] * dx + cr[l] * dy) * inv_p, -one, one)
+                    obs[base + 2, l] = _clipf(_wrapf(hist[slot, o + 2, l] - hist[head, 7, l]) * inv_a, -one, one)
+                    obs[base + 3, l] = _clipf(hist[slot, o + 3, l] * inv_v, -one, one)
+                    obs[base + 4, l] = _clipf(hist[slot, o + 4, l] * inv_v, -one, one)
         tp = min(t + 1, T1 - 1)
         head = (head + 1) % 10
         for l in range(L):
-            a0 = _clipf(f32(0.3) + f32(0.1) * math.tanh(obs[0, l]), f32(-1.0), f32(1.0))
-            a1 = _clipf(f32(0.05) + f32(0.1) * math.tanh(obs[1, l]), f32(-1.0), f32(1.0))
-            cv = _clipf(a0 * max_v, min_v, max_v)
-            cw = _clipf(a1 * max_w, -max_w, max_w)
-            s, c = _sincos(th[l])
-            xl, yl, tl, vl, wl = x[l], y[l], th[l], v[l], w[l]
-            for _ in range(n_sub):
-                nv = vl + _clipf(cv - vl, -max_acc * h, max_acc * h)
-                nw = wl + _clipf(cw - wl, -max_ang_acc * h, max_ang_acc * h)
-                mv, mw = f32(0.5) * (vl + nv), f32(0.5) * (wl + nw)
+            a0 = _clipf(f32(0.3) + f32(0.1) * _tanh1(obs[0, l]), -one, one)
+            a1 = _clipf(f32(0.05) + f32(0.1) * _tanh1(obs[1, l]), -one, one)
+            cv[l] = _clipf(a0 * max_v, min_v, max_v)
+            cw[l] = _clipf(a1 * max_w, -max_w, max_w)
+            s[l], c[l] = _sincos(th[l])
+        for _ in range(n_sub):
+            for l in range(L):
+                nv = v[l] + _clipf(cv[l] - v[l], -dv, dv)
+                nw = w[l] + _clipf(cw[l] - w[l], -dw, dw)
+                mv, mw = f32(0.5) * (v[l] + nv), f32(0.5) * (w[l] + nw)
                 half = f32(0.5) * mw * h
                 x2 = half * half
-                ch = f32(1.0) - x2 * (f32(0.5) - x2 * (f32(1.0 / 24.0) - x2 * f32(1.0 / 720.0)))
-                sx_ = f32(1.0) - x2 * (f32(1.0 / 6.0) - x2 * (f32(1.0 / 120.0) - x2 * f32(1.0 / 5040.0)))
+                ch = one - x2 * (f32(0.5) - x2 * (f32(1.0 / 24.0) - x2 * f32(1.0 / 720.0)))
+                sx_ = one - x2 * (f32(1.0 / 6.0) - x2 * (f32(1.0 / 120.0) - x2 * f32(1.0 / 5040.0)))
                 sh = half * sx_
                 chord = mv * h * sx_
-                cm, sm = c * ch - s * sh, s * ch + c * sh
-                xl += chord * cm
-                yl += chord * sm
-                c, s = cm * ch - sm * sh, sm * ch + cm * sh
-                tl += f32(2.0) * half
-                vl, wl = nv, nw
-            tl = _wrapf(tl)
-            x[l], y[l], th[l], v[l], w[l] = xl, yl, tl, vl, wl
-            qx, qy, qt = pers[tp, 0, l], pers[tp, 1, l], pers[tp, 2, l]
-            dx, dy = xl - qx, yl - qy
+                cl, sl = c[l], s[l]
+                cm, sm = cl * ch - sl * sh, sl * ch + cl * sh
+                x[l] += chord * cm
+                y[l] += chord * sm
+                c[l], s[l] = cm * ch - sm * sh, sm * ch + cm * sh
+                th[l] += f32(2.0) * half
+                v[l], w[l] = nv, nw
+        for l in range(L):
+            th[l] = _wrapf(th[l])
+            dx, dy = x[l] - pers[tp, 0, l], y[l] - pers[tp, 1, l]
             d = math.sqrt(dx * dx + dy * dy)
-            sp_, cp_ = _sincos(qt)
-            alpha = _atan2(-sp_ * dx + cp_ * dy, cp_ * dx + sp_ * dy) * f32(180.0 / math.pi)
-            rd = f32(-1.0) if (d < 0.5 or d > 5.0) else (-(f32(1.0) - d) if d < 1.0 else (
-                f32(0.5) * (f32(0.5) - abs(d - f32(1.5))) if d <= 2.0 else f32(-0.25) * (d - f32(1.0))))
-            ro = f32(0.5) * (f32(25.0) - abs(alpha)) * f32(1.0 / 25.0) if abs(alpha) < 25.0 else f32(-0.25 / 180.0) * abs(alpha)
-            tot[l] += _clipf(rd + ro, f32(-1.0), f32(1.0))
-            hist[head, 0, l] = xl
-            hist[head, 1, l] = yl
-            hist[head, 2, l] = tl
-            hist[head, 3, l] = vl
-            hist[head, 4, l] = wl
+            sp_, cp_ = _sincos(pers[tp, 2, l])
+            alpha = abs(_atan2(-sp_ * dx + cp_ * dy, cp_ * dx + sp_ * dy)) * f32(180.0 / math.pi)
+            rd = f32(0.5) * (f32(0.5) - abs(d - f32(1.5))) if d <= 2.0 else f32(-0.25) * (d - one)
+            rd = -(one - d) if d < 1.0 else rd
+            rd = -one if (d < 0.5) | (d > 5.0) else rd
+            ro = f32(0.5) * (f32(25.0) - alpha) * f32(1.0 / 25.0) if alpha < 25.0 else f32(-0.25 / 180.0) * alpha
+            tot[l] += _clipf(rd + ro, -one, one)
+            hist[head, 0, l] = x[l]
+            hist[head, 1, l] = y[l]
+            hist[head, 2, l] = th[l]
+            hist[head, 3, l] = v[l]
+            hist[head, 4, l] = w[l]
         for j in range(5):
             for l in range(L):
                 hist[head, 5 + j, l] = pers[tp, j, l]
+    obs_all[:, a0_:a0_ + L] = obs
+    tot_all[a0_:a0_ + L] = tot
 
 
 def _run_lanes(pers, sx, sy, sth, steps, lim, obs, tot, chunk):
@@ -280,11 +317,13 @@ def _run_lanes(pers, sx, sy, sth, steps, lim, obs, tot, chunk):
     B = pers.shape[2]
     n = (B + chunk - 1) // chunk
     for i in numba.prange(n):
-        a, b = i * chunk, min(B, (i + 1) * chunk)
-        _run_lanes_chunk(pers[:, :, a:b], sx[a:b], sy[a:b], sth[a:b], steps, lim, obs[:, a:b], tot[a:b])
+        a = i * chunk
+        _run_lanes_chunk(pers, sx, sy, sth, steps, lim, obs, tot, a, min(chunk, B - a))
 
 
 if numba is not None:
+    _floorf = numba.njit(inline="always", fastmath=True)(_floorf)
+    _tanh1 = numba.njit(inline="always", fastmath=True)(_tanh1)
     _sincos = numba.njit(inline="always", fastmath=True)(_sincos)
     _atan2 = numba.njit(inline="always", fastmath=True)(_atan2)
     _wrapf = numba.njit(inline="always", fastmath=True)(_wrapf)

@@ -271,6 +271,13 @@ def test_structured_jacobian_matches_jacfwd(kw):
         np.testing.assert_allclose(np.asarray(jnp.swapaxes(J, 1, 2)), np.asarray(J0), rtol=1e-4,
                                    atol=1e-4 * float(jnp.abs(J0).max()))
         np.testing.assert_allclose(np.asarray(r.T), np.asarray(r0), rtol=1e-5, atol=1e-5)
+        # the solver's normal equations (never forming J) equal the dense J J^T and J r
+        r2, H, g = jax.jit(lambda xv, c: pl._normal_equations(xv, X[0], Y[0], TH[0], c, p))(xv, c)
+        H0, g0 = jnp.einsum("bir,bjr->bij", J, J), jnp.einsum("bir,rb->bi", J, r)
+        assert float(jnp.abs(H0).max()) > 1.0
+        np.testing.assert_allclose(np.asarray(H), np.asarray(H0), rtol=1e-4, atol=1e-5 * float(jnp.abs(H0).max()))
+        np.testing.assert_allclose(np.asarray(g), np.asarray(g0), rtol=1e-4, atol=1e-5 * float(jnp.abs(g0).max()))
+        np.testing.assert_allclose(np.asarray(r2), np.asarray(r), rtol=1e-6, atol=1e-6)
 
 
 @pytest.mark.parametrize("with_pred", [False, True])
