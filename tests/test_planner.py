@@ -275,6 +275,7 @@ def test_structured_jacobian_matches_jacfwd(kw):
         r2, H, g = jax.jit(lambda xv, c: pl._normal_equations(xv, X[0], Y[0], TH[0], c, p))(xv, c)
         H0, g0 = jnp.einsum("bir,bjr->bij", J, J), jnp.einsum("bir,rb->bi", J, r)
         assert float(jnp.abs(H0).max()) > 1.0
+        H, g = jnp.transpose(H, (2, 0, 1)), g.T  # lanes -> batch-major
         np.testing.assert_allclose(np.asarray(H), np.asarray(H0), rtol=1e-4, atol=1e-5 * float(jnp.abs(H0).max()))
         np.testing.assert_allclose(np.asarray(g), np.asarray(g0), rtol=1e-4, atol=1e-5 * float(jnp.abs(g0).max()))
         np.testing.assert_allclose(np.asarray(r2), np.asarray(r), rtol=1e-6, atol=1e-6)

@@ -708,7 +708,7 @@ def _normal_structure(K: int, free_goal_vel: bool, goal_follows_person: bool):
 
 
 def _normal_equations(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
-    """Residuals ``r`` ``(R, N)``, Gauss–Newton matrix ``H = J^T J`` ``(N, n, n)`` and gradient ``g = J^T r`` ``(N, n)``.
+    """Residuals ``r`` ``(R, N)``, Gauss–Newton matrix ``H = J^T J`` ``(n, n, N)`` and gradient ``g = J^T r`` ``(n, N)`` (lanes).
 
     Built from :func:`_compressed_jvp` without forming ``J``: only the
     products of derivatives that share a row (:func:`_normal_structure`;
@@ -734,7 +734,7 @@ def _normal_equations(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
     Hc = jnp.concatenate([Hz[:, : 3 * S], Hz[:, 3 * S : 4 * S] + _rev_cumsum(Hz[:, 4 * S :], 1)], axis=1)
     H = jnp.concatenate([Hc[: 3 * S], Hc[3 * S : 4 * S] + _rev_cumsum(Hc[4 * S :], 0)], axis=0)  # (n, n, N)
     g = jnp.concatenate([gz[: 3 * S], gz[3 * S : 4 * S] + _rev_cumsum(gz[4 * S :], 0)], axis=0)  # (n, N)
-    return r, jnp.transpose(H, (2, 0, 1)), g.T
+    return r, H, g
 
 
 def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
@@ -746,12 +746,13 @@ def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
     unrolled element-wise factorisation over the lanes).
     """
     _, H, g = _normal_equations(xv, x0, y0, th0, c, params)
-    D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
-    n = H.shape[-1]
-    A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
+    n = H.shape[0]
+    eye = jnp.eye(n, dtype=H.dtype)[:, :, None]
+    D = jnp.diagonal(H, axis1=0, axis2=1).T + 1e-3  # diagonal (n, N) (a masked sum here became a dot)
+    A = jnp.transpose(H + eye * (lam * D)[None], (2, 0, 1))  # damped, batch-major (N, n, n)
     # A is symmetric by construction: skip jnp.linalg.cholesky's (A + A^T) / 2 pass (~13 % of an iteration)
     L = jax.lax.linalg.cholesky(A, symmetrize_input=False)
-    y = jax.scipy.linalg.solve_triangular(L, -g[..., None], lower=True)
+    y = jax.scipy.linalg.solve_triangular(L, -g.T[..., None], lower=True)
     dx = jax.scipy.linalg.solve_triangular(jnp.swapaxes(L, 1, 2), y, lower=False)[..., 0]
     return dx.T
 
