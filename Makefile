@@ -18,7 +18,8 @@ demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded da
 test: $(STAMP)   ## the test suite (what CI runs)
 	$(VENV)/bin/python -m pytest -q -n 2 $(ARGS)
 
-bench: $(STAMP)  ## speed benchmarks (not part of CI)
+bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
+	$(VENV)/bin/pip install --quiet -e '.[dev,bench]'
 	$(VENV)/bin/python benchmarks/world_throughput.py
 
 clean-venv:
