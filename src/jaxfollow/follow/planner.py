@@ -740,19 +740,28 @@ def _normal_equations(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
 def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
     """The Levenberg–Marquardt step ``(n, N)``: ``(J^T J + lam diag(J^T J)) dx = -J^T r``.
 
-    The normal equations (:func:`_normal_equations`) are dense (the pose
-    times couple all intervals) and small (``n = 4 (K - 1)``); they are solved
+    The normal equations (:func:`_normal_equations` for many lanes, the dense
+    ``J J^T`` of :func:`_jacobian` for one) are dense (the pose times couple
+    all intervals) and small (``n = 4 (K - 1)``); they are solved
     batch-major (a batched Cholesky: measured faster on the CPU than an
     unrolled element-wise factorisation over the lanes).
     """
-    _, H, g = _normal_equations(xv, x0, y0, th0, c, params)
-    n = H.shape[0]
-    eye = jnp.eye(n, dtype=H.dtype)[:, :, None]
-    D = jnp.diagonal(H, axis1=0, axis2=1).T + 1e-3  # diagonal (n, N) (a masked sum here became a dot)
-    A = jnp.transpose(H + eye * (lam * D)[None], (2, 0, 1))  # damped, batch-major (N, n, n)
+    if xv.shape[-1] == 1:
+        # one lane (plan_step, which the world vmaps): the dense J J^T, which
+        # vmap turns into one batched matrix product; measured faster there
+        # than the sparse sums (0.62-0.97x with them at 256-1024 episodes)
+        r, J = _jacobian(xv, x0, y0, th0, c, params)
+        H = jnp.einsum("bir,bjr->bij", J, J)
+        g = jnp.einsum("bir,rb->bi", J, r)
+    else:
+        _, H, g = _normal_equations(xv, x0, y0, th0, c, params)
+        H, g = jnp.transpose(H, (2, 0, 1)), g.T  # batch-major for the Cholesky
+    D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
+    n = H.shape[-1]
+    A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
     # A is symmetric by construction: skip jnp.linalg.cholesky's (A + A^T) / 2 pass (~13 % of an iteration)
     L = jax.lax.linalg.cholesky(A, symmetrize_input=False)
-    y = jax.scipy.linalg.solve_triangular(L, -g.T[..., None], lower=True)
+    y = jax.scipy.linalg.solve_triangular(L, -g[..., None], lower=True)
     dx = jax.scipy.linalg.solve_triangular(jnp.swapaxes(L, 1, 2), y, lower=False)[..., 0]
     return dx.T
 
