@@ -23,8 +23,9 @@ small, fixed-size, differentiable re-implementation of the same idea
   ``lax.scan`` (structured forward-mode Jacobian: each residual touches only
   neighbouring poses / intervals once the pose times are separate variables,
   so 13 coloured ``jvp`` directions replace ``jax.jacfwd``'s 28 at K = 8;
-  ``J^T J`` is summed from the products of derivatives that share a row,
-  without forming ``J``, :func:`_normal_equations`; Marquardt-damped normal
+  for a batch, ``J^T J`` is summed from the products of derivatives that
+  share a row, without forming ``J``, :func:`_normal_equations`; for one
+  episode (vmapped) the dense ``J J^T``; Marquardt-damped normal
   equations solved by Cholesky, a
   four-point backtracking search along the step), warm-started from the
   previous plan advanced in time by one control period, with a sanity reset
@@ -617,8 +618,8 @@ def _jacobian(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
     rule ``times = cumsum(dts)`` (a reverse cumulative sum over the time
     columns gives the interval columns).  Returns ``r`` ``(R, N)`` and ``J``
     batch-major ``(N, n, R)`` (``J[b, i, r] = d r_r / d x_i`` of episode
-    ``b``).  Equal to ``jax.jacfwd`` (tested); the solver itself uses
-    :func:`_normal_equations`, which never forms ``J``.
+    ``b``).  Equal to ``jax.jacfwd`` (tested); the solver uses it for one
+    lane, and :func:`_normal_equations` (which never forms ``J``) for many.
     """
     S = params.n_poses - 1
     pat, colour, _ = _jac_structure(params.n_poses, params.free_goal_vel, params.goal_follows_person)
@@ -759,7 +760,8 @@ def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
     D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
     n = H.shape[-1]
     A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
-    # A is symmetric by construction: skip jnp.linalg.cholesky's (A + A^T) / 2 pass (~13 % of an iteration)
+    # A is symmetric (and potrf reads one triangle): skip jnp.linalg.cholesky's
+    # (A + A^T) / 2 pass, ~13 % of a batched iteration
     L = jax.lax.linalg.cholesky(A, symmetrize_input=False)
     y = jax.scipy.linalg.solve_triangular(L, -g[..., None], lower=True)
     dx = jax.scipy.linalg.solve_triangular(jnp.swapaxes(L, 1, 2), y, lower=False)[..., 0]
