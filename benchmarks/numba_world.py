@@ -26,6 +26,8 @@ import math
 
 import numpy as np
 
+from jaxfollow.follow import fastmath
+
 try:
     import numba
 except ImportError:  # pragma: no cover - optional
@@ -139,10 +141,8 @@ def _run(person, start, steps, limits, obs_out):
 # the history as a ring buffer: loops LLVM vectorises, the fastest form of
 # this world written here.
 
-_S = (-0.1666666662657209, 0.008333328130150877, -0.00019839018057412114, 2.715820920684445e-06)
-_C = (0.04166666662105097, -0.001388888362735001, 2.4799491647384036e-05, -2.720819024095989e-07)
-_A = (-0.3333297907461934, 0.1999020691900182, -0.14184420994656524, 0.10567822669120382,
-      -0.07353759843051441, 0.04097022350671762, -0.015040093076670437, 0.002599342967311755)
+# the polynomial coefficients of jaxfollow.follow.fastmath (sin, cos, atan)
+_S, _C, _A = fastmath._S, fastmath._C, fastmath._A
 
 
 def _floorf(x):
@@ -202,7 +202,8 @@ def _clipf(x, lo, hi):
 
 
 def _run_lanes_chunk(pers_all, sx_all, sy_all, sth_all, steps, lim, obs_all, tot_all, a0_, L):
-    """One chunk of L episodes: ``pers (T1, 5, L)`` float32, start ``(L,)`` each, ``obs (100, L)``, ``tot (L,)``.
+    """Lanes ``a0_ .. a0_ + L`` of all episodes: ``pers_all (T1, 5, B)`` float32, starts ``(B,)`` each;
+    writes their observations into ``obs_all (100, B)`` and reward sums into ``tot_all (B,)``.
 
     Every inner loop runs over the lanes and is branch-free (selects), so LLVM vectorises it.
     """

@@ -6,9 +6,9 @@ B in 1 … 16384, in velocity mode (no optimiser) and in goal mode with the
 trajectory optimiser (``follow.planner.plan_step``) in the step, and compares
 with a plain Python/numpy implementation of the same world (velocity mode;
 checked against the JAX world first), and — with numba installed (``pip
-install -e .[bench]``) — with the same world compiled as a scalar loop per
-episode over all cores (``numba_world.py``), the speed of ordinary compiled
-code on this machine.
+install -e .[bench]``) — with the same world compiled by numba over all
+cores (``numba_world.py``), once as a plain loop per episode and once as a
+loop written for the CPU's vector units: what compiled code reaches here.
 
     .venv/bin/python benchmarks/world_throughput.py --out runs/bench/world.json
     .venv/bin/python benchmarks/world_throughput.py --quick      # small sizes only
@@ -108,6 +108,11 @@ def _wrap(a):
     return np.mod(a + np.pi, 2 * np.pi) - np.pi
 
 
+def numpy_policy(vec):
+    """The benchmark's action from the observation ``(B, 100)`` (the JAX runner's, in numpy; numba_world's too)."""
+    return np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2])
+
+
 def numpy_world(person, start, actions_fn, steps, cfg: world.EnvConfig):
     """The same world (velocity mode, no noise) in numpy, batched over the leading axis.
 
@@ -166,7 +171,7 @@ def _obs_vec(hist):
 def time_numpy(cfg, B, steps):
     sc = _scenarios(B, steps)
     person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    fn = lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2])
+    fn = numpy_policy
     t0 = time.perf_counter()
     if B == 1:
         numpy_world(person, start, fn, steps, cfg)
@@ -179,7 +184,7 @@ def python_loop(cfg, B, steps):
     """Plain Python: one episode at a time (B numpy worlds of batch 1)."""
     sc = _scenarios(B, steps)
     person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    fn = lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2])
+    fn = numpy_policy
     t0 = time.perf_counter()
     for b in range(B):
         numpy_world(person[b : b + 1], start[b : b + 1], fn, steps, cfg)
@@ -217,7 +222,7 @@ def check_numba_world(cfg, steps=20):
     B = 4
     sc = _scenarios(B, steps)
     person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    rn, _ = numpy_world(person, start, lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2]), steps, cfg)
+    rn, _ = numpy_world(person, start, numpy_policy, steps, cfg)
     tot, _ = numba_world.run(person, start, steps, cfg)
     tot_lanes, _ = numba_world.run_lanes(person, start, steps, cfg)
     return max(float(np.abs(rn.sum(0) - tot).max()), float(np.abs(rn.sum(0) - tot_lanes).max()))
@@ -240,7 +245,7 @@ def check_same_world(cfg, steps=20):
 
     rj = np.asarray(jax.jit(jax_rewards)(state))
     rn, _ = numpy_world(np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64),
-                        lambda vec: np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2]), steps, cfg)
+                        numpy_policy, steps, cfg)
     return float(np.abs(rj - rn).max())
 
 
