@@ -8,10 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from conftest import shared_data_dir
 from jaxfollow.data.clip import MotionClip
 from jaxfollow.follow import humans, scenarios, world
 
-PATHS_DIR = "/work/shared/data/paths"
+_SHARED = shared_data_dir()
+PATHS_DIR = str(_SHARED / "paths") if _SHARED is not None else ""
 
 
 def test_suites_shapes_and_starts():
@@ -115,7 +117,34 @@ def test_load_eth_ucy_small_file(tmp_path):
         scenarios.load_eth_ucy(tmp_path / "missing.txt")
 
 
-@pytest.mark.skipif(not os.path.isdir(PATHS_DIR), reason="shared data only on dev machines")
+def _write_tracks(path, tracks, start_frame=0):
+    """ETH/UCY rows ``frame pid x y`` (2.5 Hz, frames 10 apart) for ``{pid: n_frames}``, walking +x at 1 m/s."""
+    rows = [(start_frame + k * 10, pid, 0.4 * k, 0.5 * pid) for pid, n in tracks.items() for k in range(n)]
+    np.savetxt(path, np.array(rows, float), fmt="%.2f", delimiter="\t")
+
+
+def test_real_path_scenarios_longest_per_file(tmp_path):
+    d = tmp_path / "paths"
+    d.mkdir()
+    _write_tracks(d / "b.txt", {1: 40, 2: 60, 3: 50, 4: 10})  # 16 s, 24 s, 20 s, 3.6 s
+    _write_tracks(d / "a.txt", {7: 35})
+    (d / "notes.md").write_text("not a track file")
+    out = scenarios.real_path_scenarios([d], n_per_file=2, min_seconds=12.0, max_steps=30)
+    assert list(out) == ["a_0", "b_0", "b_1"]  # directory sorted, longest first, short tracks dropped
+    assert all(sc.name == n for n, sc in out.items())
+    assert all(sc.num_steps == 30 for sc in out.values())  # cut at max_steps
+    b0 = np.asarray(out["b_0"].person)
+    np.testing.assert_allclose(b0[0, :2], [0.0, 1.0], atol=1e-4)  # pid 2 (the longest) walks at y = 1.0
+    np.testing.assert_allclose(np.asarray(out["b_1"].person)[0, 1], 1.5, atol=1e-4)  # then pid 3
+    np.testing.assert_allclose(np.asarray(out["a_0"].robot_start), [1.5, 0.0, 0.0], atol=1e-6)
+    one = scenarios.real_path_scenarios(str(d / "b.txt"), n_per_file=1, max_steps=100, robot_start=(2.0, 90.0))
+    assert list(one) == ["b_0"] and one["b_0"].num_steps == 100
+    np.testing.assert_allclose(np.asarray(one["b_0"].robot_start[:2]), [0.0, 2.0], atol=1e-5)
+    with pytest.raises(ValueError, match="missing.txt"):
+        scenarios.real_path_scenarios([d / "a.txt", d / "missing.txt"])
+
+
+@pytest.mark.skipif(not os.path.isdir(PATHS_DIR), reason="../shared/data only on dev machines")
 def test_load_eth_ucy_real():
     paths = scenarios.load_eth_ucy(os.path.join(PATHS_DIR, "biwi_hotel.txt"), min_seconds=8.0)
     assert len(paths) > 10

@@ -16,6 +16,8 @@ Builders:
   its hip path drives the person and its joints give the body.
 * :func:`table3_1` and :func:`table3_2_4` — the evaluation suites.
 * :func:`load_eth_ucy` — the ETH/UCY text files as a list of paths.
+* :func:`real_path_scenarios` — the longest ETH/UCY tracks of each file as
+  scenarios (the evaluation's real-path setting).
 """
 
 from __future__ import annotations
@@ -303,6 +305,51 @@ def load_eth_ucy(path, min_seconds: float = 8.0, fps: float = 2.5) -> list[np.nd
             for seg in np.split(rows, cuts):
                 if len(seg) >= 2 and (len(seg) - 1) / fps >= min_seconds:
                     out.append(seg[:, 2:4].astype(np.float32))
+    return out
+
+
+def real_path_scenarios(
+    sources,
+    n_per_file: int = 2,
+    min_seconds: float = 12.0,
+    max_steps: int = 100,
+    robot_start=(1.5, 0.0),
+) -> dict[str, Scenario]:
+    """``{name: Scenario}`` from ETH/UCY files or directories: the longest ``n_per_file`` tracks per file.
+
+    Args:
+      sources: ``.txt`` files and/or directories of them (a single path is accepted too).
+      n_per_file: tracks kept per file, longest first.
+      min_seconds: keep tracks lasting at least this long (s), as :func:`load_eth_ucy`.
+      max_steps: cut each scenario to at most this many control steps.
+      robot_start: ``(distance m, alpha deg)`` or a relative pose ``(x, y, theta)``.
+
+    Returns:
+      ``{f"{file stem}_{i}": Scenario}``, files in the given order (a
+      directory's files sorted), ``i`` counting from the longest track.
+
+    Raises:
+      ValueError: a source that is neither a file nor a directory (named).
+    """
+    if isinstance(sources, (str, os.PathLike)):
+        sources = [sources]
+    files = []
+    for s in sources:
+        s = os.fspath(s)
+        if os.path.isdir(s):
+            files += sorted(os.path.join(s, f) for f in os.listdir(s) if f.endswith(".txt"))
+        elif os.path.isfile(s):
+            files.append(s)
+        else:
+            raise ValueError(f"real_path_scenarios: no such file or directory: {s}")
+    out = {}
+    for f in files:
+        tracks = load_eth_ucy(f, min_seconds=min_seconds)
+        tracks = sorted(tracks, key=len, reverse=True)[:n_per_file]
+        stem = os.path.splitext(os.path.basename(f))[0]
+        for i, xy in enumerate(tracks):
+            name = f"{stem}_{i}"
+            out[name] = from_path(xy, fps=2.5, name=name, robot_start=robot_start, max_steps=max_steps)
     return out
 
 
