@@ -1,20 +1,19 @@
-"""Skeleton and motion figures (thesis Fig. 2.15 style), matplotlib with the Agg backend.
+"""Skeleton and motion figures (thesis Fig. 2.15 style).
 
-Functions return a ``matplotlib.figure.Figure``; saving is the caller's
-choice (``fig.savefig(path)``), so nothing here writes files unasked.
+Functions return a ``matplotlib.figure.Figure`` built with matplotlib's
+object API (no pyplot, no backend chosen or switched: ``fig.savefig(path)``
+renders to a file whatever the session's backend); saving is the caller's
+choice, so nothing here writes files unasked.
 """
 
 from __future__ import annotations
 
 from typing import Sequence
 
-import matplotlib
+import numpy as np
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from jaxfollow import skeleton  # noqa: E402
+from jaxfollow import skeleton
 
 #: Colours of the thesis figures: observed blue, prediction red, truth green.
 COLORS = {"observed": "tab:blue", "prediction": "tab:red", "truth": "tab:green"}
@@ -81,7 +80,7 @@ def plot_windows(
 ):
     """A row of windows (thesis Fig. 2.15): each panel one observed + future (+ prediction) sequence."""
     n = len(pasts)
-    fig = plt.figure(figsize=(4.2 * n, 4.4))
+    fig = Figure(figsize=(4.2 * n, 4.4))
     for i in range(n):
         ax = fig.add_subplot(1, n, i + 1, projection="3d")
         pred = predictions[i] if predictions is not None else None
@@ -95,7 +94,7 @@ def plot_clips(clips, seconds: float = 3.0, every: int = 5, cols: int = 4):
     """Skeletons of the first ``seconds`` of each clip, every k-th frame, with the hip path."""
     n = len(clips)
     rows = int(np.ceil(n / cols))
-    fig = plt.figure(figsize=(4.0 * min(n, cols), 4.0 * rows))
+    fig = Figure(figsize=(4.0 * min(n, cols), 4.0 * rows))
     for i, clip in enumerate(clips):
         ax = fig.add_subplot(rows, min(n, cols), i + 1, projection="3d")
         j = clip.joints[: max(2, int(seconds * clip.fps))]
@@ -109,12 +108,17 @@ def plot_clips(clips, seconds: float = 3.0, every: int = 5, cols: int = 4):
     return fig
 
 
+def _figure_and_axis(ax, figsize: tuple[float, float]):
+    """``(ax.figure, ax)``, or a new one-axis ``Figure`` of ``figsize`` (inches) when ``ax`` is None."""
+    if ax is not None:
+        return ax.figure, ax
+    fig = Figure(figsize=figsize)
+    return fig, fig.add_subplot()
+
+
 def plot_hip_paths(clips, ax=None, max_clips: int = 24):
     """Top view (x, y) of the hip paths of several clips."""
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(5, 5))
-    else:
-        fig = ax.figure
+    fig, ax = _figure_and_axis(ax, (5, 5))
     for clip in clips[:max_clips]:
         xy = clip.joints[:, skeleton.ROOT, :2]
         ax.plot(xy[:, 0] - xy[0, 0], xy[:, 1] - xy[0, 1], lw=1, label=clip.action or clip.name)
@@ -127,10 +131,7 @@ def plot_hip_paths(clips, ax=None, max_clips: int = 24):
 
 def plot_horizon_curves(curves: dict[str, dict[float, float]], ylabel: str = "error (m)", ax=None):
     """Error against prediction horizon, one line per method."""
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(5, 3.5))
-    else:
-        fig = ax.figure
+    fig, ax = _figure_and_axis(ax, (5, 3.5))
     for name, curve in curves.items():
         hs = sorted(curve)
         ax.plot(hs, [curve[h] for h in hs], marker="o", ms=3, label=name)
@@ -138,4 +139,16 @@ def plot_horizon_curves(curves: dict[str, dict[float, float]], ylabel: str = "er
     ax.set_ylabel(ylabel)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
+    return fig
+
+
+def plot_horizon_pair(pose: dict[str, dict[float, float]], traj: dict[str, dict[float, float]], title: str = ""):
+    """Two panels of :func:`plot_horizon_curves`: pose error (48-D, m) and hip trajectory error (m)."""
+    fig = Figure(figsize=(10, 3.6))
+    axes = fig.subplots(1, 2)
+    plot_horizon_curves(pose, ylabel="pose error (m, 48-D)", ax=axes[0])
+    plot_horizon_curves(traj, ylabel="hip trajectory error (m)", ax=axes[1])
+    axes[0].set_title(f"{title}: pose" if title else "pose")
+    axes[1].set_title(f"{title}: trajectory" if title else "trajectory")
+    fig.tight_layout()
     return fig
