@@ -1,18 +1,139 @@
-"""The main job's config: every override in configs/demo.yaml parses into the model config."""
+"""The main job: its stages, its config, that it calls the library (never scripts/ by path), its report."""
 
+import importlib.util
+import json
 from pathlib import Path
+from types import SimpleNamespace
+
+import pytest
 
 from jaxfollow import demo
+from jaxfollow.eval import motion
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_demo_config_overrides_reach_the_model_config():
-    cfg = demo._load_config(ROOT / "configs" / "demo.yaml", [])
+def test_stages_in_run_order_and_listed(capsys):
+    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "follow", "report"]
+    assert demo.main(["--list"]) == 0
+    listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
+    assert listed == list(demo.STAGES)
+
+
+@pytest.mark.parametrize("path", ["demo.yaml", "demo", ROOT / "configs" / "demo.yaml"])
+def test_demo_config_overrides_reach_the_model_config(path):
+    cfg = demo.load_demo_config(path, ["stpotr.steps=7"])
+    assert cfg["stpotr"]["steps"] == 7 and Path(cfg["_source"]).name == "demo.yaml"
     ctx = demo.Context(config=cfg, out=Path("/nonexistent"), progress=False)
     m = ctx.model_config()  # raises on any override that is not key.sub=value or names no known key
     assert m["data"]["oversample"] == {"cmu": 20}
     assert m["data"]["test_clips"] == ["cmu_16_11", "cmu_005_01_iclone"]
     assert m["data"]["val_clips"] == ["cmu_003_02_iclone"]
+    assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"
-    assert set(demo.STAGES) >= {"data", "stpotr", "motion_eval", "follow", "report"}
+    assert m["model"]["layers"] == 2  # stpotr_small.yaml, the shipped config demo.yaml names
+
+
+def test_bad_config_is_a_clear_error(tmp_path, capsys):
+    with pytest.raises(ValueError, match="nope.yaml"):
+        demo.load_demo_config("nope.yaml")
+    (tmp_path / "list.yaml").write_text("[1, 2]\n")
+    with pytest.raises(ValueError, match="mapping"):
+        demo.load_demo_config(tmp_path / "list.yaml")
+    assert demo.main(["--config", "nope.yaml", "--stage", "report", "--out", str(tmp_path)]) == 2
+    assert "nope.yaml" in capsys.readouterr().err
+
+
+def _fake_ctx(tmp_path):
+    ctx = demo.Context(config=demo.load_demo_config(), out=tmp_path, progress=False)
+    splits = SimpleNamespace(train=["t1", "t2"], val=["v1"], describe=lambda: "2 train, 1 val")
+    ctx._cache.update(model_config={"fake": "model config"}, splits=splits)
+    return ctx
+
+
+def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
+    def no_scripts(*a, **k):
+        raise AssertionError(f"the demo loaded a file as a module: {a}")
+
+    monkeypatch.setattr(importlib.util, "spec_from_file_location", no_scripts)
+    ctx = _fake_ctx(tmp_path)
+    calls = {}
+
+    def train(config, train, val, out_dir, steps, progress):
+        calls["train"] = (config, train, val, out_dir, steps, progress)
+        return SimpleNamespace(out_dir=out_dir, step=steps, start_step=0, losses=[0.5], best_step=steps,
+                               best_metric=0.1, samples_per_s=1.0, stopped_early=False)
+
+    monkeypatch.setattr("jaxfollow.training.train", train)
+    assert demo.stage_stpotr(ctx)["steps"] == 2000
+    assert calls["train"] == ({"fake": "model config"}, ["t1", "t2"], ["v1"], tmp_path / "stpotr", 2000, False)
+
+    def evaluate_checkpoints(checkpoints, specs, out, stride):
+        calls["motion"] = (checkpoints, specs, out, stride)
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "motion_table.md").write_text("# table\n")
+        return {"sets": {"cmu": {"windows": 3}}}
+
+    monkeypatch.setattr(motion, "evaluate_checkpoints", evaluate_checkpoints)
+    with pytest.raises(RuntimeError, match="run the stpotr stage first"):
+        demo.stage_motion_eval(ctx)
+    (tmp_path / "stpotr" / "config.yaml").parent.mkdir(parents=True)
+    (tmp_path / "stpotr" / "config.yaml").write_text("{}")
+    assert demo.stage_motion_eval(ctx) == {"sets": {"cmu": {"windows": 3}}}
+    assert calls["motion"] == ([(str(tmp_path / "stpotr"), "STPOTR")], ["synthetic:160", "cmu"], tmp_path / "motion_eval", 1)
+    assert ctx.load_json("motion_eval.json") == {"sets": {"cmu": {"windows": 3}}}
+
+    from jaxfollow.eval import follow
+
+    def run(policies, suites, n_episodes, out_dir):
+        calls["follow"] = (policies, suites, n_episodes, out_dir)
+        return follow.FollowRun(results={"hc": {"table3_1": {"s": {"reward": 1.0}}}}, markdown="", seconds={}, figures=[])
+
+    def suites_with_paths(suites, paths, paths_per_file):
+        calls["suites"] = (suites, [Path(p).name for p in paths], paths_per_file)
+        return {s: s for s in suites}
+
+    monkeypatch.setattr(follow, "run", run)
+    monkeypatch.setattr(follow, "suites_with_paths", suites_with_paths)
+    assert demo.stage_follow(ctx) == {"hc": {"table3_1": {"s": {"reward": 1.0}}}}
+    assert calls["suites"] == (["table3_1", "table3_2_4"], ["paths"], 2)
+    assert calls["follow"] == (["hc", "heuristic"], {"table3_1": "table3_1", "table3_2_4": "table3_2_4"}, 4,
+                               tmp_path / "follow")
+    assert ctx.load_json("follow.json") == {"hc": {"table3_1": {"s": {"reward": 1.0}}}}
+
+
+def _fake_results(out: Path) -> None:
+    (out / "results").mkdir(parents=True)
+    row = {"source": "cmu", "split": "test", "clips": 2, "seconds": 12.34567, "windows": 47, "speed_median": 1.0,
+           "speed_p95": 2.0, "height_median": 1.7, "actions": ["walk"], "names": ["a", "b"]}
+    (out / "results" / "data.json").write_text(json.dumps({"rows": [row]}))
+    metrics = {"ade_pose": 0.5, "fde_pose": 0.6, "ade_traj": 1.0, "fde_traj": 2.0, "mpjpe": 0.1}
+    (out / "results" / "baselines.json").write_text(json.dumps({"cmu": {"zero_velocity": metrics}}))
+    (out / "results" / "motion_eval.json").write_text(json.dumps({"sets": {}}))
+    (out / "motion_eval").mkdir()
+    (out / "motion_eval" / "motion_table.md").write_text("# Motion prediction\n\n### cmu: 3 windows\n")
+    (out / "motion_eval" / "horizon_cmu.png").write_bytes(b"png")
+    (out / "results" / "follow.json").write_text(json.dumps({"hc": {}}))
+    (out / "follow").mkdir()
+    (out / "follow" / "results.md").write_text("# Follow-ahead evaluation\n\n### hc\n\n![hc t](hc_t.png)\n")
+
+
+def test_report_gathers_fake_results(tmp_path):
+    _fake_results(tmp_path)
+    assert demo.main(["--stage", "report", "--out", str(tmp_path), "--no-progress"]) == 0
+    text = (tmp_path / "report.md").read_text()
+    assert text.startswith("# jaxfollow demo report\n\nConfig: `") and "demo.yaml`" in text.splitlines()[2]
+    assert ("| source | split | clips | seconds | windows | speed_median | speed_p95 | height_median |\n"
+            "|---|---|---|---|---|---|---|---|\n| cmu | test | 2 | 12.346 | 47 | 1.000 | 2.000 | 1.700 |") in text
+    assert ("### cmu\n\n| method | ade_pose | fde_pose | ade_traj | fde_traj | mpjpe |\n|---|---|---|---|---|---|\n"
+            "| zero_velocity | 0.500 | 0.600 | 1.000 | 2.000 | 0.100 |") in text
+    assert "\n### Motion prediction\n\n##### cmu: 3 windows\n" in text  # headings nested under the report's
+    assert "![horizon_cmu](motion_eval/horizon_cmu.png)" in text
+    assert "### Follow-ahead evaluation" in text and "![hc t](follow/hc_t.png)" in text  # links into follow/
+    assert text.endswith("Stages with results: baselines, data, follow, motion_eval.\n")
+
+
+def test_default_output_is_below_the_working_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert demo.main(["--stage", "report", "--no-progress"]) == 0
+    assert (tmp_path / "runs" / "demo" / "report.md").is_file()

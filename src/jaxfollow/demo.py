@@ -2,13 +2,16 @@
 
 Run everything::
 
-    python -m jaxfollow.demo                 # all stages, configs/demo.yaml
-    python -m jaxfollow.demo --stage data    # one stage (repeat --stage for several)
-    python -m jaxfollow.demo --list          # the stages and what each writes
+    python -m jaxfollow.demo                 # all stages, the shipped demo.yaml
+    jaxfollow-demo --stage data              # one stage (repeat --stage for several)
+    jaxfollow-demo --list                    # the stages and what each writes
 
 Each stage reads only the config and what earlier stages saved under the
-output directory, so any stage can be rerun alone.  ``report`` gathers the
-JSON results of whatever stages have run into ``report.md``.
+output directory (default ``runs/demo`` below the working directory), so any
+stage can be rerun alone.  ``report`` gathers the JSON results of whatever
+stages have run into ``report.md``.  The stages call the library
+(``jaxfollow.training``, ``jaxfollow.eval``); configs are the shipped ones
+(``jaxfollow.configs.config_path``) unless a path to a file is given.
 """
 
 from __future__ import annotations
@@ -23,8 +26,15 @@ from typing import Callable
 
 import numpy as np
 
-REPO = Path(__file__).resolve().parents[2]
-DEFAULT_CONFIG = REPO / "configs" / "demo.yaml"
+from jaxfollow.configs import config_path
+from jaxfollow.eval.tables import demote_headings, markdown_table
+
+#: The demo's config: a shipped config name (``jaxfollow.configs``) or a YAML path.
+DEFAULT_CONFIG = "demo.yaml"
+#: Columns of the data statistics table (``results/data.json`` rows).
+DATA_COLUMNS = ["source", "split", "clips", "seconds", "windows", "speed_median", "speed_p95", "height_median"]
+#: Metric columns of the baseline tables.
+METRIC_COLUMNS = ["ade_pose", "fde_pose", "ade_traj", "fde_traj", "mpjpe"]
 
 
 # --------------------------------------------------------------------------- context
@@ -61,7 +71,7 @@ class Context:
 
             cfg = self.config
             overrides = list(cfg["data"].get("set") or []) + list(cfg["stpotr"].get("set") or [])
-            self._cache["model_config"] = load_config(REPO / cfg["stpotr"]["config"], overrides)
+            self._cache["model_config"] = load_config(config_path(cfg["stpotr"]["config"]), overrides)
         return self._cache["model_config"]
 
     def splits(self):
@@ -128,7 +138,7 @@ def stage_data(ctx: Context) -> dict:
                     "names": [c.name for c in clips] if source == "cmu" else [],
                 }
             )
-    _log(_markdown_table(rows, ["source", "split", "clips", "seconds", "windows", "speed_median", "speed_p95", "height_median"]))
+    _log(markdown_table(rows, DATA_COLUMNS))
     # figures: a few skeleton sequences of different kinds with their hip paths
     by_kind = {}
     for c in splits.train:
@@ -172,54 +182,40 @@ def stage_baselines(ctx: Context) -> dict:
     return result
 
 
-def _script(name: str):
-    """The module of ``scripts/<name>.py``: the demo runs the same entry points a user would."""
-    import importlib.util
-
-    path = REPO / "scripts" / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"jaxfollow_script_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def _data_args(ctx: Context) -> list[str]:
-    args = []
-    for spec in ctx.config["data"]["specs"]:
-        args += ["--data", str(spec)]
-    return args
-
-
-def _set_args(items) -> list[str]:
-    return [a for item in items or [] for a in ("--set", str(item))]
-
-
 def stage_stpotr(ctx: Context) -> dict:
     """Train STPOTR (small config) on the embedded data -> ``stpotr/`` (resumes if interrupted)."""
-    cfg = ctx.config["stpotr"]
-    argv = ["--config", str(REPO / cfg["config"]), *_data_args(ctx), "--steps", str(int(cfg["steps"])),
-            "--out", str(ctx.out / "stpotr"), *_set_args(list(ctx.config["data"].get("set") or []) + list(cfg.get("set") or []))]
-    if not ctx.progress:
-        argv.append("--no-progress")
+    from jaxfollow.training import NonFiniteLossError, train
+
+    steps = int(ctx.config["stpotr"]["steps"])
+    splits = ctx.splits()
+    print(splits.describe(), file=sys.stderr)
     t0 = time.perf_counter()
-    rc = _script("train_stpotr").main(argv)
-    if rc != 0:
-        raise RuntimeError(f"STPOTR training failed (exit code {rc}); see the messages above")
-    result = {"out": "stpotr", "steps": int(cfg["steps"]), "seconds": time.perf_counter() - t0}
+    try:
+        res = train(ctx.model_config(), splits.train, splits.val, ctx.out / "stpotr", steps=steps, progress=ctx.progress)
+    except (NonFiniteLossError, ValueError) as e:
+        raise RuntimeError(f"STPOTR training failed: {e}") from e
+    _log(json.dumps({"out": str(res.out_dir), "step": res.step, "resumed_from": res.start_step,
+                     "final_loss": float(res.losses[-1]) if len(res.losses) else None,
+                     "best_step": res.best_step, "best_val": res.best_metric,
+                     "samples_per_s": res.samples_per_s, "stopped_early": res.stopped_early}))
+    result = {"out": "stpotr", "steps": steps, "seconds": time.perf_counter() - t0}
     ctx.save_json("stpotr.json", result)
     return result
 
 
 def stage_motion_eval(ctx: Context) -> dict:
     """STPOTR against zero/constant velocity on every test split -> ``motion_eval/``."""
+    from jaxfollow.eval.motion import evaluate_checkpoints
+
     ck = ctx.out / "stpotr"
     if not (ck / "config.yaml").exists():
         raise RuntimeError(f"no trained STPOTR in {ck}: run the stpotr stage first")
-    rc = _script("evaluate_motion").main(["--checkpoint", f"{ck}=STPOTR", *_data_args(ctx), "--stride",
-                                          str(int(ctx.config["windows"]["stride"])), "--out", str(ctx.out / "motion_eval")])
-    if rc != 0:
-        raise RuntimeError(f"motion evaluation failed (exit code {rc})")
-    result = json.loads((ctx.out / "motion_eval" / "motion_table.json").read_text())
+    out = ctx.out / "motion_eval"
+    result = evaluate_checkpoints([(str(ck), "STPOTR")], list(ctx.config["data"]["specs"]), out,
+                                  stride=int(ctx.config["windows"]["stride"]))
+    if not result["sets"]:
+        raise RuntimeError("motion evaluation found no test windows")
+    _log((out / "motion_table.md").read_text())
     ctx.save_json("motion_eval.json", result)
     return result
 
@@ -228,17 +224,14 @@ def stage_follow(ctx: Context) -> dict:
     """HC and the heuristic on the Table 3.1 and §3.2.4 suites and on real ETH/UCY paths -> ``follow/``."""
     import importlib.resources
 
+    from jaxfollow.eval import follow
+
     cfg = ctx.config["follow"]
     with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as paths:
-        argv = ["--policy", *cfg["policies"], "--suite", *cfg["suites"], "--paths", str(paths),
-                "--paths-per-file", str(int(cfg["paths_per_file"])), "--n-episodes", str(int(cfg["n_episodes"])),
-                "--out", str(ctx.out / "follow")]
-        rc = _script("evaluate_follow").main(argv)
-    if rc != 0:
-        raise RuntimeError(f"follow evaluation failed (exit code {rc})")
-    result = json.loads((ctx.out / "follow" / "results.json").read_text())
-    ctx.save_json("follow.json", result)
-    return result
+        suites = follow.suites_with_paths(list(cfg["suites"]), [paths], paths_per_file=int(cfg["paths_per_file"]))
+    run = follow.run(list(cfg["policies"]), suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / "follow")
+    ctx.save_json("follow.json", run.results)
+    return run.results
 
 
 def stage_report(ctx: Context) -> dict:
@@ -247,7 +240,7 @@ def stage_report(ctx: Context) -> dict:
     data_res = ctx.load_json("data.json")
     if data_res:
         lines += ["## Data", "", "Embedded synthetic motion (procedural, `jaxfollow.data.synthetic`) and the CMU clips the project carries.", ""]
-        lines += [_markdown_table(data_res["rows"], ["source", "split", "clips", "seconds", "windows", "speed_median", "speed_p95", "height_median"]), ""]
+        lines += [markdown_table(data_res["rows"], DATA_COLUMNS), ""]
         lines += ["![skeletons](figures/skeletons.png)", "", "![hip paths](figures/hip_paths.png)", ""]
     base = ctx.load_json("baselines.json")
     if base:
@@ -259,11 +252,11 @@ def stage_report(ctx: Context) -> dict:
     motion_md = ctx.out / "motion_eval" / "motion_table.md"
     if ctx.load_json("motion_eval.json") and motion_md.exists():
         lines += ["## STPOTR against the baselines", "", f"Checkpoint: `stpotr/` (trained by the stpotr stage).", ""]
-        lines += [_demote_headings(motion_md.read_text()), ""]
+        lines += [demote_headings(motion_md.read_text()), ""]
         lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
     follow_md = ctx.out / "follow" / "results.md"
     if ctx.load_json("follow.json") and follow_md.exists():
-        text = _demote_headings(follow_md.read_text()).replace("](", "](follow/")
+        text = demote_headings(follow_md.read_text()).replace("](", "](follow/")
         lines += ["## Following ahead: HC and the heuristic", "", text, ""]
     stages_done = [p.stem for p in sorted((ctx.out / "results").glob("*.json"))]
     lines += ["---", f"Stages with results: {', '.join(stages_done)}."]
@@ -285,50 +278,40 @@ STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
 # --------------------------------------------------------------------------- tables
 
 
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.3f}"
-    if isinstance(v, (list, tuple)):
-        return ", ".join(map(str, v))
-    return str(v)
-
-
-def _demote_headings(md: str) -> str:
-    """Nest another file's markdown headings under the report's sections."""
-    return "\n".join("##" + line if line.startswith("#") else line for line in md.splitlines())
-
-
-def _markdown_table(rows: list[dict], cols: list[str]) -> str:
-    out = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    out += ["| " + " | ".join(_fmt(r.get(c, "")) for c in cols) + " |" for r in rows]
-    return "\n".join(out)
-
-
 def _metric_table(table: dict[str, dict]) -> str:
-    cols = ["ade_pose", "fde_pose", "ade_traj", "fde_traj", "mpjpe"]
+    """A baseline table: a row per method, the metric columns (and ``ms_per_batch`` where any row has it)."""
     rows = [{"method": name, **vals} for name, vals in table.items()]
     extra = [c for c in ("ms_per_batch",) if any(c in r for r in rows)]
-    return _markdown_table(rows, ["method"] + cols + extra)
+    return markdown_table(rows, ["method"] + METRIC_COLUMNS + extra)
 
 
 # --------------------------------------------------------------------------- CLI
 
 
-def _load_config(path: Path, overrides: list[str]) -> dict:
+def load_demo_config(path: str | Path = DEFAULT_CONFIG, overrides: list[str] | tuple = ()) -> dict:
+    """The demo config: a YAML file or shipped config name (``config_path``), then ``KEY=VALUE`` overrides.
+
+    ``_source`` holds the file read.
+
+    Raises:
+      ValueError: no such file or shipped config, not a mapping, or a malformed override.
+    """
     import yaml
 
     from jaxfollow.training.config import apply_overrides
 
-    if not path.exists():
-        raise FileNotFoundError(f"config file {path} not found")
-    cfg = apply_overrides(yaml.safe_load(path.read_text()) or {}, overrides)
-    cfg["_source"] = str(path)
+    p = config_path(path)
+    raw = yaml.safe_load(p.read_text()) or {}
+    if not isinstance(raw, dict):
+        raise ValueError(f"config file {p} must hold a mapping, got {type(raw).__name__}")
+    cfg = apply_overrides(raw, list(overrides))
+    cfg["_source"] = str(p)
     return cfg
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxfollow.demo", description=__doc__.split("\n")[0])
-    parser.add_argument("--config", type=Path, default=DEFAULT_CONFIG)
+    parser.add_argument("--config", default=DEFAULT_CONFIG, help="YAML file or shipped config name (default: demo.yaml)")
     parser.add_argument("--out", type=Path, default=None, help="output folder (default: the config's `out`)")
     parser.add_argument("--stage", action="append", choices=list(STAGES), help="run only this stage (repeatable)")
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
@@ -340,7 +323,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{name:12s} {what}")
         return 0
     try:
-        config = _load_config(args.config, args.set)
+        config = load_demo_config(args.config, args.set)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

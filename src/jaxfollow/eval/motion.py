@@ -1,0 +1,291 @@
+"""Motion prediction tables (thesis Table 2.3 / Table 2.4 form), horizon curves and figures.
+
+The computing functions are pure: they take predictors (or any functions
+``(W, P, 17, 3) -> (W, F, 17, 3)``) and windows and return JSON-able dicts;
+:func:`write_tables` and :func:`write_figures` write files, and
+:func:`evaluate_checkpoints` is the whole job of ``scripts/evaluate_motion.py``
+(load checkpoints, take the test clips their config leaves out of training,
+evaluate, write).
+
+Rows: each predictor, zero-velocity and constant-velocity (thesis §2.2.3,
+§2.3.2.4).  Columns (metres, ``jaxfollow.metrics``): ADE/FDE of the 48-D pose,
+ADE/FDE of the hip trajectory, MPJPE (hip-relative, per joint), and inference
+time per call for one history (ms, median, on the default JAX device).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+import time
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+
+from jaxfollow.eval.tables import markdown_table, section
+
+COLUMNS = ("ade_pose", "fde_pose", "ade_traj", "fde_traj", "mpjpe", "inference_ms")
+HEADERS = {"ade_pose": "ADE pose", "fde_pose": "FDE pose", "ade_traj": "ADE traj", "fde_traj": "FDE traj",
+           "mpjpe": "MPJPE", "inference_ms": "inference (ms)"}
+#: The baseline rows every table carries, beside the predictors.
+BASELINES = ("zero-velocity", "constant-velocity")
+UNITS = "metres (inference: ms per call, batch 1)"
+
+Method = Callable[[np.ndarray], np.ndarray]
+
+
+# --------------------------------------------------------------------------- computing
+
+
+def run_batched(fn: Method, past: np.ndarray, batch: int) -> np.ndarray:
+    """``fn`` over ``past`` ``(W, P, 17, 3)`` in chunks of ``batch`` (the last one padded: one compile)."""
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    out = []
+    for i in range(0, past.shape[0], batch):
+        chunk = past[i:i + batch]
+        n = chunk.shape[0]
+        if n < batch and past.shape[0] > batch:
+            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], batch - n, axis=0)])
+        out.append(np.asarray(fn(chunk))[:n])
+    return np.concatenate(out)
+
+
+def time_ms(fn: Method, history: np.ndarray, repeats: int) -> float:
+    """Median wall time of ``fn(history)`` in ms over ``repeats`` calls, after one warm-up (compile) call."""
+    fn(history)
+    ts = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        np.asarray(fn(history))
+        ts.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(ts))
+
+
+def methods_for(predictors: Mapping[str, object], future_len: int) -> dict[str, Method]:
+    """``{label: fn}``: each predictor's ``predict(h).joints``, then zero- and constant-velocity."""
+    from jaxfollow.models.baselines import constant_velocity, zero_velocity
+
+    methods: dict[str, Method] = {label: (lambda h, p=p: p.predict(h).joints) for label, p in predictors.items()}
+    methods["zero-velocity"] = lambda h: zero_velocity(h, future_len)
+    methods["constant-velocity"] = lambda h: constant_velocity(h, future_len)
+    return methods
+
+
+def window_sets(clips_by_set: Mapping[str, Sequence], past_len: int, future_len: int, stride: int = 5,
+                max_windows: int = 2000) -> dict[str, tuple[np.ndarray, np.ndarray, int]]:
+    """``{name: (past (W, P, 17, 3), future (W, F, 17, 3), clips)}`` of each set's clips.
+
+    At most ``max_windows`` windows a set, evenly spaced.  Empty sets and sets
+    too short for one window are left out (the latter with a message on stderr).
+    """
+    from jaxfollow.data import windows
+
+    out = {}
+    for name, clips in clips_by_set.items():
+        if not clips:
+            continue
+        try:
+            past, future = windows(clips, past_len, future_len, stride=stride, skip_short=True)
+        except ValueError as e:
+            print(f"skipping {name}: {e}", file=sys.stderr)
+            continue
+        if past.shape[0] > max_windows:
+            keep = np.linspace(0, past.shape[0] - 1, max_windows).astype(int)
+            past, future = past[keep], future[keep]
+        out[name] = (past, future, len(clips))
+    return out
+
+
+def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.ndarray, main: str, batch: int = 256,
+                 repeats: int = 30, timing: dict[str, float] | None = None) -> tuple[dict, dict[str, np.ndarray]]:
+    """One set's table, horizon curves and improvement of ``main`` over the best baseline.
+
+    Args:
+      methods: ``{label: fn}`` with the :data:`BASELINES` among them (:func:`methods_for`).
+      past, future: ``(W, P, 17, 3)``, ``(W, F, 17, 3)`` world windows, metres.
+      main: the label whose gain over the best baseline is reported.
+      timing: ``{label: ms}`` already measured; labels missing from it are timed and added (in place).
+    Returns:
+      ``(entry, predictions)``: entry ``{"windows", "table", "per_horizon", "improvement"}``,
+      predictions ``{label: (W, F, 17, 3)}``.
+    """
+    from jaxfollow import metrics
+
+    missing = [b for b in (main, *BASELINES) if b not in methods]
+    if missing:
+        raise ValueError(f"evaluate_set: no method {missing[0]!r} (have {', '.join(methods)})")
+    timing = {} if timing is None else timing
+    rows, pose, traj, preds = {}, {}, {}, {}
+    for label, fn in methods.items():
+        pred = run_batched(fn, past, batch)
+        preds[label] = pred
+        if label not in timing:
+            timing[label] = time_ms(fn, past[:1], repeats)
+        rows[label] = {**metrics.summary(pred, future), "inference_ms": timing[label]}
+        pose[label] = metrics.per_horizon(pred, future, "pose")
+        traj[label] = metrics.per_horizon(pred, future, "traj")
+    best_pose = min(rows[b]["ade_pose"] for b in BASELINES)
+    best_traj = min(rows[b]["ade_traj"] for b in BASELINES)
+    entry = {
+        "windows": int(past.shape[0]),
+        "table": rows,
+        "per_horizon": {"pose": {k: {str(h): v for h, v in c.items()} for k, c in pose.items()},
+                        "traj": {k: {str(h): v for h, v in c.items()} for k, c in traj.items()}},
+        "improvement": {"ade_pose_vs_best_baseline": 1 - rows[main]["ade_pose"] / best_pose,
+                        "ade_traj_vs_best_baseline": 1 - rows[main]["ade_traj"] / best_traj},
+    }
+    return entry, preds
+
+
+def evaluate(methods: Mapping[str, Method], sets: Mapping[str, tuple[np.ndarray, np.ndarray, int]], main: str,
+             batch: int = 256, repeats: int = 30, on_set: Callable | None = None) -> dict:
+    """Every set of :func:`window_sets`: ``{name: {"windows", "clips", "table", "per_horizon", "improvement"}}``.
+
+    Each method is timed once (on the first set).  ``on_set(name, past, future,
+    predictions, entry)``, if given, is called after each set (figures).
+    """
+    timing: dict[str, float] = {}
+    out = {}
+    for name, (past, future, n_clips) in sets.items():
+        entry, preds = evaluate_set(methods, past, future, main, batch=batch, repeats=repeats, timing=timing)
+        out[name] = {"windows": entry["windows"], "clips": int(n_clips), **{k: v for k, v in entry.items() if k != "windows"}}
+        if on_set is not None:
+            on_set(name, past, future, preds, out[name])
+    return out
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def table_markdown(rows: Mapping[str, Mapping[str, float]], title: str, columns: Sequence[str] = COLUMNS) -> str:
+    """One ``### title`` table: a row per method, the metric columns (3 decimals; ms 2; absent ``—``)."""
+    body = markdown_table(
+        [{"method": name, **r} for name, r in rows.items()], ["method", *columns],
+        headers=HEADERS, formats={c: (".2f" if c == "inference_ms" else ".3f") for c in columns},
+        missing="—", align=["left"] + ["right"] * len(columns))
+    return section(title, body)
+
+
+def motion_markdown(result: dict, past_len: int, future_len: int) -> str:
+    """``motion_table.md``: the title, then per set its table and the main (first) predictor's gain.
+
+    ``result``: the :func:`evaluate_checkpoints` dict; ``past_len``, ``future_len``: frames at 10 Hz.
+    """
+    main = next(iter(result["checkpoints"]))
+    md = [f"# Motion prediction ({result['split']} split, {past_len} observed -> {future_len} predicted frames at 10 Hz)\n"]
+    for name, s in result["sets"].items():
+        md.append(table_markdown(s["table"], f"{name}: {s['windows']} windows from {s['clips']} clips"))
+        g = s["improvement"]
+        md.append(f"{main}: ADE pose {100 * g['ade_pose_vs_best_baseline']:+.1f} %, ADE traj "
+                  f"{100 * g['ade_traj_vs_best_baseline']:+.1f} % lower than the best baseline.\n")
+    return "\n".join(md)
+
+
+def ablation(result: dict) -> tuple[dict, str]:
+    """Thesis Table 2.4 form: the predictors' rows of every set (no baselines) -> ``(json dict, markdown)``."""
+    labels = list(result["checkpoints"])
+    ab, md = {}, ["# Ablation (thesis Table 2.4 form)\n"]
+    for name, s in result["sets"].items():
+        rows = {label: s["table"][label] for label in labels}
+        ab[name] = rows
+        md.append(table_markdown(rows, f"{name}: {s['windows']} windows"))
+    return ab, "\n".join(md)
+
+
+def write_tables(result: dict, out_dir: str | Path, past_len: int, future_len: int) -> list[Path]:
+    """``motion_table.md`` / ``.json``, plus ``ablation_table.md`` / ``.json`` with 2+ predictors; returns the paths.
+
+    ``result``: the :func:`evaluate_checkpoints` dict; ``past_len``, ``future_len``: the window, frames.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    written = [out / "motion_table.md", out / "motion_table.json"]
+    written[0].write_text(motion_markdown(result, past_len, future_len))
+    written[1].write_text(json.dumps(result, indent=2))
+    if len(result["checkpoints"]) > 1:
+        ab, md = ablation(result)
+        (out / "ablation_table.md").write_text(md)
+        (out / "ablation_table.json").write_text(json.dumps(ab, indent=2))
+        written += [out / "ablation_table.md", out / "ablation_table.json"]
+    return written
+
+
+# --------------------------------------------------------------------------- figures
+
+
+def slug(name: str) -> str:
+    """A file-name form of a set name: ``"synthetic:160"`` -> ``"synthetic_160"``."""
+    return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_") or "all"
+
+
+def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.ndarray,
+                  preds: Mapping[str, np.ndarray], main: str, per_horizon: Mapping, n: int = 3) -> list[Path]:
+    """``predictions_<set>.png`` (thesis Fig. 2.15: ``n`` windows of ``main``) and ``horizon_<set>.png``."""
+    from jaxfollow import metrics, viz
+
+    out = Path(out_dir)
+    pick = np.linspace(0, past.shape[0] - 1, min(n, past.shape[0])).astype(int)
+    ade = metrics.ade_pose(preds[main][pick], future[pick], reduce=False)
+    fig = viz.plot_windows([past[i] for i in pick], [future[i] for i in pick], [preds[main][i] for i in pick],
+                           titles=[f"{name} #{i}: ADE pose {a:.3f} m" for i, a in zip(pick, np.asarray(ade))])
+    paths = [out / f"predictions_{slug(name)}.png", out / f"horizon_{slug(name)}.png"]
+    fig.savefig(paths[0], dpi=110)
+    curves = {kind: {k: {float(h): v for h, v in c.items()} for k, c in per_horizon[kind].items()} for kind in ("pose", "traj")}
+    fig = viz.plot_horizon_pair(curves["pose"], curves["traj"], title=name)
+    fig.savefig(paths[1], dpi=110)
+    return paths
+
+
+# --------------------------------------------------------------------------- the whole job
+
+
+def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], out_dir: str | Path,
+                         split: str = "test", stride: int = 5, max_windows: int = 2000, batch: int = 256,
+                         repeats: int = 30, figures: bool = True, n_figure: int = 3) -> dict:
+    """Evaluate trained predictors ``[(run dir, label)]`` and the baselines; write tables (and figures).
+
+    The clips of ``split`` of each data source (and of all together, with 2+
+    sources) are those the first checkpoint's config assigns to it
+    (``training.load_data``).  Returns the ``motion_table.json`` dict:
+    ``{"split", "stride", "units", "checkpoints": {label: {"path", "step", "which"}},
+    "sets": {name: {"windows", "clips", "table", "per_horizon", "improvement"}}}``.
+
+    Raises:
+      ValueError: no checkpoints, or an unknown split.
+    """
+    import jaxfollow
+    from jaxfollow.training import load_data
+
+    if not checkpoints:
+        raise ValueError("give at least one --checkpoint")
+    if split not in ("train", "val", "test"):
+        raise ValueError(f"split must be 'train', 'val' or 'test', got {split!r}")
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    predictors = {label: jaxfollow.load_predictor(path) for path, label in checkpoints}
+    ref = next(iter(predictors.values()))
+    splits = load_data(list(data_specs), ref.config)
+    idx = {"train": 0, "val": 1, "test": 2}[split]
+    clips = {name: parts[idx] for name, parts in splits.sources.items()}
+    if len(clips) > 1:
+        clips["all"] = [c for cs in clips.values() for c in cs]
+    sets = window_sets(clips, ref.past_len, ref.future_len, stride=stride, max_windows=max_windows)
+    main = next(iter(predictors))
+
+    def on_set(name, past, future, preds, entry):
+        if figures:
+            write_figures(out, name, past, future, preds, main, entry["per_horizon"], n_figure)
+
+    result = {"split": split, "stride": stride, "units": UNITS,
+              "checkpoints": {label: {"path": str(p.path), "step": p.step, "which": p.which} for label, p in predictors.items()},
+              "sets": evaluate(methods_for(predictors, ref.future_len), sets, main, batch=batch, repeats=repeats, on_set=on_set)}
+    write_tables(result, out, ref.past_len, ref.future_len)
+    return result
+
+
+__all__ = ["BASELINES", "COLUMNS", "HEADERS", "ablation", "evaluate", "evaluate_checkpoints", "evaluate_set",
+           "methods_for", "motion_markdown", "run_batched", "slug", "table_markdown", "time_ms", "window_sets",
+           "write_figures", "write_tables"]

@@ -1,0 +1,89 @@
+"""jaxfollow.eval.follow: the suite runner behind scripts/evaluate_follow.py and the demo (fake evaluate, no rollouts)."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from jaxfollow.eval import follow
+from jaxfollow.follow import evaluation
+
+ROOT = Path(__file__).resolve().parents[1]
+METRICS = {"distance_mean": 1.5, "distance_std": 0.1, "angle_mean": 3.0, "angle_std": 1.0, "reward": 0.9, "in_band": 0.8,
+           "collisions": 0.0, "lost": 0.0, "min_distance": 1.1, "jerk": 0.2}
+
+
+def _fake_evaluate(calls):
+    def evaluate(policy, suite, n_episodes, seed, env_config, return_rollouts):
+        calls.append((policy, suite, n_episodes, seed, env_config))
+        t = np.linspace(0, 2, 6)
+        person = np.stack([t, 0 * t, 0 * t], 1)[None]
+        roll = {"robot": person + [1.5, 0, 0], "person": person, "valid": np.ones((1, 5), bool)}
+        names = ["s1", "s2"] if isinstance(suite, str) else list(suite)
+        return {n: dict(METRICS) for n in names}, {n: roll for n in names}
+    return evaluate
+
+
+def test_run_writes_results_tables_and_figures(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(evaluation, "evaluate", _fake_evaluate(calls))
+    monkeypatch.setattr(evaluation, "resolve_policy", lambda p: f"<{p}>")
+    lines = []
+    run = follow.run(["hc", "heuristic"], {"table3_1": "table3_1", "mine": {"x": None}}, n_episodes=2, seed=3,
+                     env_config={"dt": 0.2}, out_dir=tmp_path, log=lines.append)
+    assert [c[:2] for c in calls] == [("<hc>", "table3_1"), ("<hc>", {"x": None}), ("<heuristic>", "table3_1"),
+                                      ("<heuristic>", {"x": None})]
+    assert all(c[2:] == (2, 3, {"dt": 0.2}) for c in calls)
+    assert run.results == {"hc": {"table3_1": {"s1": METRICS, "s2": METRICS}, "mine": {"x": METRICS}},
+                           "heuristic": {"table3_1": {"s1": METRICS, "s2": METRICS}, "mine": {"x": METRICS}}}
+    assert json.loads((tmp_path / "results.json").read_text()) == run.results
+    md = (tmp_path / "results.md").read_text()
+    assert md == run.markdown and md.startswith("# Follow-ahead evaluation\n\n### hc — table3_1 (2 episodes a setting, ")
+    assert "| s1 | 1.50 ± 0.10 | 3.0 ± 1.0 | 0.90 | 0.80 | 0.00 | 0.00 | 1.10 | 0.20 |" in md
+    assert md.count("![") == 4 and "![heuristic mine](heuristic_mine.png)" in md
+    assert sorted(Path(f).name for f in run.figures) == ["hc_mine.png", "hc_table3_1.png", "heuristic_mine.png",
+                                                         "heuristic_table3_1.png"]
+    assert all(Path(f).read_bytes()[:4] == b"\x89PNG" for f in run.figures)
+    assert len(lines) == 4 and lines[0].startswith("hc table3_1: 2 settings in ")
+    assert set(run.seconds["hc"]) == {"table3_1", "mine"}
+
+
+def test_run_without_out_dir_writes_nothing(tmp_path, monkeypatch):
+    monkeypatch.setattr(evaluation, "evaluate", _fake_evaluate([]))
+    monkeypatch.setattr(evaluation, "resolve_policy", lambda p: p)
+    monkeypatch.chdir(tmp_path)
+    run = follow.run(["hc"], {"a": "a"}, log=None)
+    assert run.figures == [] and "![" not in run.markdown and list(tmp_path.iterdir()) == []
+
+
+def test_suites_with_paths_and_env_config(tmp_path):
+    assert follow.suites_with_paths(["table3_1"]) == {"table3_1": "table3_1"}
+    paths = ROOT / "src" / "jaxfollow" / "assets" / "paths"
+    sets = follow.suites_with_paths(["table3_1"], [paths], paths_per_file=1)
+    assert list(sets) == ["table3_1", "real_paths"]
+    assert sorted(sets["real_paths"]) == ["biwi_hotel_0", "crowds_zara01_0"]
+    (tmp_path / "e.yaml").write_text("dt: 0.1\n")
+    (tmp_path / "e.json").write_text('{"dt": 0.3}')
+    (tmp_path / "bad.yaml").write_text("- 1\n")
+    assert follow.load_env_config(tmp_path / "e.yaml") == {"dt": 0.1}
+    assert follow.load_env_config(str(tmp_path / "e.json")) == {"dt": 0.3}
+    assert follow.load_env_config(None) is None
+    with pytest.raises(ValueError, match="mapping"):
+        follow.load_env_config(tmp_path / "bad.yaml")
+    with pytest.raises(ValueError, match="does not exist"):
+        follow.load_env_config(tmp_path / "none.yaml")
+
+
+def test_evaluate_follow_script_is_a_shim(tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(follow, "run", lambda *a, **k: calls.append((a, k)))
+    spec = importlib.util.spec_from_file_location("test_script_evaluate_follow", ROOT / "scripts" / "evaluate_follow.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(["--policy", "hc", "--suite", "table3_1", "--n-episodes", "1", "--out", str(tmp_path)]) == 0
+    assert calls == [((["hc"], {"table3_1": "table3_1"}), {"n_episodes": 1, "seed": 0, "env_config": None,
+                                                            "out_dir": str(tmp_path)})]
+    assert script.main(["--paths", str(tmp_path / "missing")]) == 2
+    assert "no such file or directory" in capsys.readouterr().err
