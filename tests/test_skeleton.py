@@ -43,6 +43,21 @@ def test_mirror_swaps_left_and_right_and_keeps_bones():
     np.testing.assert_allclose(sk.mirror(m), p, atol=1e-6)
 
 
+def test_mirror_of_a_one_sided_pose_moves_it_to_the_other_side():
+    """A raised left arm becomes a raised right arm on the reflected side (the standing pose is symmetric)."""
+    p = standing_pose()
+    p[sk.LEFT_WRIST] = (0.3, 0.25, 1.9)
+    p[sk.LEFT_ELBOW] = (0.1, 0.22, 1.6)
+    m = sk.mirror(p)
+    np.testing.assert_allclose(m[sk.RIGHT_WRIST], [0.3, -0.25, 1.9], atol=1e-6)
+    np.testing.assert_allclose(m[sk.RIGHT_ELBOW], [0.1, -0.22, 1.6], atol=1e-6)
+    np.testing.assert_allclose(m[sk.LEFT_WRIST], [0.0, 0.2, 0.92], atol=1e-6)  # the right wrist, reflected
+    x = np.random.default_rng(1).normal(size=(3, 17, 3)).astype(np.float32)
+    np.testing.assert_allclose(sk.mirror(x, axis=0), x[:, list(sk.MIRROR_PERMUTATION)] * [-1, 1, 1], atol=1e-6)
+    with pytest.raises(ValueError, match="axis"):
+        sk.mirror(x, axis=2)
+
+
 def test_rotate_yaw_quarter_turn_and_facing():
     p = standing_pose()
     assert abs(sk.facing_yaw(p)) < 1e-6  # the test pose faces +x
