@@ -3,28 +3,22 @@
 from __future__ import annotations
 
 import gzip
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import shared_data_dir
 
 from jaxfollow import skeleton
 from jaxfollow.data import bvh as B
 from jaxfollow.data.bvh import embedded_cmu, load_bvh, load_bvh_folder
+from jaxfollow.data.clip import leading_tpose_frames
 
 # ---------------------------------------------------------------------------
 # helpers
 
 
-def _shared_data() -> Path | None:
-    env = os.environ.get("JAXFOLLOW_SHARED")
-    root = Path(env) if env else Path(__file__).parents[1].parent / "shared"
-    data = root / "data" if (root / "data").is_dir() else root
-    return data if (data / "bvh").is_dir() else None
-
-
-SHARED = _shared_data()
+SHARED = shared_data_dir() if shared_data_dir() and (shared_data_dir() / "bvh").is_dir() else None
+SHARED_FILES = sorted(p.name for p in (SHARED / "bvh").glob("*.bvh")) if SHARED else []
 needs_shared = pytest.mark.skipif(SHARED is None, reason="shared/data (CMU BVH clips) not present")
 
 SHARED_CLIPS = (
@@ -309,6 +303,119 @@ def test_missing_joints_are_listed(tmp_path):
         load_bvh(path)
 
 
+def _daz_body():
+    """The cgspeed Daz-friendly rig, hand-written: y-up, facing +z, left = +x, cm,
+    rest pose a T-pose (arms along x); the same joint places as ``_body``."""
+    J = [("hip", None, (0, 95, 0), ROOT_CH), ("abdomen", "hip", (0, 10, 0), ROT),
+         ("chest", "abdomen", (0, 20, 0), ROT), ("neck", "chest", (0, 20, 0), ROT),
+         ("head", "neck", (0, 10, 0), ROT)]
+    for side, sx in (("l", 1.0), ("r", -1.0)):
+        eye = "leftEye" if side == "l" else "rightEye"
+        J += [(eye, "head", (sx * 3, 8, 8), ROT), (None, eye, (1, 0, 0), ()),
+              (f"{side}Collar", "chest", (sx * 3, 18, 0), ROT),
+              (f"{side}Shldr", f"{side}Collar", (sx * 15, 0, 0), ROT),
+              (f"{side}ForeArm", f"{side}Shldr", (sx * 28, 0, 0), ROT),
+              (f"{side}Hand", f"{side}ForeArm", (sx * 25, 0, 0), ROT),
+              (None, f"{side}Hand", (sx * 8, 0, 0), ()),
+              (f"{side}Buttock", "hip", (sx * 10, 0, 0), ROT),
+              (f"{side}Thigh", f"{side}Buttock", (0, -5, 0), ROT),
+              (f"{side}Shin", f"{side}Thigh", (0, -42, 0), ROT),
+              (f"{side}Foot", f"{side}Shin", (0, -40, 0), ROT),
+              (None, f"{side}Foot", (0, -5, 12), ())]
+    return J
+
+
+def _arms_down(joints, frames):
+    """``frames`` with both shoulders turned 80 degrees down (Zrotation of l/rShldr)."""
+    bvh = B.parse_bvh(_write_bvh(joints, frames[:1]))
+    out = frames.copy()
+    for name, sign in (("lShldr", -1.0), ("rShldr", 1.0)):
+        j = bvh.names.index(name)
+        assert bvh.channels[j][0] == "zrotation"
+        out[:, bvh.channel_start[j]] = sign * 80.0
+    return out
+
+
+def test_daz_rig_maps_without_a_user_mapping(tmp_path):
+    joints = _daz_body()
+    path = _save(tmp_path, "cmu_35_01_daz.bvh", joints, _walk_frames(joints))
+    info = B.bvh_info(path)
+    assert info["rig"] == "cmu_daz" and info["units"] == "cm" and info["up_axis"] == "y"
+    m = info["mapping"]
+    assert (m["hip"], m["thorax"], m["neck"]) == ("hip", "neck", "head")
+    assert [m[f"left_{p}"] for p in ("hip", "knee", "foot", "shoulder", "elbow", "wrist")] == [
+        "lThigh", "lShin", "lFoot", "lShldr", "lForeArm", "lHand"]
+    assert [m[f"right_{p}"] for p in ("hip", "knee", "foot", "shoulder", "elbow", "wrist")] == [
+        "rThigh", "rShin", "rFoot", "rShldr", "rForeArm", "rHand"]
+    clip = load_bvh(path)
+    assert clip.subject == "cmu_035" and clip.joints.shape == (14, 17, 3)
+    for jname, pos in _expected_standing().items():
+        np.testing.assert_allclose(clip.joints[0, skeleton.joint_index(jname)], pos, atol=1e-5,
+                                   err_msg=jname)
+    np.testing.assert_allclose(clip.joints[0, skeleton.SPINE], [0, 0, 1.20], atol=1e-5)
+    # head: no end site on 'head' (its children are the eyes): the virtual end
+    # site, HEAD_TO_LEG x the 82 cm rest leg above the head joint
+    np.testing.assert_allclose(clip.joints[0, skeleton.HEAD], [0, 0, 1.55 + B.HEAD_TO_LEG * 0.82],
+                               atol=1e-5)
+    # all arms horizontal all the time (the rest pose): no leading T-pose to drop
+    assert info["tpose_frames"] == 0
+
+
+def test_leading_tpose_frame_is_dropped(tmp_path):
+    joints = _daz_body()
+    down = _arms_down(joints, _walk_frames(joints, n=40))  # 30 Hz
+    with_t = down.copy()
+    with_t[0] = _walk_frames(joints, n=1)[0]  # frame 0: the rest T-pose, arms horizontal
+    p_t = _save(tmp_path, "t.bvh", joints, with_t)
+    p_down = _save(tmp_path, "down.bvh", joints, down)
+    assert B.bvh_info(p_t)["tpose_frames"] == 1
+    assert B.bvh_info(p_down)["tpose_frames"] == 0
+    clip_t, clip_down = load_bvh(p_t), load_bvh(p_down)
+    assert clip_t.num_frames == 13 and clip_down.num_frames == 14  # 39 / 40 frames at 30 Hz
+    # the first frame kept is file frame 1, arms down; without a T-pose frame 0 stays
+    wrist_z = clip_t.joints[0, skeleton.LEFT_WRIST, 2]
+    assert wrist_z < clip_t.joints[0, skeleton.LEFT_SHOULDER, 2] - 0.4
+    np.testing.assert_allclose(clip_t.joints[0, 1:] - clip_t.joints[0, :1],
+                               clip_down.joints[0, 1:] - clip_down.joints[0, :1], atol=1e-5)
+    kept = load_bvh(p_t, drop_tpose=False)
+    assert kept.num_frames == 14
+    np.testing.assert_allclose(kept.joints[0, skeleton.LEFT_WRIST, 2],
+                               kept.joints[0, skeleton.LEFT_SHOULDER, 2], atol=1e-5)
+
+
+def test_tpose_detection_with_a_blend():
+    from conftest import walking_joints
+
+    walk = walking_joints(frames=60, fps=30.0).astype(np.float64)
+    assert leading_tpose_frames(walk, 30.0) == 0
+    t = walk[0].copy()  # arms straight out sideways, shoulder height
+    for s, e, w, side in ((skeleton.LEFT_SHOULDER, skeleton.LEFT_ELBOW, skeleton.LEFT_WRIST, 1),
+                          (skeleton.RIGHT_SHOULDER, skeleton.RIGHT_ELBOW, skeleton.RIGHT_WRIST, -1)):
+        t[e] = t[s] + (0, side * 0.28, 0)
+        t[w] = t[s] + (0, side * 0.53, 0)
+    # T-pose, then two frames blending into the walk's pose, then the walk
+    rel_t, rel_walk = t - t[:1], walk[3] - walk[3, :1]
+    moving = walk.copy()
+    for k, a in enumerate((0.0, 1 / 3, 2 / 3)):
+        moving[k] = walk[k, :1] + rel_t + a * (rel_walk - rel_t)
+    assert leading_tpose_frames(moving, 30.0) == 3
+    # arms held out the whole clip (swung fast from forward to sideways at the
+    # start), held out 2 s then lowered, or slowly lowered (no jump): no T-pose
+    out = np.repeat(t[None], 60, 0)
+    for k, a in enumerate((0.0, 0.5)):
+        for s_, e, w in ((skeleton.LEFT_SHOULDER, skeleton.LEFT_ELBOW, skeleton.LEFT_WRIST),
+                         (skeleton.RIGHT_SHOULDER, skeleton.RIGHT_ELBOW, skeleton.RIGHT_WRIST)):
+            fwd = np.array([1.0, 0.0, 0.0]) * np.linalg.norm(t[w] - t[s_])
+            out[k, w] = t[s_] + (1 - a) * fwd + a * (t[w] - t[s_])
+            out[k, e] = 0.5 * (out[k, s_] + out[k, w])
+    assert leading_tpose_frames(out, 30.0) == 0
+    held = np.concatenate([np.repeat(t[None], 60, 0), walk])
+    assert leading_tpose_frames(held, 30.0) == 0
+    assert leading_tpose_frames(held[50:], 30.0) == 10
+    slow = np.stack([t + (walk[0] - t) * a for a in np.linspace(0, 1, 60)])
+    assert leading_tpose_frames(slow, 30.0) == 0
+
+
 # ---------------------------------------------------------------------------
 # files and errors
 
@@ -431,6 +538,44 @@ def test_shared_detection():
     assert info["cmu_002_01_iclone"]["mapping"]["left_knee"] == "CC_Base_L_Calf"
 
 
+def _first_kept_arms(path):
+    """Both arms' elevation (degrees below horizontal) in the first frame kept."""
+    J = load_bvh(path).joints[0]
+    el = []
+    for s_, w in ((skeleton.LEFT_SHOULDER, skeleton.LEFT_WRIST),
+                  (skeleton.RIGHT_SHOULDER, skeleton.RIGHT_WRIST)):
+        v = J[w] - J[s_]
+        el.append(np.degrees(np.arcsin(-v[2] / np.linalg.norm(v))))
+    return min(el)
+
+
+@needs_shared
+@pytest.mark.parametrize("fname", SHARED_FILES)
+def test_every_shared_clip_is_a_plausible_person(fname):
+    """Every clip in ../shared/data/bvh: a person, metres, z-up, 10 Hz, T-pose gone."""
+    path = SHARED / "bvh" / fname
+    info = B.bvh_info(path)
+    clip = load_bvh(path)
+    J = clip.joints
+    assert clip.fps == 10.0 and clip.num_frames >= 12 and J.shape[1:] == (17, 3)
+    assert info["rig"] in ("cmu_daz", "cmu_cgspeed", "cmu_3dsmax", "iclone")
+    assert skeleton.bone_lengths(J).std(axis=0).max() < 0.01
+    assert 1.2 < B.body_height(J) < 2.0
+    z = J[..., 2].mean(axis=0)
+    assert z[skeleton.HEAD] > z[skeleton.THORAX] > z[skeleton.HIP] > z[skeleton.LEFT_KNEE] > 0
+    assert 0.0 <= J[:, [skeleton.LEFT_FOOT, skeleton.RIGHT_FOOT], 2].min() < 0.25
+    speed = _walk_speed(J, clip.fps)
+    assert 0.1 < np.median(speed) < 4.0 and np.percentile(speed, 99) < 6.0
+    vel = np.diff(J[:, 0, :2], axis=0)
+    yaw = skeleton.facing_yaw(J[:-1])
+    face = np.stack([np.cos(yaw), np.sin(yaw)], -1)
+    assert np.sum(np.sum(face * vel, -1)) / np.sum(np.linalg.norm(vel, axis=-1)) > 0.8
+    # the Daz-rig conversions start with a T-pose: dropped, the first frame has arms down
+    if info["rig"] == "cmu_daz":
+        assert info["tpose_frames"] >= 1
+    assert _first_kept_arms(path) > 45.0
+
+
 def test_embedded_clips_load():
     names = B.embedded_cmu_names()
     assert names == sorted(SHARED_CLIPS)
@@ -445,6 +590,6 @@ def test_embedded_clips_load():
 @needs_shared
 def test_embedded_clips_match_shared():
     for clip in embedded_cmu():
-        ref = load_bvh(SHARED / "bvh" / f"{clip.name}.bvh")
+        ref = load_bvh(SHARED / "bvh" / f"{clip.name}.bvh", drop_tpose=False)
         assert (clip.name, clip.subject, clip.action) == (ref.name, ref.subject, ref.action)
         np.testing.assert_array_equal(clip.joints, ref.joints)

@@ -33,6 +33,13 @@ dropped, non-alphanumerics and common rig prefixes such as ``CC_Base_``,
 are generated for ``left``/``l`` as prefix or suffix (``LeftUpLeg``,
 ``L_Thigh``, ``UpperLeg_L``).  Joints a rig lacks are derived
 (:func:`_map_positions`, documented there).  A user ``mapping`` overrides.
+Rigs recognised without one: the CMU cgspeed (``LeftUpLeg``), cgspeed
+Daz-friendly (``lThigh``, ``lShldr``), 3dsMax (``LeftHip``) conversions,
+iClone ``CC_Base_``, Mixamo, Unity names (:func:`rig_name` tells them apart).
+
+A leading calibration T-pose (and its blend into the motion), which many CMU
+conversions start with, is detected by pose and dropped
+(:func:`~jaxfollow.data.clip.leading_tpose_frames`; ``drop_tpose=False`` keeps it).
 """
 
 from __future__ import annotations
@@ -47,7 +54,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from jaxfollow import skeleton
-from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample
+from jaxfollow.data.clip import TARGET_FPS, MotionClip, leading_tpose_frames, resample
 
 # ---------------------------------------------------------------------------
 # Parsing
@@ -336,12 +343,15 @@ _SIDE_TOKENS = {"left": ("left", "l"), "right": ("right", "r")}
 #: ``arm`` comes before ``shoulder`` because in Mixamo / CMU-cgspeed / Unity rigs
 #: ``LeftShoulder``/``Shoulder_L`` is the clavicle and ``LeftArm``/``UpperArm_L``
 #: the shoulder joint, while the CMU 3dsMax rig (``LeftCollar`` clavicle) has
-#: ``LeftShoulder`` as the shoulder joint and no ``LeftArm``.
+#: ``LeftShoulder`` as the shoulder joint and no ``LeftArm``.  The CMU cgspeed
+#: Daz-friendly rig (``hip abdomen chest neck head``, ``lCollar lShldr lForeArm
+#: lHand``, ``lButtock lThigh lShin lFoot``) maps through ``shldr``, ``thigh``,
+#: ``shin``, ``forearm`` and ``hand``; its ``lButtock`` is a pelvis bone, unused.
 _LIMB_BASES: dict[str, tuple[str, ...]] = {
     "hip": ("upleg", "thigh", "upperleg", "femur", "hip"),
     "knee": ("leg", "calf", "knee", "lowerleg", "shin", "tibia"),
     "foot": ("foot", "ankle"),
-    "shoulder": ("arm", "upperarm", "humerus", "shoulder"),
+    "shoulder": ("arm", "upperarm", "humerus", "shldr", "shoulder"),
     "elbow": ("forearm", "lowerarm", "elbow", "radius"),
     "wrist": ("wrist", "hand"),
 }
@@ -369,6 +379,25 @@ JOINT_ALIASES: dict[str, tuple[str, ...]] = {
     "neck": ("head",),
     "head": ("headtop", "headtopend", "headend", "headnub", "headsite"),
 }
+
+
+#: Rig families told apart by joint names (normalised keys all present), first match wins.
+RIG_SIGNATURES: tuple[tuple[str, frozenset[str]], ...] = (
+    ("cmu_daz", frozenset({"hip", "abdomen", "chest", "lshldr", "lthigh", "lshin", "lfoot"})),
+    ("cmu_cgspeed", frozenset({"hips", "lhipjoint", "leftupleg", "leftleg", "leftfoot"})),
+    ("cmu_3dsmax", frozenset({"hips", "lefthip", "leftknee", "leftankle"})),
+    ("iclone", frozenset({"lthigh", "lcalf", "lfoot", "lupperarm"})),
+    ("mixamo", frozenset({"hips", "leftupleg", "leftleg", "leftarm", "leftforearm"})),
+    ("unity", frozenset({"hips", "upperlegl", "lowerlegl", "footl"})),
+)
+
+
+def rig_name(bvh: BvhSkeleton) -> str:
+    """The rig family of a parsed file (:data:`RIG_SIGNATURES`): ``"cmu_daz"`` (the
+    cgspeed Daz-friendly conversion), ``"cmu_cgspeed"``, ``"cmu_3dsmax"``,
+    ``"iclone"``, ``"mixamo"``, ``"unity"``, or ``"other"``."""
+    keys = {normalize_joint_name(n) for n, e in zip(bvh.names, bvh.is_end_site) if not e}
+    return next((name for name, sig in RIG_SIGNATURES if sig <= keys), "other")
 
 
 def normalize_joint_name(name: str) -> str:
@@ -698,13 +727,19 @@ def convert_bvh(
     units: str | float | None = None,
     ground: bool | str = "auto",
     source: str = "<bvh>",
+    drop_tpose: bool = True,
 ) -> tuple[np.ndarray, dict]:
     """Parsed BVH -> 17 joints in metres, z-up, at the file's frame rate.
 
+    With ``drop_tpose`` the leading calibration T-pose and its blend into the
+    motion (:func:`~jaxfollow.data.clip.leading_tpose_frames`) are dropped.
+
     Returns:
       joints ``(F, 17, 3)`` float64 and a dict ``info`` with ``up_axis`` and
-      ``units`` (given or detected), ``scale`` (metres per unit), ``fps_in``
-      and ``mapping`` (per jaxfollow joint, the rig joint or derivation).
+      ``units`` (given or detected), ``scale`` (metres per unit), ``fps_in``,
+      ``frames_in`` (in the file), ``tpose_frames`` (leading frames dropped),
+      ``rig`` (:func:`rig_name`) and ``mapping`` (per jaxfollow joint, the rig
+      joint or derivation).
     """
     if bvh.num_frames == 0:
         raise ValueError(f"{source}: the file has no motion frames")
@@ -729,10 +764,13 @@ def convert_bvh(
         scale = float(units)
         if not (np.isfinite(scale) and scale > 0):
             raise ValueError(f"units scale must be a positive number of metres per unit, got {units!r}")
-    joints = _ground(joints * scale, ground)
+    joints = joints * scale
+    n_tpose = leading_tpose_frames(joints, bvh.fps) if drop_tpose else 0
+    joints = _ground(joints[n_tpose:], ground)
     info = {
         "up_axis": key, "units": units, "scale": scale, "fps_in": bvh.fps,
-        "frames_in": bvh.num_frames, "mapping": dict(zip(skeleton.JOINT_NAMES, how)),
+        "frames_in": bvh.num_frames, "tpose_frames": n_tpose, "rig": rig_name(bvh),
+        "mapping": dict(zip(skeleton.JOINT_NAMES, how)),
     }
     return joints, info
 
@@ -749,9 +787,10 @@ def bvh_to_clip(
     min_frames: int = 1,
     ground: bool | str = "auto",
     source: str = "<bvh>",
+    drop_tpose: bool = True,
 ) -> MotionClip:
     """Parsed BVH -> :class:`MotionClip` (see :func:`load_bvh` for the arguments)."""
-    joints, _ = convert_bvh(bvh, mapping, up_axis, units, ground, source)
+    joints, _ = convert_bvh(bvh, mapping, up_axis, units, ground, source, drop_tpose)
     joints = resample(joints.astype(np.float32), bvh.fps, fps)
     if joints.shape[0] < min_frames:
         raise ValueError(
@@ -763,7 +802,8 @@ def bvh_to_clip(
 
 def bvh_info(path: str | Path, **kwargs) -> dict:
     """What :func:`load_bvh` would detect for a file: up axis, units, scale,
-    frame rate, joint mapping (``kwargs``: ``mapping``, ``up_axis``, ``units``, ``ground``)."""
+    frame rate, rig, joint mapping, T-pose frames dropped (``kwargs``: ``mapping``,
+    ``up_axis``, ``units``, ``ground``, ``drop_tpose``; see :func:`convert_bvh`)."""
     path = Path(path)
     bvh = parse_bvh(_read_text(path), source=str(path))
     return convert_bvh(bvh, source=str(path), **kwargs)[1]
@@ -780,6 +820,7 @@ def load_bvh(
     action: str | None = None,
     min_frames: int = 1,
     ground: bool | str = "auto",
+    drop_tpose: bool = True,
 ) -> MotionClip:
     """Load a BVH file (``.bvh`` or gzipped ``.bvh.gz``) as a 17-joint clip.
 
@@ -802,6 +843,9 @@ def load_bvh(
         the clip below 0 m or above 0.25 m, as in some iClone exports), then
         shifts z so that the lowest ankle is at :data:`ANKLE_HEIGHT_M`;
         ``True`` always does that shift; ``False`` never.
+      drop_tpose: drop a leading calibration T-pose and its blend into the
+        motion, detected by pose
+        (:func:`~jaxfollow.data.clip.leading_tpose_frames`), before resampling.
     Returns:
       :class:`MotionClip`, joints ``(T, 17, 3)`` float32 metres, z-up.
     Raises:
@@ -819,7 +863,7 @@ def load_bvh(
         name=stem if name is None else name,
         subject=subj if subject is None else subject,
         action=act if action is None else action,
-        min_frames=min_frames, ground=ground, source=str(path),
+        min_frames=min_frames, ground=ground, source=str(path), drop_tpose=drop_tpose,
     )
 
 
@@ -859,8 +903,12 @@ def embedded_cmu(names: Sequence[str] | None = None, **kwargs) -> list[MotionCli
     Args:
       names: clip names (``"cmu_16_11"``, ``.bvh``/``.bvh.gz`` suffix allowed);
         all of them when None.
-      kwargs: passed to the loader (``fps``, ``min_frames``, ...).
+      kwargs: passed to the loader (``fps``, ``min_frames``, ...);
+        ``drop_tpose`` is False unless given, so that these clips load as they
+        always have (``cmu_003_02_iclone`` keeps its first 0.4 s of T-pose arms;
+        :func:`jaxfollow.data.real_corpus` has it dropped).
     """
+    kwargs.setdefault("drop_tpose", False)
     available = embedded_cmu_names()
     wanted = available if names is None else [_clip_stem(n) for n in names]
     unknown = [n for n in wanted if n not in available]

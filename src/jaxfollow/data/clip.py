@@ -112,3 +112,61 @@ def resample(joints: np.ndarray, fps_in: float, fps_out: float = TARGET_FPS) -> 
     i1 = np.clip(i0 + 1, 0, n_in - 1)
     w = (t_out - i0).reshape((-1,) + (1,) * (joints.ndim - 1))
     return ((1.0 - w) * joints[i0] + w * joints[i1]).astype(joints.dtype)
+
+
+#: A leading T-pose has both arms (shoulder -> wrist) within this many degrees of horizontal.
+TPOSE_ARM_DEG: float = 35.0
+#: ... and differs from the pose 0.1 s after it by more than this (hip-relative,
+#: largest joint distance, metres): the motion starts with a jump.
+TPOSE_JUMP_M: float = 0.35
+
+
+def leading_tpose_frames(joints: np.ndarray, fps: float) -> int:
+    """How many leading frames of a motion are a calibration T-pose and its blend into the motion.
+
+    Many CMU BVH conversions start with one T-pose frame (arms horizontal),
+    some retargets with a longer stretch of T-pose arms, followed by a few
+    frames that blend into the recorded motion within a few hundredths of a
+    second.  Detected by pose alone:
+
+    1. the T-pose: the leading frames in which both arms (shoulder -> wrist)
+       are within :data:`TPOSE_ARM_DEG` of horizontal — at most 1 s of them,
+       and not the whole clip (a person holding the arms out is no T-pose);
+    2. "far from the following frames": the first or the last of them
+       differs from the pose 0.1 s after the last by more than
+       :data:`TPOSE_JUMP_M` (hip-relative, the largest joint distance);
+    3. the blend: after them, frames are dropped while the hip-relative pose
+       moves faster than 3x the clip's median (at most 0.25 s of them).
+
+    Args:
+      joints: ``(F, 17, 3)`` metres, z-up, at the file's frame rate.
+      fps: its frame rate.
+    Returns:
+      the number of frames to drop from the start (0 when there is no T-pose).
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    n_f = joints.shape[0]
+    step = max(1, int(round(0.1 * fps)))
+
+    def elevation(shoulder: int, wrist: int) -> np.ndarray:
+        v = joints[:, wrist] - joints[:, shoulder]
+        return np.degrees(np.arcsin(np.abs(v[:, 2]) / np.maximum(np.linalg.norm(v, axis=-1), 1e-9)))
+
+    horizontal = np.maximum(
+        elevation(skeleton.LEFT_SHOULDER, skeleton.LEFT_WRIST),
+        elevation(skeleton.RIGHT_SHOULDER, skeleton.RIGHT_WRIST),
+    ) < TPOSE_ARM_DEG
+    n = int(np.argmin(horizontal))  # first frame with an arm out of the horizontal; 0: frame 0 or none
+    if n == 0 or n > fps or n - 1 + step >= n_f:
+        return 0
+    rel = joints - joints[:, skeleton.ROOT : skeleton.ROOT + 1]
+    after = rel[n - 1 + step]
+    jump = max(np.linalg.norm(rel[i] - after, axis=-1).max() for i in (0, n - 1))
+    if jump <= TPOSE_JUMP_M:
+        return 0
+    speed = np.linalg.norm(np.diff(rel, axis=0), axis=-1).max(axis=-1)  # (F-1,) m/frame
+    limit = 3.0 * float(np.median(speed))
+    last = min(n + int(round(0.25 * fps)), n_f - 1)
+    while n < last and speed[n] > limit:
+        n += 1
+    return n
