@@ -16,7 +16,6 @@ def test_import_and_plotting_keep_the_backend_and_skip_pyplot(tmp_path):
 import sys, matplotlib
 matplotlib.use("svg")
 from jaxfollow import viz
-import jaxfollow.viz_follow
 fig = viz.plot_horizon_curves({{"a": {{0.5: 1.0, 1.0: 2.0}}}})
 fig.savefig({str(tmp_path / "h.png")!r})
 assert matplotlib.get_backend() == "svg", matplotlib.get_backend()
@@ -29,9 +28,8 @@ assert "matplotlib.pyplot" not in sys.modules, "pyplot imported"
 
 def test_motion_and_follow_plots_side_by_side(tmp_path):
     import jaxfollow.viz.follow as vf
-    from jaxfollow import viz_follow
 
-    assert viz.follow is vf and viz_follow.plot_rollouts is vf.plot_rollouts  # the alias is the same function
+    assert viz.follow is vf
     assert viz.plot_windows is viz.motion.plot_windows
     t = np.linspace(0, 2, 11)
     person = np.stack([t, 0 * t, 0 * t], 1)
