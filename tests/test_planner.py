@@ -7,6 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxfollow.configs import config_path
 from jaxfollow.follow.planner import Plan, PlannerParams, load_planner_params, plan_init, plan_step
 from jaxfollow.follow.robot import RobotParams, robot_init, robot_step
 
@@ -66,6 +67,7 @@ def track(T, start, vel):
 
 
 FIXED = PlannerParams(goal_follows_person=False)
+_CONFIG = str(config_path("planner.yaml"))
 
 
 def test_shapes_jit_vmap():
@@ -241,6 +243,24 @@ def test_person_pred_is_used():
     assert np.all(np.isfinite(np.asarray(plan_pred.poses)))
 
 
+@functools.partial(jax.jit, static_argnames=("p",))
+def _structured_parts(xv, x0, y0, th0, c, p):
+    """Coloured-jvp Jacobian, structured normal equations and the jax.jacfwd reference (one compile per setting)."""
+    from jaxfollow.follow import planner as pl
+
+    K = p.n_poses
+    r, J = pl._jacobian(xv, x0, y0, th0, c, p)  # (R, N), (N, n, R)
+    r2, H, g = pl._normal_equations(xv, x0, y0, th0, c, p)
+
+    def res_one(x, a, b, t, cb):  # one episode: packed band (n,) -> residuals (R,)
+        return pl._residuals(*pl._unpack(x[:, None], a[None], b[None], t[None], K), cb, p)[:, 0]
+
+    lane = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a[..., None], -2, 0), c)  # leading episode axis
+    J0 = jax.vmap(jax.jacfwd(res_one))(xv.T, x0, y0, th0, lane)  # (N, R, n)
+    r0 = jax.vmap(res_one)(xv.T, x0, y0, th0, lane)  # (N, R)
+    return r, J, r2, H, g, J0, r0
+
+
 @pytest.mark.parametrize("kw", [dict(), dict(free_goal_vel=True), dict(goal_follows_person=False), dict(n_poses=5)])
 def test_structured_jacobian_matches_jacfwd(kw):
     """The coloured-jvp Jacobian used by the solver equals jax.jacfwd of the residuals (hinges active)."""
@@ -249,6 +269,7 @@ def test_structured_jacobian_matches_jacfwd(kw):
     p = PlannerParams(**kw)
     K = p.n_poses
     N = 3  # lanes (episodes)
+    before = _structured_parts._cache_size()
     for i in range(4):
         ks = jax.random.split(jax.random.PRNGKey(i), 7)
         poses = jax.random.normal(ks[0], (N, K, 3)) * jnp.array([1.5, 1.5, 2.0])
@@ -258,27 +279,49 @@ def test_structured_jacobian_matches_jacfwd(kw):
                           jax.random.normal(ks[4], (N, 2)), jax.random.normal(ks[5], (N, 2)), pred, jnp.float32)
         X, Y, TH, DT = pl._band_lanes(Plan(poses=poses, dts=dts), jnp.float32)
         xv = pl._pack(X, Y, TH, DT)
-        r, J = jax.jit(lambda xv, c: pl._jacobian(xv, X[0], Y[0], TH[0], c, p))(xv, c)  # (R, N), (N, n, R)
-
-        def res_one(x, x0, y0, th0, cb):  # one episode: packed band (n,) -> residuals (R,)
-            return pl._residuals(*pl._unpack(x[:, None], x0[None], y0[None], th0[None], K), cb, p)[:, 0]
-
-        # reference: jax.jacfwd of the residuals, episode by episode (vmapped)
-        lane = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a[..., None], -2, 0), c)  # leading episode axis
-        J0 = jax.jit(jax.vmap(jax.jacfwd(res_one)))(xv.T, X[0], Y[0], TH[0], lane)  # (N, R, n)
-        r0 = jax.jit(jax.vmap(res_one))(xv.T, X[0], Y[0], TH[0], lane)  # (N, R)
+        r, J, r2, H, g, J0, r0 = _structured_parts(xv, X[0], Y[0], TH[0], c, p)
         assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
         np.testing.assert_allclose(np.asarray(jnp.swapaxes(J, 1, 2)), np.asarray(J0), rtol=1e-4,
                                    atol=1e-4 * float(jnp.abs(J0).max()))
         np.testing.assert_allclose(np.asarray(r.T), np.asarray(r0), rtol=1e-5, atol=1e-5)
         # the solver's normal equations (never forming J) equal the dense J J^T and J r
-        r2, H, g = jax.jit(lambda xv, c: pl._normal_equations(xv, X[0], Y[0], TH[0], c, p))(xv, c)
         H0, g0 = jnp.einsum("bir,bjr->bij", J, J), jnp.einsum("bir,rb->bi", J, r)
         assert float(jnp.abs(H0).max()) > 1.0
         H, g = jnp.transpose(H, (2, 0, 1)), g.T  # lanes -> batch-major
         np.testing.assert_allclose(np.asarray(H), np.asarray(H0), rtol=1e-4, atol=1e-5 * float(jnp.abs(H0).max()))
         np.testing.assert_allclose(np.asarray(g), np.asarray(g0), rtol=1e-4, atol=1e-5 * float(jnp.abs(g0).max()))
         np.testing.assert_allclose(np.asarray(r2), np.asarray(r), rtol=1e-6, atol=1e-6)
+    # compiled once per setting and prediction structure (with / without), not once per draw
+    assert _structured_parts._cache_size() - before == 2
+
+
+def test_normal_equations_setting():
+    """dense and structured normal equations give the same plan; "auto" is dense for one lane, structured for many."""
+    from jaxfollow.follow import planner as pl
+    from jaxfollow.follow.planner import plan_init_batch, plan_step_batch
+    from jaxfollow.follow.planner.solver import _uses_dense
+
+    base = dict(n_poses=5, iterations=2)
+    assert PlannerParams().normal_equations == "auto"
+    assert _uses_dense(PlannerParams(), 1) and not _uses_dense(PlannerParams(), 4)
+    assert _uses_dense(PlannerParams(normal_equations="dense"), 4)
+    assert not _uses_dense(PlannerParams(normal_equations="structured"), 1)
+    B = 4
+    ks = jax.random.split(jax.random.PRNGKey(5), 4)
+    pose = jnp.concatenate([jnp.zeros((B, 2)), jax.random.uniform(ks[0], (B, 1), minval=-2, maxval=2)], 1)
+    goal = jnp.concatenate([jax.random.uniform(ks[1], (B, 2), minval=-3.0, maxval=3.0), jnp.zeros((B, 1))], 1)
+    person = jax.random.uniform(ks[2], (B, 2), minval=-2.0, maxval=2.0)
+    pvel = jax.random.uniform(ks[3], (B, 2), minval=-0.5, maxval=0.5)
+    plans = plan_init_batch(pose, goal, PlannerParams(**base), person_xy=person)
+    run = jax.jit(plan_step_batch, static_argnames=("params",))
+    out = {m: run(plans, pose, jnp.zeros((B, 2)), goal, person, pvel, params=PlannerParams(**base, normal_equations=m))
+           for m in ("dense", "structured", "auto")}
+    np.testing.assert_allclose(np.asarray(out["dense"][0]), np.asarray(out["structured"][0]), atol=1e-4)
+    np.testing.assert_array_equal(np.asarray(out["auto"][0]), np.asarray(out["structured"][0]))
+    assert pl.load_planner_params(_CONFIG).normal_equations == "auto"
+    assert PlannerParams.from_dict({"normal_equations": "dense"}).normal_equations == "dense"
+    with pytest.raises(ValueError, match="normal_equations"):
+        PlannerParams.from_dict({"normal_equations": "sparse"})
 
 
 @pytest.mark.parametrize("with_pred", [False, True])

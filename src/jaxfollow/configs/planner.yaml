@@ -42,6 +42,8 @@ planner:
   iterations: 6
   line_search: 4        # step sizes tried per LM iteration (1, 0.5, 0.25, 0.1: the first N)
   lm_lambda: 0.1
+  normal_equations: auto  # J^T J per LM iteration: dense (form J), structured (sums over shared rows) or
+                          # auto (dense for one episode: plan_step, vmapped; structured for plan_step_batch)
   # command and safety filter
   cmd_dt: 0.2           # s, control period
   safety_filter: true

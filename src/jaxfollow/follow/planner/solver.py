@@ -1,0 +1,130 @@
+"""Levenberg-Marquardt solver and one planning cycle on lanes (warm start, iterations, command, filter)."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxfollow.follow.planner.band import _Ctx, _command, _fresh_band, _shift
+from jaxfollow.follow.planner.costs import _pack, _plan_cost_lanes, _residuals, _unpack
+from jaxfollow.follow.planner.jacobian import _jacobian, _normal_equations
+from jaxfollow.follow.planner.params import NORMAL_EQUATIONS, PlannerParams
+from jaxfollow.follow.planner.safety import _safety_filter
+
+
+def _uses_dense(params: PlannerParams, lanes: int) -> bool:
+    """Whether the LM step forms the dense Jacobian (``params.normal_equations``; static).
+
+    ``"dense"``: always; ``"structured"``: never; ``"auto"``: for one lane
+    (:func:`~jaxfollow.follow.planner.plan_step`, also under ``jax.vmap``,
+    which turns the dense products into one batched matrix product, and
+    ``plan_step_batch`` with ``B = 1``), structured for several lanes
+    (``plan_step_batch``).
+    """
+    mode = params.normal_equations
+    if mode not in NORMAL_EQUATIONS:
+        raise ValueError(f"PlannerParams.normal_equations must be one of {NORMAL_EQUATIONS}, got {mode!r}")
+    if mode == "auto":
+        return lanes == 1
+    return mode == "dense"
+
+
+def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
+    """The Levenberg–Marquardt step ``(n, N)``: ``(J^T J + lam diag(J^T J)) dx = -J^T r``.
+
+    ``J^T J`` and ``J^T r`` come from :func:`_uses_dense` 's choice: the
+    dense ``J J^T`` of :func:`_jacobian` or the structured sums of
+    :func:`_normal_equations` (equal to float rounding).  The matrix is dense
+    (the pose times couple all intervals) and small (``n = 4 (K - 1)``); it
+    is solved batch-major by a batched Cholesky.
+    """
+    if _uses_dense(params, xv.shape[-1]):
+        r, J = _jacobian(xv, x0, y0, th0, c, params)
+        H = jnp.einsum("bir,bjr->bij", J, J)
+        g = jnp.einsum("bir,rb->bi", J, r)
+    else:
+        _, H, g = _normal_equations(xv, x0, y0, th0, c, params)
+        H, g = jnp.transpose(H, (2, 0, 1)), g.T  # batch-major for the Cholesky
+    D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
+    n = H.shape[-1]
+    A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
+    # A is symmetric (and potrf reads one triangle): no (A + A^T) / 2 pass
+    L = jax.lax.linalg.cholesky(A, symmetrize_input=False)
+    y = jax.scipy.linalg.solve_triangular(L, -g[..., None], lower=True)
+    dx = jax.scipy.linalg.solve_triangular(jnp.swapaxes(L, 1, 2), y, lower=False)[..., 0]
+    return dx.T
+
+
+_ALPHAS = (1.0, 0.5, 0.25, 0.1)
+
+
+def _lm(xv, x0, y0, th0, c: _Ctx, params: PlannerParams):
+    """``params.iterations`` Levenberg–Marquardt steps from the packed band ``xv`` ``(n, N)``."""
+    K = params.n_poses
+    S = K - 1
+    n = 4 * S
+    is_dt = (np.arange(n) >= 3 * S)[:, None]
+
+    def project(x):
+        return jnp.where(is_dt, jnp.clip(x, params.min_dt, params.max_dt), x)
+
+    def cost(x):
+        X, Y, TH, DT = _unpack(x, x0, y0, th0, K)
+        return jnp.sum(_residuals(X, Y, TH, DT, c, params) ** 2, axis=0)
+
+    alphas = _ALPHAS[: params.line_search]
+
+    def body(carry, _):
+        x, lam, cst = carry
+        dx = _lm_direction(x, lam, x0, y0, th0, c, params)
+        # a short backtracking search along the LM step: hinge penalties make
+        # the full Gauss-Newton step overshoot often; residual evaluations are
+        # cheap next to the Jacobian
+        cands = [project(x + a * dx) for a in alphas]
+        costs = jnp.stack([cost(xc) for xc in cands])  # (A, N)
+        costs = jnp.where(jnp.isfinite(costs), costs, jnp.inf)
+        best = jnp.argmin(costs, axis=0)
+        c_new = jnp.min(costs, axis=0)
+        x_new = cands[0]
+        for i in range(1, len(cands)):
+            x_new = jnp.where(best == i, cands[i], x_new)
+        ok = c_new < cst
+        x = jnp.where(ok, x_new, x)
+        cst = jnp.where(ok, c_new, cst)
+        lam = jnp.where(ok, jnp.where(best == 0, lam * 0.3, lam), lam * 10.0)
+        lam = jnp.clip(lam, 1e-6, 1e6)
+        return (x, lam, cst), None
+
+    x = project(xv)
+    lam = jnp.full(x.shape[-1:], params.lm_lambda, x.dtype)
+    (x, _, _), _ = jax.lax.scan(body, (x, lam, cost(x)), None, length=params.iterations)
+    return x
+
+
+def _plan_step_lanes(band, robot, c: _Ctx, params: PlannerParams):
+    """One planning cycle on lanes: ``band = (X, Y, TH, DT)``, ``robot = (x, y, th)``
+    ``(N,)`` each.  Returns ``((v, w), band)``."""
+    X, Y, TH, DT = band
+    rx, ry, rth = robot
+    K = params.n_poses
+    # warm start vs. fresh band (sanity reset)
+    warm = _shift(X, Y, TH, DT, rx, ry, rth, c, params)
+    fresh = _fresh_band(rx, ry, rth, c, params)
+    finite = jnp.all(jnp.isfinite(jnp.concatenate(warm)), axis=0)
+    warm = tuple(jnp.where(finite, a, b) for a, b in zip(warm, fresh))
+    near_start = jnp.sqrt((X[1] - rx) ** 2 + (Y[1] - ry) ** 2) < params.reset_start_dist
+    near_goal = jnp.sqrt((X[-1] - c.gx) ** 2 + (Y[-1] - c.gy) ** 2) < params.reset_goal_dist
+    use_warm = finite & near_start & near_goal & (_plan_cost_lanes(*warm, c, params) <= _plan_cost_lanes(*fresh, c, params))
+    init = tuple(jnp.where(use_warm, a, b) for a, b in zip(warm, fresh))
+    xv = _lm(_pack(*init), rx, ry, rth, c, params)
+    new = _unpack(xv, rx, ry, rth, K)
+    v, w = _command(*new, params)
+    v = jnp.clip(v, params.min_v, params.max_v)
+    w = jnp.clip(w, -params.max_w, params.max_w)
+    if params.safety_filter:
+        v = _safety_filter(v, w, rx, ry, rth, c.v0, c, params)
+    ok = jnp.isfinite(v) & jnp.isfinite(w) & jnp.all(jnp.isfinite(xv), axis=0)
+    v, w = jnp.where(ok, v, 0.0), jnp.where(ok, w, 0.0)
+    new = tuple(jnp.where(ok, a, b) for a, b in zip(new, fresh))
+    return (v, w), new
