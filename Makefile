@@ -20,7 +20,7 @@ test: $(STAMP)   ## the test suite (what CI runs)
 
 bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
 	$(VENV)/bin/pip install --quiet -e '.[dev,bench]'
-	$(VENV)/bin/python benchmarks/world_throughput.py
+	$(VENV)/bin/python -m benchmarks.world_throughput
 
 clean-venv:
 	rm -rf $(VENV)

@@ -4,36 +4,34 @@ Runs ``steps`` control steps of B episodes inside one jitted ``lax.scan``
 (no resets inside the timed loop; the episode tables hold ``steps`` rows), for
 B in 1 … 16384, in velocity mode (no optimiser) and in goal mode with the
 trajectory optimiser (``follow.planner.plan_step``) in the step, and compares
-with a plain Python/numpy implementation of the same world (velocity mode;
-checked against the JAX world first), and — with numba installed (``pip
-install -e .[bench]``) — with the same world compiled by numba over all
-cores (``numba_world.py``), once as a plain loop per episode and once as a
-loop written for the CPU's vector units: what compiled code reaches here.
+with the reference worlds of :mod:`benchmarks.reference_worlds` (velocity
+mode, checked against the JAX world first): a plain Python loop over
+episodes, numpy batched over episodes and — with numba installed (``pip
+install -e .[bench]``) — the same world compiled by numba over all cores,
+once as a plain loop per episode and once as a loop written for the CPU's
+vector units: what compiled code reaches here.
 
-    .venv/bin/python benchmarks/world_throughput.py --out runs/bench/world.json
-    .venv/bin/python benchmarks/world_throughput.py --quick      # small sizes only
-    .venv/bin/python benchmarks/world_throughput.py --host-devices 2   # batch sharded over 2 CPU devices
-    .venv/bin/python benchmarks/world_throughput.py --profile 4096     # where a step's time goes, per XLA kernel
+    .venv/bin/python -m benchmarks.world_throughput --out runs/bench/world.json
+    .venv/bin/python -m benchmarks.world_throughput --quick      # small sizes only
+    .venv/bin/python -m benchmarks.world_throughput --host-devices 2   # batch sharded over 2 CPU devices
+    .venv/bin/python -m benchmarks.world_throughput --profile 4096     # where a step's time goes, per XLA kernel
 
 By default jax sees one CPU device (XLA still splits some loops over two
 threads); ``--host-devices N`` sets ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
 before jax starts, and the episodes are then sharded over the N devices
-(``world.shard``), one thread each.  Besides wall-clock env-steps/s (best of
-``--repeats``) each row records the process CPU time per env-step, which is
-less disturbed by other work on a shared machine.
-
-Numbers depend on the machine and on what else runs on it; the JSON records
-the device and the settings.
+(``world.shard``), one thread each.  Timing is :func:`benchmarks.harness.time_fn`'s:
+env-steps/s is B · steps over the fastest of ``--repeats`` runs, and each row
+also records the process CPU time per env-step (fastest run), which is less
+disturbed by other work on a shared machine; ``--out`` writes the harness's
+JSON schema (all samples, percentiles, compile and first-call time, metadata).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import platform
 import sys
-import time
+from pathlib import Path
 
 
 def _host_devices(argv) -> int:
@@ -51,35 +49,51 @@ if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 0:
         os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_host_devices(sys.argv[1:])}"
     ).strip()
 
+if not __package__:  # run as a file (python benchmarks/world_throughput.py): the package lives one folder up
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 import jax  # noqa: E402  (after XLA_FLAGS)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from benchmarks import harness  # noqa: E402
+from benchmarks.reference_worlds import numba_world, numpy_policy, numpy_world, python_loop_world  # noqa: E402
 from jaxfollow.follow import scenarios, world  # noqa: E402
-from jaxfollow.follow.obs import ANGLE_SCALE, POS_SCALE, VEL_SCALE  # noqa: E402
+
+SCENARIOS = ("straight_ahead", "turning_inside", "turning_outside", "trajectory_one")  # cycled over the episodes
 
 
-def _scenarios(B: int, steps: int):
+def scenario_batch(B: int, steps: int):
+    """B episodes of ``steps`` steps: the §3.1 scenarios of :data:`SCENARIOS`, cycled."""
     sc = scenarios.table3_1(steps=steps)
-    names = ["straight_ahead", "turning_inside", "turning_outside", "trajectory_one"]
-    st = scenarios.stack([sc[n] for n in names])
-    idx = jnp.arange(B) % len(names)
+    st = scenarios.stack([sc[n] for n in SCENARIOS])
+    idx = jnp.arange(B) % len(SCENARIOS)
     return jax.tree_util.tree_map(lambda x: x[idx], st)
 
 
+def reference_inputs(B: int, steps: int):
+    """The reference worlds' inputs: person ``(B, steps+1, 5)`` and relative robot start ``(B, 3)``, float64."""
+    sc = scenario_batch(B, steps)
+    return np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
+
+
+def jax_policy(vec):
+    """:func:`numpy_policy` in jax: ``(B, 100)`` observation -> ``(B, 2)`` action; depends on the state, so nothing is hoisted."""
+    return jnp.array([[0.3, 0.05]], jnp.float32) + 0.1 * jnp.tanh(vec[:, :2])
+
+
 def make_runner(cfg: world.EnvConfig, B: int, steps: int, shard: bool):
-    sc = _scenarios(B, steps)
+    """A jitted ``run(state) -> (state, reward sum)`` of ``steps`` steps of B episodes, and the start state."""
+    sc = scenario_batch(B, steps)
     keys = jax.random.split(jax.random.PRNGKey(0), B)
     state = world.reset_batch(keys, sc, cfg)
     if shard and B % len(jax.devices()) == 0:
         state = world.shard(state)
-    acts = jnp.tile(jnp.array([[0.3, 0.05]], jnp.float32), (B, 1))
 
     @jax.jit
     def run(state):
         def body(s, _):
-            a = acts + 0.1 * jnp.tanh(s.obs.vector[:, :2])  # depends on the state, so nothing is hoisted
-            s = world.step_batch(s, a, cfg)
+            s = world.step_batch(s, jax_policy(s.obs.vector), cfg)
             return s, s.reward
         s, r = jax.lax.scan(body, state, None, length=steps)
         return s, r.sum()
@@ -87,141 +101,50 @@ def make_runner(cfg: world.EnvConfig, B: int, steps: int, shard: bool):
     return run, state
 
 
-def time_jax(cfg, B, steps, repeats, shard=True):
+def _throughput(name: str, mode: str, B: int, steps: int, t: harness.Timing) -> harness.Result:
+    n = B * steps
+    return harness.Result(name, {"mode": mode, "episodes": B, "steps": steps},
+                          {"steps_per_s": n / t.min_s, "cpu_ns_per_step": t.cpu_min_s / n * 1e9,
+                           "compile_s": t.compile_s}, t)
+
+
+def time_jax(cfg, B: int, steps: int, repeats: int, mode: str = "jax", warmup: int = 0, shard: bool = True):
+    """The JAX world at B episodes: a :class:`harness.Result` (env-steps/s, CPU-ns/env-step, compile s)."""
     run, state = make_runner(cfg, B, steps, shard)
-    t0 = time.perf_counter()
-    out = run(state)
-    jax.block_until_ready(out)
-    compile_s = time.perf_counter() - t0
-    best = best_cpu = float("inf")
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        jax.block_until_ready(run(state))
-        best = min(best, time.perf_counter() - t0)
-        best_cpu = min(best_cpu, time.process_time() - c0)
-    return B * steps / best, compile_s, best_cpu / (B * steps) * 1e9
+    return _throughput("jax_world", mode, B, steps, harness.time_fn(run, state, warmup=warmup, repeats=repeats))
 
 
-# ----------------------------------------------------------------------------- numpy reference world
-
-def _wrap(a):
-    return np.mod(a + np.pi, 2 * np.pi) - np.pi
-
-
-def numpy_policy(vec):
-    """The benchmark's action from the observation ``(B, 100)`` (the JAX runner's, in numpy; numba_world's too)."""
-    return np.array([[0.3, 0.05]]) + 0.1 * np.tanh(vec[:, :2])
+REFERENCES = {  # name: (table label, needs numba)
+    "python_loop": ("plain Python loop (numpy, one episode at a time)", False),
+    "numpy_vectorised": ("numpy vectorised over episodes", False),
+    "numba_scalar_loop": ("numba-compiled, all cores, one float64 loop per episode (reference_worlds/numba_world.py)", True),
+    "numba_lanes_loop": ("numba-compiled, all cores, float32 lanes, polynomial trig (reference_worlds/numba_world.py)", True),
+}
 
 
-def numpy_world(person, start, actions_fn, steps, cfg: world.EnvConfig):
-    """The same world (velocity mode, no noise) in numpy, batched over the leading axis.
-
-    person ``(B, T+1, 5)``, start ``(B, 3)`` relative robot start. Returns rewards ``(steps, B)``, last pose.
-    """
-    rp = cfg.robot
-    B = person.shape[0]
-    p0 = person[:, 0]
-    c, s = np.cos(p0[:, 2]), np.sin(p0[:, 2])
-    pose = np.stack([p0[:, 0] + c * start[:, 0] - s * start[:, 1], p0[:, 1] + s * start[:, 0] + c * start[:, 1], _wrap(p0[:, 2] + start[:, 2])], -1)
-    vel = np.zeros((B, 2), np.float32)
-    row = np.concatenate([pose, vel, p0], -1)
-    hist = np.repeat(row[:, None], 10, 1)
-    h = cfg.dt / rp.substeps
-    rewards = []
-    for t in range(steps):
-        vec = _obs_vec(hist)
-        a = np.clip(actions_fn(vec), -1, 1)
-        cmd = a * np.array([rp.max_v, rp.max_w])
-        cmd[:, 0] = np.clip(cmd[:, 0], rp.min_v, rp.max_v)
-        cmd[:, 1] = np.clip(cmd[:, 1], -rp.max_w, rp.max_w)
-        for _ in range(rp.substeps):
-            nv = vel[:, 0] + np.clip(cmd[:, 0] - vel[:, 0], -rp.max_acc * h, rp.max_acc * h)
-            nw = vel[:, 1] + np.clip(cmd[:, 1] - vel[:, 1], -rp.max_ang_acc * h, rp.max_ang_acc * h)
-            mv, mw = 0.5 * (vel[:, 0] + nv), 0.5 * (vel[:, 1] + nw)
-            half = 0.5 * mw * h
-            chord = mv * h * np.sinc(half / np.pi)
-            mid = pose[:, 2] + half
-            pose = np.stack([pose[:, 0] + chord * np.cos(mid), pose[:, 1] + chord * np.sin(mid), _wrap(pose[:, 2] + 2 * half)], -1)
-            vel = np.stack([nv, nw], -1)
-        per = person[:, min(t + 1, person.shape[1] - 1)]
-        dx, dy = pose[:, 0] - per[:, 0], pose[:, 1] - per[:, 1]
-        d = np.hypot(dx, dy)
-        cp, sp = np.cos(per[:, 2]), np.sin(per[:, 2])
-        alpha = np.rad2deg(np.arctan2(-sp * dx + cp * dy, cp * dx + sp * dy))
-        rd = np.where((d < 0.5) | (d > 5), -1.0, np.where(d < 1, -(1 - d), np.where(d <= 2, 0.5 * (0.5 - np.abs(d - 1.5)), -0.25 * (d - 1))))
-        ro = np.where(np.abs(alpha) < 25, 0.5 * (25 - np.abs(alpha)) / 25, -0.25 * np.abs(alpha) / 180)
-        rewards.append(np.clip(rd + ro, -1, 1))
-        row = np.concatenate([pose, vel, per], -1)
-        hist = np.concatenate([row[:, None], hist[:, :-1]], 1)
-    return np.array(rewards), pose
-
-
-def _obs_vec(hist):
-    ref = hist[:, 0, 5:8]
-    c, s = np.cos(ref[:, 2])[:, None], np.sin(ref[:, 2])[:, None]
-    out = []
-    for cols in ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9)):
-        dx = hist[:, :, cols[0]] - ref[:, 0:1]
-        dy = hist[:, :, cols[1]] - ref[:, 1:2]
-        out += [(c * dx + s * dy) / POS_SCALE, (-s * dx + c * dy) / POS_SCALE, _wrap(hist[:, :, cols[2]] - ref[:, 2:3]) / float(ANGLE_SCALE),
-                hist[:, :, cols[3]] / VEL_SCALE, hist[:, :, cols[4]] / VEL_SCALE]
-    return np.clip(np.stack(out, -1), -1, 1).reshape(hist.shape[0], -1)
-
-
-def time_numpy(cfg, B, steps):
-    sc = _scenarios(B, steps)
-    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    fn = numpy_policy
-    t0 = time.perf_counter()
-    if B == 1:
-        numpy_world(person, start, fn, steps, cfg)
-    else:
-        numpy_world(person, start, fn, steps, cfg)
-    return B * steps / (time.perf_counter() - t0)
-
-
-def python_loop(cfg, B, steps):
-    """Plain Python: one episode at a time (B numpy worlds of batch 1)."""
-    sc = _scenarios(B, steps)
-    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    fn = numpy_policy
-    t0 = time.perf_counter()
-    for b in range(B):
-        numpy_world(person[b : b + 1], start[b : b + 1], fn, steps, cfg)
-    return B * steps / (time.perf_counter() - t0)
-
-
-def time_numba(cfg, B, steps, repeats, form="scalar"):
-    """The compiled-loop world (benchmarks/numba_world.py), env-steps/s, best of ``repeats``; None without numba.
-
-    ``form``: ``"scalar"`` (one float64 loop per episode, library trigonometry)
-    or ``"lanes"`` (float32, episodes innermost, polynomial trigonometry).
-    """
-    import numba_world
-
-    if not numba_world.available():
+def time_reference(kind: str, cfg, B: int, steps: int, repeats: int = 1):
+    """A reference world of :data:`REFERENCES` at B episodes (fastest of ``repeats`` after a first call, which
+    compiles numba's); ``None`` for a numba form without numba."""
+    if kind not in REFERENCES:
+        raise ValueError(f"unknown reference world {kind!r}; one of {sorted(REFERENCES)}")
+    label, needs_numba = REFERENCES[kind]
+    if needs_numba and not numba_world.available():
         return None
-    sc = _scenarios(B, steps)
-    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
-    f = numba_world.run if form == "scalar" else numba_world.run_lanes
-    f(person, start, steps, cfg)  # compile
-    best = float("inf")
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        f(person, start, steps, cfg)
-        best = min(best, time.perf_counter() - t0)
-    return B * steps / best
+    person, start = reference_inputs(B, steps)
+    fn = {
+        "python_loop": lambda: python_loop_world(person, start, numpy_policy, steps, cfg),
+        "numpy_vectorised": lambda: numpy_world(person, start, numpy_policy, steps, cfg),
+        "numba_scalar_loop": lambda: numba_world.run(person, start, steps, cfg),
+        "numba_lanes_loop": lambda: numba_world.run_lanes(person, start, steps, cfg),
+    }[kind]
+    return _throughput(f"{kind}_B{B}", label, B, steps, harness.time_fn(fn, warmup=0, repeats=repeats))
 
 
 def check_numba_world(cfg, steps=20):
-    """Reward sums of the numba world against the numpy reference (None without numba)."""
-    import numba_world
-
+    """Largest difference of the numba worlds' reward sums from the numpy world's (4 episodes); None without numba."""
     if not numba_world.available():
         return None
-    B = 4
-    sc = _scenarios(B, steps)
-    person, start = np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64)
+    person, start = reference_inputs(4, steps)
     rn, _ = numpy_world(person, start, numpy_policy, steps, cfg)
     tot, _ = numba_world.run(person, start, steps, cfg)
     tot_lanes, _ = numba_world.run_lanes(person, start, steps, cfg)
@@ -229,23 +152,19 @@ def check_numba_world(cfg, steps=20):
 
 
 def check_same_world(cfg, steps=20):
-    """Rewards of the numpy world equal the JAX world's (velocity mode, no noise)."""
+    """Largest difference of the numpy world's rewards from the JAX world's (4 episodes; velocity mode, no noise)."""
     B = 4
-    run, state = make_runner(cfg, B, steps, shard=False)
-    sc = _scenarios(B, steps)
+    _, state = make_runner(cfg, B, steps, shard=False)
 
     def jax_rewards(state):
-        acts = jnp.tile(jnp.array([[0.3, 0.05]], jnp.float32), (B, 1))
-
         def body(s, _):
-            s = world.step_batch(s, acts + 0.1 * jnp.tanh(s.obs.vector[:, :2]), cfg)
+            s = world.step_batch(s, jax_policy(s.obs.vector), cfg)
             return s, s.reward
 
         return jax.lax.scan(body, state, None, length=steps)[1]
 
     rj = np.asarray(jax.jit(jax_rewards)(state))
-    rn, _ = numpy_world(np.asarray(sc.person, np.float64), np.asarray(sc.robot_start, np.float64),
-                        numpy_policy, steps, cfg)
+    rn, _ = numpy_world(*reference_inputs(B, steps), numpy_policy, steps, cfg)
     return float(np.abs(rj - rn).max())
 
 
@@ -282,15 +201,23 @@ def profile_kernels(cfg, B: int, steps: int, top: int = 25) -> list[tuple[str, f
     return [(name, ns / n) for name, ns in total.most_common(top)]
 
 
+TABLE = [("mode", "mode", ""), ("episodes", "episodes", ""), ("env-steps/s", "steps_per_s", ",.0f"),
+         ("CPU-ns/env-step", "cpu_ns_per_step", ".0f")]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[1, 16, 256, 1024, 4096, 16384])
     ap.add_argument("--planner-sizes", type=int, nargs="*", default=None, help="sizes for goal mode (default: same)")
     ap.add_argument("--steps", type=int, default=80)
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--warmup", type=int, default=0, help="untimed runs after the first (JAX rows)")
+    ap.add_argument("--python-loop-episodes", type=int, default=16)
+    ap.add_argument("--numpy-episodes", type=int, default=1024)
+    ap.add_argument("--numba-sizes", type=int, nargs="*", default=[1024, 4096, 16384])
     ap.add_argument("--quick", action="store_true", help="sizes 1, 64, 1024 and 20 steps")
     ap.add_argument("--no-planner", action="store_true")
-    ap.add_argument("--out", default=None, help="write JSON here")
+    ap.add_argument("--out", default=None, help="write JSON here (benchmarks.harness schema)")
     ap.add_argument("--host-devices", type=int, default=0,
                     help="expose N CPU devices (XLA_FLAGS, set before jax starts) and shard the episodes over them")
     ap.add_argument("--profile", type=int, default=0, metavar="B",
@@ -322,54 +249,42 @@ def main(argv=None):
     rows = []
     for mode, cfg in modes.items():
         for B in (psizes if mode.startswith("goal") else args.sizes):
-            sps, comp, cpu_ns = time_jax(cfg, B, args.steps, args.repeats)
-            rows.append({"mode": mode, "episodes": B, "steps_per_s": sps, "compile_s": comp, "cpu_ns_per_step": cpu_ns})
-            print(f"{mode:40s} B={B:6d}  {sps:14,.0f} env-steps/s  {cpu_ns:8.1f} CPU-ns/env-step  (compile {comp:.1f} s)",
-                  flush=True)
+            r = time_jax(cfg, B, args.steps, args.repeats, mode=mode, warmup=args.warmup)
+            rows.append(r)
+            m = r.metrics
+            print(f"{mode:40s} B={B:6d}  {m['steps_per_s']:14,.0f} env-steps/s  {m['cpu_ns_per_step']:8.1f} "
+                  f"CPU-ns/env-step  (compile {m['compile_s']:.1f} s)", flush=True)
     np_cfg = modes["velocity (no optimiser), noiseless"]
-    ref = {
-        "python_loop_B16": python_loop(np_cfg, 16, args.steps),
-        "numpy_vectorised_B1024": time_numpy(np_cfg, 1024, args.steps),
-    }
+    refs = [time_reference("python_loop", np_cfg, args.python_loop_episodes, args.steps),
+            time_reference("numpy_vectorised", np_cfg, args.numpy_episodes, args.steps)]
     nb_err = check_numba_world(np_cfg)
     if nb_err is not None:  # numba installed (pip install -e .[bench])
-        for B in (1024, 4096, 16384):
-            ref[f"numba_scalar_loop_B{B}"] = time_numba(np_cfg, B, args.steps, args.repeats, "scalar")
-            ref[f"numba_lanes_loop_B{B}"] = time_numba(np_cfg, B, args.steps, args.repeats, "lanes")
-    best_jax = max(r["steps_per_s"] for r in rows if r["mode"].startswith("velocity (no optimiser), noiseless"))
+        for B in args.numba_sizes:
+            refs += [time_reference(k, np_cfg, B, args.steps, args.repeats) for k in ("numba_scalar_loop", "numba_lanes_loop")]
+    best_jax = max(r.metrics["steps_per_s"] for r in rows if r.params["mode"] == "velocity (no optimiser), noiseless")
+
+    def best_ref(kind):
+        return max((r.metrics["steps_per_s"] for r in refs if r.name.startswith(kind + "_B")), default=None)
+
+    py, nv, nb_scalar, nb_lanes = (best_ref(k) for k in REFERENCES)
     print()
     print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}")
-    print("| mode | episodes | env-steps/s | CPU-ns/env-step |")
-    print("|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['mode']} | {r['episodes']} | {r['steps_per_s']:,.0f} | {r['cpu_ns_per_step']:.0f} |")
-    print(f"| plain Python loop (numpy, one episode at a time) | 16 | {ref['python_loop_B16']:,.0f} |")
-    print(f"| numpy vectorised over episodes | 1024 | {ref['numpy_vectorised_B1024']:,.0f} |")
-    numba_best = max((v for k, v in ref.items() if k.startswith("numba_lanes")), default=None)
-    numba_scalar = max((v for k, v in ref.items() if k.startswith("numba_scalar")), default=None)
-    for k, v in ref.items():
-        if k.startswith("numba"):
-            form = "float32 lanes, polynomial trig" if "lanes" in k else "one float64 loop per episode"
-            print(f"| numba-compiled, all cores, {form} (benchmarks/numba_world.py) | {k.rsplit('B', 1)[1]} | {v:,.0f} |")
-    print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / ref['python_loop_B16']:,.0f}x; "
-          f"/ numpy vectorised: {best_jax / ref['numpy_vectorised_B1024']:,.1f}x; numpy-vs-JAX reward max diff {err:.2e}")
-    if numba_best is not None:
-        print(f"best JAX / numba scalar loop: {best_jax / numba_scalar:.2f}x; / numba lanes loop: {best_jax / numba_best:.2f}x "
+    print(harness.markdown_table(rows + refs, TABLE))
+    print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / py:,.0f}x; "
+          f"/ numpy vectorised: {best_jax / nv:,.1f}x; numpy-vs-JAX reward max diff {err:.2e}")
+    if nb_lanes is not None:
+        print(f"best JAX / numba scalar loop: {best_jax / nb_scalar:.2f}x; / numba lanes loop: {best_jax / nb_lanes:.2f}x "
               f"(numba-vs-numpy reward-sum diff {nb_err:.1e})")
     else:
         print("numba not installed (pip install -e .[bench]): no compiled-loop reference")
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        with open(args.out, "w") as f:
-            json.dump({
-                "rows": rows, "reference": ref, "ratio_vs_python_loop": best_jax / ref["python_loop_B16"],
-                "ratio_vs_numpy_vectorised": best_jax / ref["numpy_vectorised_B1024"], "numpy_jax_max_reward_diff": err,
-                "ratio_vs_numba_scalar_loop": None if numba_scalar is None else best_jax / numba_scalar,
-                "ratio_vs_numba_lanes_loop": None if numba_best is None else best_jax / numba_best,
-                "steps": args.steps, "devices": [str(d) for d in jax.devices()], "cpu_count": os.cpu_count(),
-                "xla_flags": os.environ.get("XLA_FLAGS", ""),
-                "machine": platform.platform(), "jax": jax.__version__,
-            }, f, indent=2)
+        harness.write_json(args.out, rows + refs, benchmark="world_throughput", settings=vars(args), summary={
+            "best_jax_steps_per_s": best_jax, "ratio_vs_python_loop": best_jax / py,
+            "ratio_vs_numpy_vectorised": best_jax / nv, "numpy_jax_max_reward_diff": err,
+            "ratio_vs_numba_scalar_loop": None if nb_scalar is None else best_jax / nb_scalar,
+            "ratio_vs_numba_lanes_loop": None if nb_lanes is None else best_jax / nb_lanes,
+            "numba_numpy_max_reward_sum_diff": nb_err,
+        })
         print(f"wrote {args.out}")
 
 

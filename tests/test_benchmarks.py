@@ -1,17 +1,17 @@
-"""The benchmarks' reference worlds are the same world as the JAX one (so their ratios compare like with like)."""
+"""The benchmarks: reference worlds equal the JAX world (so their ratios compare like with like); the shared harness."""
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
+import itertools
+import json
+import time
 
+import numpy as np
 import pytest
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import world_throughput  # noqa: E402
-
-from jaxfollow.follow import world  # noqa: E402
+from benchmarks import harness, world_throughput
+from benchmarks.reference_worlds import numpy_policy, numpy_world, python_loop_world
+from jaxfollow.follow import world
 
 NOISELESS = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
 
@@ -20,7 +20,108 @@ def test_numpy_reference_world_matches_jax():
     assert world_throughput.check_same_world(NOISELESS, steps=12) < 1e-4
 
 
+def test_python_loop_world_matches_numpy_world():
+    person, start = world_throughput.reference_inputs(3, 6)
+    rn, _ = numpy_world(person, start, numpy_policy, 6, NOISELESS)
+    assert rn.shape == (6, 3)
+    np.testing.assert_allclose(python_loop_world(person, start, numpy_policy, 6, NOISELESS), rn, atol=1e-12)
+
+
 def test_numba_reference_world_matches_numpy():
     pytest.importorskip("numba")
     # float64 scalar form exact; the float32 lanes form to float32 rounding over 12 steps
     assert world_throughput.check_numba_world(NOISELESS, steps=12) < 1e-4
+
+
+class _Clock:
+    """A clock that moves only when told (seconds)."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+class _Pending:
+    """A result that takes ``d`` seconds (wall; half that in CPU) to become ready, as an array dispatched asynchronously."""
+
+    def __init__(self, wall, cpu, d):
+        self.wall, self.cpu, self.d = wall, cpu, d
+
+    def block_until_ready(self):
+        self.wall.now += self.d
+        self.cpu.now += 0.5 * self.d
+        return self
+
+
+def test_time_fn_percentiles_on_a_fake_clock():
+    wall, cpu = _Clock(), _Clock()
+    samples = list(np.random.default_rng(0).permutation(np.arange(1.0, 101.0)))  # 1 .. 100 s, shuffled
+    durations = iter([7.0] + [1000.0, 1000.0] + samples)  # first call, 2 warm-up calls, 100 timed calls
+    t = harness.time_fn(lambda x: _Pending(wall, cpu, next(durations) * x), 1.0, warmup=2, repeats=100,
+                        clock=wall, cpu_clock=cpu)
+    assert next(durations, None) is None  # each call made once
+    # the time is spent in block_until_ready, so each sample includes it
+    assert t.compile_s is None and t.first_call_s == 7.0 and t.warmup == 2 and t.repeats == 100
+    assert t.samples_s == tuple(samples)
+    assert (t.min_s, t.max_s, t.mean_s) == (1.0, 100.0, 50.5)
+    # linear interpolation between order statistics: the p-th percentile of 1..100 is 1 + 0.99 p
+    assert t.p50_s == pytest.approx(50.5) and t.p90_s == pytest.approx(90.1) and t.p99_s == pytest.approx(99.01)
+    assert t.cpu_min_s == 0.5 and t.cpu_p50_s == pytest.approx(25.25)
+
+
+def test_time_fn_on_a_jitted_function_compiles_ahead_and_blocks():
+    import jax
+    import jax.numpy as jnp
+
+    f = jax.jit(lambda x: jnp.sin(x) * 2.0)
+    t = harness.time_fn(f, jnp.ones(8), warmup=1, repeats=5)
+    assert t.compile_s is not None and t.compile_s > 0 and t.first_call_s > 0 and t.repeats == 5
+    assert t.min_s <= t.p50_s <= t.p90_s <= t.p99_s <= t.max_s
+
+
+def test_time_fn_known_duration_within_loose_bounds():
+    t = harness.time_fn(time.sleep, 0.01, warmup=0, repeats=3)
+    assert 0.009 < t.min_s and t.p50_s < 1.0
+    assert t.cpu_min_s < t.min_s  # sleeping uses no CPU
+
+
+def test_time_fn_rejects_bad_counts():
+    with pytest.raises(ValueError, match="repeats"):
+        harness.time_fn(lambda: None, repeats=0)
+    with pytest.raises(ValueError, match="warmup"):
+        harness.time_fn(lambda: None, warmup=-1)
+
+
+def test_metadata_keys():
+    meta = harness.metadata()
+    assert set(meta) == set(harness.METADATA_KEYS)
+    assert meta["jax"] and meta["numpy"] == np.__version__ and meta["device_count"] >= 1 and meta["cpu_count"] >= 1
+
+
+def test_json_round_trip_with_the_schema(tmp_path):
+    t = harness.Timing((0.3, 0.1, 0.2), (0.2, 0.1, 0.1), 1.5, 0.4, 2)
+    results = [harness.Result("jax_world", {"mode": "velocity", "episodes": 16}, {"steps_per_s": 160.0}, t),
+               harness.Result("python_loop_B16", {"episodes": 16}, {"steps_per_s": float("inf")})]
+    path = tmp_path / "sub" / "bench.json"
+    harness.write_json(path, results, benchmark="unit", settings={"steps": 10}, summary={"ratio": 2.0})
+    raw = json.loads(path.read_text())
+    assert raw["schema"] == harness.SCHEMA and raw["benchmark"] == "unit" and raw["settings"] == {"steps": 10}
+    assert set(raw["metadata"]) == set(harness.METADATA_KEYS)
+    rec = raw["results"][0]["timing"]
+    assert rec["p50_s"] == pytest.approx(0.2) and rec["min_s"] == 0.1 and rec["repeats"] == 3 and rec["compile_s"] == 1.5
+    assert raw["results"][1]["metrics"]["steps_per_s"] is None  # inf is not JSON
+    doc, back = harness.read_json(path)
+    assert back[0] == results[0] and back[1].timing is None and doc["summary"] == {"ratio": 2.0}
+    raw["schema"] = "other/0"
+    path.write_text(json.dumps(raw))
+    with pytest.raises(ValueError, match="schema"):
+        harness.read_json(path)
+
+
+def test_markdown_table():
+    rows = [harness.Result("a", {"mode": "m1", "episodes": 4}, {"steps_per_s": 12345.6}),
+            harness.Result("b", {"mode": "m2", "episodes": 16})]
+    table = harness.markdown_table(rows, [("mode", "mode", ""), ("B", "episodes", ""), ("env-steps/s", "steps_per_s", ",.0f")])
+    assert table.splitlines() == ["| mode | B | env-steps/s |", "|---|---|---|", "| m1 | 4 | 12,346 |", "| m2 | 16 |  |"]

@@ -1,11 +1,12 @@
 """The follow-ahead world (velocity mode, noiseless) as compiled loops: what ordinary compiled code reaches here.
 
-A reference for ``world_throughput.py``: the same world as its numpy
-reference (``numpy_world``: diff-drive robot with ``substeps`` exact-arc
-sub-steps and acceleration limits, the §3.2.2.2 reward, the 10-frame
-relative observation scaled to [-1, 1], an action that depends on the
-observation; each step writes every episode's 100-number observation, as the
-JAX world does), compiled by numba over all cores (``prange``), in two forms:
+A reference for ``benchmarks.world_throughput``: the same world as
+:mod:`benchmarks.reference_worlds.numpy_world` (diff-drive robot with
+``substeps`` exact-arc sub-steps and acceleration limits, the §3.2.2.2
+reward, the 10-frame relative observation scaled to [-1, 1], the action of
+``numpy_policy``, which depends on the observation; each step writes every
+episode's 100-number observation, as the JAX world does), compiled by numba
+over all cores (``prange``), in two forms:
 
 * :func:`run`: one float64 loop per episode with library trigonometry (what
   a straightforward C or numba port would be; equals the numpy world);
@@ -26,17 +27,19 @@ import math
 
 import numpy as np
 
-from jaxfollow.follow import fastmath
+from jaxfollow.follow import fastmath, obs
 
 try:
     import numba
 except ImportError:  # pragma: no cover - optional
     numba = None
 
-POS_SCALE, VEL_SCALE, ANGLE_SCALE = 6.0, 1.8, math.pi
+# the observation's scales (follow.obs), as Python floats for numba
+POS_SCALE, VEL_SCALE, ANGLE_SCALE = float(obs.POS_SCALE), float(obs.VEL_SCALE), float(obs.ANGLE_SCALE)
 
 
 def available() -> bool:
+    """True when numba is installed (the ``bench`` extra)."""
     return numba is not None
 
 
@@ -49,7 +52,7 @@ def _clip(x, lo, hi):
 
 
 def _run(person, start, steps, limits, obs_out):
-    """``person (B, T+1, 5)`` (x, y, theta, v, w), ``start (B, 3)`` relative robot start,
+    """``person (B, T+1, 5)`` (x, y, theta, v, w), ``start (B, 3)`` relative robot start (m, m, rad),
     ``limits`` = (max_v, min_v, max_w, max_acc, max_ang_acc, dt, substeps).
     Returns per-episode reward sums ``(B,)``; writes the last observation into ``obs_out (B, 100)``."""
     max_v, min_v, max_w, max_acc, max_ang_acc, dt, substeps = limits
@@ -74,7 +77,7 @@ def _run(person, start, steps, limits, obs_out):
                 hist[k, 5 + j] = person[b, 0, j]
         acc = 0.0
         for t in range(steps):
-            # observation of the current history, newest first (the numpy reference's _obs_vec)
+            # observation of the current history, newest first (numpy_world.obs_vector)
             rx, ry, rt = hist[0, 5], hist[0, 6], hist[0, 7]
             cr, sr = math.cos(rt), math.sin(rt)
             for k in range(10):
