@@ -6,7 +6,7 @@ import gzip
 
 import numpy as np
 import pytest
-from conftest import shared_data_dir
+from conftest import shared_data_dir, walking_joints
 
 from jaxfollow import skeleton
 from jaxfollow.data import bvh as B
@@ -384,8 +384,6 @@ def test_leading_tpose_frame_is_dropped(tmp_path):
 
 
 def test_tpose_detection_with_a_blend():
-    from conftest import walking_joints
-
     walk = walking_joints(frames=60, fps=30.0).astype(np.float64)
     assert leading_tpose_frames(walk, 30.0) == 0
     t = walk[0].copy()  # arms straight out sideways, shoulder height

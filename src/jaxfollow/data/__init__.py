@@ -3,7 +3,12 @@
 Sources (thesis §2.1.5): the embedded procedural generator :func:`synthetic`
 (the default, needs no files), Human3.6M positions files :func:`load_h36m`,
 BVH motion capture :func:`load_bvh` / :func:`load_bvh_folder` (CMU and other
-rigs), and the CMU clips the project carries, :func:`embedded_cmu`.
+rigs), the CMU BVH clips the project carries, :func:`embedded_cmu`, and the
+real motion corpus it carries, :func:`real_corpus`: every CMU clip of
+``../shared/data/bvh`` (all rigs, leading T-pose dropped) in one compact file,
+``subject`` the CMU subject number (:mod:`jaxfollow.data.corpus`:
+:func:`build_corpus`, :func:`save_corpus`, :func:`load_corpus`,
+:func:`motion_kind`).
 """
 
 from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample, validate_joints
@@ -14,6 +19,15 @@ from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample, validate_joint
 from jaxfollow.data.synthetic import synthetic
 from jaxfollow.data.h36m import H36M_TEST_SUBJECTS, H36M_TRAIN_SUBJECTS, load_h36m
 from jaxfollow.data.bvh import bvh_info, embedded_cmu, embedded_cmu_names, load_bvh, load_bvh_folder
+from jaxfollow.data.corpus import (
+    CMU_LICENCE,
+    MOTION_KINDS,
+    build_corpus,
+    load_corpus,
+    motion_kind,
+    real_corpus,
+    save_corpus,
+)
 from jaxfollow.data.windows import (
     NormStats,
     WindowBatch,
@@ -30,4 +44,6 @@ __all__ = [
     "H36M_TRAIN_SUBJECTS", "H36M_TEST_SUBJECTS", "load_bvh", "load_bvh_folder", "bvh_info",
     "embedded_cmu", "embedded_cmu_names", "windows", "to_model_frame", "from_model_frame",
     "augment", "split_clips", "NormStats", "WindowBatch", "WindowIterator",
+    "real_corpus", "build_corpus", "save_corpus", "load_corpus", "motion_kind", "MOTION_KINDS",
+    "CMU_LICENCE",
 ]
