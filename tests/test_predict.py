@@ -124,7 +124,8 @@ def test_corrupt_checkpoint_files(run, tmp_path):
     out, _, cfg, _, _ = run
     d = tmp_path / "corrupt"
     shutil.copytree(out, d)
-    files = [f for f in (d / "best").rglob("*") if f.is_file() and "state" in f.relative_to(d).parts]
+    # load_predictor reads the inference item alone
+    files = [f for f in (d / "best").rglob("*") if f.is_file() and "inference" in f.relative_to(d).parts]
     assert files
     for f in files:
         f.write_bytes(b"garbage" * 10)

@@ -7,7 +7,6 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 import pytest
 import yaml
 
@@ -28,10 +27,14 @@ def jit(f):
     return jax.jit(f, compiler_options=FAST_COMPILE)
 
 
+#: the Task builds its optimiser from the config: AdamW 3e-3, no warm-up, no clipping
+OPTIM = {"lr": 3e-3, "weight_decay": 1e-5, "warmup_steps": 0, "clip_norm": None}
+
+
 def tiny_config(**model) -> dict:
     m = dict(name="stpotr", d_pose=16, d_traj=8, gcn_hidden=16, layers=2, heads=2, ffn=32, dropout=0.1)
     m.update(model)
-    return {"model": m, "data": {"past": P, "future": F}}
+    return {"model": m, "data": {"past": P, "future": F}, "optim": dict(OPTIM)}
 
 
 def random_batch(key, b: int = 4) -> WindowBatch:
@@ -77,8 +80,7 @@ def task() -> STPOTRTask:
 
 @pytest.fixture(scope="module")
 def state(task) -> TrainState:
-    tx = optax.adamw(1e-3)
-    return jit(lambda k, b: task.init(k, b, tx))(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1)))
+    return jit(task.init)(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1)))
 
 
 @pytest.fixture(scope="module")
@@ -216,6 +218,34 @@ def test_predict_shapes_and_input_errors(task, state, predict):
         task.predict(state.params, state.batch_stats, batch.traj_past, batch.pose_past[:, :, :15])
     with pytest.raises(ValueError, match="traj_past"):
         task.predict(state.params, state.batch_stats, batch.traj_past[..., :2], batch.pose_past)
+    # the seam's inference: a samples axis of 1 over the same prediction; deterministic
+    variables = task.inference_params(state)
+    assert set(variables) == {"params", "batch_stats"} and task.max_samples == 1
+    ti, pi = task.infer(variables, batch.traj_past, batch.pose_past, jax.random.PRNGKey(0), 1)
+    assert ti.shape == (4, 1, F, 3) and pi.shape == (4, 1, F, 16, 3)
+    np.testing.assert_allclose(ti[:, 0], traj, atol=1e-5)
+    np.testing.assert_allclose(pi[:, 0], pose, atol=1e-5)
+    with pytest.raises(ValueError, match="deterministic.*at most 1"):
+        task.infer(variables, batch.traj_past, batch.pose_past, jax.random.PRNGKey(0), 2)
+
+
+def test_task_owns_optimiser_and_names_select_metric():
+    cfg = tiny_config()
+    cfg["optim"] = {"lr": 1e-3, "warmup_steps": 3, "clip_norm": 0.1, "schedule": "cosine"}
+    cfg["train"] = {"steps": 10, "select_metric": "traj_loss_last"}
+    task = build_task(cfg)
+    assert task.select_metric == "traj_loss_last"
+    assert build_task(tiny_config()).select_metric == "loss"
+    state = task.init(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
+    assert int(state.step) == 0 and jax.tree_util.tree_leaves(state.opt_state)
+    # the schedule is the config's: warm-up from 0, so the first update is zero
+    grads = jax.tree_util.tree_map(jnp.ones_like, state.params)
+    moved = state.apply_gradients(grads=grads)
+    assert all(float(jnp.abs(a - b).max()) == 0.0 for a, b in zip(jax.tree_util.tree_leaves(moved.params),
+                                                                     jax.tree_util.tree_leaves(state.params)))
+    cfg["train"]["steps"] = 2  # cosine over fewer steps than the warm-up: the config's error
+    with pytest.raises(ValueError, match="cosine"):
+        build_task(cfg).init(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
 
 
 # -- residual, determinism, deep supervision ----------------------------------------
@@ -281,8 +311,7 @@ def test_loss_weights():
 
 def test_train_step_lowers_loss_and_updates_batch_stats(task, train_step, eval_step):
     batch = sinusoid_batch(4)
-    tx = optax.adamw(3e-3, weight_decay=1e-5)
-    state = jit(lambda k, b: task.init(k, b, tx))(jax.random.PRNGKey(0), batch)
+    state = jit(task.init)(jax.random.PRNGKey(0), batch)
     eval_before = float(eval_step(state, batch, jax.random.PRNGKey(0))["loss"])
     stats0 = state.batch_stats
     key = jax.random.PRNGKey(7)
@@ -306,8 +335,7 @@ def test_paper_config_trains_two_steps():
     cfg = yaml.safe_load((CONFIGS / "stpotr.yaml").read_text())
     task = build_task(cfg)
     batch = random_batch(jax.random.PRNGKey(0), 2)
-    tx = optax.adamw(1e-4, weight_decay=1e-5)
-    state = jit(lambda k, b: task.init(k, b, tx))(jax.random.PRNGKey(0), batch)
+    state = jit(task.init)(jax.random.PRNGKey(0), batch)
     n = param_count(state.params)
     assert 30e6 < n < 50e6, n  # about 38.7 M parameters
     step = jit(task.train_step)
@@ -336,7 +364,7 @@ def test_velocity_residual_zero_head_is_constant_velocity():
     """traj_residual=velocity: with a zero trajectory head the hip follows the last observed velocity."""
     t = build_task(tiny_config(traj_residual="velocity"))
     batch = random_batch(jax.random.PRNGKey(7), 3)
-    st = t.init(jax.random.PRNGKey(0), batch, optax.adamw(1e-3))
+    st = t.init(jax.random.PRNGKey(0), batch)
     params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
     traj, _ = t.predict(params, st.batch_stats, batch.traj_past, batch.pose_past)
     last, prev = np.asarray(batch.traj_past[:, -1]), np.asarray(batch.traj_past[:, -2])
@@ -353,7 +381,7 @@ def test_ground_velocity_residuals_with_zero_head(kind, gate):
     average ground-plane velocity, its height held."""
     t = build_task(tiny_config(traj_residual=kind, traj_mix_gate=gate))
     batch = random_batch(jax.random.PRNGKey(8), 3)
-    st = t.init(jax.random.PRNGKey(0), batch, optax.adamw(1e-3))
+    st = t.init(jax.random.PRNGKey(0), batch)
     params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
     traj, _ = t.predict(params, st.batch_stats, batch.traj_past, batch.pose_past)
     h = np.asarray(batch.traj_past)

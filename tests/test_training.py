@@ -61,14 +61,7 @@ class _MLP(nn.Module):
         return nn.Dense(self.out)(x)
 
 
-try:  # M's TrainState when it exists; a minimal one otherwise
-    from jaxfollow.models.task import TrainState
-except Exception:  # pragma: no cover
-    from flax.training import train_state
-    from flax import struct
-
-    class TrainState(train_state.TrainState):
-        batch_stats: dict = struct.field(default_factory=dict)
+from jaxfollow.models.task import TrainState
 
 
 class StandInTask:
@@ -93,8 +86,11 @@ class StandInTask:
         y = y.reshape(y.shape[0], self.F, 17, 3)
         return y[:, :, 0], y[:, :, 1:]
 
-    def init(self, key, example, tx):
+    max_samples = 1
+
+    def init(self, key, example):
         params = self.net.init(key, self._flat(example.traj_past, example.pose_past), train=False)["params"]
+        tx = make_optimizer(self.config["optim"], int(self.config["train"]["steps"]))
         return TrainState.create(apply_fn=self.net.apply, params=params, tx=tx, batch_stats={})
 
     def _loss(self, params, batch, key, train):
@@ -111,6 +107,13 @@ class StandInTask:
 
     def eval_step(self, state, batch, key):
         return {"loss": self._loss(state.params, batch, key, False)}
+
+    def inference_params(self, state):
+        return {"params": state.params}
+
+    def infer(self, variables, traj_past, pose_past, key, n_samples):
+        traj, pose = self.predict(variables["params"], None, traj_past, pose_past)
+        return traj[:, None], pose[:, None]
 
     def predict(self, params, batch_stats, traj_past, pose_past):
         return self._split(self.net.apply({"params": params}, self._flat(traj_past, pose_past), train=False))
@@ -426,7 +429,7 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tmp_path):
     with RunCheckpoints(out, read_only=True) as ck:
         pipe = MotionPipeline(cfg, clips[:5])
         ex = pipe.prepare_eval(pipe.example())
-        st, _ = ck.restore(abstract_like(StandInTask(cfg).init(jax.random.PRNGKey(0), ex, make_optimizer(cfg["optim"]))))
+        st, _ = ck.restore(abstract_like(StandInTask(cfg).init(jax.random.PRNGKey(0), ex)))
         assert np.isfinite(_params_flat(st)).all()
 
 

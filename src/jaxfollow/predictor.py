@@ -91,24 +91,33 @@ def check_history(history: Any, past_len: int) -> np.ndarray:
 
 @dataclasses.dataclass(eq=False)
 class Predictor:
-    """A motion predictor ready to run: task, weights, normalisation, config.
+    """A motion predictor ready to run: task, inference variables, normalisation, config.
 
     Build it with :func:`load_predictor`.  Attributes: ``task`` (the model's
-    Task), ``params``, ``batch_stats``, ``norm_stats``, ``config``, ``path``
-    (the checkpoint directory, ``None`` when randomly initialised), ``step``
-    (training step of the weights), ``which`` (``"best"``, ``"latest"`` or
-    ``"random"``).
+    Task), ``variables`` (``task.inference_params`` of the trained state),
+    ``norm_stats``, ``config``, ``path`` (the checkpoint directory, ``None``
+    when randomly initialised), ``step`` (training step of the weights),
+    ``which`` (``"best"``, ``"latest"`` or ``"random"``).
     """
 
     task: Any
-    params: Any
-    batch_stats: Any
+    variables: Any
     norm_stats: Any
     config: dict
     path: Path | None = None
     step: int | None = None
     which: str = "random"
     _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
+
+    @property
+    def params(self) -> Any:
+        """The model parameters (``variables["params"]``)."""
+        return self.variables["params"]
+
+    @property
+    def batch_stats(self) -> Any:
+        """Batch-norm statistics (``variables["batch_stats"]``, ``{}`` when absent)."""
+        return self.variables.get("batch_stats", {})
 
     @property
     def past_len(self) -> int:
@@ -118,14 +127,14 @@ class Predictor:
     def future_len(self) -> int:
         return int(self.config["data"]["future"])
 
-    def _joints_fn(self, params, batch_stats, history):
+    def _joints_fn(self, variables, history, key):
         from jaxfollow.data.windows import from_model_frame, to_model_frame
 
         ns = self.norm_stats
         d = self.config["data"]
         b = ns.normalize(to_model_frame(history, None, d.get("reference", "last"), d.get("canonical", "none") or "none"))
-        traj_n, pose_n = self.task.predict(params, batch_stats, b.traj_past, b.pose_past)
-        return from_model_frame(ns.denormalize_traj(traj_n), ns.denormalize_pose(pose_n), b.origin, b.yaw)
+        traj_n, pose_n = self.task.infer(variables, b.traj_past, b.pose_past, key, 1)
+        return from_model_frame(ns.denormalize_traj(traj_n[:, 0]), ns.denormalize_pose(pose_n[:, 0]), b.origin, b.yaw)
 
     def compiled(self, shape: tuple[int, ...]):
         """The compiled ``history -> joints`` function for one input shape (cached here)."""
@@ -133,14 +142,14 @@ class Predictor:
         fn = self._compiled.get(shape)
         if fn is None:
             spec = jax.ShapeDtypeStruct(shape, jnp.float32)
-            fn = jax.jit(self._joints_fn).lower(self.params, self.batch_stats, spec).compile()
+            fn = jax.jit(self._joints_fn).lower(self.variables, spec, jax.random.PRNGKey(0)).compile()
             self._compiled[shape] = fn
         return fn
 
     def predict(self, history) -> Any:
         """World history ``(P, 17, 3)`` / ``(B, P, 17, 3)`` m -> ``Prediction`` (``.joints (B, F, 17, 3)``, ``.trajectory (B, F, 3)``, ``.pose (B, F, 16, 3)``)."""
         h = check_history(history, self.past_len)
-        joints = np.asarray(self.compiled(h.shape)(self.params, self.batch_stats, jnp.asarray(h)))
+        joints = np.asarray(self.compiled(h.shape)(self.variables, jnp.asarray(h), jax.random.PRNGKey(0)))
         return _prediction_cls().from_joints(joints)
 
     __call__ = predict
@@ -188,8 +197,6 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
       ValueError: missing directory, not a checkpoint directory, missing or
         corrupt config / normalisation statistics / checkpoint.
     """
-    from jaxfollow.training.optim import make_optimizer
-
     if random_init:
         if config is None:
             raise ValueError("load_predictor(random_init=True) needs config= (a dict or a YAML path)")
@@ -205,8 +212,8 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
             from jaxfollow.models import build_task
 
             task = build_task(cfg)
-        state = jax.jit(lambda k: task.init(k, _example_batch(cfg), make_optimizer(cfg["optim"], int(cfg["train"]["steps"]))))(jax.random.PRNGKey(seed))
-        return Predictor(task, state.params, state.batch_stats, _identity_stats(), cfg, None, 0, "random")
+        variables = jax.jit(lambda k: task.inference_params(task.init(k, _example_batch(cfg))))(jax.random.PRNGKey(seed))
+        return Predictor(task, variables, _identity_stats(), cfg, None, 0, "random")
 
     if path is None:
         raise ValueError("load_predictor needs a checkpoint directory path (or random_init=True with config=)")
@@ -225,8 +232,9 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
         from jaxfollow.models import build_task
 
         task = build_task(cfg)
-    tx = make_optimizer(cfg["optim"], int(cfg["train"]["steps"]))
-    abstract = jax.eval_shape(lambda k: task.init(k, _example_batch(cfg), tx), jax.random.PRNGKey(0))
+    # shapes only (eval_shape allocates nothing); the optimiser state is read only from old checkpoints
+    abstract_state = jax.eval_shape(lambda k: task.init(k, _example_batch(cfg)), jax.random.PRNGKey(0))
+    abstract = jax.eval_shape(task.inference_params, abstract_state)
     ckpts = RunCheckpoints(path, read_only=True)
     try:
         if which is None:
@@ -236,10 +244,14 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
         step = ckpts.best_step() if which == "best" else ckpts.latest_step()
         if step is None:
             raise ValueError(f"no {which} checkpoint in {path} (looked in {path / ('best' if which == 'best' else 'checkpoints')})")
-        state, meta = ckpts.restore(abstract_like(abstract), step=step, which=which)
+        if ckpts.has_inference(step, which):
+            variables, meta = ckpts.restore_inference(abstract_like(abstract), step=step, which=which)
+        else:  # written before checkpoints held the inference item
+            state, meta = ckpts.restore(abstract_like(abstract_state), step=step, which=which)
+            variables = task.inference_params(state)
     finally:
         ckpts.close()
-    return Predictor(task, state.params, state.batch_stats, norm, cfg, path, int(meta.get("step", step)), which)
+    return Predictor(task, variables, norm, cfg, path, int(meta.get("step", step)), which)
 
 
 def predict(history, model: Predictor | str | Path | None = None) -> Any:

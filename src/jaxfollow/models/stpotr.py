@@ -320,19 +320,33 @@ class STPOTRTask:
     """STPOTR behind the :class:`~jaxfollow.models.task.Task` seam.
 
     ``STPOTRTask(config)`` with the full config dict (``model`` section
-    ``name: stpotr``; ``data.past``/``data.future``).  Methods are pure and
-    written for a global batch; the caller jits (and shards) them.
+    ``name: stpotr``; ``data.past``/``data.future``; ``optim`` and
+    ``train.steps`` for the optimiser; ``train.select_metric``, default
+    ``"loss"``, for model selection).  Methods are pure and written for a
+    global batch; the caller jits (and shards) them.  Deterministic:
+    ``max_samples`` is 1.
     """
+
+    max_samples = 1
 
     def __init__(self, config: dict):
         self.config = config
         self.model_config = STPOTRConfig.from_config(config)
         self.model = STPOTR(self.model_config)
+        self.select_metric = str(((config.get("train") or {}).get("select_metric")) or "loss")
         self._init = jax.jit(self.model.init, static_argnames="train")
 
     # -- seam ---------------------------------------------------------------
-    def init(self, key: jax.Array, example: WindowBatch, tx: optax.GradientTransformation) -> TrainState:
-        """Parameters from ``example`` (only its shapes matter) and optimiser state."""
+    def make_optimizer(self) -> optax.GradientTransformation:
+        """AdamW of thesis §2.3.2.3 from ``config["optim"]`` over ``config["train"]["steps"]`` steps."""
+        from jaxfollow.training.optim import make_optimizer
+
+        cfg = self.config
+        steps = (cfg.get("train") or {}).get("steps")
+        return make_optimizer(cfg.get("optim") or {}, None if steps is None else int(steps))
+
+    def init(self, key: jax.Array, example: WindowBatch) -> TrainState:
+        """Parameters from ``example`` (only its shapes matter) and the optimiser state."""
         k_param, k_drop = jax.random.split(key)
         variables = self._init(
             {"params": k_param, "dropout": k_drop}, jnp.asarray(example.traj_past), jnp.asarray(example.pose_past), train=False
@@ -340,7 +354,7 @@ class STPOTRTask:
         return TrainState.create(
             apply_fn=self.model.apply,
             params=variables["params"],
-            tx=tx,
+            tx=self.make_optimizer(),
             batch_stats=variables.get("batch_stats", {}),
         )
 
@@ -375,6 +389,22 @@ class STPOTRTask:
         c = self.model_config
         traj, pose = self.apply(state.params, state.batch_stats, batch.traj_past, batch.pose_past)
         return stpotr_loss(traj, pose, batch.traj_future, batch.pose_future, c.pose_weight, c.traj_weight)
+
+    def inference_params(self, state: TrainState) -> dict:
+        """``{"params", "batch_stats"}``: what :meth:`infer` needs."""
+        return {"params": state.params, "batch_stats": state.batch_stats}
+
+    def infer(self, variables: dict, traj_past: jax.Array, pose_past: jax.Array, key: jax.Array | None = None,
+              n_samples: int = 1) -> tuple[jax.Array, jax.Array]:
+        """Normalised past -> ``traj (B, 1, F, 3)``, ``pose (B, 1, F, 16, 3)``.
+
+        The last decoder layer's prediction with a samples axis of 1
+        (deterministic; ``key`` unused, ``n_samples`` must be 1).
+        """
+        if n_samples != 1:
+            raise ValueError(f"STPOTR is deterministic: it draws at most 1 sample, got n_samples={n_samples}")
+        traj, pose = self.predict(variables["params"], variables["batch_stats"], traj_past, pose_past)
+        return traj[:, None], pose[:, None]
 
     def predict(self, params: Any, batch_stats: Any, traj_past: jax.Array, pose_past: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Normalised ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)`` ->

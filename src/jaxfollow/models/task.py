@@ -1,17 +1,42 @@
-"""The training seam between a model and the shared training loop (DESIGN.md).
+"""The training seam between a model family and the shared training loop (DESIGN.md "Two seams").
 
-A *task* wraps one model family: it builds the train state and supplies pure
-``train_step`` / ``eval_step`` / ``predict`` functions written for a global
-batch.  The training loop (``jaxfollow.training``) owns everything else
-(data, normalisation, jit, sharding, checkpoints, logging).
+A *Task* wraps one model family.  It builds its own train state, optimiser
+or optimisers included (a generator/critic pair lives in one state), and
+supplies pure functions written for a global batch, which the loop
+(:func:`jaxfollow.training.fit`) jits and shards:
+
+* ``init(key, example) -> state``: parameters from an example batch (only
+  its shapes matter) and the optimiser state(s), built from ``config``
+  (STPOTR: :func:`jaxfollow.training.make_optimizer` on ``config["optim"]``
+  over ``config["train"]["steps"]`` steps).
+* ``train_step(state, batch, key) -> (state, metrics)``: one update;
+  ``metrics["loss"]`` is the scalar the loop watches for NaN/inf.
+* ``eval_step(state, batch, key) -> metrics``: validation metrics; they
+  include ``select_metric``, the one (lower is better) that picks the best
+  checkpoint.  A GAN's losses are no quality measure, so its Task names
+  another metric (e.g. an average displacement error).
+* ``inference_params(state) -> pytree``: what inference needs (params and,
+  for STPOTR, the batch-norm statistics).  The loop saves it beside the
+  train state in every checkpoint, so :func:`jaxfollow.load_predictor`
+  restores it alone, without the optimiser state.
+* ``infer(variables, traj_past, pose_past, key, n_samples) -> (traj, pose)``:
+  normalised model-frame ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)``
+  -> ``traj (B, N, F, 3)``, ``pose (B, N, F, 16, 3)`` with ``N = n_samples``
+  (a static int); ``variables`` is what ``inference_params`` returned.
+  ``max_samples`` says how many samples the model can draw (1 for a
+  deterministic model such as STPOTR, ``None`` for no limit).
+
+All array arguments are *normalised* model-frame windows
+(:class:`~jaxfollow.data.windows.WindowBatch`, made by
+:class:`~jaxfollow.models.preprocess.Preprocessor`); the loop owns data,
+jit, sharding, checkpoints, logging and model selection.
 """
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Mapping, Protocol, runtime_checkable
 
 import jax
-import optax
 from flax import struct
 from flax.training import train_state
 
@@ -32,31 +57,61 @@ class TrainState(train_state.TrainState):
 
 @runtime_checkable
 class Task(Protocol):
-    """What every trainable motion predictor provides.
-
-    All array arguments are *normalised* model-frame windows
-    (:class:`~jaxfollow.data.windows.WindowBatch`); the functions are pure
-    and may be jitted and sharded by the caller.
-    """
+    """What every trainable motion model provides (see the module docstring)."""
 
     config: dict
+    select_metric: str
+    max_samples: int | None
 
-    def init(self, key: jax.Array, example: WindowBatch, tx: optax.GradientTransformation) -> TrainState:
-        """Initialise parameters and optimiser state from an example batch."""
+    def init(self, key: jax.Array, example: WindowBatch) -> Any:
+        """Parameters from ``example`` (shapes only) and the optimiser state(s)."""
         ...
 
-    def train_step(self, state: TrainState, batch: WindowBatch, key: jax.Array) -> tuple[TrainState, dict[str, jax.Array]]:
-        """One optimiser step; metrics include the scalar ``"loss"``."""
+    def train_step(self, state: Any, batch: WindowBatch, key: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
+        """One update; metrics include the scalar ``"loss"``."""
         ...
 
-    def eval_step(self, state: TrainState, batch: WindowBatch, key: jax.Array) -> dict[str, jax.Array]:
-        """Deterministic (no dropout) metrics on a batch; includes ``"loss"``."""
+    def eval_step(self, state: Any, batch: WindowBatch, key: jax.Array) -> dict[str, jax.Array]:
+        """Validation metrics on a batch; includes ``select_metric``."""
         ...
 
-    def predict(self, params: Any, batch_stats: Any, traj_past: jax.Array, pose_past: jax.Array) -> tuple[jax.Array, jax.Array]:
-        """Normalised ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)`` ->
-        normalised ``traj_future (B, F, 3)``, ``pose_future (B, F, 16, 3)``."""
+    def inference_params(self, state: Any) -> Any:
+        """The pytree :meth:`infer` takes (saved in every checkpoint)."""
+        ...
+
+    def infer(self, variables: Any, traj_past: jax.Array, pose_past: jax.Array, key: jax.Array,
+              n_samples: int) -> tuple[jax.Array, jax.Array]:
+        """Normalised past -> ``(B, n_samples, F, 3)``, ``(B, n_samples, F, 16, 3)``."""
         ...
 
 
-__all__ = ["TrainState", "Task"]
+def select_metric(task: Any, config: Mapping | None = None) -> str:
+    """The validation metric that selects ``task``'s best checkpoint.
+
+    ``task.select_metric`` when the Task names one, else
+    ``config["train"]["select_metric"]`` (default ``"loss"``).
+    """
+    name = getattr(task, "select_metric", None)
+    if name is None:
+        name = ((config or {}).get("train") or {}).get("select_metric", "loss")
+    if not isinstance(name, str) or not name:
+        raise ValueError(f"select_metric must be a metric name, got {name!r}")
+    return name
+
+
+def check_n_samples(n_samples: int | None, max_samples: int | None, name: str = "this model") -> int:
+    """``n_samples`` (``None`` = 1) checked against the model's ``max_samples``.
+
+    Raises:
+      ValueError: not a positive integer, or more than ``max_samples``.
+    """
+    n = 1 if n_samples is None else n_samples
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"n_samples must be a positive integer or None, got {n_samples!r}")
+    if max_samples is not None and n > max_samples:
+        kind = "deterministic: " if max_samples == 1 else ""
+        raise ValueError(f"{name} is {kind}it draws at most {max_samples} sample(s), got n_samples={n}")
+    return n
+
+
+__all__ = ["TrainState", "Task", "select_metric", "check_n_samples"]

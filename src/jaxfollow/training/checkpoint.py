@@ -3,9 +3,11 @@
 Layout of a run directory ``OUT``::
 
     OUT/config.yaml            the full config (defaults and overrides applied)
-    OUT/norm_stats.json        normalisation statistics of the training windows
+    OUT/preprocess.json        the model-frame preprocessor (models/preprocess.py; older runs:
+                               norm_stats.json, the frame read from config.yaml)
     OUT/checkpoints/<step>/    latest checkpoints (orbax CheckpointManager, keep k)
         state/                 the train state pytree (StandardSave)
+        inference/             Task.inference_params(state): what predict needs (StandardSave)
         meta/                  JSON: step, PRNG key, best validation metric, ...
     OUT/best/<step>/           the best-by-validation checkpoint (same items, keep 1)
     OUT/metrics.csv            logged metrics (see ``logging.py``)
@@ -14,7 +16,9 @@ Layout of a run directory ``OUT``::
 Orbax writes each step to a temporary directory and renames it when complete,
 so a run killed mid-save (``kill -9``) leaves at worst a temporary directory,
 which is ignored and cleaned on the next start; the latest *complete* step is
-what a rerun resumes from.
+what a rerun resumes from.  :func:`jaxfollow.load_predictor` reads the
+``inference`` item alone (no optimiser state); checkpoints written before it
+existed hold ``state`` and ``meta`` only and are read through the state.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ import orbax.checkpoint as ocp
 CHECKPOINTS = "checkpoints"
 BEST = "best"
 CONFIG = "config.yaml"
+ITEMS = ("state", "meta", "inference")
 
 
 def _manager(directory: Path, keep: int | None, read_only: bool = False) -> ocp.CheckpointManager:
@@ -39,7 +44,7 @@ def _manager(directory: Path, keep: int | None, read_only: bool = False) -> ocp.
         cleanup_tmp_directories=not read_only,
         enable_async_checkpointing=False,
     )
-    return ocp.CheckpointManager(directory.absolute(), options=options, item_names=("state", "meta"))
+    return ocp.CheckpointManager(directory.absolute(), options=options, item_names=ITEMS)
 
 
 def abstract_like(tree: Any, sharding: jax.sharding.Sharding | None = None) -> Any:
@@ -75,22 +80,32 @@ class RunCheckpoints:
     def best_step(self) -> int | None:
         return self.best.latest_step()
 
-    def _save(self, mngr: ocp.CheckpointManager, step: int, state: Any, meta: dict) -> bool:
+    def _save(self, mngr: ocp.CheckpointManager, step: int, state: Any, meta: dict, inference: Any = None) -> bool:
         if step in mngr.all_steps():
             return False  # already written by an interrupted earlier run at this very step
-        saved = mngr.save(
-            int(step),
-            args=ocp.args.Composite(state=ocp.args.StandardSave(state), meta=ocp.args.JsonSave(meta)),
-            force=True,
-        )
+        items = {"state": ocp.args.StandardSave(state), "meta": ocp.args.JsonSave(meta)}
+        if inference is not None:
+            items["inference"] = ocp.args.StandardSave(inference)
+        saved = mngr.save(int(step), args=ocp.args.Composite(**items), force=True)
         mngr.wait_until_finished()
         return bool(saved)
 
-    def save_latest(self, step: int, state: Any, meta: dict) -> bool:
-        return self._save(self.latest, step, state, meta)
+    def save_latest(self, step: int, state: Any, meta: dict, inference: Any = None) -> bool:
+        """Write ``checkpoints/<step>``: the train state, ``meta`` and (given) the inference item."""
+        return self._save(self.latest, step, state, meta, inference)
 
-    def save_best(self, step: int, state: Any, meta: dict) -> bool:
-        return self._save(self.best, step, state, meta)
+    def save_best(self, step: int, state: Any, meta: dict, inference: Any = None) -> bool:
+        """Write ``best/<step>`` (the previous best is dropped)."""
+        return self._save(self.best, step, state, meta, inference)
+
+    def has_inference(self, step: int, which: str = "latest") -> bool:
+        """Whether checkpoint ``step`` of ``which`` holds the ``inference`` item."""
+        return (self._where(which) / str(int(step)) / "inference").is_dir()
+
+    def _where(self, which: str) -> Path:
+        if which not in ("latest", "best"):
+            raise ValueError(f"which must be 'latest' or 'best', got {which!r}")
+        return self.out_dir / (CHECKPOINTS if which == "latest" else BEST)
 
     def restore(self, abstract_state: Any, step: int | None = None, which: str = "latest") -> tuple[Any, dict]:
         """Restore ``(state, meta)`` from ``which`` (``"latest"``/``"best"``) at ``step`` (default newest).
@@ -99,22 +114,29 @@ class RunCheckpoints:
           ValueError: no checkpoint there, or it cannot be read (corrupt,
             truncated, or from a model of another shape).
         """
-        mngr = {"latest": self.latest, "best": self.best}[which]
+        return self._restore("state", abstract_state, step, which)
+
+    def restore_inference(self, abstract: Any, step: int | None = None, which: str = "latest") -> tuple[Any, dict]:
+        """Restore ``(inference item, meta)`` alone (see :meth:`has_inference`); errors as :meth:`restore`."""
+        return self._restore("inference", abstract, step, which)
+
+    def _restore(self, item: str, abstract: Any, step: int | None, which: str) -> tuple[Any, dict]:
+        where = self._where(which)
+        mngr = self.latest if which == "latest" else self.best
         step = mngr.latest_step() if step is None else step
-        where = self.out_dir / (CHECKPOINTS if which == "latest" else BEST)
         if step is None:
             raise ValueError(f"no checkpoint in {where}")
         try:
             out = mngr.restore(
                 int(step),
-                args=ocp.args.Composite(state=ocp.args.StandardRestore(abstract_state), meta=ocp.args.JsonRestore()),
+                args=ocp.args.Composite(**{item: ocp.args.StandardRestore(abstract), "meta": ocp.args.JsonRestore()}),
             )
         except Exception as e:  # orbax/tensorstore raise many types for damaged files
             detail = str(e)
             if len(detail) > 400:
                 detail = detail[:400] + " ..."
             raise ValueError(f"checkpoint {where / str(step)} is corrupt or does not match the model: {type(e).__name__}: {detail}") from None
-        return out["state"], dict(out["meta"])
+        return out[item], dict(out["meta"])
 
     def close(self) -> None:
         self.latest.close()

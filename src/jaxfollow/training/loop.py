@@ -1,7 +1,9 @@
 """The one training loop every model uses (STPOTR now; DMMGAN and D4PG later).
 
 The loop knows nothing about any model.  A model supplies a *Task*
-(``init``, ``train_step``, ``eval_step``; DESIGN.md "Two seams"), the data
+(:class:`jaxfollow.models.task.Task`: ``init`` with its own optimisers,
+``train_step``, ``eval_step``, ``select_metric``, ``inference_params``;
+DESIGN.md "Two seams"), the data
 side supplies a *pipeline* (host batches by step, a pure ``prepare`` run
 inside the jitted step, fixed validation batches, anything to save beside
 the model).  The loop owns the rest: sharding over devices, ``jit``,
@@ -30,17 +32,7 @@ from jaxfollow.training import checkpoint as ckpt_lib
 from jaxfollow.training import sharding as shd
 from jaxfollow.training.config import CONFIG_DEFAULT_EXCLUDE, diff_configs, save_config, to_plain, with_defaults
 from jaxfollow.training.logging import RunLogger
-from jaxfollow.training.optim import make_optimizer
-
-
-class Task(Protocol):
-    """What a model gives the loop (see ``models/task.py``)."""
-
-    config: dict
-
-    def init(self, key: jax.Array, example: Any, tx: Any) -> Any: ...
-    def train_step(self, state: Any, batch: Any, key: jax.Array) -> tuple[Any, dict]: ...
-    def eval_step(self, state: Any, batch: Any, key: jax.Array) -> dict: ...
+from jaxfollow.models.task import Task, select_metric
 
 
 class Pipeline(Protocol):
@@ -88,6 +80,67 @@ class TrainResult:
     out_dir: Path
 
 
+@dataclasses.dataclass
+class Selection:
+    """Validation-based model selection (lower ``metric`` is better), checkpointed in ``meta``."""
+
+    metric: str
+    patience: int | None = None
+    best_metric: float | None = None
+    best_step: int | None = None
+    evals_since_best: int = 0
+    stopped_early: bool = False
+
+    def update(self, step: int, val_metrics: Mapping[str, float]) -> bool:
+        """Record an evaluation; ``True`` when it is the best so far (strictly lower)."""
+        if self.metric not in val_metrics:
+            raise ValueError(f"select_metric {self.metric!r} (the Task's, else train.select_metric) is not among the eval metrics {sorted(val_metrics)}")
+        v = val_metrics[self.metric]
+        improved = math.isfinite(v) and (self.best_metric is None or v < self.best_metric)
+        if improved:
+            self.best_metric, self.best_step, self.evals_since_best = v, step, 0
+        else:
+            self.evals_since_best += 1
+        if self.patience and self.evals_since_best >= int(self.patience):
+            self.stopped_early = True
+        return improved
+
+    def restore(self, meta: Mapping) -> None:
+        """Take the bookkeeping of a checkpoint's ``meta``."""
+        self.best_metric, self.best_step = meta.get("best_metric"), meta.get("best_step")
+        self.evals_since_best = int(meta.get("evals_since_best", 0))
+        self.stopped_early = bool(meta.get("stopped_early", False))
+
+    def meta(self) -> dict:
+        return {"best_metric": self.best_metric, "best_step": self.best_step,
+                "evals_since_best": self.evals_since_best, "select_metric": self.metric,
+                "stopped_early": self.stopped_early}
+
+
+@dataclasses.dataclass(frozen=True)
+class _Schedule:
+    """When the loop logs, evaluates and checkpoints (every ``n`` steps and at the last step)."""
+
+    total: int
+    log_every: int
+    eval_every: int
+    ckpt_every: int
+    evaluate: bool
+
+    def log(self, done: int) -> bool:
+        return done % self.log_every == 0 or done == self.total
+
+    def eval(self, done: int) -> bool:
+        return self.evaluate and (done % self.eval_every == 0 or done == self.total)
+
+    def ckpt(self, done: int) -> bool:
+        return done % self.ckpt_every == 0 or done == self.total
+
+    def boundary(self, done: int) -> bool:
+        """Host sync points: the only steps whose losses are read back before the next step runs."""
+        return self.log(done) or self.eval(done) or self.ckpt(done)
+
+
 def _key_data(key: jax.Array) -> list[int]:
     return np.asarray(jax.random.key_data(key) if jax.dtypes.issubdtype(key.dtype, jax.dtypes.prng_key) else key).astype(np.int64).tolist()
 
@@ -99,143 +152,190 @@ def _mean_metrics(ms: list[dict]) -> dict[str, float]:
     return {k: float(np.mean([float(m[k]) for m in ms])) for k in keys}
 
 
+class _Run:
+    """One call of :func:`fit`: the compiled steps, the state and the bookkeeping."""
+
+    def __init__(self, task: Task, pipeline: Pipeline, config: dict, out: Path, total: int, progress: bool, resume: bool):
+        t = config["train"]
+        self.task, self.pipeline, self.config, self.out = task, pipeline, config, out
+        self.seed = int(t.get("seed", 0))
+        self.mesh = shd.make_mesh()
+        shd.check_batch_size(pipeline.batch_size, self.mesh)
+        self.rep = shd.replicated(self.mesh)
+        self.root = jax.random.PRNGKey(self.seed)
+        init_key, self.step_root, self.eval_key = jax.random.split(self.root, 3)
+        init_fn = jax.jit(lambda k, hb: task.init(k, pipeline.prepare_eval(hb)), out_shardings=self.rep)
+        self.state = init_fn(init_key, pipeline.example())
+        self.sel = Selection(select_metric(task, config), t.get("early_stop_patience"))
+        out.mkdir(parents=True, exist_ok=True)
+        self.ckpts = ckpt_lib.RunCheckpoints(out, keep=int(t.get("keep", 3)))
+        self.start = self._resume() if resume else 0
+        if self.sel.stopped_early:
+            total = self.start  # the run ended by early stopping; a rerun trains no further
+        self.val = list(pipeline.val_batches())
+        self.when = _Schedule(total, max(1, int(t.get("log_every", 50))), max(1, int(t.get("eval_every", 1000))),
+                              max(1, int(t.get("checkpoint_every", 1000))), bool(self.val))
+        save_config(config, out / ckpt_lib.CONFIG)
+        pipeline.save(out)
+        self.train_fn, self.eval_fn = self._compile()
+        self.logger = RunLogger(out, self.start, total, progress)
+        self.step = self.shown = self.start
+        self.losses: list[float] = []
+        self.window: list[dict] = []       # host metrics since the last log
+        self.pending: list[tuple[int, Any]] = []  # (step, device metrics) not yet read back
+        self.synced = self.start           # last step whose loss was checked
+        self.val_metrics: dict = {}
+        self.t_first, self.n_timed = None, 0
+        self.t_interval, self.n_interval, self.sps = time.perf_counter(), 0, float("nan")
+
+    # -- resume ---------------------------------------------------------------
+    def _resume(self) -> int:
+        """Restore the latest checkpoint's state and selection; its step (0 without one)."""
+        if self.ckpts.latest_step() is None:
+            return 0
+        self.state, meta = self.ckpts.restore(ckpt_lib.abstract_like(self.state, self.rep))
+        self.sel.restore(meta)
+        return int(meta["step"])
+
+    # -- step -------------------------------------------------------------------
+    def _compile(self):
+        task, pipeline, eval_key = self.task, self.pipeline, self.eval_key
+        donate = (0,) if jax.default_backend() != "cpu" else ()
+
+        def _train(state, host_batch, key):
+            k_prep, k_model = jax.random.split(key)
+            return task.train_step(state, pipeline.prepare(host_batch, k_prep), k_model)
+
+        def _eval(state, host_batch):
+            return task.eval_step(state, pipeline.prepare_eval(host_batch), eval_key)
+
+        train_fn = shd.jit_sharded(_train, self.mesh, batch_argnums=(1,), n_args=3, n_out=2, donate_argnums=donate)
+        eval_fn = shd.jit_sharded(_eval, self.mesh, batch_argnums=(1,), n_args=2)
+        return train_fn, eval_fn
+
+    def train_step(self, s: int) -> None:
+        """Run step ``s`` (batch ``s``, key ``fold_in(step_root, s)``); its metrics stay on the device."""
+        hb = shd.shard_batch(self.pipeline.host_batch(s), self.mesh)
+        self.state, metrics = self.train_fn(self.state, hb, jax.random.fold_in(self.step_root, s))
+        self.step = s + 1
+        self.pending.append((self.step, metrics))
+        self.n_interval += 1
+
+    def sync(self) -> None:
+        """Read back the pending metrics; ``NonFiniteLossError`` at the first NaN/inf loss among them."""
+        if not self.pending:
+            return
+        first = self.synced + 1
+        host = jax.device_get([m for _, m in self.pending])
+        steps = [done for done, _ in self.pending]
+        self.pending = []
+        for done, m in zip(steps, host):
+            loss = float(m["loss"])
+            if not math.isfinite(loss):
+                self._non_finite(done, loss, first, steps[-1])
+            self.losses.append(loss)
+            self.window.append(m)
+        self.synced = steps[-1]
+        now = time.perf_counter()
+        if self.t_first is None:
+            self.t_first, self.n_timed = now, len(steps) - 1  # the first step compiles; time from here
+        else:
+            self.n_timed += len(steps)
+
+    def _non_finite(self, done: int, loss: float, first: int, last: int):
+        good = self.ckpts.latest_step()
+        where = f"step {good} in {self.out / ckpt_lib.CHECKPOINTS}" if good is not None else "none (no checkpoint was written yet)"
+        checked = f" (the first non-finite loss of steps {first}-{last}, read back together)" if last > first else ""
+        msg = (f"training stopped: loss is {loss} at step {done}{checked}. The last good checkpoint is {where}"
+               f"; nothing after it was saved. Lower optim.lr (now {self.config['optim'].get('lr')}), "
+               f"check the data for NaN/inf, or keep optim.clip_norm small.")
+        self.logger.log(done, "train", {"loss": loss})
+        self.logger.message(msg)
+        raise NonFiniteLossError(msg)
+
+    # -- log ------------------------------------------------------------------
+    def log(self, done: int) -> None:
+        now = time.perf_counter()
+        if self.when.log(done):
+            dt = now - self.t_interval
+            self.sps = self.pipeline.batch_size * self.n_interval / dt if dt > 0 else float("nan")
+            self.logger.log(done, "train", {**_mean_metrics(self.window), "samples_per_s": self.sps})
+            self.window, self.t_interval, self.n_interval = [], now, 0
+        self.logger.progress(done - self.shown, loss=self.losses[-1], samples_s=self.sps)
+        self.shown = done
+
+    # -- evaluate / select ------------------------------------------------------
+    def evaluate(self, done: int) -> None:
+        """Validation metrics; the best checkpoint when ``select_metric`` improved."""
+        outs = [self.eval_fn(self.state, shd.shard_batch(b, self.mesh)) for b in self.val]
+        self.val_metrics = _mean_metrics(jax.device_get(outs))
+        self.logger.log(done, "val", self.val_metrics)
+        if self.sel.update(done, self.val_metrics):
+            self._save(self.ckpts.save_best, done)
+
+    def checkpoint(self, done: int) -> None:
+        self._save(self.ckpts.save_latest, done)
+
+    def _save(self, save, done: int) -> None:
+        meta = to_plain({"step": int(done), "seed": self.seed, "key": _key_data(self.root), **self.sel.meta()})
+        save(done, self.state, meta, inference=self.task.inference_params(self.state))
+
+    # -- the loop -----------------------------------------------------------------
+    def run(self) -> TrainResult:
+        total = self.when.total
+        if self.start >= total:
+            self.logger.message(f"already trained to step {self.start} >= {total} steps in {self.out}; nothing to do")
+        try:
+            for s in range(self.start, total):
+                self.train_step(s)
+                done = s + 1
+                if s == self.start or self.when.boundary(done):
+                    self.sync()  # the first step too: compile time stays out of the throughput
+                if not self.when.boundary(done):
+                    continue
+                self.log(done)
+                if self.when.eval(done):
+                    self.evaluate(done)
+                if self.when.ckpt(done) or self.sel.stopped_early:
+                    self.checkpoint(done)
+                if self.sel.stopped_early:
+                    self.logger.message(f"early stopping at step {done}: {self.sel.evals_since_best} evaluations "
+                                        f"without a better val {self.sel.metric}")
+                    break
+        finally:
+            self.logger.close()
+            self.ckpts.close()
+        elapsed = (time.perf_counter() - self.t_first) if self.t_first is not None else 0.0
+        throughput = self.pipeline.batch_size * self.n_timed / elapsed if self.n_timed and elapsed > 0 else float("nan")
+        return TrainResult(state=self.state, step=self.step, start_step=self.start,
+                           losses=np.asarray(self.losses, np.float64), best_step=self.sel.best_step,
+                           best_metric=self.sel.best_metric, val_metrics=self.val_metrics,
+                           samples_per_s=throughput, stopped_early=self.sel.stopped_early, out_dir=self.out)
+
+
 def fit(task: Task, pipeline: Pipeline, config: Mapping, out_dir: str | Path, steps: int | None = None,
         progress: bool = True, resume: bool = True) -> TrainResult:
     """Train ``task`` on ``pipeline`` into ``out_dir`` (model-agnostic core of :func:`train`).
 
-    Config keys read (section ``train``): ``steps``, ``batch_size`` (via the
-    pipeline), ``seed``, ``log_every``, ``eval_every``, ``checkpoint_every``,
-    ``keep``, ``select_metric``, ``early_stop_patience``; section ``optim``
-    for :func:`make_optimizer`.
+    The Task builds its own optimiser(s) in ``task.init`` and names the
+    validation metric that selects the best checkpoint (``task.select_metric``,
+    else ``train.select_metric``).  Config keys read (section ``train``):
+    ``steps``, ``batch_size`` (via the pipeline), ``seed``, ``log_every``,
+    ``eval_every``, ``checkpoint_every``, ``keep``, ``early_stop_patience``.
+
+    Losses are read back from the device only at log, evaluation and
+    checkpoint steps (and after the first step); a NaN/inf loss among them
+    stops the run before anything of those steps is saved.
 
     Raises:
       NonFiniteLossError: a NaN/inf training loss (the last good checkpoint stays).
       ValueError: batch size not divisible by the device count, bad config.
     """
     config = dict(config)
-    out = Path(out_dir)
-    t = config["train"]
-    total = int(t["steps"] if steps is None else steps)
+    total = int(config["train"]["steps"] if steps is None else steps)
     if total < 1:
         raise ValueError(f"steps must be >= 1, got {total}")
-    log_every = max(1, int(t.get("log_every", 50)))
-    eval_every = max(1, int(t.get("eval_every", 1000)))
-    ckpt_every = max(1, int(t.get("checkpoint_every", 1000)))
-    select = t.get("select_metric", "loss")
-    patience = t.get("early_stop_patience")
-    seed = int(t.get("seed", 0))
-
-    mesh = shd.make_mesh()
-    shd.check_batch_size(pipeline.batch_size, mesh)
-    rep = shd.replicated(mesh)
-    tx = make_optimizer(config["optim"], total)
-
-    root = jax.random.PRNGKey(seed)
-    init_key, step_root, eval_key = jax.random.split(root, 3)
-
-    init_fn = jax.jit(lambda k, hb: task.init(k, pipeline.prepare_eval(hb), tx), out_shardings=rep)
-    state = init_fn(init_key, pipeline.example())
-
-    out.mkdir(parents=True, exist_ok=True)
-    ckpts = ckpt_lib.RunCheckpoints(out, keep=int(t.get("keep", 3)))
-    start, best_metric, best_step, since_best, resumed_stopped = 0, None, None, 0, False
-    if resume and ckpts.latest_step() is not None:
-        state, meta = ckpts.restore(ckpt_lib.abstract_like(state, rep))
-        start = int(meta["step"])
-        best_metric, best_step = meta.get("best_metric"), meta.get("best_step")
-        since_best = int(meta.get("evals_since_best", 0))
-        if meta.get("stopped_early"):
-            total, resumed_stopped = start, True  # the run ended by early stopping; a rerun trains no further
-    save_config(config, out / ckpt_lib.CONFIG)
-    pipeline.save(out)
-
-    donate = (0,) if jax.default_backend() != "cpu" else ()
-
-    def _train(state, host_batch, key):
-        k_prep, k_model = jax.random.split(key)
-        return task.train_step(state, pipeline.prepare(host_batch, k_prep), k_model)
-
-    def _eval(state, host_batch):
-        return task.eval_step(state, pipeline.prepare_eval(host_batch), eval_key)
-
-    train_fn = shd.jit_sharded(_train, mesh, batch_argnums=(1,), n_args=3, n_out=2, donate_argnums=donate)
-    eval_fn = shd.jit_sharded(_eval, mesh, batch_argnums=(1,), n_args=2)
-    val = list(pipeline.val_batches())
-
-    def meta(step):
-        return to_plain({"step": int(step), "best_metric": best_metric, "best_step": best_step,
-                         "evals_since_best": since_best, "seed": seed, "key": _key_data(root),
-                         "select_metric": select, "stopped_early": stopped_early})
-
-    logger = RunLogger(out, start, total, progress)
-    losses: list[float] = []
-    window: list[dict] = []
-    val_metrics: dict = {}
-    stopped_early = resumed_stopped
-    t_first = None
-    n_timed = 0
-    t_interval, n_interval = time.perf_counter(), 0
-    sps = float("nan")
-    step = start
-    if start >= total:
-        logger.message(f"already trained to step {start} >= {total} steps in {out}; nothing to do")
-    try:
-        for s in range(start, total):
-            hb = shd.shard_batch(pipeline.host_batch(s), mesh)
-            new_state, metrics = train_fn(state, hb, jax.random.fold_in(step_root, s))
-            loss = float(metrics["loss"])
-            done = s + 1
-            if not math.isfinite(loss):
-                last = ckpts.latest_step()
-                msg = (f"training stopped: loss is {loss} at step {done}. The last good checkpoint is "
-                       f"{'step ' + str(last) + ' in ' + str(out / ckpt_lib.CHECKPOINTS) if last is not None else 'none (no checkpoint was written yet)'}"
-                       f"; nothing after it was saved. Lower optim.lr (now {config['optim'].get('lr')}), "
-                       f"check the data for NaN/inf, or keep optim.clip_norm small.")
-                logger.log(done, "train", {"loss": loss})
-                logger.message(msg)
-                raise NonFiniteLossError(msg)
-            state = new_state
-            step = done
-            losses.append(loss)
-            window.append(jax.device_get(metrics))
-            now = time.perf_counter()
-            if t_first is None:
-                t_first = now  # first step compiles; time from here
-            else:
-                n_timed += 1
-            n_interval += 1
-            if done % log_every == 0 or done == total:
-                dt = now - t_interval
-                sps = pipeline.batch_size * n_interval / dt if dt > 0 else float("nan")
-                logger.log(done, "train", {**_mean_metrics(window), "samples_per_s": sps})
-                window, t_interval, n_interval = [], now, 0
-            logger.progress(1, loss=loss, samples_s=sps)
-            if val and (done % eval_every == 0 or done == total):
-                val_metrics = _mean_metrics([jax.device_get(eval_fn(state, shd.shard_batch(b, mesh))) for b in val])
-                logger.log(done, "val", val_metrics)
-                if select not in val_metrics:
-                    raise ValueError(f"train.select_metric {select!r} is not among the eval metrics {sorted(val_metrics)}")
-                v = val_metrics[select]
-                if math.isfinite(v) and (best_metric is None or v < best_metric):
-                    best_metric, best_step, since_best = v, done, 0
-                    ckpts.save_best(done, state, meta(done))
-                else:
-                    since_best += 1
-                if patience and since_best >= int(patience):
-                    stopped_early = True
-            if done % ckpt_every == 0 or done == total or stopped_early:
-                ckpts.save_latest(done, state, meta(done))
-            if stopped_early:
-                logger.message(f"early stopping at step {done}: {since_best} evaluations without a better val {select}")
-                break
-    finally:
-        logger.close()
-        ckpts.close()
-    elapsed = (time.perf_counter() - t_first) if t_first is not None else 0.0
-    throughput = pipeline.batch_size * n_timed / elapsed if n_timed and elapsed > 0 else float("nan")
-    return TrainResult(state=state, step=step, start_step=start, losses=np.asarray(losses, np.float64),
-                       best_step=best_step, best_metric=best_metric, val_metrics=val_metrics,
-                       samples_per_s=throughput, stopped_early=stopped_early, out_dir=out)
+    return _Run(task, pipeline, config, Path(out_dir), total, progress, resume).run()
 
 
 def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: int | None = None,
@@ -255,7 +355,8 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
       out_dir: run directory (layout in ``checkpoint.py``).
       steps: total steps (default ``train.steps``).
       progress: show the progress bar.
-      task: a Task instead of the registry's.
+      task: a Task instead of the registry's (its optimiser is its own:
+        built from its config, whatever ``steps`` says).
       resume: continue from the latest checkpoint in ``out_dir``.
     """
     from jaxfollow.data.windows import NormStats
@@ -281,6 +382,8 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
     if task is None:
         from jaxfollow import models
 
-        task = models.build_task(config)
+        # the optimiser's schedule runs over the steps of this call (``steps`` or train.steps)
+        task_config = config if steps is None else {**config, "train": {**config["train"], "steps": int(steps)}}
+        task = models.build_task(task_config)
     pipeline = MotionPipeline(config, clips_train, clips_val, norm_stats=norm)
     return fit(task, pipeline, config, out, steps=steps, progress=progress, resume=resume)
