@@ -18,6 +18,13 @@ Outputs in --out: ``motion_table.md`` / ``.json``, ``ablation_table.md`` /
 ``.json`` (with 2+ checkpoints), ``predictions_<source>.png`` (observed, true
 and predicted skeletons with the hip path, like thesis Fig. 2.15),
 ``horizon_<source>.png`` (error against horizon, pose and trajectory).
+
+--by-kind (on by default when --data names a recorded source: cmu, bvh:DIR,
+h36m:PATH): each recorded source's table names its subjects and is followed
+by one per motion kind of the clips (``jaxfollow.data.motion_kind``: straight
+walk, turn, start/stop, run, other) with the baselines in every row; the JSON
+gains the error at every predicted frame, which the horizon figures plot.
+--no-by-kind turns it off.
 The work is ``jaxfollow.eval.motion.evaluate_checkpoints``.
 """
 
@@ -45,15 +52,21 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=256)
     ap.add_argument("--repeats", type=int, default=30, help="timed calls for inference ms")
     ap.add_argument("--no-figures", action="store_true")
+    ap.add_argument("--by-kind", action=argparse.BooleanOptionalAction, default=None,
+                    help="tables per motion kind of each recorded source (default: on when --data names one)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
 
-    from jaxfollow.eval.motion import evaluate_checkpoints
+    from jaxfollow.data import motion_kind
+    from jaxfollow.eval.motion import evaluate_checkpoints, has_real_source
 
+    data = args.data or ["synthetic"]
+    by_kind = has_real_source(data) if args.by_kind is None else args.by_kind
     try:
-        res = evaluate_checkpoints([parse_checkpoint(c) for c in args.checkpoint], args.data or ["synthetic"], args.out,
+        res = evaluate_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out,
                                    split=args.split, stride=args.stride, max_windows=args.max_windows, batch=args.batch,
-                                   repeats=args.repeats, figures=not args.no_figures)
+                                   repeats=args.repeats, figures=not args.no_figures,
+                                   kind_fn=motion_kind if by_kind else None)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

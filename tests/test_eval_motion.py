@@ -161,6 +161,14 @@ def test_evaluate_motion_script_is_a_shim_over_the_package(tmp_path, monkeypatch
     script = _script("evaluate_motion")
     assert script.main(["--checkpoint", "runs/a=Ours", "--checkpoint", "runs/b", "--data", "cmu", "--stride", "2",
                         "--no-figures", "--out", str(tmp_path)]) == 0
-    assert calls == [([("runs/a", "Ours"), ("runs/b", "b")], ["cmu"], str(tmp_path),
-                      {"split": "test", "stride": 2, "max_windows": 2000, "batch": 256, "repeats": 30, "figures": False})]
+    from jaxfollow.data import motion_kind
+
+    kw = {"split": "test", "stride": 2, "max_windows": 2000, "batch": 256, "repeats": 30, "figures": False}
+    # a recorded source (cmu): tables by motion kind unless --no-by-kind
+    assert calls == [([("runs/a", "Ours"), ("runs/b", "b")], ["cmu"], str(tmp_path), {**kw, "kind_fn": motion_kind})]
     assert "# table" in capsys.readouterr().out
+    calls.clear()
+    for argv, kind_fn in ((["--data", "synthetic"], None), ([], None), (["--data", "synthetic,cmu", "--no-by-kind"], None),
+                          (["--data", "synthetic", "--by-kind"], motion_kind)):
+        assert script.main(["--checkpoint", "runs/a", "--out", str(tmp_path), *argv]) == 0
+        assert calls.pop()[3]["kind_fn"] is kind_fn, argv

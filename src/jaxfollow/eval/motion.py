@@ -11,6 +11,14 @@ Rows: each predictor, zero-velocity and constant-velocity (thesis §2.2.3,
 §2.3.2.4).  Columns (metres, ``jaxfollow.metrics``): ADE/FDE of the 48-D pose,
 ADE/FDE of the hip trajectory, MPJPE (hip-relative, per joint), and inference
 time per call for one history (ms, median, on the default JAX device).
+
+By motion kind: :func:`evaluate_by_kind` evaluates a source's windows grouped
+by the kind of the clip each comes from (``kind_fn``, e.g.
+:func:`jaxfollow.data.motion_kind`: straight walk, turn, start/stop, run),
+the baselines in every group; :func:`per_frame_errors` gives the error at
+every predicted frame (horizon 0.1 s .. F / 10 s).  ``evaluate_checkpoints(...,
+kind_fn=...)`` adds both to the report of every recorded (not procedural)
+source, with the subjects its clips come from.
 """
 
 from __future__ import annotations
@@ -32,6 +40,8 @@ HEADERS = {"ade_pose": "ADE pose", "fde_pose": "FDE pose", "ade_traj": "ADE traj
 #: The baseline rows every table carries, beside the predictors.
 BASELINES = ("zero-velocity", "constant-velocity")
 UNITS = "metres (inference: ms per call, batch 1)"
+#: Source kinds (the part of a set name before ``:``) of procedural motion; every other source is recorded people.
+SYNTHETIC_SOURCES = ("synthetic", "paths")
 
 Method = Callable[[np.ndarray], np.ndarray]
 
@@ -99,8 +109,30 @@ def window_sets(clips_by_set: Mapping[str, Sequence], past_len: int, future_len:
     return out
 
 
+def per_frame_errors(preds: Mapping[str, np.ndarray], future: np.ndarray, fps: float = 10.0) -> dict:
+    """Mean error at every predicted frame, per method.
+
+    Args:
+      preds: ``{label: (W, F, 17, 3)}`` predictions, metres.
+      future: ``(W, F, 17, 3)`` the true future, metres.
+      fps: frame rate of the windows (10 Hz).
+    Returns:
+      ``{"horizon_s": [1/fps, ..., F/fps], "pose": {label: [F]}, "traj": {label: [F]}}``: the 48-D pose
+      error and the hip error (metres, ``metrics.pose_error_per_frame`` / ``traj_error_per_frame``) of
+      frame ``t`` averaged over the windows; frame ``t`` lies ``(t + 1) / fps`` s after the last observed one.
+    """
+    from jaxfollow import metrics
+
+    out = {"horizon_s": [round((t + 1) / fps, 6) for t in range(future.shape[1])], "pose": {}, "traj": {}}
+    for label, pred in preds.items():
+        out["pose"][label] = [float(v) for v in np.asarray(metrics.pose_error_per_frame(pred, future)).mean(0)]
+        out["traj"][label] = [float(v) for v in np.asarray(metrics.traj_error_per_frame(pred, future)).mean(0)]
+    return out
+
+
 def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.ndarray, main: str, batch: int = 256,
-                 repeats: int = 30, timing: dict[str, float] | None = None) -> tuple[dict, dict[str, np.ndarray]]:
+                 repeats: int = 30, timing: dict[str, float] | None = None,
+                 per_frame: bool = False) -> tuple[dict, dict[str, np.ndarray]]:
     """One set's table, horizon curves and improvement of ``main`` over the best baseline.
 
     Args:
@@ -108,9 +140,10 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
       past, future: ``(W, P, 17, 3)``, ``(W, F, 17, 3)`` world windows, metres.
       main: the label whose gain over the best baseline is reported.
       timing: ``{label: ms}`` already measured; labels missing from it are timed and added (in place).
+      per_frame: add ``entry["per_frame"]`` (:func:`per_frame_errors`).
     Returns:
-      ``(entry, predictions)``: entry ``{"windows", "table", "per_horizon", "improvement"}``,
-      predictions ``{label: (W, F, 17, 3)}``.
+      ``(entry, predictions)``: entry ``{"windows", "table", "per_horizon", "improvement"}`` (and
+      ``"per_frame"``), predictions ``{label: (W, F, 17, 3)}``.
     """
     from jaxfollow import metrics
 
@@ -137,50 +170,151 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
         "improvement": {"ade_pose_vs_best_baseline": 1 - rows[main]["ade_pose"] / best_pose,
                         "ade_traj_vs_best_baseline": 1 - rows[main]["ade_traj"] / best_traj},
     }
+    if per_frame:
+        entry["per_frame"] = per_frame_errors(preds, future)
     return entry, preds
 
 
 def evaluate(methods: Mapping[str, Method], sets: Mapping[str, tuple[np.ndarray, np.ndarray, int]], main: str,
-             batch: int = 256, repeats: int = 30, on_set: Callable | None = None) -> dict:
+             batch: int = 256, repeats: int = 30, on_set: Callable | None = None,
+             timing: dict[str, float] | None = None, per_frame: bool = False) -> dict:
     """Every set of :func:`window_sets`: ``{name: {"windows", "clips", "table", "per_horizon", "improvement"}}``.
 
-    Each method is timed once (on the first set).  ``on_set(name, past, future,
-    predictions, entry)``, if given, is called after each set (figures).
+    Each method is timed once (on the first set, unless ``timing`` already holds
+    it; ``timing`` ``{label: ms}`` is filled in place).  ``on_set(name, past,
+    future, predictions, entry)``, if given, is called after each set
+    (figures).  ``per_frame``: each entry gets ``"per_frame"`` (:func:`per_frame_errors`).
     """
-    timing: dict[str, float] = {}
+    timing = {} if timing is None else timing
     out = {}
     for name, (past, future, n_clips) in sets.items():
-        entry, preds = evaluate_set(methods, past, future, main, batch=batch, repeats=repeats, timing=timing)
+        entry, preds = evaluate_set(methods, past, future, main, batch=batch, repeats=repeats, timing=timing,
+                                    per_frame=per_frame)
         out[name] = {"windows": entry["windows"], "clips": int(n_clips), **{k: v for k, v in entry.items() if k != "windows"}}
         if on_set is not None:
             on_set(name, past, future, preds, out[name])
     return out
 
 
+def is_real_source(name: str) -> bool:
+    """Whether a set name is one recorded source: not procedural (:data:`SYNTHETIC_SOURCES`), not the union ``"all"``.
+
+    ``"cmu"``, ``"bvh:/data/x"``, ``"h36m:/d.npz"``: True; ``"synthetic"``, ``"synthetic:160"``, ``"paths"``, ``"all"``: False.
+    """
+    return name != "all" and name.partition(":")[0].strip().lower() not in SYNTHETIC_SOURCES
+
+
+def has_real_source(data_specs: str | Sequence[str]) -> bool:
+    """Whether ``--data`` specs (``"synthetic,cmu"`` or a list of such) name a recorded source (:func:`is_real_source`)."""
+    groups = [data_specs] if isinstance(data_specs, str) else list(data_specs)
+    return any(is_real_source(s.strip()) for g in groups for s in str(g).split(",") if s.strip())
+
+
+def subjects_of(clips: Sequence) -> list[str]:
+    """The distinct non-empty ``clip.subject`` s of ``clips``, numbers in numeric order (``"8"`` before ``"16"``)."""
+    def key(s: str):
+        return [(0, int(p), "") if p.isdigit() else (1, 0, p) for p in re.split(r"(\d+)", s) if p]
+
+    return sorted({c.subject for c in clips if c.subject}, key=key)
+
+
+def group_clips(clips: Sequence, kind_fn: Callable) -> dict[str, list]:
+    """``{kind: [clip, ...]}`` with ``kind = kind_fn(clip)``.
+
+    Kinds in the order of :data:`jaxfollow.data.MOTION_KINDS`, then any others
+    alphabetically; clips keep their order within a kind.
+
+    Raises:
+      ValueError: ``kind_fn`` gives something other than a non-empty string (the clip is named).
+    """
+    from jaxfollow.data import MOTION_KINDS
+
+    groups: dict[str, list] = {}
+    for clip in clips:
+        kind = kind_fn(clip)
+        if not isinstance(kind, str) or not kind:
+            raise ValueError(f"kind_fn gave {kind!r} for clip {getattr(clip, 'name', '?')!r}; it must return a non-empty str")
+        groups.setdefault(kind, []).append(clip)
+    order = {k: i for i, k in enumerate(MOTION_KINDS)}
+    return {k: groups[k] for k in sorted(groups, key=lambda k: (order.get(k, len(order)), k))}
+
+
+def evaluate_by_kind(methods: Mapping[str, Method], clips: Sequence, kind_fn: Callable, past_len: int,
+                     future_len: int, main: str, stride: int = 5, max_windows: int = 2000, batch: int = 256,
+                     repeats: int = 30, timing: dict[str, float] | None = None, per_frame: bool = True) -> dict:
+    """One source's clips evaluated per motion kind: ``{kind: {"windows", "clips", "table", "per_horizon", "improvement", "per_frame"}}``.
+
+    The clips are grouped by ``kind_fn(clip) -> str`` (:func:`group_clips`; e.g.
+    :func:`jaxfollow.data.motion_kind`) and each group cut into windows like a
+    set of :func:`window_sets` (``stride``, at most ``max_windows`` a group;
+    groups without a whole window are left out, with a message on stderr).
+    Every group's table holds every method of ``methods``, the baselines
+    among them; ``"windows"`` and ``"clips"`` count the group's own.
+    ``timing``: as in :func:`evaluate` (pass the source's to time each method once).
+    """
+    sets = window_sets(group_clips(clips, kind_fn), past_len, future_len, stride=stride, max_windows=max_windows)
+    return evaluate(methods, sets, main, batch=batch, repeats=repeats, timing=timing, per_frame=per_frame)
+
+
 # --------------------------------------------------------------------------- tables
 
 
-def table_markdown(rows: Mapping[str, Mapping[str, float]], title: str, columns: Sequence[str] = COLUMNS) -> str:
-    """One ``### title`` table: a row per method, the metric columns (3 decimals; ms 2; absent ``—``)."""
+def table_markdown(rows: Mapping[str, Mapping[str, float]], title: str, columns: Sequence[str] = COLUMNS,
+                   note: str = "") -> str:
+    """One ``### title`` table: a row per method, the metric columns (3 decimals; ms 2; absent ``—``).
+
+    ``note``: a paragraph between the heading and the table (none when empty).
+    """
     body = markdown_table(
         [{"method": name, **r} for name, r in rows.items()], ["method", *columns],
         headers=HEADERS, formats={c: (".2f" if c == "inference_ms" else ".3f") for c in columns},
         missing="—", align=["left"] + ["right"] * len(columns))
-    return section(title, body)
+    return section(title, f"{note}\n\n{body}" if note else body)
+
+
+def kind_table_markdown(by_kind: Mapping[str, Mapping], main: str, title: str) -> str:
+    """A ``#### title`` table of :func:`evaluate_by_kind`: a row per motion kind, every method's ADE in it.
+
+    Columns: kind, windows, clips, ADE pose of each method (the baselines
+    among them), ADE traj of each method, and ``main``'s ADE over the best
+    baseline's for pose and trajectory (below 1: ``main`` is better).
+    """
+    if not by_kind:
+        return section(title, "No motion kind has a whole window.", level=4)
+    labels = list(next(iter(by_kind.values()))["table"])
+    rows = []
+    for kind, e in by_kind.items():
+        t, g = e["table"], e["improvement"]
+        rows.append({"kind": kind, "windows": e["windows"], "clips": e["clips"],
+                     **{f"pose:{m}": t[m]["ade_pose"] for m in labels}, **{f"traj:{m}": t[m]["ade_traj"] for m in labels},
+                     "ratio_pose": 1 - g["ade_pose_vs_best_baseline"], "ratio_traj": 1 - g["ade_traj_vs_best_baseline"]})
+    value_cols = [f"pose:{m}" for m in labels] + [f"traj:{m}" for m in labels] + ["ratio_pose", "ratio_traj"]
+    headers = {"kind": "motion kind", **{f"pose:{m}": f"ADE pose {m}" for m in labels},
+               **{f"traj:{m}": f"ADE traj {m}" for m in labels},
+               "ratio_pose": f"pose {main} / best baseline", "ratio_traj": f"traj {main} / best baseline"}
+    body = markdown_table(rows, ["kind", "windows", "clips", *value_cols], headers=headers,
+                          formats={"ratio_pose": ".2f", "ratio_traj": ".2f", **{c: ".3f" for c in value_cols[:-2]}},
+                          missing="—", align=["left", "right", "right"] + ["right"] * len(value_cols))
+    return section(title, f"ADE (m) on the windows of the clips of each motion kind.\n\n{body}", level=4)
 
 
 def motion_markdown(result: dict, past_len: int, future_len: int) -> str:
     """``motion_table.md``: the title, then per set its table and the main (first) predictor's gain.
 
+    A set with ``"subjects"`` names them above its table; one with ``"by_kind"``
+    (:func:`evaluate_by_kind`) gets its :func:`kind_table_markdown` below.
     ``result``: the :func:`evaluate_checkpoints` dict; ``past_len``, ``future_len``: frames at 10 Hz.
     """
     main = next(iter(result["checkpoints"]))
     md = [f"# Motion prediction ({result['split']} split, {past_len} observed -> {future_len} predicted frames at 10 Hz)\n"]
     for name, s in result["sets"].items():
-        md.append(table_markdown(s["table"], f"{name}: {s['windows']} windows from {s['clips']} clips"))
+        note = f"{result['split'].capitalize()} subjects: {', '.join(s['subjects'])}." if s.get("subjects") else ""
+        md.append(table_markdown(s["table"], f"{name}: {s['windows']} windows from {s['clips']} clips", note=note))
         g = s["improvement"]
         md.append(f"{main}: ADE pose {100 * g['ade_pose_vs_best_baseline']:+.1f} %, ADE traj "
                   f"{100 * g['ade_traj_vs_best_baseline']:+.1f} % lower than the best baseline.\n")
+        if "by_kind" in s:
+            md.append(kind_table_markdown(s["by_kind"], main, f"{name} by motion kind"))
     return "\n".join(md)
 
 
@@ -221,9 +355,27 @@ def slug(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_") or "all"
 
 
+def horizon_curves(per_horizon: Mapping, per_frame: Mapping | None = None) -> tuple[dict, dict]:
+    """``(pose, traj)`` curves ``{label: {horizon_s: error}}`` for :func:`jaxfollow.viz.plot_horizon_pair`.
+
+    From ``per_frame`` (:func:`per_frame_errors`: every predicted frame, 0.1 s
+    apart) when given, else from ``per_horizon`` (the ``metrics.HORIZONS_S``
+    of an :func:`evaluate_set` entry, keys as text or numbers).
+    """
+    if per_frame is not None:
+        hs = [float(h) for h in per_frame["horizon_s"]]
+        return tuple({k: dict(zip(hs, map(float, v))) for k, v in per_frame[kind].items()} for kind in ("pose", "traj"))
+    return tuple({k: {float(h): v for h, v in c.items()} for k, c in per_horizon[kind].items()} for kind in ("pose", "traj"))
+
+
 def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.ndarray,
-                  preds: Mapping[str, np.ndarray], main: str, per_horizon: Mapping, n: int = 3) -> list[Path]:
-    """``predictions_<set>.png`` (thesis Fig. 2.15: ``n`` windows of ``main``) and ``horizon_<set>.png``."""
+                  preds: Mapping[str, np.ndarray], main: str, per_horizon: Mapping, n: int = 3,
+                  per_frame: Mapping | None = None) -> list[Path]:
+    """``predictions_<set>.png`` (thesis Fig. 2.15: ``n`` windows of ``main``) and ``horizon_<set>.png``.
+
+    The horizon figure (pose and trajectory panels, every method) plots
+    :func:`horizon_curves`: every predicted frame when ``per_frame`` is given.
+    """
     from jaxfollow import metrics, viz
 
     out = Path(out_dir)
@@ -233,8 +385,8 @@ def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.n
                            titles=[f"{name} #{i}: ADE pose {a:.3f} m" for i, a in zip(pick, np.asarray(ade))])
     paths = [out / f"predictions_{slug(name)}.png", out / f"horizon_{slug(name)}.png"]
     fig.savefig(paths[0], dpi=110)
-    curves = {kind: {k: {float(h): v for h, v in c.items()} for k, c in per_horizon[kind].items()} for kind in ("pose", "traj")}
-    fig = viz.plot_horizon_pair(curves["pose"], curves["traj"], title=name)
+    pose, traj = horizon_curves(per_horizon, per_frame)
+    fig = viz.plot_horizon_pair(pose, traj, title=name)
     fig.savefig(paths[1], dpi=110)
     return paths
 
@@ -244,7 +396,8 @@ def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.n
 
 def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], out_dir: str | Path,
                          split: str = "test", stride: int = 5, max_windows: int = 2000, batch: int = 256,
-                         repeats: int = 30, figures: bool = True, n_figure: int = 3) -> dict:
+                         repeats: int = 30, figures: bool = True, n_figure: int = 3,
+                         kind_fn: Callable | None = None) -> dict:
     """Evaluate trained predictors ``[(run dir, label)]`` and the baselines; write tables (and figures).
 
     The clips of ``split`` of each data source (and of all together, with 2+
@@ -252,6 +405,13 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     (``training.load_data``).  Returns the ``motion_table.json`` dict:
     ``{"split", "stride", "units", "checkpoints": {label: {"path", "step", "which"}},
     "sets": {name: {"windows", "clips", "table", "per_horizon", "improvement"}}}``.
+
+    With ``kind_fn`` (``MotionClip -> str``, e.g. :func:`jaxfollow.data.motion_kind`)
+    every set also gets ``"per_frame"`` (:func:`per_frame_errors`; the horizon
+    figures then plot every predicted frame), and every recorded source
+    (:func:`is_real_source`) ``"subjects"`` (:func:`subjects_of` its clips,
+    when they carry any) and ``"by_kind"`` (:func:`evaluate_by_kind`), which
+    ``motion_table.md`` shows.  Without it the result is as above.
 
     Raises:
       ValueError: no checkpoints, or an unknown split.
@@ -277,15 +437,28 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 
     def on_set(name, past, future, preds, entry):
         if figures:
-            write_figures(out, name, past, future, preds, main, entry["per_horizon"], n_figure)
+            write_figures(out, name, past, future, preds, main, entry["per_horizon"], n_figure,
+                          per_frame=entry.get("per_frame"))
 
+    methods, timing = methods_for(predictors, ref.future_len), {}
     result = {"split": split, "stride": stride, "units": UNITS,
               "checkpoints": {label: {"path": str(p.path), "step": p.step, "which": p.which} for label, p in predictors.items()},
-              "sets": evaluate(methods_for(predictors, ref.future_len), sets, main, batch=batch, repeats=repeats, on_set=on_set)}
+              "sets": evaluate(methods, sets, main, batch=batch, repeats=repeats, on_set=on_set, timing=timing,
+                               per_frame=kind_fn is not None)}
+    if kind_fn is not None:
+        for name, entry in result["sets"].items():
+            if not is_real_source(name):
+                continue
+            if subjects_of(clips[name]):
+                entry["subjects"] = subjects_of(clips[name])
+            entry["by_kind"] = evaluate_by_kind(methods, clips[name], kind_fn, ref.past_len, ref.future_len, main,
+                                                stride=stride, max_windows=max_windows, batch=batch, repeats=repeats,
+                                                timing=timing)
     write_tables(result, out, ref.past_len, ref.future_len)
     return result
 
 
-__all__ = ["BASELINES", "COLUMNS", "HEADERS", "ablation", "evaluate", "evaluate_checkpoints", "evaluate_set",
-           "methods_for", "motion_markdown", "run_batched", "slug", "table_markdown", "time_ms", "window_sets",
-           "write_figures", "write_tables"]
+__all__ = ["BASELINES", "COLUMNS", "HEADERS", "SYNTHETIC_SOURCES", "ablation", "evaluate", "evaluate_by_kind",
+           "evaluate_checkpoints", "evaluate_set", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
+           "kind_table_markdown", "methods_for", "motion_markdown", "per_frame_errors", "run_batched", "slug",
+           "subjects_of", "table_markdown", "time_ms", "window_sets", "write_figures", "write_tables"]
