@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxfollow.follow.fastmath import sincos
+from jaxfollow.follow.geometry import from_frame, to_frame
 
 GOAL_SCALE = 5.0  # m, follow-notes.md "Goal action"
 
@@ -27,8 +28,7 @@ def action_to_world_goal(action: jax.Array, obs, scale: float = GOAL_SCALE) -> j
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0) * scale
     h = obs.person_heading
     s, c = sincos(h)
-    gx = obs.person_xy[..., 0] + c * a[..., 0] - s * a[..., 1]
-    gy = obs.person_xy[..., 1] + s * a[..., 0] + c * a[..., 1]
+    gx, gy = from_frame(a[..., 0], a[..., 1], obs.person_xy[..., 0], obs.person_xy[..., 1], s, c)
     return jnp.stack([gx, gy, h], axis=-1)
 
 
@@ -40,9 +40,7 @@ def world_goal_to_action(goal_xy: jax.Array, obs, scale: float = GOAL_SCALE) -> 
     g = jnp.asarray(goal_xy, jnp.float32)
     h = obs.person_heading
     s, c = sincos(h)
-    dx = g[..., 0] - obs.person_xy[..., 0]
-    dy = g[..., 1] - obs.person_xy[..., 1]
-    a = jnp.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1) / scale
+    a = jnp.stack(to_frame(g[..., 0], g[..., 1], obs.person_xy[..., 0], obs.person_xy[..., 1], s, c), axis=-1) / scale
     return jnp.clip(a, -1.0, 1.0)
 
 

@@ -27,11 +27,9 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxfollow.follow.geometry import wrap_angle_trig as _wrap
+
 __all__ = ["EKFParams", "EKFState", "ekf_init", "ekf_predict", "ekf_update", "ekf_step", "predict_ahead"]
-
-
-def _wrap(a):
-    return jnp.arctan2(jnp.sin(a), jnp.cos(a))
 
 
 @struct.dataclass

@@ -9,7 +9,8 @@ episode ended; angles in degrees, distances in m):
   valid steps of all episodes of the setting (Table 3.1's "mean ± std");
 * ``reward`` — accumulated episode reward (mean over episodes), and
   ``discounted_reward`` (γ = 0.99);
-* ``in_band`` — fraction of steps with |d − 1.5| < 0.5 m and |α| < 25°;
+* ``in_band`` — fraction of steps in the band (:func:`jaxfollow.follow.reward.in_band`
+  of the config: |d − 1.5| < 0.5 m and |α| < 25° by default);
 * ``collisions``, ``lost``, ``timeout`` — fraction of episodes that ended by
   d < 0.5 m, by d > 5 m, or ran to the end;
 * ``min_distance`` — mean over episodes of the smallest distance;
@@ -27,6 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxfollow.follow import scenarios as scenarios_lib
+from jaxfollow.follow import reward as reward_lib
 from jaxfollow.follow import world
 from jaxfollow.follow.scenarios import Scenario
 
@@ -171,8 +173,12 @@ def _padded_size(n: int, minimum: int = 64) -> int:
     return int(max(minimum, 1 << (int(n) - 1).bit_length()))
 
 
-def summarize(res: dict, dt: float, gamma: float = 0.99) -> dict[str, float]:
-    """Metrics (module docstring) from a :func:`rollout` result of one setting's episodes."""
+def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[str, float]:
+    """Metrics (module docstring) from a :func:`rollout` result of one setting's episodes.
+
+    ``config``: the :class:`EnvConfig` whose band ``in_band`` counts
+    (:func:`jaxfollow.follow.reward.in_band`; ``None``: the defaults).
+    """
     valid = res["valid"] > 0
     n_ep = valid.shape[0]
     d, a = res["distance"][valid], res["angle"][valid]
@@ -182,7 +188,7 @@ def summarize(res: dict, dt: float, gamma: float = 0.99) -> dict[str, float]:
     disc = gamma ** np.arange(valid.shape[1])
     ended_coll = res["collision"].max(1) > 0
     ended_lost = res["lost"].max(1) > 0
-    band = (np.abs(d - 1.5) < 0.5) & (np.abs(a) < 25.0)
+    band = reward_lib.in_band(d, a, config)
     jl, ja, pl, md = [], [], [], []
     for i in range(n_ep):
         n = int(steps[i])
@@ -257,7 +263,7 @@ def evaluate(
     for i, name in enumerate(names):
         sl = slice(i * n_episodes, (i + 1) * n_episodes)
         part = {k: v[sl] for k, v in res.items()}
-        out[name] = summarize(part, cfg.dt)
+        out[name] = summarize(part, cfg.dt, config=cfg)
         rolls[name] = part
     return (out, rolls) if return_rollouts else out
 

@@ -8,12 +8,8 @@ heading's ``cos`` that feeds ten numbers of an observation is ten calls.
 
 The functions here compute the same values from multiplies, adds, rounding
 and selects, which XLA vectorises.  Used by the world's step, the
-observation and the robot (measured in one process against the library
-calls on this 2-core CPU: the velocity-mode step 0.98-1.13x, so trigonometry
-is not what bounds it; its time is spread over ~30 small kernels).  The
-trajectory optimiser keeps ``jnp``'s functions: with these its batched form
-ran 1.14-1.22x faster alone but the vmapped form inside the world's step
-0.88x, and the world vmaps it.
+observation and the robot (through :mod:`jaxfollow.follow.geometry`); the
+trajectory optimiser and the EKF keep ``jnp``'s functions.
 
 * :func:`sincos`: quadrant reduction (``x = q pi/2 + r``, ``|r| <= pi/4``,
   with pi/2 split in two parts) and least-squares polynomials of ``r``
@@ -24,7 +20,7 @@ ran 1.14-1.22x faster alone but the vmapped form inside the world's step
   degree-17 odd polynomial (truncation error < 1e-8); absolute error below
   3e-7 (tested), with ``jnp.arctan2``'s values on the axes and at the origin
   (``arctan2(0, 0) = 0``; signed zeros give ``+-pi`` as they do there).
-* :func:`wrap_angle`: ``[-pi, pi)`` by ``floor`` instead of ``fmod``.
+* ``wrap_angle`` is :func:`jaxfollow.follow.geometry.wrap_angle` (``floor``, no ``fmod``).
 
 All are pure, differentiable (the derivatives of the polynomials, accurate
 to the same order) and work under ``jit``/``vmap``; float32 in, float32 out.
@@ -47,7 +43,6 @@ _C = (0.04166666662105097, -0.001388888362735001, 2.4799491647384036e-05, -2.720
 # atan(a) = a + a^3 (A0 + A1 a^2 + ... + A7 a^14), a in [0, 1]
 _A = (-0.3333297907461934, 0.1999020691900182, -0.14184420994656524, 0.10567822669120382,
       -0.07353759843051441, 0.04097022350671762, -0.015040093076670437, 0.002599342967311755)
-_TWO_PI = float(2.0 * np.pi)
 _PI = float(np.pi)
 
 
@@ -85,9 +80,11 @@ def arctan2(y: jax.Array, x: jax.Array) -> jax.Array:
     return jnp.where(jnp.signbit(y), -t, t)
 
 
-def wrap_angle(a: jax.Array) -> jax.Array:
-    """Angles (rad) wrapped to ``[-pi, pi)`` (``floor``, no ``fmod``)."""
-    a = jnp.asarray(a)
-    w = a - _TWO_PI * jnp.floor((a + _PI) * (1.0 / _TWO_PI))
-    # rounding of the product can leave w a hair outside the interval
-    return jnp.where(w >= _PI, w - _TWO_PI, jnp.where(w < -_PI, w + _TWO_PI, w))
+def __getattr__(name):
+    # ``fastmath.wrap_angle`` is :func:`jaxfollow.follow.geometry.wrap_angle` (one definition;
+    # imported lazily because geometry builds on this module)
+    if name == "wrap_angle":
+        from jaxfollow.follow.geometry import wrap_angle
+
+        return wrap_angle
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -27,7 +27,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxfollow.follow.robot import integrate_arc, wrap_angle
+from jaxfollow.follow.geometry import wrap_angle
+from jaxfollow.follow.robot import integrate_arc
 
 LEVELS = ("straight", "circle", "curve", "path")
 

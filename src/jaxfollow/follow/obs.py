@@ -5,7 +5,8 @@ person's *current* pose (origin at the person, x along the person's heading).
 The thesis prints the rotation as ``R(+Phi_h)``; the transform into the
 person's frame is ``R(-Phi_h) (p - p_h)`` (what its Figure 3.5 shows and what
 makes ``alpha = atan2(y_r, x_r)`` the person-robot angle), which is what
-:func:`relative_pose` computes.
+:func:`relative_pose` computes (defined in :mod:`jaxfollow.follow.geometry`
+with :func:`from_relative` and :func:`person_robot_angle`; importable from here).
 
 The network observation (§3.2.2.1) stacks the last 10 relative robot and
 person states at 5 Hz, newest first.  Each frame holds ``F = 10`` numbers
@@ -23,8 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxfollow.follow.fastmath import arctan2, sincos
-from jaxfollow.follow.robot import wrap_angle
+from jaxfollow.follow.fastmath import sincos
+from jaxfollow.follow.geometry import from_relative, person_robot_angle, relative_pose, to_frame, wrap_angle  # noqa: F401
 
 HISTORY = 10          # frames in the observation (§3.2.2.1)
 FRAME_FEATURES = 10   # numbers per frame (see module docstring)
@@ -61,34 +62,6 @@ class Observation:
         return self.vector[8:10] * VEL_SCALE
 
 
-def relative_pose(pose: jax.Array, ref: jax.Array) -> jax.Array:
-    """Poses ``(..., 3)`` (world) in the frame of ``ref`` ``(3,)`` (world), §3.2.1.
-
-    Returns ``(..., 3)``: ``R(-ref_theta) (xy - ref_xy)`` and the wrapped
-    heading difference.
-    """
-    s, c = sincos(ref[..., 2])
-    dx = pose[..., 0] - ref[..., 0]
-    dy = pose[..., 1] - ref[..., 1]
-    return jnp.stack([c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose[..., 2] - ref[..., 2])], axis=-1)
-
-
-def from_relative(rel: jax.Array, ref: jax.Array) -> jax.Array:
-    """Inverse of :func:`relative_pose`: relative ``(..., 3)`` in the frame of ``ref`` -> world."""
-    s, c = sincos(ref[..., 2])
-    x = ref[..., 0] + c * rel[..., 0] - s * rel[..., 1]
-    y = ref[..., 1] + s * rel[..., 0] + c * rel[..., 1]
-    return jnp.stack([x, y, wrap_angle(rel[..., 2] + ref[..., 2])], axis=-1)
-
-
-def person_robot_angle(robot_xy: jax.Array, person_pose: jax.Array) -> jax.Array:
-    """``alpha = atan2(y_r, x_r)`` in radians (§3.2.1): 0 when the robot is straight ahead."""
-    s, c = sincos(person_pose[..., 2])
-    dx = robot_xy[..., 0] - person_pose[..., 0]
-    dy = robot_xy[..., 1] - person_pose[..., 1]
-    return arctan2(-s * dx + c * dy, c * dx + s * dy)
-
-
 def history_vector(hist: jax.Array) -> jax.Array:
     """Scaled relative observation vector from a world-frame history.
 
@@ -104,10 +77,10 @@ def history_vector(hist: jax.Array) -> jax.Array:
     two_pi = 2.0 * jnp.pi
 
     def rel(col):  # static column slices, no gathers
-        dx, dy = hist[:, col] - ref[0], hist[:, col + 1] - ref[1]
-        d = hist[:, col + 2] - ref[2]  # both wrapped, so d is in (-2 pi, 2 pi)
+        x, y = to_frame(hist[:, col], hist[:, col + 1], ref[0], ref[1], s, c)
+        d = hist[:, col + 2] - ref[2]  # both wrapped, so d is in (-2 pi, 2 pi): one conditional turn wraps it
         d = d - two_pi * (d > jnp.pi) + two_pi * (d < -jnp.pi)
-        return (c * dx + s * dy) / POS_SCALE, (-s * dx + c * dy) / POS_SCALE, d / ANGLE_SCALE
+        return x / POS_SCALE, y / POS_SCALE, d / ANGLE_SCALE
 
     rx, ry, rth = rel(0)
     px, py, pth = rel(5)

@@ -29,6 +29,7 @@ from flax import struct
 
 from jaxfollow.follow import ekf as ekf_lib
 from jaxfollow.follow.actions import world_goal_to_action
+from jaxfollow.follow.geometry import ahead as _ahead
 
 __all__ = ["Policy", "HCState", "heuristic_policy", "hc_policy", "get_policy"]
 
@@ -50,10 +51,6 @@ class Policy:
     params: Any = None
     action_type: str = struct.field(pytree_node=False, default="goal")
     name: str = struct.field(pytree_node=False, default="")
-
-
-def _ahead(xy, heading, distance):
-    return xy + distance * jnp.stack([jnp.cos(heading), jnp.sin(heading)])
 
 
 def heuristic_policy(distance: float = 1.5) -> Policy:

@@ -24,6 +24,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxfollow.follow import fastmath
+from jaxfollow.follow.geometry import wrap_angle
 
 
 @struct.dataclass
@@ -98,11 +99,6 @@ class RobotState:
     pose: jax.Array
     vel: jax.Array
     cmd_queue: jax.Array
-
-
-def wrap_angle(a: jax.Array) -> jax.Array:
-    """Wrap angles (rad) to [-pi, pi) (:func:`jaxfollow.follow.fastmath.wrap_angle`: no ``fmod``)."""
-    return fastmath.wrap_angle(a)
 
 
 def robot_init(pose: jax.Array, params: RobotParams, vel: jax.Array | None = None) -> RobotState:

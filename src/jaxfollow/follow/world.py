@@ -39,7 +39,8 @@ from jaxfollow.follow.fastmath import arctan2, sincos
 from jaxfollow.follow.obs import (
     HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
 )
-from jaxfollow.follow.robot import RobotParams, RobotState, robot_init, robot_step, wrap_angle
+from jaxfollow.follow.geometry import wrap_angle
+from jaxfollow.follow.robot import RobotParams, RobotState, robot_init, robot_step
 from jaxfollow.follow.scenarios import Scenario
 
 MOTIONS = {
@@ -65,7 +66,9 @@ class EnvConfig:
       goal_scale: m per unit goal action (5 m).
       reward_variant: ``"thesis"`` (§3.2.2.2) or ``"code"`` (the published code, reward.py).
       collision_dist: footprint contact distance for the code variant, m.
-      target_distance, band_distance, band_angle_deg: the in-band metric (|d - 1.5| < 0.5, |alpha| < 25°).
+      target_distance, band_distance, band_angle_deg: the band (|d - 1.5| < 0.5 m, |alpha| < 25°) of
+        :func:`jaxfollow.follow.reward.in_band` (metric and code-variant bonus); ``target_distance`` is
+        also the goal of the first plan.
       noise_pos, noise_heading, noise_vel: observation noise std (m, rad, m/s & rad/s), follow-notes.md.
       noise_on_robot: add the noise to the robot's odometry too.
       robot: :class:`RobotParams` of the simulated robot.
@@ -220,7 +223,7 @@ class WorldState:
 def _metrics(robot_pose, person, config: EnvConfig, t, length, cmd):
     d = jnp.sqrt(jnp.sum((robot_pose[:2] - person[:2]) ** 2))
     alpha = jnp.rad2deg(person_robot_angle(robot_pose[:2], person[:3]))
-    band = (jnp.abs(d - config.target_distance) < config.band_distance) & (jnp.abs(alpha) < config.band_angle_deg)
+    band = reward_lib.in_band(d, alpha, config)
     trunc = (t >= length) | (t >= config.episode_steps)
     return StepMetrics(
         distance=d,
@@ -343,7 +346,7 @@ def step(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=No
     person = state.scenario.person[jnp.minimum(t, T)]
     row = _measure(k_obs, robot, person, config)
     m = _metrics(robot.pose, person, config, t, state.scenario.length, cmd)
-    r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist)
+    r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist, config)
     done = term | (m.truncated > 0)
     hist = push_history(state.hist, row)
     obs = _observation(hist, robot, state.scenario, t, config, prev=state.obs)

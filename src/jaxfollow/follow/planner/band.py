@@ -10,16 +10,9 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
+from jaxfollow.follow.geometry import wrap_angle_round as _wrap
 from jaxfollow.follow.planner.params import PlannerParams
-
-_TWO_PI = 2.0 * np.pi
-
-
-def _wrap(a):
-    """Wrap angles to [-pi, pi]; derivative 1 almost everywhere (cheaper than ``atan2(sin, cos)``)."""
-    return a - _TWO_PI * jnp.round(a / _TWO_PI)
 
 
 class _Ctx(NamedTuple):
