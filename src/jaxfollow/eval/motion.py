@@ -130,6 +130,11 @@ def per_frame_errors(preds: Mapping[str, np.ndarray], future: np.ndarray, fps: f
     return out
 
 
+def _gain(value: float, best: float) -> float | None:
+    """``1 - value / best``: the fraction by which ``value`` is below ``best``; None when ``best`` is 0 (no ratio)."""
+    return 1 - value / best if best > 0 else None
+
+
 def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.ndarray, main: str, batch: int = 256,
                  repeats: int = 30, timing: dict[str, float] | None = None,
                  per_frame: bool = False) -> tuple[dict, dict[str, np.ndarray]]:
@@ -143,7 +148,8 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
       per_frame: add ``entry["per_frame"]`` (:func:`per_frame_errors`).
     Returns:
       ``(entry, predictions)``: entry ``{"windows", "table", "per_horizon", "improvement"}`` (and
-      ``"per_frame"``), predictions ``{label: (W, F, 17, 3)}``.
+      ``"per_frame"``), predictions ``{label: (W, F, 17, 3)}``.  An improvement is None where the
+      best baseline's error is 0 (a person standing exactly still).
     """
     from jaxfollow import metrics
 
@@ -167,8 +173,8 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
         "table": rows,
         "per_horizon": {"pose": {k: {str(h): v for h, v in c.items()} for k, c in pose.items()},
                         "traj": {k: {str(h): v for h, v in c.items()} for k, c in traj.items()}},
-        "improvement": {"ade_pose_vs_best_baseline": 1 - rows[main]["ade_pose"] / best_pose,
-                        "ade_traj_vs_best_baseline": 1 - rows[main]["ade_traj"] / best_traj},
+        "improvement": {"ade_pose_vs_best_baseline": _gain(rows[main]["ade_pose"], best_pose),
+                        "ade_traj_vs_best_baseline": _gain(rows[main]["ade_traj"], best_traj)},
     }
     if per_frame:
         entry["per_frame"] = per_frame_errors(preds, future)
@@ -277,7 +283,8 @@ def kind_table_markdown(by_kind: Mapping[str, Mapping], main: str, title: str) -
 
     Columns: kind, windows, clips, ADE pose of each method (the baselines
     among them), ADE traj of each method, and ``main``'s ADE over the best
-    baseline's for pose and trajectory (below 1: ``main`` is better).
+    baseline's for pose and trajectory (below 1: ``main`` is better; ``—``
+    where the best baseline's error is 0).
     """
     if not by_kind:
         return section(title, "No motion kind has a whole window.", level=4)
@@ -287,7 +294,8 @@ def kind_table_markdown(by_kind: Mapping[str, Mapping], main: str, title: str) -
         t, g = e["table"], e["improvement"]
         rows.append({"kind": kind, "windows": e["windows"], "clips": e["clips"],
                      **{f"pose:{m}": t[m]["ade_pose"] for m in labels}, **{f"traj:{m}": t[m]["ade_traj"] for m in labels},
-                     "ratio_pose": 1 - g["ade_pose_vs_best_baseline"], "ratio_traj": 1 - g["ade_traj_vs_best_baseline"]})
+                     **{f"ratio_{k}": None if g[f"ade_{k}_vs_best_baseline"] is None else 1 - g[f"ade_{k}_vs_best_baseline"]
+                        for k in ("pose", "traj")}})
     value_cols = [f"pose:{m}" for m in labels] + [f"traj:{m}" for m in labels] + ["ratio_pose", "ratio_traj"]
     headers = {"kind": "motion kind", **{f"pose:{m}": f"ADE pose {m}" for m in labels},
                **{f"traj:{m}": f"ADE traj {m}" for m in labels},
@@ -296,6 +304,10 @@ def kind_table_markdown(by_kind: Mapping[str, Mapping], main: str, title: str) -
                           formats={"ratio_pose": ".2f", "ratio_traj": ".2f", **{c: ".3f" for c in value_cols[:-2]}},
                           missing="—", align=["left", "right", "right"] + ["right"] * len(value_cols))
     return section(title, f"ADE (m) on the windows of the clips of each motion kind.\n\n{body}", level=4)
+
+
+def _percent(gain: float | None) -> str:
+    return "—" if gain is None else f"{100 * gain:+.1f} %"
 
 
 def motion_markdown(result: dict, past_len: int, future_len: int) -> str:
@@ -310,9 +322,8 @@ def motion_markdown(result: dict, past_len: int, future_len: int) -> str:
     for name, s in result["sets"].items():
         note = f"{result['split'].capitalize()} subjects: {', '.join(s['subjects'])}." if s.get("subjects") else ""
         md.append(table_markdown(s["table"], f"{name}: {s['windows']} windows from {s['clips']} clips", note=note))
-        g = s["improvement"]
-        md.append(f"{main}: ADE pose {100 * g['ade_pose_vs_best_baseline']:+.1f} %, ADE traj "
-                  f"{100 * g['ade_traj_vs_best_baseline']:+.1f} % lower than the best baseline.\n")
+        pose, traj = (_percent(s["improvement"][f"ade_{k}_vs_best_baseline"]) for k in ("pose", "traj"))
+        md.append(f"{main}: ADE pose {pose}, ADE traj {traj} lower than the best baseline.\n")
         if "by_kind" in s:
             md.append(kind_table_markdown(s["by_kind"], main, f"{name} by motion kind"))
     return "\n".join(md)
