@@ -4,7 +4,7 @@ and the procedural body along given ground paths (:func:`synthetic_along_paths`)
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
@@ -65,21 +65,15 @@ def synthetic_with_info(
       ``chair_height`` (m), ``start_xy`` (m) and ``start_heading`` (rad).
     """
     n_clips, n_frames, seed, kind_list, fps = _validate(n_clips, seconds, seed, kinds, fps)
-    k = max(1, int(math.ceil(_MIN_SIM_RATE / fps - 1e-9)))
-    dt = 1.0 / (fps * k)
-    n_pre = int(round(_PAD_S / dt))
-    n_int = n_pre + (n_frames - 1) * k + 1 + n_pre
-    duration = n_frames / fps  # the clip covers [0, duration)
-    t_int = (np.arange(n_int) - n_pre) * dt  # internal time, 0 at the first output frame
-    out_idx = n_pre + k * np.arange(n_frames)
+    grid = _time_grid(n_frames, fps)
 
     clip_kinds = [kind_list[i % len(kind_list)] for i in range(n_clips)]
     controls, fidgets, bodies, info = [], [], [], []
     for i, kind in enumerate(clip_kinds):
         rng = np.random.default_rng([seed, i, KINDS.index(kind)])
         body = draw_body(rng)
-        ctrl = CONTROLS[kind](rng, t_int, duration)
-        fidget = fidget_signals(rng, t_int[out_idx])  # at the output frames only
+        ctrl = CONTROLS[kind](rng, grid.t, grid.duration)
+        fidget = fidget_signals(rng, grid.t[grid.out_idx])  # at the output frames only
         ctrl["start_xy"] = rng.uniform(-5.0, 5.0, size=2)
         ctrl["start_heading"] = rng.uniform(-np.pi, np.pi)
         ctrl["phase0"] = rng.uniform(0.0, 1.0)
@@ -97,11 +91,7 @@ def synthetic_with_info(
             )
         )
 
-    joints = np.empty((n_clips, n_frames, sk.NUM_JOINTS, 3), dtype=np.float32)
-    for lo in range(0, n_clips, _CHUNK):  # bounded memory, still vectorised over clips
-        sl = slice(lo, lo + _CHUNK)
-        body = {key: np.array([b[key] for b in bodies[sl]], dtype=np.float64) for key in bodies[0]}
-        joints[sl] = simulate(controls[sl], fidgets[sl], body, dt, n_pre, out_idx)  # (n, T, 17, 3)
+    joints = _simulate_chunked(controls, fidgets, bodies, grid)
     clips = [
         MotionClip(
             joints=joints[i],
@@ -159,14 +149,8 @@ def synthetic_along_paths(
         raise ValueError(f"path_fps must be a positive number, got {path_fps!r}")
     if smooth_s < 0:
         raise ValueError(f"smooth_s must be >= 0, got {smooth_s}")
-    k = max(1, int(math.ceil(_MIN_SIM_RATE / fps - 1e-9)))
-    dt = 1.0 / (fps * k)
-    n_pre = int(round(_PAD_S / dt))
-    n_int = n_pre + (n_frames - 1) * k + 1 + n_pre
-    duration = n_frames / fps
-    t_int = (np.arange(n_int) - n_pre) * dt
-    out_idx = n_pre + k * np.arange(n_frames)
-    piece_len = int(math.ceil(duration * path_fps)) + 1  # path samples covering one clip
+    grid = _time_grid(n_frames, fps)
+    piece_len = int(math.ceil(grid.duration * path_fps)) + 1  # path samples covering one clip
     pieces = []
     for i, path in enumerate(paths):
         path = np.asarray(path, dtype=np.float64)
@@ -187,17 +171,13 @@ def synthetic_along_paths(
     controls, fidgets, bodies, names = [], [], [], []
     for i, j, piece in pieces:
         rng = np.random.default_rng([seed, i, j, len(KINDS)])
-        c = path_controls(piece, path_fps, t_int, smooth_s)
+        c = path_controls(piece, path_fps, grid.t, smooth_s)
         c["phase0"] = rng.uniform(0.0, 1.0)
         controls.append(c)
         bodies.append(draw_body(rng))
-        fidgets.append(fidget_signals(rng, t_int[out_idx]))
+        fidgets.append(fidget_signals(rng, grid.t[grid.out_idx]))
         names.append((i, j))
-    joints = np.empty((len(pieces), n_frames, sk.NUM_JOINTS, 3), dtype=np.float32)
-    for lo in range(0, len(pieces), _CHUNK):
-        sl = slice(lo, lo + _CHUNK)
-        body = {key: np.array([b[key] for b in bodies[sl]], dtype=np.float64) for key in bodies[0]}
-        joints[sl] = simulate(controls[sl], fidgets[sl], body, dt, n_pre, out_idx)
+    joints = _simulate_chunked(controls, fidgets, bodies, grid)
     return [
         MotionClip(joints=joints[q], fps=float(fps), name=f"path_{i:04d}_{j:02d}", subject=f"path_{i:04d}", action="path")
         for q, (i, j) in enumerate(names)
@@ -244,3 +224,33 @@ def _validate(n_clips, seconds, seed, kinds, fps):
             )
     return int(n_clips), n_frames, int(seed), kind_list, fps
 
+
+class _TimeGrid(NamedTuple):
+    """The internal time grid of one clip length (see the sampling notes of :mod:`jaxfollow.data.procedural`)."""
+
+    dt: float  # s between internal samples, 1 / (k fps) with k = ceil(50 Hz / fps)
+    n_pre: int  # internal samples of padding before the first output frame (and after the last)
+    t: np.ndarray  # (Ti,) internal time, s, 0 at the first output frame
+    out_idx: np.ndarray  # (T,) internal sample of each output frame
+    duration: float  # s, the clip covers [0, duration)
+
+
+def _time_grid(n_frames: int, fps: float) -> _TimeGrid:
+    k = max(1, int(math.ceil(_MIN_SIM_RATE / fps - 1e-9)))
+    dt = 1.0 / (fps * k)
+    n_pre = int(round(_PAD_S / dt))
+    n_int = n_pre + (n_frames - 1) * k + 1 + n_pre
+    t = (np.arange(n_int) - n_pre) * dt
+    out_idx = n_pre + k * np.arange(n_frames)
+    return _TimeGrid(dt=dt, n_pre=n_pre, t=t, out_idx=out_idx, duration=n_frames / fps)
+
+
+def _simulate_chunked(controls: list[dict], fidgets: list[dict], bodies: list[dict], grid: _TimeGrid) -> np.ndarray:
+    """:func:`~jaxfollow.data.procedural.gait.simulate` over chunks of :data:`_CHUNK` clips
+    (bounded memory, still vectorised over clips): ``(N, T, 17, 3)`` float32."""
+    joints = np.empty((len(controls), grid.out_idx.size, sk.NUM_JOINTS, 3), dtype=np.float32)
+    for lo in range(0, len(controls), _CHUNK):
+        sl = slice(lo, lo + _CHUNK)
+        body = {key: np.array([b[key] for b in bodies[sl]], dtype=np.float64) for key in bodies[0]}
+        joints[sl] = simulate(controls[sl], fidgets[sl], body, grid.dt, grid.n_pre, grid.out_idx)
+    return joints
