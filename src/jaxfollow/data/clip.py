@@ -73,13 +73,9 @@ def validate_joints(joints: np.ndarray, what: str = "joints", max_abs_m: float =
         )
     if joints.shape[0] == 0:
         raise ValueError(f"{what}: no frames")
-    bad = ~np.isfinite(joints)
-    if bad.any():
-        frames = np.unique(np.nonzero(bad)[0])
-        raise ValueError(
-            f"{what}: {int(bad.sum())} NaN/inf values in {len(frames)} frames "
-            f"(first at frame {int(frames[0])})"
-        )
+    nonfinite = nonfinite_summary(joints)
+    if nonfinite:
+        raise ValueError(f"{what}: {nonfinite}")
     if np.abs(joints).max() > max_abs_m:
         raise ValueError(f"{what}: coordinates up to {np.abs(joints).max():.1f} — not metres?")
     # A body is 1-2.5 m tall: a median bone far above a metre means mm or cm.
@@ -89,6 +85,16 @@ def validate_joints(joints: np.ndarray, what: str = "joints", max_abs_m: float =
             f"{what}: median bone length {median_bone:.1f} — looks like millimetres or "
             "centimetres, expected metres"
         )
+
+
+def nonfinite_summary(values: np.ndarray) -> str:
+    """``""`` when every value is finite, else where the NaN/inf values are, frames along axis 0:
+    ``"3 NaN/inf values in 2 frames (first at frame 7)"``."""
+    bad = ~np.isfinite(values)
+    if not bad.any():
+        return ""
+    frames = np.unique(np.nonzero(bad)[0])
+    return f"{int(bad.sum())} NaN/inf values in {len(frames)} frames (first at frame {int(frames[0])})"
 
 
 def resample(joints: np.ndarray, fps_in: float, fps_out: float = TARGET_FPS) -> np.ndarray:

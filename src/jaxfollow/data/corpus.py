@@ -29,7 +29,6 @@ import dataclasses
 import importlib.resources
 import io
 import json
-import re
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -37,6 +36,7 @@ import numpy as np
 
 from jaxfollow import skeleton
 from jaxfollow.data.bvh import bvh_info, load_bvh
+from jaxfollow.data.bvh.load import cmu_trial
 from jaxfollow.data.clip import TARGET_FPS, MotionClip
 
 #: Licence string of the CMU Graphics Lab clips (``mocap.cs.cmu.edu``).
@@ -79,8 +79,8 @@ class Corpus:
 def cmu_subject(stem: str) -> str:
     """CMU subject number from a file name: ``"cmu_35_01_cgspeed"`` -> ``"35"``,
     ``"cmu_002_01"`` -> ``"2"``; a name without it -> the name itself."""
-    m = re.match(r"cmu_?(\d+)_(\d+)", Path(stem).name, flags=re.IGNORECASE)
-    return str(int(m.group(1))) if m else Path(stem).name
+    trial = cmu_trial(Path(stem).name)
+    return str(trial[0]) if trial else Path(stem).name
 
 
 def _quantise(joints: np.ndarray, dtype: str) -> tuple[np.ndarray, np.ndarray]:
@@ -129,7 +129,7 @@ def build_corpus(
         clips.append(clip)
         rigs.append(bvh_info(path, **{a: load_kwargs[a] for a in ("mapping", "up_axis", "units")
                                       if a in load_kwargs})["rig"])
-        is_cmu = re.match(r"cmu_?\d+_\d+", clip.name, flags=re.IGNORECASE) is not None
+        is_cmu = cmu_trial(clip.name) is not None
         licences.append(licence if licence is not None else (CMU_LICENCE if is_cmu else "unknown"))
         if progress is not None:
             progress(k + 1, len(paths), clip.name)

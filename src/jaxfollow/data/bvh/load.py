@@ -25,12 +25,18 @@ def _clip_stem(name: str) -> str:
     return re.sub(r"\.bvh(\.gz)?$", "", Path(name).name, flags=re.IGNORECASE)
 
 
+def cmu_trial(stem: str) -> tuple[int, int] | None:
+    """CMU subject and trial numbers of a file stem: ``"cmu_35_01_cgspeed"`` -> ``(35, 1)``;
+    None for a name that is not ``cmu_<subject>_<trial>...``."""
+    m = re.match(r"cmu_?(\d+)_(\d+)", stem, flags=re.IGNORECASE)
+    return (int(m.group(1)), int(m.group(2))) if m else None
+
+
 def _subject_action(stem: str) -> tuple[str, str]:
     """``"cmu_002_01_iclone"`` -> (``"cmu_002"``, ``"walk"``); others -> (stem, keyword or "")."""
-    m = re.match(r"cmu_?(\d+)_(\d+)", stem, flags=re.IGNORECASE)
-    if m:
-        subj, trial = int(m.group(1)), int(m.group(2))
-        return f"cmu_{subj:03d}", _CMU_ACTIONS.get((subj, trial), "")
+    trial = cmu_trial(stem)
+    if trial:
+        return f"cmu_{trial[0]:03d}", _CMU_ACTIONS.get(trial, "")
     low = stem.lower()
     return stem, next((w for w in _ACTION_WORDS if w in low), "")
 

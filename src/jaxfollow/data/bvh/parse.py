@@ -16,6 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
+from jaxfollow.data.clip import nonfinite_summary
+
 #: Channel name -> axis (0 x, 1 y, 2 z), rotations and positions.
 ROT_AXES = {"xrotation": 0, "yrotation": 1, "zrotation": 2}
 POS_AXES = {"xposition": 0, "yposition": 1, "zposition": 2}
@@ -171,13 +173,9 @@ def parse_bvh(text: str, source: str = "<string>") -> BvhSkeleton:
         motion = np.asarray(values, dtype=np.float64).reshape(frames, n_channels)
     except ValueError:
         raise ValueError(f"{source}: motion rows contain non-numeric values") from None
-    bad = ~np.isfinite(motion)
-    if bad.any():
-        rows_bad = np.unique(np.nonzero(bad)[0])
-        raise ValueError(
-            f"{source}: motion has {int(bad.sum())} NaN/inf values in {len(rows_bad)} "
-            f"frames (first at frame {int(rows_bad[0])})"
-        )
+    nonfinite = nonfinite_summary(motion)
+    if nonfinite:
+        raise ValueError(f"{source}: motion has {nonfinite}")
     return BvhSkeleton(
         names=tuple(names),
         parents=tuple(parents),
