@@ -58,7 +58,8 @@ def test_group_clips_orders_kinds_and_names_a_bad_kind():
     assert {k: [c.name for c in v] for k, v in groups.items()} == {
         "straight walk": ["walk_a", "walk_b"], "run": ["run_short"], "other": ["still_a"]}
     assert list(groups) == ["straight walk", "run", "other"]
-    assert list(motion.group_clips(clips, lambda c: {"walk": "zz", "still": "aa"}.get(c.name.split("_")[0], "run"))) == ["run", "aa", "zz"]
+    odd = {"walk": "zz", "still": "aa"}
+    assert list(motion.group_clips(clips, lambda c: odd.get(c.name.split("_")[0], "run"))) == ["run", "aa", "zz"]
     with pytest.raises(ValueError, match="'still_a'"):
         motion.group_clips(clips, lambda c: None if c.name == "still_a" else "run")
 
@@ -113,8 +114,8 @@ def test_horizon_curves_every_frame_or_the_table_horizons():
 
 
 def test_real_sources_and_subjects():
-    assert [motion.is_real_source(n) for n in ("cmu", "bvh:/d/x", "h36m:/a.npz", "synthetic", "synthetic:160", "paths:4", "all")] \
-        == [True, True, True, False, False, False, False]
+    names = ("cmu", "bvh:/d/x", "h36m:/a.npz", "synthetic", "synthetic:160", "paths:4", "all")
+    assert [motion.is_real_source(n) for n in names] == [True, True, True, False, False, False, False]
     assert motion.has_real_source(["synthetic,cmu"]) and motion.has_real_source("bvh:/d")
     assert not motion.has_real_source(["synthetic", "paths"])
     assert motion.subjects_of(_clips() + [MotionClip(walking_joints(20), name="x")]) == ["8", "16", "35"]

@@ -248,7 +248,10 @@ def group_clips(clips: Sequence, kind_fn: Callable) -> dict[str, list]:
 def evaluate_by_kind(methods: Mapping[str, Method], clips: Sequence, kind_fn: Callable, past_len: int,
                      future_len: int, main: str, stride: int = 5, max_windows: int = 2000, batch: int = 256,
                      repeats: int = 30, timing: dict[str, float] | None = None, per_frame: bool = True) -> dict:
-    """One source's clips evaluated per motion kind: ``{kind: {"windows", "clips", "table", "per_horizon", "improvement", "per_frame"}}``.
+    """One source's clips evaluated per motion kind.
+
+    Returns ``{kind: {"windows", "clips", "table", "per_horizon", "improvement", "per_frame"}}``
+    (``"per_frame"`` when ``per_frame``), entries as in :func:`evaluate`.
 
     The clips are grouped by ``kind_fn(clip) -> str`` (:func:`group_clips`; e.g.
     :func:`jaxfollow.data.motion_kind`) and each group cut into windows like a
