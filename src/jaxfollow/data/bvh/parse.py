@@ -90,6 +90,16 @@ def parse_bvh(text: str, source: str = "<string>") -> BvhSkeleton:
             raise ValueError(f"{source}: hierarchy ends inside {what}")
         return tokens[i : i + k]
 
+    def add_point(name: str, parent: int, is_end: bool) -> int:
+        """Append a joint or end site (zero offset, no channels yet); its index."""
+        names.append(name)
+        parents.append(parent)
+        offsets.append([0.0, 0.0, 0.0])
+        channels.append(())
+        starts.append(n_channels)
+        end_site.append(is_end)
+        return len(names) - 1
+
     while i < len(tokens):
         tok = tokens[i]
         up = tok.upper()
@@ -97,25 +107,12 @@ def parse_bvh(text: str, source: str = "<string>") -> BvhSkeleton:
             (name,) = need(2, tok)[1:]
             if up == "JOINT" and not stack:
                 raise ValueError(f"{source}: JOINT {name!r} outside any ROOT")
-            names.append(name)
-            parents.append(stack[-1] if stack else -1)
-            offsets.append([0.0, 0.0, 0.0])
-            channels.append(())
-            starts.append(n_channels)
-            end_site.append(False)
-            pending = len(names) - 1
+            pending = add_point(name, stack[-1] if stack else -1, False)
             i += 2
         elif up == "END":
             if not stack:
                 raise ValueError(f"{source}: End Site outside any joint")
-            parent = stack[-1]
-            names.append(f"{names[parent]}_end")
-            parents.append(parent)
-            offsets.append([0.0, 0.0, 0.0])
-            channels.append(())
-            starts.append(n_channels)
-            end_site.append(True)
-            pending = len(names) - 1
+            pending = add_point(f"{names[stack[-1]]}_end", stack[-1], True)
             i += 2  # 'End Site'
         elif tok == "{":
             if pending is None:
