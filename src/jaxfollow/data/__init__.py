@@ -1,14 +1,15 @@
 """Human motion data: every source yields :class:`MotionClip` s at 10 Hz in metres, z-up.
 
 Sources (thesis §2.1.5): the embedded procedural generator :func:`synthetic`
-(the default, needs no files), Human3.6M positions files :func:`load_h36m`,
-BVH motion capture :func:`load_bvh` / :func:`load_bvh_folder` (CMU and other
-rigs), the CMU BVH clips the project carries, :func:`embedded_cmu`, and the
-real motion corpus it carries, :func:`real_corpus`: every CMU clip of
-``../shared/data/bvh`` (all rigs, leading T-pose dropped) in one compact file,
-``subject`` the CMU subject number (:mod:`jaxfollow.data.corpus`:
-:func:`build_corpus`, :func:`save_corpus`, :func:`load_corpus`,
-:func:`motion_kind`).
+(the default, needs no files; built in :mod:`jaxfollow.data.procedural`),
+Human3.6M positions files :func:`load_h36m`, BVH motion capture
+:func:`load_bvh` / :func:`load_bvh_folder` (CMU and other rigs; the package
+:mod:`jaxfollow.data.bvh`), the CMU BVH clips the project carries,
+:func:`embedded_cmu`, and the real motion corpus it carries,
+:func:`real_corpus`: every CMU clip of ``../shared/data/bvh`` (all rigs,
+leading T-pose dropped) in one compact file, ``subject`` the CMU subject
+number (:mod:`jaxfollow.data.corpus`: :func:`build_corpus`,
+:func:`save_corpus`, :func:`load_corpus`, :func:`motion_kind`).
 """
 
 from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample, validate_joints
