@@ -1,7 +1,8 @@
 """Parsed BVH -> 17 joints in metres, z-up (axes and units given or detected, floor, T-pose), and -> a 10 Hz clip.
 
-Output joints are float32 metres, z-up, right-handed (a proper rotation of the
-file's axes, so left stays left).  A leading calibration T-pose (and its blend
+Joints come out in metres, z-up, right-handed (a proper rotation of the file's
+axes, so left stays left): float64 at the file's frame rate from
+:func:`convert_bvh`, a float32 clip resampled to 10 Hz from :func:`bvh_to_clip`.  A leading calibration T-pose (and its blend
 into the motion), which many CMU conversions start with, is detected by pose
 and dropped (:func:`~jaxfollow.data.clip.leading_tpose_frames`;
 ``drop_tpose=False`` keeps it).
