@@ -305,3 +305,17 @@ def test_along_paths_errors(args, match):
 
     with pytest.raises(ValueError, match=match):
         synthetic_along_paths(seconds=6.0, **args)
+
+
+def test_axis_rotation_right_handed_any_shape_and_the_yaw_matrix():
+    from jaxfollow.data.rotations import axis_rotation
+
+    q = np.pi / 2  # a quarter turn about z, x, y takes x -> y, y -> z, z -> x
+    np.testing.assert_allclose(axis_rotation(2, q) @ [1, 0, 0], [0, 1, 0], atol=1e-12)
+    np.testing.assert_allclose(axis_rotation(0, q) @ [0, 1, 0], [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(axis_rotation(1, q) @ [0, 0, 1], [1, 0, 0], atol=1e-12)
+    a = np.linspace(-3.0, 3.0, 12).reshape(3, 4)
+    assert axis_rotation(1, a).shape == (3, 4, 3, 3)
+    np.testing.assert_array_equal(axis_rotation(2, a), sk.yaw_matrix(a))  # the procedural body's yaw
+    with pytest.raises(ValueError, match="rotation axis"):
+        axis_rotation(3, q)
