@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import shutil
 from pathlib import Path
 
@@ -14,9 +15,24 @@ import jaxfollow
 from jaxfollow import skeleton
 from jaxfollow.data.windows import to_model_frame, windows
 from jaxfollow.predictor import Predictor, check_history, load_predictor, predict
-from jaxfollow.training import train
+from jaxfollow.models.preprocess import Preprocessor
+from jaxfollow.training import MotionPipeline, train
+from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
+from jaxfollow.training.logging import read_metrics_csv
 
+from conftest import walking_joints
 from test_training import ROOT, StandInTask, make_clips, tiny_config
+
+
+class EarliestTask(StandInTask):
+    """The stand-in with a select metric of its own: ``neg_loss`` (lower is better) keeps the
+    *worst* validation loss, so with a falling loss the best checkpoint is the first one."""
+
+    select_metric = "neg_loss"
+
+    def eval_step(self, state, batch, key):
+        loss = self._loss(state.params, batch, key, False)
+        return {"loss": loss, "neg_loss": -loss}
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +40,7 @@ def run(tmp_path_factory):
     cfg = tiny_config(**{"train.steps": 8})
     clips = make_clips(6, 60)
     out = tmp_path_factory.mktemp("pred") / "run"
-    res = train(cfg, clips[:5], clips[5:], out, progress=False, task=StandInTask(cfg))
+    res = train(cfg, clips[:5], clips[5:], out, progress=False, task=EarliestTask(cfg))
     past, future = windows(clips[5:], 5, 20, stride=7)
     return out, res, cfg, past, future
 
@@ -51,16 +67,25 @@ def test_load_and_predict_shapes_frames(run):
     np.testing.assert_allclose(many.trajectory, traj, atol=1e-4)
 
 
-def test_best_vs_latest_and_path_model(run):
+def _flat(tree):
+    return np.concatenate([np.ravel(np.asarray(x)) for x in jax.tree.leaves(tree)])
+
+
+def test_best_vs_latest_and_the_tasks_select_metric(run):
     out, res, cfg, past, _ = run
+    rows = [r for r in read_metrics_csv(out / "metrics.csv") if r["split"] == "val" and r["metric"] == "loss"]
+    assert [r["step"] for r in rows] == [4, 8] and rows[1]["value"] < rows[0]["value"]  # the loss fell
+    assert res.best_step == 4 and res.best_metric == pytest.approx(-rows[0]["value"])  # neg_loss selected
     latest = load_predictor(out, which="latest", task=StandInTask(cfg))
     assert latest.step == 8
-    np.testing.assert_allclose(
-        np.concatenate([np.ravel(x) for x in jax.tree.leaves(latest.params)]),
-        np.concatenate([np.ravel(np.asarray(x)) for x in jax.tree.leaves(res.state.params)]))
+    np.testing.assert_array_equal(_flat(latest.params), _flat(res.state.params))
     best = load_predictor(out, which="best", task=StandInTask(cfg))
-    if res.best_step != 8:
-        assert not np.allclose(best.predict(past[:2]).joints, latest.predict(past[:2]).joints)
+    assert best.step == 4
+    with RunCheckpoints(out, read_only=True) as ck:
+        st, _ = ck.restore(abstract_like(res.state), which="best")
+    np.testing.assert_array_equal(_flat(best.params), _flat(st.params))
+    assert not np.allclose(best.predict(past[:2]).joints, latest.predict(past[:2]).joints)
+    assert load_predictor(out, task=StandInTask(cfg)).step == 4  # best by default
 
 
 def test_compiled_once_per_shape_cached_on_predictor(run):
@@ -68,9 +93,10 @@ def test_compiled_once_per_shape_cached_on_predictor(run):
     p = load_predictor(out, task=StandInTask(cfg))
     p.predict(past[:2])
     p.predict(past[2:4] + 0.1)
-    assert list(p._compiled) == [(2, 5, 17, 3)]
+    p.predict(past[2:4], n_samples=1)  # the same compiled function (one sample), another output shape
+    assert list(p._compiled) == [((2, 5, 17, 3), 1)]
     p.predict(past[0])
-    assert sorted(p._compiled) == [(1, 5, 17, 3), (2, 5, 17, 3)]
+    assert sorted(p._compiled) == [((1, 5, 17, 3), 1), ((2, 5, 17, 3), 1)]
     q = load_predictor(out, task=StandInTask(cfg))
     assert q._compiled == {}  # not a global cache
 
@@ -106,17 +132,27 @@ def test_bad_directories(run, tmp_path):
     d = tmp_path / "nockpt"
     d.mkdir()
     shutil.copy(out / "config.yaml", d)
-    shutil.copy(out / "norm_stats.json", d)
+    shutil.copy(out / "preprocess.json", d)
     with pytest.raises(ValueError, match="no latest checkpoint"):
         load_predictor(d, task=task)
-    # corrupt normalisation statistics
+    # corrupt or missing preprocessor
     d = tmp_path / "badnorm"
     shutil.copytree(out, d)
-    (d / "norm_stats.json").write_text("{not json")
-    with pytest.raises(ValueError, match="corrupt normalisation"):
+    (d / "preprocess.json").write_text("{not json")
+    with pytest.raises(ValueError, match="corrupt preprocessor"):
         load_predictor(d, task=task)
-    (d / "norm_stats.json").unlink()
-    with pytest.raises(ValueError, match="norm_stats.json"):
+    (d / "preprocess.json").write_text(json.dumps({"version": 1, "reference": "last"}))
+    with pytest.raises(ValueError, match="preprocessor is malformed"):
+        load_predictor(d, task=task)
+    (d / "preprocess.json").unlink()
+    with pytest.raises(ValueError, match="no preprocess.json.*not a complete checkpoint directory"):
+        load_predictor(d, task=task)
+    # a preprocessor that disagrees with the run's config
+    d = tmp_path / "otherframe"
+    shutil.copytree(out, d)
+    pre = json.loads((d / "preprocess.json").read_text())
+    (d / "preprocess.json").write_text(json.dumps({**pre, "canonical": "velocity"}))
+    with pytest.raises(ValueError, match="disagree.*data.canonical"):
         load_predictor(d, task=task)
 
 
@@ -139,6 +175,99 @@ def test_corrupt_checkpoint_files(run, tmp_path):
         load_predictor(out, which="latest", task=StandInTask(other))
 
 
+def test_n_samples_contract(run):
+    out, _, cfg, past, _ = run
+    p = load_predictor(out, task=StandInTask(cfg))
+    plain = jaxfollow.predict(past[:3], model=p)
+    one = jaxfollow.predict(past[:3], model=p, n_samples=1, key=jax.random.PRNGKey(3))
+    assert plain.joints.shape == (3, 20, 17, 3)
+    assert one.joints.shape == (3, 1, 20, 17, 3) and one.trajectory.shape == (3, 1, 20, 3) and one.pose.shape == (3, 1, 20, 16, 3)
+    np.testing.assert_array_equal(one.joints[:, 0], plain.joints)
+    assert p.max_samples == 1
+    with pytest.raises(ValueError, match="deterministic: it draws at most 1 sample.*n_samples=2"):
+        jaxfollow.predict(past[:3], model=p, n_samples=2)
+    with pytest.raises(ValueError, match="positive integer"):
+        p.predict(past[:3], n_samples=0)
+    # the baselines keep the same contract
+    from jaxfollow.models.baselines import BaselinePredictor
+
+    cv = BaselinePredictor("constant_velocity")
+    assert jaxfollow.predict(past[:3], model=cv, n_samples=1).joints.shape == (3, 1, 20, 17, 3)
+    with pytest.raises(ValueError, match="at most 1 sample"):
+        jaxfollow.predict(past[:3], model=cv, n_samples=4)
+
+
+class AheadTask(StandInTask):
+    """No learning: in the model frame the hip moves on along +x at 1 m/s, the last pose held."""
+
+    def init(self, key, example):
+        return {"params": {"unused": jnp.zeros(1)}}
+
+    def inference_params(self, state):
+        return state
+
+    def infer(self, variables, traj_past, pose_past, key, n_samples):
+        k = jnp.arange(1, self.F + 1, dtype=traj_past.dtype)[None, :, None]
+        traj = traj_past[:, -1:] + k * 0.1 * jnp.asarray([1.0, 0.0, 0.0])
+        pose = jnp.broadcast_to(pose_past[:, -1:], (pose_past.shape[0], self.F) + pose_past.shape[2:])
+        return traj[:, None], pose[:, None]
+
+
+@pytest.mark.parametrize("canonical", ["velocity", "facing"])
+def test_canonical_frame_prediction_comes_back_to_the_world(canonical):
+    """A person walking along +y: the model frame turns that to +x, predict turns it back."""
+    walk = skeleton.rotate_yaw(walking_joints(10, speed=1.0), np.full((10, 1), np.pi / 2)) + np.float32([2.0, -1.0, 0.0])
+    hist = walk[:5]
+    cfg = tiny_config(**{"data.canonical": canonical})
+    out = load_predictor(config=cfg, random_init=True, task=AheadTask(cfg)).predict(hist)
+    step = np.diff(np.concatenate([hist[-1:, 0], out.trajectory[0]]), axis=0)  # (20, 3) per frame
+    np.testing.assert_allclose(step, np.broadcast_to([0.0, 0.1, 0.0], step.shape), atol=2e-3)  # along +y, 1 m/s
+    # the world-frame model (canonical none) keeps the model's +x
+    cfg0 = tiny_config(**{"data.canonical": "none"})
+    out0 = load_predictor(config=cfg0, random_init=True, task=AheadTask(cfg0)).predict(hist)
+    np.testing.assert_allclose(out0.trajectory[0, -1] - hist[-1, 0], [2.0, 0.0, 0.0], atol=1e-5)
+
+
+def test_predict_uses_the_training_preprocessor(tmp_path):
+    cfg = tiny_config(**{"train.steps": 2, "train.eval_every": 2, "train.checkpoint_every": 2,
+                         "data.canonical": "velocity", "data.reference": "first"})
+    clips = make_clips(6, 60)
+    out = tmp_path / "run"
+    train(cfg, clips[:5], clips[5:], out, progress=False, task=StandInTask(cfg))
+    assert (out / "preprocess.json").exists() and not (out / "norm_stats.json").exists()
+    p = load_predictor(out, task=StandInTask(cfg))
+    pipe = MotionPipeline(cfg, clips[:5], clips[5:])  # the statistics training computed
+    assert (p.preprocess.reference, p.preprocess.canonical) == ("first", "velocity")
+    np.testing.assert_array_equal(p.norm_stats.pose_std, pipe.norm_stats.pose_std)
+    past, future = pipe.val_batches()[0]
+    a = jax.jit(pipe.prepare_eval)((past, future))
+    b = jax.jit(p.preprocess.to_model)(past)
+    np.testing.assert_array_equal(a.traj_past, b.traj_past)
+    np.testing.assert_array_equal(a.pose_past, b.pose_past)
+    np.testing.assert_array_equal(a.yaw, b.yaw)
+
+
+def test_run_directory_of_older_layout_still_loads(run, tmp_path):
+    """Runs written before preprocess.json and the inference item: norm_stats.json + the state."""
+    out, _, cfg, past, _ = run
+    old = tmp_path / "old"
+    shutil.copytree(out, old)
+    pre = Preprocessor.load(old)
+    (old / "preprocess.json").unlink()
+    pre.norm.save(old)  # norm_stats.json
+    for d in list(old.glob("*/*/inference")):
+        shutil.rmtree(d)
+    task = StandInTask(cfg)
+    with RunCheckpoints(old, read_only=True) as ck:
+        assert not ck.has_inference(4, "best") and not ck.has_inference(8)
+    for which in ("best", "latest"):
+        a = load_predictor(old, which=which, task=task).predict(past[:3]).joints
+        b = load_predictor(out, which=which, task=task).predict(past[:3]).joints
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="older run.*pass config="):
+        Preprocessor.load(old)
+
+
 def test_random_init_predictor(run):
     _, _, cfg, past, _ = run
     p = load_predictor(config=cfg, random_init=True, seed=0, task=StandInTask(cfg))
@@ -153,14 +282,7 @@ def test_random_init_predictor(run):
 
 
 def _stpotr_small():
-    p = ROOT / "configs" / "stpotr_small.yaml"
-    if not p.exists():
-        pytest.skip("configs/stpotr_small.yaml not written yet")
-    try:
-        import jaxfollow.models.stpotr  # noqa: F401
-    except Exception as e:  # pragma: no cover
-        pytest.skip(f"STPOTR not importable yet: {e}")
-    return p
+    return ROOT / "configs" / "stpotr_small.yaml"
 
 
 def test_random_init_real_stpotr_small():
@@ -198,7 +320,7 @@ def test_real_stpotr_train_script_predict_and_evaluate(tmp_path, capsys):
     for s in TINY:
         argv += ["--set", s]
     assert _script("train_stpotr").main(argv) == 0
-    assert (out / "config.yaml").exists() and (out / "norm_stats.json").exists() and (out / "best").is_dir()
+    assert (out / "config.yaml").exists() and (out / "preprocess.json").exists() and (out / "best").is_dir()
     assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [4, 8]
     pred = jaxfollow.load_predictor(out)
     assert pred.config["model"]["d_pose"] == 16

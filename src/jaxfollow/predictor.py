@@ -4,13 +4,16 @@
 >>> out = jaxfollow.predict(history, model=predictor)             # history (5, 17, 3) or (B, 5, 17, 3)
 >>> out.joints.shape, out.trajectory.shape, out.pose.shape
 ((B, 20, 17, 3), (B, 20, 3), (B, 20, 16, 3))
+>>> jaxfollow.predict(history, model=predictor, n_samples=1).joints.shape   # a samples axis
+(B, 1, 20, 17, 3)
 
 The history is world-frame joints in metres (z-up, the 17-joint order of
 ``jaxfollow.skeleton``), 10 Hz; the prediction comes back in the same frame
 (thesis §2.3: the model predicts the hip trajectory and the hip-relative pose
 relative to the last observed hip, turned to the person's heading when the
 config's ``data.canonical`` says so; ``predict`` undoes that and the
-normalisation).  Each input shape is compiled once and cached on the
+normalisation with the run's :class:`~jaxfollow.models.preprocess.Preprocessor`,
+the one its training pipeline used).  Each input shape is compiled once and cached on the
 predictor.
 """
 
@@ -36,17 +39,6 @@ def _prediction_cls():
     from jaxfollow.models.baselines import Prediction
 
     return Prediction
-
-
-def _identity_stats():
-    from jaxfollow.data.windows import NormStats
-
-    return NormStats(
-        pose_mean=jnp.zeros((skeleton.POSE_JOINTS, 3), jnp.float32),
-        pose_std=jnp.ones((skeleton.POSE_JOINTS, 3), jnp.float32),
-        traj_mean=jnp.zeros(3, jnp.float32),
-        traj_std=jnp.ones(3, jnp.float32),
-    )
 
 
 def check_history(history: Any, past_len: int) -> np.ndarray:
@@ -91,18 +83,19 @@ def check_history(history: Any, past_len: int) -> np.ndarray:
 
 @dataclasses.dataclass(eq=False)
 class Predictor:
-    """A motion predictor ready to run: task, inference variables, normalisation, config.
+    """A motion predictor ready to run: task, inference variables, preprocessor, config.
 
     Build it with :func:`load_predictor`.  Attributes: ``task`` (the model's
     Task), ``variables`` (``task.inference_params`` of the trained state),
-    ``norm_stats``, ``config``, ``path`` (the checkpoint directory, ``None``
-    when randomly initialised), ``step`` (training step of the weights),
-    ``which`` (``"best"``, ``"latest"`` or ``"random"``).
+    ``preprocess`` (the :class:`~jaxfollow.models.preprocess.Preprocessor`
+    the model was trained with), ``config``, ``path`` (the checkpoint
+    directory, ``None`` when randomly initialised), ``step`` (training step of
+    the weights), ``which`` (``"best"``, ``"latest"`` or ``"random"``).
     """
 
     task: Any
     variables: Any
-    norm_stats: Any
+    preprocess: Any
     config: dict
     path: Path | None = None
     step: int | None = None
@@ -120,36 +113,61 @@ class Predictor:
         return self.variables.get("batch_stats", {})
 
     @property
+    def norm_stats(self) -> Any:
+        """The preprocessor's normalisation statistics."""
+        return self.preprocess.norm
+
+    @property
     def past_len(self) -> int:
-        return int(self.config["data"]["past"])
+        return int(self.preprocess.past)
 
     @property
     def future_len(self) -> int:
-        return int(self.config["data"]["future"])
+        return int(self.preprocess.future)
 
-    def _joints_fn(self, variables, history, key):
-        from jaxfollow.data.windows import from_model_frame, to_model_frame
+    @property
+    def max_samples(self) -> int | None:
+        """Samples the model can draw per history (1: deterministic; ``None``: no limit)."""
+        return getattr(self.task, "max_samples", 1)
 
-        ns = self.norm_stats
-        d = self.config["data"]
-        b = ns.normalize(to_model_frame(history, None, d.get("reference", "last"), d.get("canonical", "none") or "none"))
-        traj_n, pose_n = self.task.infer(variables, b.traj_past, b.pose_past, key, 1)
-        return from_model_frame(ns.denormalize_traj(traj_n[:, 0]), ns.denormalize_pose(pose_n[:, 0]), b.origin, b.yaw)
+    def _joints_fn(self, variables, history, key, n_samples: int):
+        b = self.preprocess.to_model(history)
+        traj_n, pose_n = self.task.infer(variables, b.traj_past, b.pose_past, key, n_samples)
+        return self.preprocess.to_world(traj_n, pose_n, b)
 
-    def compiled(self, shape: tuple[int, ...]):
-        """The compiled ``history -> joints`` function for one input shape (cached here)."""
+    def compiled(self, shape: tuple[int, ...], n_samples: int = 1):
+        """The compiled ``(history, key) -> joints (B, N, F, 17, 3)`` for one input shape and N (cached here)."""
         shape = tuple(int(s) for s in shape)
-        fn = self._compiled.get(shape)
+        cache_key = (shape, int(n_samples))
+        fn = self._compiled.get(cache_key)
         if fn is None:
             spec = jax.ShapeDtypeStruct(shape, jnp.float32)
-            fn = jax.jit(self._joints_fn).lower(self.variables, spec, jax.random.PRNGKey(0)).compile()
-            self._compiled[shape] = fn
+            jitted = jax.jit(self._joints_fn, static_argnums=3)
+            fn = jitted.lower(self.variables, spec, jax.random.PRNGKey(0), int(n_samples)).compile()
+            self._compiled[cache_key] = fn
         return fn
 
-    def predict(self, history) -> Any:
-        """World history ``(P, 17, 3)`` / ``(B, P, 17, 3)`` m -> ``Prediction`` (``.joints (B, F, 17, 3)``, ``.trajectory (B, F, 3)``, ``.pose (B, F, 16, 3)``)."""
+    def predict(self, history, n_samples: int | None = None, key: jax.Array | None = None) -> Any:
+        """World history ``(P, 17, 3)`` / ``(B, P, 17, 3)`` m -> ``Prediction``.
+
+        ``n_samples=None``: ``.joints (B, F, 17, 3)``, ``.trajectory (B, F, 3)``,
+        ``.pose (B, F, 16, 3)``; ``n_samples=k``: ``(B, k, F, 17, 3)``,
+        ``(B, k, F, 3)``, ``(B, k, F, 16, 3)``, drawn with ``key`` (default
+        ``PRNGKey(0)``).
+
+        Raises:
+          ValueError: a bad history (:func:`check_history`), or ``n_samples``
+            above the model's :attr:`max_samples`.
+        """
+        from jaxfollow.models.task import check_n_samples
+
+        n = check_n_samples(n_samples, self.max_samples, f"model {self.config.get('model', {}).get('name', '?')!r}")
         h = check_history(history, self.past_len)
-        joints = np.asarray(self.compiled(h.shape)(self.variables, jnp.asarray(h), jax.random.PRNGKey(0)))
+        key = jax.random.PRNGKey(0) if key is None else key
+        fn = self.compiled(h.shape, n)
+        joints = np.asarray(fn(self.variables, jnp.asarray(h), key))
+        if n_samples is None:
+            joints = joints[:, 0]
         return _prediction_cls().from_joints(joints)
 
     __call__ = predict
@@ -186,16 +204,18 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
 
     Args:
       path: run directory written by ``training.train`` (``config.yaml``,
-        ``norm_stats.json``, ``best/`` and ``checkpoints/``).
+        ``preprocess.json`` — or ``norm_stats.json`` of older runs —,
+        ``best/`` and ``checkpoints/``).
       config: with ``random_init=True``: a config dict or YAML path.
-      random_init: build fresh random weights (``seed``) with identity
-        normalisation — for benchmarks and tests, predictions are meaningless.
+      random_init: build fresh random weights (``seed``) with the config's
+        model frame and identity normalisation — for benchmarks and tests, predictions are meaningless.
       which: ``"best"`` (best-by-validation) or ``"latest"``; default best if
         present, else latest.
       task: a Task to use instead of ``models.build_task(config)``.
     Raises:
       ValueError: missing directory, not a checkpoint directory, missing or
-        corrupt config / normalisation statistics / checkpoint.
+        corrupt config / preprocessor / checkpoint, a preprocessor that
+        disagrees with the config.
     """
     if random_init:
         if config is None:
@@ -213,7 +233,9 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
 
             task = build_task(cfg)
         variables = jax.jit(lambda k: task.inference_params(task.init(k, _example_batch(cfg))))(jax.random.PRNGKey(seed))
-        return Predictor(task, variables, _identity_stats(), cfg, None, 0, "random")
+        from jaxfollow.models.preprocess import Preprocessor
+
+        return Predictor(task, variables, Preprocessor.identity(cfg), cfg, None, 0, "random")
 
     if path is None:
         raise ValueError("load_predictor needs a checkpoint directory path (or random_init=True with config=)")
@@ -221,13 +243,13 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
     if not path.is_dir():
         raise ValueError(f"checkpoint directory {path} does not exist")
     cfg = _read_config(path)
-    from jaxfollow.data.windows import NormStats
+    from jaxfollow.models.preprocess import Preprocessor
     from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
 
     try:
-        norm = NormStats.load(path)
-    except FileNotFoundError:
-        raise ValueError(f"{path} has no {NormStats.FILENAME}; it is not a complete checkpoint directory") from None
+        pre = Preprocessor.load(path, cfg)
+    except FileNotFoundError as e:
+        raise ValueError(f"{e}; it is not a complete checkpoint directory") from None
     if task is None:
         from jaxfollow.models import build_task
 
@@ -251,25 +273,35 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
             variables = task.inference_params(state)
     finally:
         ckpts.close()
-    return Predictor(task, variables, norm, cfg, path, int(meta.get("step", step)), which)
+    return Predictor(task, variables, pre, cfg, path, int(meta.get("step", step)), which)
 
 
-def predict(history, model: Predictor | str | Path | None = None) -> Any:
+def predict(history, model: Predictor | str | Path | None = None, n_samples: int | None = None,
+            key: jax.Array | None = None) -> Any:
     """Predict 2 s of motion from 0.5 s of observed joints.
 
     Args:
       history: ``(5, 17, 3)`` or ``(B, 5, 17, 3)`` world joints, metres, 10 Hz.
       model: a :class:`Predictor` or a checkpoint directory (loaded each call;
-        load once with :func:`load_predictor` to reuse the compiled function).
+        load once with :func:`load_predictor` to reuse the compiled function),
+        or any object with ``predict(history)`` (e.g. a baseline).
+      n_samples: ``None`` for one prediction per history; ``k`` for ``k``
+        samples on a new axis 1 (a deterministic model allows ``k = 1`` only).
+      key: PRNG key of the samples (default ``PRNGKey(0)``).
     Returns:
       ``Prediction`` with ``.joints (B, 20, 17, 3)`` world frame,
       ``.trajectory (B, 20, 3)`` world hip path, ``.pose (B, 20, 16, 3)``
-      hip-relative joints (numpy, metres).
+      hip-relative joints (numpy, metres); with ``n_samples=k``
+      ``(B, k, 20, 17, 3)``, ``(B, k, 20, 3)``, ``(B, k, 20, 16, 3)``.
+    Raises:
+      ValueError: no model, a bad history, or ``n_samples`` above the model's maximum.
     """
     if model is None:
         raise ValueError("predict needs model= (a predictor from load_predictor, or a checkpoint directory)")
     if not isinstance(model, Predictor):
         if hasattr(model, "predict") and not isinstance(model, (str, Path)):
-            return model.predict(history)  # e.g. a baseline predictor
+            if n_samples is None:
+                return model.predict(history)  # e.g. a baseline predictor
+            return model.predict(history, n_samples=n_samples, key=key)
         model = load_predictor(model)
-    return model.predict(history)
+    return model.predict(history, n_samples=n_samples, key=key)

@@ -81,16 +81,25 @@ def constant_velocity(past, future_len: int = FUTURE, pose: str = "constant") ->
 
 @dataclasses.dataclass(frozen=True)
 class BaselinePredictor:
-    """A named baseline with the predictor interface: ``predict(history) -> Prediction``."""
+    """A named baseline with the predictor interface: ``predict(history, n_samples=None) -> Prediction``.
+
+    Deterministic (``max_samples`` 1): ``n_samples=1`` adds the samples axis
+    (``(B, 1, T, 17, 3)``), more is a ``ValueError``; ``key`` is unused.
+    """
 
     name: str
     future_len: int = FUTURE
+    max_samples = 1
 
-    def predict(self, history) -> Prediction:
+    def predict(self, history, n_samples: int | None = None, key=None) -> Prediction:
+        from jaxfollow.models.task import check_n_samples
+
         fn = BASELINES.get(self.name)
         if fn is None:
             raise ValueError(f"unknown baseline {self.name!r}; known: {', '.join(BASELINES)}")
-        return Prediction.from_joints(fn(history, self.future_len))
+        check_n_samples(n_samples, self.max_samples, f"baseline {self.name!r}")
+        joints = fn(history, self.future_len)
+        return Prediction.from_joints(joints if n_samples is None else joints[:, None])
 
 
 BASELINES = {"zero_velocity": zero_velocity, "constant_velocity": constant_velocity}

@@ -37,7 +37,8 @@ import numpy as np
 
 from jaxfollow import data as jdata
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, to_model_frame, windows
+from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, windows
+from jaxfollow.models.preprocess import Preprocessor
 
 KINDS = ("synthetic", "cmu", "h36m", "bvh", "paths")
 
@@ -216,19 +217,24 @@ class MotionPipeline:
     (``data.reference``; ``data.canonical`` turns each window so the person's
     heading is +x) and normalisation.
 
-    Normalisation statistics come from the training windows only (augmented
-    once with a fixed key when augmentation is on, so the statistics match
-    what the model sees); pass ``norm_stats`` to reuse saved ones.
+    The model frame and normalisation are one
+    :class:`~jaxfollow.models.preprocess.Preprocessor` (``self.preprocess``),
+    saved as ``preprocess.json`` and used again by :func:`jaxfollow.predict`.
+    Its statistics come from the training windows only (augmented once with
+    a fixed key when augmentation is on, so they match what the model sees);
+    pass ``preprocess`` (or just ``norm_stats``) to reuse saved ones.
 
     Args:
       config: full config.
       clips_train, clips_val: clip lists (``clips_val`` may be empty).
-      norm_stats: statistics to use instead of computing them.
+      norm_stats: statistics to use instead of computing them (frame from ``config``).
       max_stat_windows: cap on windows used for the statistics.
+      preprocess: the whole preprocessor to use (it must match ``config["data"]``).
     """
 
     def __init__(self, config: Mapping, clips_train: Sequence[MotionClip], clips_val: Sequence[MotionClip] = (),
-                 norm_stats: NormStats | None = None, max_stat_windows: int = 50000):
+                 norm_stats: NormStats | None = None, max_stat_windows: int = 50000,
+                 preprocess: Preprocessor | None = None):
         d, t = config["data"], config["train"]
         self.past_len, self.future_len = int(d["past"]), int(d["future"])
         self.reference = d.get("reference", "last")
@@ -252,14 +258,18 @@ class MotionPipeline:
         except ValueError as e:
             raise ValueError(f"training data: {e}") from None
         self.n_train_windows = self.iterator.num_windows
-        if norm_stats is None:
+        if preprocess is not None:
+            preprocess.check_config(config)
+        elif norm_stats is not None:
+            preprocess = Preprocessor.from_config(config, norm_stats)
+        else:
             n = self.n_train_windows
             sp, sf = self.iterator.gather(np.linspace(0, n - 1, min(n, max_stat_windows)).astype(int))
             if self.yaw or self.mirror:
                 aug = jax.jit(lambda p, f, k: augment(p, f, k, self.yaw, self.mirror, self.reference))
                 sp, sf = aug(sp, sf, jax.random.PRNGKey(seed + 2))
-            norm_stats = NormStats.from_batch(to_model_frame(np.asarray(sp), np.asarray(sf), self.reference, self.canonical))
-        self.norm_stats = norm_stats
+            preprocess = Preprocessor.fit(config, sp, sf)
+        self.preprocess = preprocess
         self._val = []
         if clips_val:
             try:
@@ -292,20 +302,25 @@ class MotionPipeline:
             past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference)
         if self.noise_std > 0:
             past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
-        return self.norm_stats.normalize(to_model_frame(past, future, self.reference, self.canonical))
+        return self.preprocess.to_model(past, future)
 
     def prepare_eval(self, host_batch) -> WindowBatch:
         """Validation batch: model frame and normalisation only (pure, jittable)."""
         past, future = host_batch
-        return self.norm_stats.normalize(to_model_frame(jnp.asarray(past), jnp.asarray(future), self.reference, self.canonical))
+        return self.preprocess.to_model(jnp.asarray(past), jnp.asarray(future))
+
+    @property
+    def norm_stats(self) -> NormStats:
+        """The preprocessor's normalisation statistics."""
+        return self.preprocess.norm
 
     def example(self) -> tuple[np.ndarray, np.ndarray]:
         """A host batch of the training shape; ``prepare_eval(example())`` is what ``Task.init`` gets."""
         return self.host_batch(0)
 
     def save(self, out_dir) -> None:
-        """Write the normalisation statistics beside the model (``norm_stats.json``)."""
-        self.norm_stats.save(out_dir)
+        """Write the preprocessor beside the model (``preprocess.json``)."""
+        self.preprocess.save(out_dir)
 
     def describe(self) -> dict[str, Any]:
         return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,

@@ -359,12 +359,12 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
         built from its config, whatever ``steps`` says).
       resume: continue from the latest checkpoint in ``out_dir``.
     """
-    from jaxfollow.data.windows import NormStats
+    from jaxfollow.models.preprocess import Preprocessor
     from jaxfollow.training.datasets import MotionPipeline
 
     config = with_defaults(config)
     out = Path(out_dir)
-    norm = None
+    pre = None
     if resume and (out / ckpt_lib.CHECKPOINTS).is_dir() and any((out / ckpt_lib.CHECKPOINTS).iterdir()):
         saved_path = out / ckpt_lib.CONFIG
         if saved_path.exists():
@@ -377,13 +377,15 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
                     f"{out} holds a run with a different config ({', '.join(diff)}); "
                     f"resume with the same config (e.g. --config {saved_path}) or train into a new --out directory"
                 )
-        if (out / NormStats.FILENAME).exists():
-            norm = NormStats.load(out)
+        try:
+            pre = Preprocessor.load(out, config)  # the statistics of the first run (older runs: norm_stats.json)
+        except FileNotFoundError:
+            pre = None
     if task is None:
         from jaxfollow import models
 
         # the optimiser's schedule runs over the steps of this call (``steps`` or train.steps)
         task_config = config if steps is None else {**config, "train": {**config["train"], "steps": int(steps)}}
         task = models.build_task(task_config)
-    pipeline = MotionPipeline(config, clips_train, clips_val, norm_stats=norm)
+    pipeline = MotionPipeline(config, clips_train, clips_val, preprocess=pre)
     return fit(task, pipeline, config, out, steps=steps, progress=progress, resume=resume)
