@@ -27,7 +27,7 @@ import pytest
 
 from jaxfollow import skeleton
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.data.windows import NormStats, WindowBatch
+from jaxfollow.models.preprocess import Preprocessor
 from jaxfollow.training import (
     MotionPipeline,
     NonFiniteLossError,
@@ -161,8 +161,9 @@ def _params_flat(state):
 def _worker(out, steps, overrides):
     """Subprocess entry: train the stand-in into ``out`` and save the result.
 
-    ``WORKER_STEP_SLEEP`` (seconds) slows each host batch so a test can kill
-    the run mid-way; ``WORKER_CHECK_ODD_BATCH=1`` first checks that an
+    ``WORKER_PAUSE_AT=s`` stops the run before host batch ``s`` (after
+    touching ``out/paused_at_s``) so a test can kill it there;
+    ``WORKER_CHECK_ODD_BATCH=1`` first checks that an
     indivisible batch size is refused with a clear message.
     """
     cfg = apply_overrides(tiny_config(), overrides)
@@ -173,13 +174,21 @@ def _worker(out, steps, overrides):
             train(odd, clips[:5], clips[5:], Path(out) / "odd", steps=2, progress=False, task=StandInTask(odd))
         except ValueError as e:
             print("ODD_BATCH_ERROR:", e)
-    sleep = float(os.environ.get("WORKER_STEP_SLEEP", "0"))
-    if sleep:
+    pause = os.environ.get("WORKER_PAUSE_AT")
+    if pause:
         orig = ds.MotionPipeline.host_batch
-        ds.MotionPipeline.host_batch = lambda self, step: (time.sleep(sleep), orig(self, step))[1]
+
+        def host_batch(self, step):
+            if step >= int(pause):
+                (Path(out) / f"paused_at_{pause}").touch()
+                while True:  # until killed
+                    time.sleep(1)
+            return orig(self, step)
+
+        ds.MotionPipeline.host_batch = host_batch
     res = train(cfg, clips[:5], clips[5:], out, steps=steps, progress=False, task=StandInTask(cfg))
     np.savez(Path(out) / f"result_{len(jax.devices())}dev.npz", params=_params_flat(res.state), losses=res.losses,
-             start=res.start_step)
+             start=res.start_step, best_step=res.best_step, best_metric=res.best_metric)
 
 
 def _run_worker(out, steps, overrides=(), devices=1, wait=True, extra_env=None):
@@ -239,11 +248,10 @@ def test_load_config_missing_file(tmp_path):
 
 
 def test_repo_configs_load():
-    for name in ("stpotr.yaml", "stpotr_small.yaml"):
-        p = ROOT / "configs" / name
-        if p.exists():
-            cfg = load_config(p, ["train.steps=3"])
-            assert cfg["model"]["name"] == "stpotr" and cfg["train"]["steps"] == 3
+    for name in ("stpotr", "stpotr_small"):
+        cfg = load_config(name, ["train.steps=3"])  # the shipped configs
+        assert cfg["model"]["name"] == "stpotr" and cfg["train"]["steps"] == 3
+        assert load_config(ROOT / "configs" / f"{name}.yaml", ["train.steps=3"]) == cfg
 
 
 # ----------------------------------------------------------------------------- optimiser
@@ -260,11 +268,20 @@ def test_optimizer_warmup_clip_and_decay():
     assert sizes[0] == 0.0  # warm-up starts at lr 0
     assert 0 < sizes[1] < sizes[2] < sizes[3]  # linear ramp
     assert sizes[4] == pytest.approx(1e-2, rel=1e-3) and sizes[5] == pytest.approx(1e-2, rel=1e-3)  # then constant lr
-    # clipping: the clipped gradient is tiny, yet adam normalises; check the clip on its own output
-    clip = make_optimizer({"lr": 1.0, "weight_decay": 0.0, "warmup_steps": 0, "clip_norm": 0.1})
-    assert clip.__class__  # chain built
-    g = optax.clip_by_global_norm(0.1).update({"w": jnp.array([3.0, 4.0])}, None)[0]
-    assert float(jnp.linalg.norm(g["w"])) == pytest.approx(0.1)
+    # clipping: adam normalises a single gradient, so clipping shows in the second step after a huge first one
+    def two_updates(clip_norm):
+        tx = make_optimizer({"lr": 1.0, "weight_decay": 0.0, "warmup_steps": 0, "clip_norm": clip_norm})
+        p = {"w": jnp.zeros(2)}
+        st = tx.init(p)
+        _, st = tx.update({"w": jnp.array([300.0, 400.0])}, st, p)
+        return tx.update({"w": jnp.array([0.3, 0.4])}, st, p)[0]["w"]
+
+    ref = optax.chain(optax.clip_by_global_norm(0.1), optax.adamw(1.0, weight_decay=0.0))
+    st = ref.init({"w": jnp.zeros(2)})
+    _, st = ref.update({"w": jnp.array([300.0, 400.0])}, st, {"w": jnp.zeros(2)})
+    want = ref.update({"w": jnp.array([0.3, 0.4])}, st, {"w": jnp.zeros(2)})[0]["w"]
+    np.testing.assert_allclose(two_updates(0.1), want, rtol=1e-6)
+    assert not np.allclose(two_updates(None), want, rtol=1e-2)  # without the clip the step differs
     # weight decay: zero gradient still shrinks weights by lr * wd * w
     tx = make_optimizer({"lr": 0.1, "weight_decay": 0.5, "warmup_steps": 0, "clip_norm": 0.1})
     p = {"w": jnp.ones(2)}
@@ -375,8 +392,9 @@ def test_train_layout_best_latest_and_logs(full_run):
     res, out = full_run
     assert res.step == 12 and res.start_step == 0 and res.losses.shape == (12,)
     assert np.isfinite(res.losses).all() and res.losses[-3:].mean() < res.losses[:3].mean()
-    assert (out / "config.yaml").exists() and load_config(out / "config.yaml") == load_config(out / "config.yaml")
-    assert NormStats.load(out).pose_std.shape == (16, 3)
+    assert load_config(out / "config.yaml") == tiny_config()  # the run's full config, defaults included
+    pre = Preprocessor.load(out, tiny_config())
+    assert pre.norm.pose_std.shape == (16, 3) and (pre.reference, pre.canonical) == ("last", "none")
     steps = sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit())
     assert steps == [8, 12]  # every 4 steps, keep 2
     best = [int(p.name) for p in (out / "best").iterdir() if p.name.isdigit()]
@@ -433,6 +451,33 @@ def test_nan_loss_stops_and_keeps_last_good_checkpoint(tmp_path):
         assert np.isfinite(_params_flat(st)).all()
 
 
+def test_nan_found_at_a_later_sync_names_the_steps_and_saves_nothing_after(tmp_path):
+    # losses are read back only at log/eval/checkpoint steps (here every 4): the NaN of step 7 shows at step 8
+    cfg = tiny_config(**{"train.log_every": 100, "train.eval_every": 4, "train.checkpoint_every": 4})
+    cfg["model"]["nan_after"] = 6
+    clips = make_clips(6, 60)
+    out = tmp_path / "run"
+    with pytest.raises(NonFiniteLossError, match=r"loss is nan at step 7 \(the first non-finite loss of steps 5-8.*last good checkpoint is step 4"):
+        train(cfg, clips[:5], clips[5:], out, progress=False, task=StandInTask(cfg))
+    assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [4]
+    assert [int(p.name) for p in (out / "best").iterdir() if p.name.isdigit()] == [4]
+    rows = read_metrics_csv(out / "metrics.csv")
+    assert max(r["step"] for r in rows if r["split"] == "val") == 4
+
+
+def test_resume_restores_best_step_and_metric(tmp_path):
+    # lr 1e-12 leaves the float32 weights unchanged: every evaluation ties the first, which stays the best
+    cfg = tiny_config(**{"optim.lr": 1e-12, "optim.warmup_steps": 0, "train.eval_every": 4})
+    clips = make_clips(6, 60)
+    full = train(cfg, clips[:5], clips[5:], tmp_path / "a", progress=False, task=StandInTask(cfg))
+    assert full.best_step == 4
+    train(cfg, clips[:5], clips[5:], tmp_path / "b", steps=8, progress=False, task=StandInTask(cfg))
+    rest = train(cfg, clips[:5], clips[5:], tmp_path / "b", progress=False, task=StandInTask(cfg))
+    assert rest.start_step == 8
+    assert (rest.best_step, rest.best_metric) == (full.best_step, full.best_metric)
+    assert [int(p.name) for p in (tmp_path / "b" / "best").iterdir() if p.name.isdigit()] == [4]
+
+
 @pytest.mark.slow
 def test_nan_from_exploding_lr(tmp_path):
     cfg = tiny_config(**{"optim.lr": 1e30, "optim.warmup_steps": 0, "optim.clip_norm": "null",
@@ -466,22 +511,20 @@ def test_data_parallel_two_devices_matches_one(tmp_path, full_run):
 
 
 def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
-    steps = 300
+    steps, pause = 120, 50
     over = ["train.checkpoint_every=20", "train.eval_every=50", "train.log_every=10", "train.keep=2"]
     cfg = apply_overrides(tiny_config(), over)
     clips = make_clips(6, 60)
     ref = train(cfg, clips[:5], clips[5:], tmp_path / "ref", steps=steps, progress=False, task=StandInTask(cfg))
     out = tmp_path / "killed"
-    proc = _run_worker(out, steps, over, wait=False, extra_env={"WORKER_STEP_SLEEP": "0.01"})
-    ck = out / "checkpoints"
+    # the worker stops before batch `pause` and says so: it is killed past checkpoint 40, mid-run
+    proc = _run_worker(out, steps, over, wait=False, extra_env={"WORKER_PAUSE_AT": str(pause)})
+    paused = out / f"paused_at_{pause}"
     try:
-        deadline = time.monotonic() + 120  # a wait limit, not a speed check
-        while time.monotonic() < deadline and proc.poll() is None:
-            done = [int(p.name) for p in ck.iterdir() if p.name.isdigit()] if ck.exists() else []
-            if done and max(done) >= 40:
-                break
-            time.sleep(0.02)
+        while proc.poll() is None and not paused.exists():
+            time.sleep(0.05)  # waits on the worker's progress; the loop ends when it pauses or dies
         assert proc.poll() is None, "worker ended before it could be killed: " + (proc.stderr.read()[-2000:] if proc.stderr else "")
+        assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [20, 40]
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
     finally:
@@ -493,10 +536,10 @@ def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
     again = _run_worker(out, steps, over)  # the same command again
     assert again.returncode == 0, again.stderr[-3000:]
     b = np.load(out / "result_1dev.npz")
-    start = int(b["start"])
-    assert 40 <= start < steps  # it resumed from a checkpoint, not from scratch
-    np.testing.assert_allclose(b["losses"], ref.losses[start:], rtol=1e-6)
+    assert int(b["start"]) == 40  # it resumed from the last checkpoint, not from scratch
+    np.testing.assert_allclose(b["losses"], ref.losses[40:], rtol=1e-6)
     np.testing.assert_allclose(b["params"], _params_flat(ref.state), rtol=1e-6, atol=1e-7)
+    assert (int(b["best_step"]), float(b["best_metric"])) == (ref.best_step, pytest.approx(ref.best_metric))
     rows = read_metrics_csv(out / "metrics.csv")
     assert [r["step"] for r in rows if r["split"] == "train" and r["metric"] == "loss"] == list(range(10, steps + 1, 10))
 
@@ -505,23 +548,9 @@ if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "worker":
     _worker(sys.argv[2], int(sys.argv[3]), sys.argv[4:])
 
 
-def _stpotr_small_or_skip():
-    p = ROOT / "configs" / "stpotr_small.yaml"
-    if not p.exists():
-        pytest.skip("configs/stpotr_small.yaml not written yet")
-    try:
-        from jaxfollow.models import build_task
-
-        build_task(load_config(p))
-    except Exception as e:  # pragma: no cover
-        pytest.skip(f"STPOTR not buildable yet: {e}")
-    return p
-
-
 @pytest.mark.slow
 def test_real_stpotr_tiny_trains_and_resumes(tmp_path):
-    p = _stpotr_small_or_skip()
-    cfg = load_config(p, ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
+    cfg = load_config("stpotr_small", ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
                           "model.gcn_hidden=16", "train.batch_size=8", "train.eval_every=3", "train.checkpoint_every=3",
                           "train.log_every=1", "train.steps=6", "data.stride=4"])
     clips = make_clips(6, 60)
@@ -532,6 +561,7 @@ def test_real_stpotr_tiny_trains_and_resumes(tmp_path):
     assert rest.start_step == 3
     np.testing.assert_allclose(np.concatenate([half.losses, rest.losses]), full.losses, rtol=1e-5)
     np.testing.assert_allclose(_params_flat(rest.state), _params_flat(full.state), rtol=1e-5, atol=1e-6)
+    assert rest.best_step == full.best_step and rest.best_metric == pytest.approx(full.best_metric, rel=1e-5)
 
 
 def test_early_stopping_and_rerun_stays_stopped(tmp_path):
