@@ -101,7 +101,7 @@ class _PredState:
 
 
 def test_rollout_compiled_once_and_prediction_handover():
-    """Equal fresh policies reuse one compiled rollout; pass_prediction needs a `pred` state."""
+    """Equal fresh policies reuse one compiled rollout; pass_prediction needs a policy returning GoalActions."""
     import dataclasses
 
     @dataclasses.dataclass(frozen=True)
@@ -122,11 +122,36 @@ def test_rollout_compiled_once_and_prediction_handover():
     assert r1["a"]["steps"] == 10 and r2["c"]["steps"] == 10
     with pytest.raises(ValueError, match="pred"):
         evaluation.evaluate(mk(), sc, n_episodes=1, env_config=FAST, pass_prediction=True)
-    # a state with a prediction is accepted (pursuit mode ignores it)
+    # a prediction in the policy state alone does not reach the world (no duck typing of the state)
     pol = _Policy(act=lambda p, s, o, k: (jnp.zeros(2), s), init_state=lambda k, o: _PredState(pred=jnp.zeros((10, 2))))
-    res = evaluation.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True)
+    with pytest.raises(ValueError, match="GoalAction"):
+        evaluation.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True)
+    # a policy returning a GoalAction is accepted (pursuit mode ignores its prediction); rollouts log the action
+    pol = _Policy(act=lambda p, s, o, k: (actions.GoalAction(jnp.full(2, 0.3), jnp.zeros((10, 2))), s),
+                  init_state=_zero_state)
+    res, roll = evaluation.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True, return_rollouts=True)
     assert set(res) == {"a", "b"}
+    np.testing.assert_allclose(roll["a"]["action"], 0.3)
+    with pytest.raises(ValueError, match="no person prediction"):
+        evaluation.evaluate("heuristic", sc, pass_prediction=True)
 
 
 def _zero_state(k, o):
     return jnp.zeros((), jnp.int32)
+
+
+def test_summarize_jerk_is_the_second_difference():
+    """jerk = mean |second difference of v| / dt^2 (not the first difference)."""
+    n, dt = 10, 0.2
+    k = np.arange(n + 1, dtype=np.float64)
+    robot = np.zeros((1, n + 1, 5))
+    robot[0, :, 3] = 0.01 * k**2  # v: constant second difference 0.02 m/s
+    robot[0, :, 4] = 0.05 * k  # w: linear, second difference 0
+    res = dict(robot=robot, valid=np.ones((1, n)), distance=np.full((1, n), 1.5), angle=np.zeros((1, n)),
+               reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
+    m = evaluation.summarize(res, dt)
+    assert m["jerk"] == pytest.approx(0.02 / dt**2, rel=1e-9)
+    assert m["angular_jerk"] == pytest.approx(0.0, abs=1e-9)
+    assert m["in_band"] == 1.0 and m["steps"] == n
+    cfg = evaluation.world.EnvConfig(target_distance=2.5)  # the band follows the config
+    assert evaluation.summarize(res, dt, config=cfg)["in_band"] == 0.0

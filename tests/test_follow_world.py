@@ -299,7 +299,7 @@ def test_shard_over_two_host_devices():
 
 
 def test_person_pred_reaches_the_planner():
-    """world.step(..., person_pred) hands the prediction to plan_step (a prediction into the band changes it)."""
+    """world.step(..., person_pred) and a GoalAction hand the prediction to plan_step (a prediction into the band changes it)."""
     cfg = world.EnvConfig(action="goal", planner={"n_poses": 4, "iterations": 1}, **NOISELESS)
     s = world.reset(jax.random.PRNGKey(0), _straight((1.5, 0.0)), cfg)
     a = jnp.array([0.6, 0.0])
@@ -307,6 +307,11 @@ def test_person_pred_reaches_the_planner():
     p = s.obs.person_xy
     cv = p[None] + jnp.arange(1, 11)[:, None] * 0.3 * jnp.array([0.6, 0.0])  # the constant-velocity prediction
     into_band = p[None] + jnp.arange(1, 11)[:, None] * 0.3 * jnp.array([4.0, 0.0])  # walks through the robot's path
-    s_cv, s_pp = step(s, cv), step(s, into_band)
+    # the policy protocol: a GoalAction carries the prediction (FollowAheadEnv.step hands actions to world.step)
+    step_ga = jax.jit(lambda s, g: world.step(s, g, cfg))
+    s_cv, s_pp = step_ga(s, actions.GoalAction(a, cv)), step_ga(s, actions.GoalAction(a, into_band))
     assert np.isfinite(np.asarray(s_pp.plan.poses)).all()
     assert float(jnp.abs(s_cv.plan.poses - s_pp.plan.poses).max()) > 1e-3
+    np.testing.assert_allclose(np.asarray(step(s, into_band).plan.poses), np.asarray(s_pp.plan.poses), atol=1e-6)
+    with pytest.raises(ValueError, match="person_pred"):
+        world.step(s, actions.GoalAction(a, into_band), cfg, into_band)

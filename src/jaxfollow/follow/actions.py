@@ -6,17 +6,51 @@
   ``obs.person_heading``.
 * velocity mode: ``action`` ``(2,)`` in [-1, 1] scaled to ``(max_v, max_w)``
   (E2E, §3.2.3).
+* :class:`GoalAction`: a goal-mode action together with the person path the
+  trajectory optimiser plans against (a policy's prediction: HC's EKF, later
+  a motion predictor); the world's step accepts it wherever it accepts an
+  action, and :func:`split_action` takes it apart.
 """
 
 from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
+from flax import struct
 
 from jaxfollow.follow.fastmath import sincos
 from jaxfollow.follow.geometry import from_frame, to_frame
 
 GOAL_SCALE = 5.0  # m, follow-notes.md "Goal action"
+
+
+@struct.dataclass
+class GoalAction:
+    """A goal-mode action and the predicted person path for the optimiser (single episode; batch dims lead).
+
+    Attributes:
+      action: ``(2,)`` goal action in [-1, 1] (:func:`action_to_world_goal`).
+      person_pred: ``(H, 2)`` predicted person positions, world, m, at
+        ``k * ref_dt`` s ahead (``k = 1..H``; ``ref_dt`` of the
+        :class:`~jaxfollow.follow.planner.PlannerParams`, 0.3 s), the
+        ``person_pred`` of :func:`jaxfollow.follow.planner.plan_step`.
+    """
+
+    action: jax.Array
+    person_pred: jax.Array
+
+
+def split_action(action, person_pred=None):
+    """``(action (2,), person_pred (H, 2) or None)`` from an array or a :class:`GoalAction`.
+
+    ``person_pred`` given separately is returned for a plain array; giving it
+    with a ``GoalAction`` raises ``ValueError`` (two predictions).
+    """
+    if isinstance(action, GoalAction):
+        if person_pred is not None:
+            raise ValueError("split_action: a GoalAction carries its person_pred; do not pass another one")
+        return action.action, action.person_pred
+    return action, person_pred
 
 
 def action_to_world_goal(action: jax.Array, obs, scale: float = GOAL_SCALE) -> jax.Array:

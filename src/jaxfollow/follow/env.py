@@ -9,6 +9,14 @@ the whole world state are ``State.pipeline_state`` (a
 :class:`~jaxfollow.follow.world.WorldState`; brax's auto-reset swaps it back
 to the first state together with ``obs``).  ``State.metrics`` holds the
 per-step metrics (distance, angle, in_band, collision, lost).
+
+Actions: ``(2,)`` arrays (goal or velocity mode, ``config.action``) or a
+:class:`~jaxfollow.follow.actions.GoalAction` carrying a policy's predicted
+person path for the trajectory optimiser (the goal-mode layer,
+:mod:`jaxfollow.follow.controller`).  ``follow.evaluate`` runs its
+rollouts through :meth:`FollowAheadEnv.reset_to` and
+:meth:`FollowAheadEnv.step`, so hand-made policies, evaluation and RL
+training share this one step.
 """
 
 from __future__ import annotations
@@ -45,7 +53,14 @@ class FollowAheadEnv(Env):
         if scenarios is not None and scenarios.person.ndim == 2:
             scenarios = jax.tree_util.tree_map(lambda x: x[None], scenarios)
         self.scenarios = scenarios
-        self._library = {k: jnp.asarray(v) for k, v in drawn_path_library().items()}
+        self._library_arrays = None
+
+    @property
+    def _library(self) -> dict:
+        """The drawn-path library of the generated episodes (built on first use)."""
+        if self._library_arrays is None:
+            self._library_arrays = {k: jnp.asarray(v) for k, v in drawn_path_library().items()}
+        return self._library_arrays
 
     # -- brax interface ---------------------------------------------------------------
     def reset(self, rng: jax.Array) -> State:
@@ -56,7 +71,15 @@ class FollowAheadEnv(Env):
             n = self.scenarios.person.shape[0]
             i = jax.random.randint(k_sc, (), 0, n)
             sc = jax.tree_util.tree_map(lambda x: x[i], self.scenarios)
-        ws = world.reset(k_world, sc, self.config)
+        return self.reset_to(k_world, sc)
+
+    def reset_to(self, rng: jax.Array, scenario: Scenario) -> State:
+        """Start an episode of the given (single) ``scenario``; ``rng`` keys the observation noise.
+
+        :meth:`reset` draws the scenario and calls this; ``follow.evaluate``
+        calls it for each of its settings.
+        """
+        ws = world.reset(rng, scenario, self.config)
         return State(
             pipeline_state=ws,
             obs=ws.obs.vector,
@@ -66,7 +89,8 @@ class FollowAheadEnv(Env):
             info={"truncation": jnp.zeros((), jnp.float32)},
         )
 
-    def step(self, state: State, action: jax.Array) -> State:
+    def step(self, state: State, action) -> State:
+        """One control step: ``action`` ``(2,)`` or a :class:`~jaxfollow.follow.actions.GoalAction` (module docstring)."""
         ws = world.step(state.pipeline_state, action, self.config)
         info = dict(state.info)
         info["truncation"] = ws.metrics.truncated * (1.0 - _terminated(ws))

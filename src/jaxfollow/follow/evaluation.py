@@ -1,7 +1,9 @@
 """Evaluate a follow-ahead policy on scenario suites (thesis §3.2.3, §3.2.4; follow-notes.md metrics).
 
 ``evaluate(policy, suite_or_scenarios, ...)`` runs every setting
-``n_episodes`` times in one jitted, vmapped rollout and returns
+``n_episodes`` times in one jitted, vmapped rollout through
+:class:`~jaxfollow.follow.env.FollowAheadEnv` (its ``reset_to`` and
+``step``: the same step as RL training) and returns
 ``{setting_name: {metric: value}}``.  Metrics (over the steps before an
 episode ended; angles in degrees, distances in m):
 
@@ -30,6 +32,8 @@ import numpy as np
 from jaxfollow.follow import scenarios as scenarios_lib
 from jaxfollow.follow import reward as reward_lib
 from jaxfollow.follow import world
+from jaxfollow.follow.actions import GoalAction
+from jaxfollow.follow.env import FollowAheadEnv
 from jaxfollow.follow.scenarios import Scenario
 
 METRICS = (
@@ -38,13 +42,21 @@ METRICS = (
 )
 
 
-def resolve_policy(policy):
-    """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``."""
+def resolve_policy(policy, share_prediction: bool = False):
+    """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``.
+
+    ``share_prediction``: build a named policy that hands its person
+    prediction to the optimiser (``ValueError`` for one that has none).
+    """
     if isinstance(policy, str):
         try:
             from jaxfollow.follow import policies
         except ImportError as e:  # pragma: no cover - depends on the other module being present
             raise ValueError(f"policy {policy!r}: follow.policies is not available ({e})") from None
+        if share_prediction:
+            if policy != "hc":
+                raise ValueError(f"policy {policy!r} makes no person prediction to share (only 'hc' does)")
+            return policies.get_policy(policy, share_prediction=True)
         return policies.get_policy(policy)
     if not (hasattr(policy, "act") and hasattr(policy, "init_state")):
         raise ValueError(f"policy must be a name or have act/init_state, got {type(policy).__name__}")
@@ -88,19 +100,21 @@ def _config(env_config, policy) -> world.EnvConfig:
 
 
 def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array, steps: int,
-            pass_prediction: bool = False) -> dict:
-    """Run a policy on a batch of scenarios for ``steps`` steps (jit inside).
+            pass_prediction: bool | None = None) -> dict:
+    """Run a policy on a batch of scenarios for ``steps`` steps through :class:`FollowAheadEnv` (jit inside).
 
     Args:
-      policy: a policy object (``act``, ``init_state``, ``params``).
+      policy: a policy object (``act``, ``init_state``, ``params``; the
+        protocol of :mod:`jaxfollow.follow.policies`).
       scenarios: batched :class:`Scenario` ``(B, ...)``.
       config: the :class:`EnvConfig`.
       key: PRNG key.
       steps: number of steps to simulate (static).
-      pass_prediction: hand the policy state's person prediction
-        (``policy_state.pred`` ``(H, 2)``, e.g. the HC policy's EKF prediction)
-        to the trajectory optimiser as ``person_pred`` each step (goal mode
-        with the planner); ``ValueError`` if the policy state has no ``pred``.
+      pass_prediction: what reaches the trajectory optimiser of a policy whose
+        ``act`` returns a :class:`~jaxfollow.follow.actions.GoalAction`:
+        ``None`` its ``person_pred`` as given, ``False`` none (constant
+        velocity), ``True`` its ``person_pred``, with ``ValueError`` if the
+        policy returns plain actions.
 
     Returns:
       dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
@@ -120,42 +134,62 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
     if n_dev > 1 and scenarios.person.shape[0] % n_dev == 0:
         scenarios = world.shard(scenarios)  # episodes split over the devices (batch axis)
     first, out = run(policy.params, scenarios, key, act=policy.act, init_state=policy.init_state, config=config,
-                     steps=int(steps), pass_prediction=bool(pass_prediction))
+                     steps=int(steps), pass_prediction=pass_prediction)
     res = {k: np.swapaxes(np.asarray(v), 0, 1) for k, v in out.items()}
     for k in ("robot", "person"):
         res[k] = np.concatenate([np.asarray(first[k])[:, None], res[k]], axis=1)
     return res
 
 
-def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=False):
+def _handover(acts, pass_prediction):
+    """The policy's batched output as the Env's action (``pass_prediction``: :func:`rollout`)."""
+    if isinstance(acts, GoalAction):
+        return acts.action if pass_prediction is False else acts
+    if pass_prediction:
+        raise ValueError(
+            "pass_prediction=True needs a policy whose act returns a GoalAction with a person_pred "
+            "(e.g. hc_policy(share_prediction=True))"
+        )
+    return acts
+
+
+def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=None):
     B = scen.person.shape[0]
+    env = FollowAheadEnv(config)
     k_reset, k_pol, k_run = jax.random.split(key, 3)
-    ws = world.reset_batch(jax.random.split(k_reset, B), scen, config)
-    ps = jax.vmap(init_state)(jax.random.split(k_pol, B), ws.obs)
-    if pass_prediction and not hasattr(ps, "pred"):
-        raise ValueError("pass_prediction=True needs a policy state with a `pred` (H, 2) field (e.g. the HC policy)")
+    st = jax.vmap(env.reset_to)(jax.random.split(k_reset, B), scen)
+    ps = jax.vmap(init_state)(jax.random.split(k_pol, B), st.pipeline_state.obs)
+    scen_table = st.pipeline_state.scenario
+
+    def without_scenario(s):  # the scenario tables never change: not copied by the freeze below
+        return s.replace(pipeline_state=s.pipeline_state.replace(scenario=()))
 
     def body(carry, k):
-        ws, ps = carry
+        st, ps = carry
+        ws = st.pipeline_state
         alive = 1.0 - ws.done
         acts, ps = jax.vmap(lambda p, o, kk: act(params, p, o, kk))(ps, ws.obs, jax.random.split(k, B))
-        nws = world.step_batch(ws, acts, config, ps.pred if pass_prediction else None)
-        # freeze finished episodes (the scenario tables never change: not copied)
+        env_action = _handover(acts, pass_prediction)
+        nst = jax.vmap(env.step)(st, env_action)
+        # freeze finished episodes
         frozen = jax.tree_util.tree_map(
             lambda a, b: jnp.where(alive.reshape((B,) + (1,) * (a.ndim - 1)) > 0, a, b),
-            nws.replace(scenario=()), ws.replace(scenario=()),
+            without_scenario(nst), without_scenario(st),
         )
-        nws = frozen.replace(scenario=ws.scenario)
+        nst = frozen.replace(pipeline_state=frozen.pipeline_state.replace(scenario=scen_table))
+        nws = nst.pipeline_state
         m = nws.metrics
         out = dict(
             robot=jnp.concatenate([nws.robot.pose, nws.robot.vel], -1),
             person=nws.scenario.person[jnp.arange(B), nws.t],
             distance=m.distance, angle=m.angle, reward=nws.reward * alive, valid=alive,
-            collision=m.collision * alive, lost=m.lost * alive, action=acts,
+            collision=m.collision * alive, lost=m.lost * alive,
+            action=acts.action if isinstance(acts, GoalAction) else acts,
         )
-        return (nws, ps), out
+        return (nst, ps), out
 
-    (_, _), out = jax.lax.scan(body, (ws, ps), jax.random.split(k_run, steps))
+    (_, _), out = jax.lax.scan(body, (st, ps), jax.random.split(k_run, steps))
+    ws = st.pipeline_state
     first = dict(robot=jnp.concatenate([ws.robot.pose, ws.robot.vel], -1), person=ws.scenario.person[:, 0])
     return first, out
 
@@ -225,7 +259,7 @@ def evaluate(
     env_config=None,
     return_rollouts: bool = False,
     suite: Any = None,
-    pass_prediction: bool = False,
+    pass_prediction: bool | None = None,
 ):
     """Evaluate ``policy`` on every setting of a suite.
 
@@ -239,8 +273,12 @@ def evaluate(
       env_config: :class:`EnvConfig` or dict (the action mode follows the policy's ``action_type``).
       return_rollouts: also return ``{setting: rollout dict}`` (for plots).
       suite: keyword alias of ``suite_or_scenarios``.
-      pass_prediction: hand the policy's person prediction (``policy_state.pred``,
-        HC) to the trajectory optimiser (:func:`rollout`); off by default.
+      pass_prediction: whether the policy's person prediction (the
+        ``person_pred`` of a :class:`~jaxfollow.follow.actions.GoalAction` its
+        ``act`` returns) reaches the trajectory optimiser: ``None`` (default)
+        as the policy returns it, ``False`` never, ``True`` required (a
+        policy name is then built with ``share_prediction=True``, e.g. HC's
+        EKF prediction); :func:`rollout`.
 
     Returns:
       ``{setting_name: {metric: value}}`` (and the rollouts when asked).
@@ -249,7 +287,7 @@ def evaluate(
         suite_or_scenarios = suite
     if int(n_episodes) < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    policy = resolve_policy(policy)
+    policy = resolve_policy(policy, share_prediction=bool(pass_prediction))
     scen = resolve_scenarios(suite_or_scenarios)
     cfg = _config(env_config, policy)
     names = list(scen)

@@ -1,9 +1,16 @@
 """Hand-made follow-ahead policies: the heuristic and the HC baseline (thesis §3.2.3).
 
 A policy is a pure ``act(params, policy_state, obs, key) -> (action, policy_state)``
-with an ``init_state(key, obs)`` (DESIGN.md, "Following").  Both policies here
-output goal-mode actions (``follow.actions.world_goal_to_action``); the world
-drives the trajectory optimiser to the goal.
+with an ``init_state(key, obs)`` (DESIGN.md, "Following").  ``action`` is
+either a ``(2,)`` array (goal or velocity mode, the policy's
+``action_type``) or, to hand the trajectory optimiser a predicted person
+path, a :class:`~jaxfollow.follow.actions.GoalAction` ``(action (2,),
+person_pred (H, 2))``; the world's step (``FollowAheadEnv.step``,
+``follow.evaluate``) uses its ``person_pred`` in place of the optimiser's
+constant-velocity prediction.  That output is the only way a prediction
+reaches the world.  Both policies here output goal-mode actions
+(``follow.actions.world_goal_to_action``); the world drives the trajectory
+optimiser to the goal.
 
 * :func:`heuristic_policy` — the "supervisor" of the published code: the goal is
   ``distance`` (1.5 m) ahead of the person's current *observed* heading.
@@ -15,7 +22,8 @@ drives the trajectory optimiser to the goal.
   thesis gives no horizon; 1.0 s by default).  The policy state also carries
   the EKF's prediction ``pred`` ``(pred_steps, 2)`` at ``k * pred_dt``
   (``k = 1..pred_steps``), the ``person_pred`` format of
-  :func:`jaxfollow.follow.planner.plan_step`.
+  :func:`jaxfollow.follow.planner.plan_step`; with ``share_prediction=True``
+  its actions are ``GoalAction`` s carrying it to the optimiser.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxfollow.follow import ekf as ekf_lib
-from jaxfollow.follow.actions import world_goal_to_action
+from jaxfollow.follow.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.geometry import ahead as _ahead
 
 __all__ = ["Policy", "HCState", "heuristic_policy", "hc_policy", "get_policy"]
@@ -39,7 +47,8 @@ class Policy:
     """A follow-ahead policy (pure functions plus parameters).
 
     Attributes:
-      act: ``act(params, policy_state, obs, key) -> (action (2,), policy_state)``.
+      act: ``act(params, policy_state, obs, key) -> (action, policy_state)``; ``action``
+        ``(2,)`` or a :class:`~jaxfollow.follow.actions.GoalAction` (module docstring).
       init_state: ``init_state(key, obs) -> policy_state``.
       params: the policy's parameters (network weights; ``None`` for hand-made ones).
       action_type: ``"goal"`` or ``"velocity"``.
@@ -94,6 +103,7 @@ def hc_policy(
     pred_steps: int = 10,
     pred_dt: float = 0.3,
     default_dt: float = 0.2,
+    share_prediction: bool = False,
 ) -> Policy:
     """The HC baseline (§3.2.3): EKF person tracker, goal ahead of the predicted pose.
 
@@ -105,6 +115,10 @@ def hc_policy(
       pred_steps, pred_dt: the prediction kept in the state for the planner
         (``person_pred``; ``pred_dt`` should equal the planner's ``ref_dt``).
       default_dt: update interval used when ``obs.t`` does not advance, s.
+      share_prediction: return :class:`~jaxfollow.follow.actions.GoalAction`
+        s whose ``person_pred`` is the state's ``pred``, so the optimiser
+        plans against the EKF's prediction (False: plain actions; the
+        optimiser predicts the person at constant velocity).
 
     The EKF is updated with ``obs.person_xy`` (and ``obs.person_heading``)
     at each call with ``dt = obs.t - t_prev``.  The goal's heading is the
@@ -118,7 +132,8 @@ def hc_policy(
         raise ValueError(f"hc_policy: need pred_steps >= 1 and pred_dt > 0, got {pred_steps}, {pred_dt}")
     ep = ekf_params if ekf_params is not None else ekf_lib.EKFParams()
 
-    act = _HCAct(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt), float(default_dt))
+    act = _HCAct(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt), float(default_dt),
+                 bool(share_prediction))
     init_state = _HCInit(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt))
 
     return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="hc")
@@ -176,6 +191,7 @@ class _HCAct:
     pred_steps: int
     pred_dt: float
     default_dt: float
+    share_prediction: bool = False
 
     def __call__(self, params, state, obs, key):
         del params, key
@@ -185,7 +201,10 @@ class _HCAct:
         e = ekf_lib.ekf_step(state.ekf, obs.person_xy, dt, self.ep, obs.person_heading)
         g = _hc_goal(e, self.distance, self.horizon)
         pred = ekf_lib.predict_ahead(e, self.pred_steps, self.pred_dt)[:, :2]
-        return world_goal_to_action(g, obs), HCState(ekf=e, t_prev=t, pred=pred, goal=g)
+        action = world_goal_to_action(g, obs)
+        if self.share_prediction:
+            action = GoalAction(action=action, person_pred=pred)
+        return action, HCState(ekf=e, t_prev=t, pred=pred, goal=g)
 
 
 def get_policy(name_or_policy, **kwargs) -> Policy:

@@ -8,12 +8,14 @@ forms and :func:`shard` places a batch of episodes over all devices
 
 Each control step (``config.dt`` = 0.2 s, 5 Hz):
 
-1. the action becomes a velocity command: in goal mode the goal (5 m times
-   the action, in the observed person frame) goes through the trajectory
-   optimiser (:func:`jaxfollow.follow.planner.plan_step`, warm-started from
-   the plan in the state) — or a cheap pursuit controller with
-   ``goal_controller="pursuit"``; in velocity mode the action is scaled to
-   the robot's limits;
+1. the action becomes a velocity command (:mod:`jaxfollow.follow.controller`,
+   the goal-mode layer): in goal mode the goal (5 m times the action, in the
+   observed person frame) goes through the trajectory optimiser
+   (:func:`jaxfollow.follow.planner.plan_step`, warm-started from the plan in
+   the state, with the policy's person prediction when its action is a
+   :class:`~jaxfollow.follow.actions.GoalAction`) — or a cheap pursuit
+   controller with ``goal_controller="pursuit"``; in velocity mode the action
+   is scaled to the robot's limits;
 2. the robot integrates it (:func:`jaxfollow.follow.robot.robot_step`);
 3. the person moves to the next row of the scenario's table;
 4. reward, termination (§3.2.2.2) and metrics come from the true states;
@@ -33,13 +35,13 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxfollow.follow import humans, reward as reward_lib
-from jaxfollow.follow.actions import GOAL_SCALE, action_to_world_goal, velocity_action_to_cmd
-from jaxfollow.follow.fastmath import arctan2, sincos
+from jaxfollow.follow import controller, humans, reward as reward_lib
+from jaxfollow.follow.actions import GOAL_SCALE, GoalAction, split_action  # noqa: F401
+from jaxfollow.follow.controller import pursuit_command  # noqa: F401  (public name of the world)
 from jaxfollow.follow.obs import (
     HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
 )
-from jaxfollow.follow.geometry import wrap_angle
+from jaxfollow.follow.geometry import wrap_angle  # noqa: F401  (world.wrap_angle)
 from jaxfollow.follow.robot import RobotParams, RobotState, robot_init, robot_step
 from jaxfollow.follow.scenarios import Scenario
 
@@ -259,22 +261,6 @@ def _measure(key, robot: RobotState, person, config: EnvConfig):
     return jnp.concatenate([r, person]).astype(jnp.float32)
 
 
-def pursuit_command(robot_pose, goal, robot: RobotParams, k_v: float = 1.0, k_w: float = 2.0):
-    """Proportional controller to a goal ``(3,)``: ``(v, w)`` ``(2,)`` (no obstacle avoidance)."""
-    dx, dy = goal[0] - robot_pose[0], goal[1] - robot_pose[1]
-    dist = jnp.sqrt(dx * dx + dy * dy)
-    err = wrap_angle(arctan2(dy, dx) - robot_pose[2])
-    # near the goal, turn to its heading instead
-    err = jnp.where(dist < 0.2, wrap_angle(goal[2] - robot_pose[2]), err)
-    v = jnp.clip(k_v * dist * sincos(err)[1], robot.min_v, robot.max_v)
-    w = jnp.clip(k_w * err, -robot.max_w, robot.max_w)
-    return jnp.stack([v, w])
-
-
-def _uses_planner(config: EnvConfig) -> bool:
-    return config.action == "goal" and config.goal_controller == "planner"
-
-
 # ----------------------------------------------------------------------------- reset / step
 
 def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
@@ -287,13 +273,7 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
     t = jnp.zeros((), jnp.int32)
     obs = _observation(hist, robot, scenario, t, config)
-    if _uses_planner(config):
-        from jaxfollow.follow import planner as planner_lib
-
-        goal = action_to_world_goal(jnp.array([config.target_distance / config.goal_scale, 0.0]), obs, config.goal_scale)
-        plan = planner_lib.plan_init(obs.robot_pose, goal, config.planner_params(), person_xy=obs.person_xy)
-    else:
-        plan = ()
+    plan = controller.init_plan(obs, config)
     metrics = _metrics(robot.pose, person0, config, t, scenario.length, jnp.zeros(2, jnp.float32))
     return WorldState(
         robot=robot, plan=plan, scenario=scenario, t=t, hist=hist, key=key, obs=obs,
@@ -302,35 +282,28 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
 
 
 def command(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None):
-    """The velocity command ``(2,)`` for ``action`` and the new plan (goal mode).
+    """The velocity command ``(2,)`` for ``action`` ``(2,)`` and the new plan: :func:`jaxfollow.follow.controller.command`.
 
     ``person_pred``: optional ``(H, 2)`` predicted person positions (world, m)
-    at ``k * ref_dt`` s ahead, ``k = 1..H`` (e.g. the HC policy's EKF
-    prediction, ``HCState.pred``), handed to the trajectory optimiser instead
-    of its constant-velocity prediction; ignored outside goal/planner mode.
+    at ``k * ref_dt`` s ahead, ``k = 1..H``, for the trajectory optimiser
+    instead of its constant-velocity prediction; ignored outside goal/planner mode.
     """
-    obs = state.obs
-    if config.action == "velocity":
-        return velocity_action_to_cmd(action, config.robot.max_v, config.robot.max_w), state.plan
-    goal = action_to_world_goal(action, obs, config.goal_scale)
-    if config.goal_controller == "pursuit":
-        return pursuit_command(obs.robot_pose, goal, config.robot), state.plan
-    from jaxfollow.follow import planner as planner_lib
-
-    pv = state.hist[0, 8]
-    ps, pc = sincos(obs.person_heading)
-    person_vel = pv * jnp.stack([pc, ps])
-    return planner_lib.plan_step(
-        state.plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, config.planner_params(),
-        person_pred=person_pred,
-    )
+    return controller.command(state.plan, state.obs, state.hist[0, 8], action, config, person_pred)
 
 
-def step(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None) -> WorldState:
-    """One control step (single episode). ``action`` ``(2,)`` in [-1, 1] (goal or velocity, see config).
+def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> WorldState:
+    """One control step (single episode).
 
-    ``person_pred``: optional ``(H, 2)`` person prediction for the optimiser (see :func:`command`).
+    Args:
+      state: the current :class:`WorldState`.
+      action: ``(2,)`` in [-1, 1] (goal or velocity, ``config.action``), or a
+        :class:`~jaxfollow.follow.actions.GoalAction` whose ``person_pred``
+        the optimiser uses (the policy protocol, ``follow.policies``).
+      config: the :class:`EnvConfig`.
+      person_pred: optional ``(H, 2)`` person prediction for the optimiser
+        (:func:`command`); not together with a ``GoalAction`` that has one.
     """
+    action, person_pred = split_action(action, person_pred)
     cmd, plan = command(state, action, config, person_pred)
     if config.noisy_obs or config.noisy_robot:
         # = jax.random.split(state.key, 3), computing only the keys that are used (obs.split_key)
@@ -386,8 +359,8 @@ def reset_batch(keys: jax.Array, scenarios: Scenario, config: EnvConfig) -> Worl
     return jax.vmap(lambda k, s: reset(k, s, config))(keys, scenarios)
 
 
-def step_batch(state: WorldState, actions: jax.Array, config: EnvConfig, person_pred=None) -> WorldState:
-    """vmapped :func:`step`: ``actions`` ``(B, 2)``; ``person_pred`` ``(B, H, 2)`` or None."""
+def step_batch(state: WorldState, actions, config: EnvConfig, person_pred=None) -> WorldState:
+    """vmapped :func:`step`: ``actions`` ``(B, 2)`` (or a batched ``GoalAction``); ``person_pred`` ``(B, H, 2)`` or None."""
     if person_pred is None:
         return jax.vmap(lambda s, a: step(s, a, config))(state, actions)
     return jax.vmap(lambda s, a, pp: step(s, a, config, pp))(state, actions, person_pred)
