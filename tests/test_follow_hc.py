@@ -57,12 +57,15 @@ def test_hc_through_the_env_equals_evaluate(suite, hc_eval):
             st, ps = carry
             a, ps = jax.vmap(lambda s, o: pol.act(None, s, o, None))(ps, st.pipeline_state.obs)
             st = jax.vmap(env.step)(st, a)
-            return (st, ps), (st.pipeline_state.robot.pose, st.done, st.metrics["collision"])
+            ws = st.pipeline_state
+            return (st, ps), (ws.robot.pose, ws.plan.poses[:, 0], ws.done, st.metrics["collision"])
 
         return jax.lax.scan(body, (st, ps), None, length=STEPS)[1]
 
-    poses, done, coll = run(keys, batch)
-    poses = np.swapaxes(np.asarray(poses), 0, 1)  # (B, STEPS, 3)
+    poses, band_start, done, coll = run(keys, batch)
+    poses, band_start = np.swapaxes(np.asarray(poses), 0, 1), np.swapaxes(np.asarray(band_start), 0, 1)  # (B, STEPS, 3)
     assert float(np.asarray(coll).max()) == 0.0
+    # the optimiser ran every step: its band starts at the (observed) robot pose the step began from
+    np.testing.assert_allclose(band_start[:, 1:, :2], poses[:, :-1, :2], atol=1e-5)
     for i, k in enumerate(SETTINGS):
         np.testing.assert_allclose(poses[i], rolls[k]["robot"][0, 1:, :3], atol=1e-3)
