@@ -279,7 +279,9 @@ class NormStats:
     Computed on training windows only (the published code's fault of using
     the test set too is not copied; prediction notes).  Pose stats are per
     48-D coordinate, trajectory stats per axis; both pool past and future
-    frames.  Saved as a small JSON file beside a model checkpoint.
+    frames.  A run saves them inside its preprocessor
+    (:class:`jaxfollow.models.preprocess.Preprocessor`, ``preprocess.json``);
+    ``norm_stats.json`` is the file of older runs.
     """
 
     pose_mean: jax.Array  # (16, 3)

@@ -1,5 +1,10 @@
 """Motion predictors behind one training seam (:mod:`jaxfollow.models.task`).
 
+The seam is :class:`Task` (its own optimisers, its select metric, its
+inference item and sampling ``infer``); :class:`Preprocessor`
+(:mod:`jaxfollow.models.preprocess`) is the world <-> model-frame map that
+training and :func:`jaxfollow.predict` share.
+
 ``build_task(config)`` picks the model family by ``config["model"]["name"]``:
 
 * ``"stpotr"`` — :class:`jaxfollow.models.stpotr.STPOTRTask` (thesis §2.3).
@@ -11,7 +16,8 @@ from __future__ import annotations
 
 from typing import Callable
 
-from jaxfollow.models.task import Task, TrainState
+from jaxfollow.models.preprocess import Preprocessor
+from jaxfollow.models.task import Task, TrainState, check_n_samples, select_metric
 
 
 def _stpotr(config: dict) -> Task:
@@ -40,4 +46,4 @@ def build_task(config: dict) -> Task:
     return TASKS[name](config)
 
 
-__all__ = ["build_task", "TASKS", "Task", "TrainState"]
+__all__ = ["build_task", "TASKS", "Task", "TrainState", "Preprocessor", "select_metric", "check_n_samples"]
