@@ -4,7 +4,7 @@ PYTHON ?= python3
 VENV := .venv
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench clean-venv
+.PHONY: demo test bench latency clean-venv
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,9 @@ test: $(STAMP)   ## the test suite (what CI runs)
 bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
 	$(VENV)/bin/pip install --quiet -e '.[dev,bench]'
 	$(VENV)/bin/python -m benchmarks.world_throughput
+
+latency: $(STAMP)  ## latency suite (issue 14): inference, planner, EKF, control step, training speed -> runs/latency/
+	$(VENV)/bin/python -m benchmarks.latency $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

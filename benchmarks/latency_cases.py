@@ -1,0 +1,330 @@
+"""The cases of the latency suite (:mod:`benchmarks.latency`): what is timed and how.
+
+Every case function returns :class:`benchmarks.harness.Result` rows; the
+suite adds the ratios (budget, thesis, bound, plain baseline) afterwards.
+Timing (:func:`measure`): for a jitted function, the ahead-of-time compile
+(``compile_s``), the first call of the compiled executable
+(``first_call_s``), then :func:`benchmarks.harness.time_fn` on that
+executable with a repeat count that fits ``budget_s`` (between
+``min_repeats`` and ``max_repeats``).  For a plain Python callable (``predict``
+end to end) ``compile_s`` is ``None`` and the first call includes whatever it
+compiles.
+
+Cases:
+
+* :func:`model_rows` — a motion model from ``jaxfollow.load_predictor(config=...,
+  random_init=True, seed=0)``: ``<model>.predict`` (``Predictor.predict``:
+  numpy world history ``(B, 5, 17, 3)`` m in, ``Prediction`` out) and
+  ``<model>.core`` (the Task's ``infer`` jitted alone on normalised
+  model-frame inputs, ``n_samples`` samples); with ``plain.forward`` of the
+  same size (:mod:`benchmarks.plain_flax`).  A model the registry
+  (``jaxfollow.models.build_task``) does not know gives a ``missing`` row.
+* :func:`planner_rows` — ``follow.planner.plan_step`` (one robot) and
+  ``plan_step_batch``.
+* :func:`ekf_rows` — ``follow.ekf.ekf_step`` (one person; vmapped for a batch).
+* :func:`control_rows` — one follow-ahead control step: observation ->
+  prediction -> goal -> optimiser -> command.  ``control.hc``: the HC policy's
+  ``act`` (EKF prediction and goal) and the world's goal-mode
+  ``follow.world.command`` (trajectory optimiser with the EKF prediction as
+  ``person_pred``), jitted as one function.  ``control.<model>``:
+  ``Predictor.predict`` on the person's joint history, its hip trajectory at
+  the planner's ``ref_dt`` as ``person_pred``, then the same jitted step.
+* :func:`train_rows` — STPOTR through ``jaxfollow.training.train`` (samples/s
+  of the loop, from its ``metrics.csv`` after the first, compiling, log
+  interval and from ``TrainResult.samples_per_s``) and the plain Flax/optax
+  step (:func:`benchmarks.plain_flax.train_step`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tempfile
+import time
+from typing import Any, Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from benchmarks import harness, plain_flax
+
+#: Samples per second of the predicted trajectory (``data.windows``: 10 Hz).
+PRED_HZ = 10.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Effort:
+    """How hard each case is timed: ``budget_s`` of timed calls per case, clamped to ``[min_repeats, max_repeats]``,
+    after ``warmup`` untimed calls (fewer, at least one, when ``warmup`` calls would take over a quarter of ``budget_s``)."""
+
+    budget_s: float = 2.0
+    min_repeats: int = 5
+    max_repeats: int = 200
+    warmup: int = 3
+
+    def __post_init__(self):
+        if not (self.budget_s > 0 and 1 <= self.min_repeats <= self.max_repeats and self.warmup >= 0):
+            raise ValueError(f"Effort: need budget_s > 0, 1 <= min_repeats <= max_repeats, warmup >= 0; got {self}")
+
+
+def _flops(exe) -> float | None:
+    """XLA's flop count of a compiled executable (``None`` when it gives none)."""
+    try:
+        ca = exe.cost_analysis()
+    except Exception:  # noqa: BLE001 - some backends do not implement it
+        return None
+    if isinstance(ca, (list, tuple)):
+        ca = ca[0] if ca else {}
+    f = (ca or {}).get("flops")
+    return float(f) if f is not None and f >= 0 else None
+
+
+def measure(fn: Callable, *args, effort: Effort = Effort()) -> tuple[harness.Timing, Any, float | None]:
+    """Time ``fn(*args)`` (module docstring); returns ``(timing, executable, flops per call or None)``."""
+    compile_s, exe, flops = None, fn, None
+    if hasattr(fn, "lower"):
+        t0 = time.perf_counter()
+        exe = fn.lower(*args).compile()
+        compile_s = time.perf_counter() - t0
+        flops = _flops(exe)
+    t0 = time.perf_counter()
+    jax.block_until_ready(exe(*args))
+    first = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    jax.block_until_ready(exe(*args))
+    est = max(time.perf_counter() - t0, 1e-7)
+    repeats = int(min(max(effort.budget_s / est, effort.min_repeats), effort.max_repeats))
+    warmup = min(effort.warmup, max(1, int(effort.budget_s / (4 * est))))  # slow calls (large batches): fewer warm-ups
+    t = harness.time_fn(exe, *args, warmup=warmup, repeats=repeats)
+    return dataclasses.replace(t, compile_s=compile_s, first_call_s=first), exe, flops
+
+
+def tree_bytes(tree: Any) -> int:
+    """Bytes of the arrays in a pytree."""
+    return int(sum(np.asarray(x).nbytes if not hasattr(x, "nbytes") else x.nbytes for x in jax.tree_util.tree_leaves(tree)))
+
+
+def tree_size(tree: Any) -> int:
+    """Scalars in a pytree."""
+    return int(sum(np.size(x) for x in jax.tree_util.tree_leaves(tree)))
+
+
+# ----------------------------------------------------------------------------- motion models
+
+def model_config(spec: dict) -> tuple[dict | None, str | None]:
+    """``(config, None)`` for a model the registry builds, else ``(None, why it is missing)``.
+
+    ``spec``: ``{"model": registry name, "config": shipped config file name}``.
+    The config is the shipped file when it exists, else ``{"model": {"name": ...}}``
+    with the defaults; the model is missing when ``jaxfollow.models.build_task``
+    raises ``ValueError`` for it.
+    """
+    from jaxfollow.configs import config_path
+    from jaxfollow.models import build_task
+    from jaxfollow.training.config import load_config, with_defaults
+
+    try:
+        cfg = load_config(config_path(spec["config"]))
+    except ValueError:
+        cfg = with_defaults({"model": {"name": spec["model"]}})
+    try:
+        build_task(cfg)
+    except ValueError as e:
+        return None, f"models.build_task: {e}"
+    return cfg, None
+
+
+def load(cfg: dict):
+    """``jaxfollow.load_predictor(config=cfg, random_init=True, seed=0)``."""
+    import jaxfollow
+
+    return jaxfollow.load_predictor(config=cfg, random_init=True, seed=0)
+
+
+def core_fn(predictor, n_samples: int):
+    """``(jitted (variables, traj_past, pose_past) -> (traj, pose), variables)``: the Task's inference alone."""
+    task, key = predictor.task, jax.random.PRNGKey(0)
+    if hasattr(task, "infer"):
+        return jax.jit(lambda v, t, p: task.infer(v, t, p, key, n_samples)), predictor.variables
+    variables = {"params": predictor.params, "batch_stats": predictor.batch_stats}
+    return jax.jit(lambda v, t, p: task.predict(v["params"], v["batch_stats"], t, p)), variables
+
+
+def history(batch: int, past: int, seed: int = 0) -> np.ndarray:
+    """A random world joint history ``(B, past, 17, 3)`` m (1 m scale: plausible bone lengths for ``check_history``)."""
+    return np.random.default_rng(seed).normal(0.0, 0.3, (batch, past, 17, 3)).astype(np.float32) + np.float32(1.0)
+
+
+def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) -> tuple[list[harness.Result], Any]:
+    """Rows ``<label>.predict``, ``<label>.core`` and ``plain.forward`` per batch, or one ``<label>.core`` ``missing`` row.
+
+    Returns the rows and the predictor (``None`` when missing), for :func:`control_rows`.
+    """
+    base = {"model": label, "group": label, "n_samples": int(spec.get("n_samples", 1))}
+    cfg, why = (predictor.config, None) if predictor is not None else model_config(spec)
+    if cfg is None:
+        return [harness.Result(f"{label}.core", {**base, "batch": 1, "status": "missing"}, {"reason": why})], None
+    pred = load(cfg) if predictor is None else predictor
+    core, variables = core_fn(pred, base["n_samples"])
+    n_params, w_bytes = tree_size(pred.params), tree_bytes(variables)
+    pcfg = plain_flax.PlainConfig.from_config(cfg) if cfg["model"].get("name") == "stpotr" else None
+    plain_params = plain_flax.init(pcfg, jax.random.PRNGKey(0)) if pcfg else None
+    plain_fwd = plain_flax.forward(pcfg) if pcfg else None
+    rows = []
+    for b in batches:
+        common = {**base, "batch": int(b), "status": "ok"}
+        traj, pose = plain_flax.example_inputs(plain_flax.PlainConfig(past=pred.past_len), b)
+        t, _, flops = measure(core, variables, traj, pose, effort=effort)
+        info = {"params_count": n_params, "weight_bytes": w_bytes, "flops": flops}  # predict runs the same model
+        rows.append(harness.Result(f"{label}.core", dict(common), dict(info), t))
+        t, _, _ = measure(pred.predict, history(b, pred.past_len), effort=effort)
+        rows.append(harness.Result(f"{label}.predict", dict(common), dict(info), t))
+        if plain_fwd is not None:
+            t, _, flops = measure(plain_fwd, plain_params, traj, pose, effort=effort)
+            rows.append(harness.Result("plain.forward", {**common, "model": f"plain({label})"},
+                                       {"params_count": plain_flax.param_count(plain_params),
+                                        "weight_bytes": tree_bytes(plain_params), "flops": flops}, t))
+    return rows, pred
+
+
+# ----------------------------------------------------------------------------- follow-ahead pieces
+
+def planner_rows(batches, effort: Effort) -> list[harness.Result]:
+    """``planner.plan_step`` (batch 1) and ``planner.plan_step_batch`` (each batch) on random problems."""
+    from benchmarks.planner_speed import problems
+    from jaxfollow.follow.planner import PlannerParams, plan_init_batch, plan_step, plan_step_batch
+
+    p = PlannerParams()
+    info = {"group": "planner", "status": "ok", "n_poses": p.n_poses, "iterations": p.iterations}
+    rows = []
+    pose, vel, goal, person, pvel = problems(1)
+    plan = jax.tree_util.tree_map(lambda a: a[0], plan_init_batch(pose, goal, p, person_xy=person))
+    one = jax.jit(lambda pl, *a: plan_step(pl, *a, p))
+    t, _, _ = measure(one, plan, pose[0], vel[0], goal[0], person[0], pvel[0], effort=effort)
+    rows.append(harness.Result("planner.plan_step", {**info, "batch": 1}, {}, t))
+    many = jax.jit(lambda pl, *a: plan_step_batch(pl, *a, p))
+    for b in batches:
+        pose, vel, goal, person, pvel = problems(b)
+        plan = plan_init_batch(pose, goal, p, person_xy=person)
+        t, _, _ = measure(many, plan, pose, vel, goal, person, pvel, effort=effort)
+        rows.append(harness.Result("planner.plan_step_batch", {**info, "batch": int(b)}, {}, t))
+    return rows
+
+
+def ekf_rows(batches, effort: Effort) -> list[harness.Result]:
+    """``ekf.ekf_step`` (predict + position and heading update, dt = 0.2 s); vmapped for a batch."""
+    from jaxfollow.follow import ekf
+
+    ep = ekf.EKFParams()
+    rows = []
+    for b in batches:
+        k1, k2 = jax.random.split(jax.random.PRNGKey(b))
+        xy = jax.random.normal(k1, (b, 2), jnp.float32)
+        head = jax.random.uniform(k2, (b,), jnp.float32, -3.0, 3.0)
+        state = jax.vmap(lambda p, h: ekf.ekf_init(p, h, ep))(xy, head)
+        z = xy + 0.05
+        if b == 1:
+            fn = jax.jit(lambda s, z, h: ekf.ekf_step(s, z, 0.2, ep, h))
+            args = (jax.tree_util.tree_map(lambda a: a[0], state), z[0], head[0])
+        else:
+            fn = jax.jit(jax.vmap(lambda s, z, h: ekf.ekf_step(s, z, 0.2, ep, h)))
+            args = (state, z, head)
+        t, _, _ = measure(fn, *args, effort=effort)
+        rows.append(harness.Result("ekf.ekf_step", {"group": "ekf", "status": "ok", "batch": int(b)}, {}, t))
+    return rows
+
+
+def _control_setup(b: int):
+    """World states (goal mode, trajectory optimiser), HC policy states and the jitted step for ``b`` episodes."""
+    from jaxfollow.follow import world
+    from jaxfollow.follow.policies import hc_policy
+
+    cfg = world.EnvConfig(action="goal", goal_controller="planner")
+    policy = hc_policy()
+    keys = jax.random.split(jax.random.PRNGKey(1), 2 * b)
+    sc = jax.vmap(lambda k: world.sample_scenario(k, cfg))(keys[:b])
+    ws = world.reset_batch(keys[b:], sc, cfg)
+    ps = jax.vmap(lambda k, o: policy.init_state(k, o))(keys[:b], ws.obs)
+
+    def step(ws, ps, key, person_pred=None):
+        action, ps = policy.act(policy.params, ps, ws.obs, key)
+        cmd, plan = world.command(ws, action, cfg, ps.pred if person_pred is None else person_pred)
+        return cmd, plan, ps
+
+    return cfg, ws, ps, step
+
+
+def control_rows(batches, effort: Effort, predictors: dict | None = None) -> list[harness.Result]:
+    """``control.hc`` per batch and ``control.<model>`` at batch 1 for each ``predictors`` entry (module docstring)."""
+    rows = []
+    key = jax.random.PRNGKey(2)
+    for b in batches:
+        cfg, ws, ps, step = _control_setup(b)
+        one = b == 1
+        sel = (lambda a: a[0]) if one else (lambda a: a)
+        ws1, ps1 = jax.tree_util.tree_map(sel, ws), jax.tree_util.tree_map(sel, ps)
+        fn = jax.jit(step) if one else jax.jit(jax.vmap(step, in_axes=(0, 0, None)))
+        t, _, _ = measure(fn, ws1, ps1, key, effort=effort)
+        rows.append(harness.Result("control.hc", {"group": "control", "model": "ekf", "status": "ok", "batch": int(b)}, {}, t))
+    cfg, ws, ps, step = _control_setup(1)
+    ws1, ps1 = jax.tree_util.tree_map(lambda a: a[0], ws), jax.tree_util.tree_map(lambda a: a[0], ps)
+    stride = max(1, int(round(cfg.planner_params().ref_dt * PRED_HZ)))
+    fn = jax.jit(step)
+    for label, pred in (predictors or {}).items():
+        h = history(1, pred.past_len)
+
+        def full(h, ws=ws1, ps=ps1, pred=pred):
+            traj = pred.predict(h).trajectory[0]  # (F, 3) world m, 0.1 s apart
+            person_pred = jnp.asarray(traj[stride - 1::stride, :2])
+            return fn(ws, ps, key, person_pred)
+
+        t, _, _ = measure(full, h, effort=effort)
+        rows.append(harness.Result(f"control.{label}", {"group": "control", "model": label, "status": "ok", "batch": 1}, {}, t))
+    return rows
+
+
+# ----------------------------------------------------------------------------- training
+
+def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, effort: Effort) -> list[harness.Result]:
+    """``train.<label>`` through ``jaxfollow.training.train`` and ``train.plain`` (the plain Flax/optax step), batch ``batch``.
+
+    The loop runs ``steps`` steps on synthetic clips without validation, logging
+    every ``log_every`` steps; ``samples_per_s`` is the mean of the logged
+    ``samples_per_s`` after the first log (which includes the compile), and
+    ``loop_samples_per_s`` the loop's own figure (first step excluded,
+    the final checkpoint included).
+    """
+    from jaxfollow import data, training
+    from jaxfollow.training.logging import CSV_NAME, read_metrics_csv
+
+    if steps < 2 * log_every:
+        raise ValueError(f"train_rows: steps ({steps}) must be >= 2 * log_every ({log_every}) for a log after the compile")
+    big = 10 ** 9
+    warm = min(int(cfg["optim"].get("warmup_steps", 0)), steps // 2)  # a short run: the schedule's shape costs nothing
+    run_cfg = {**cfg, "train": {**cfg["train"], "batch_size": int(batch), "steps": int(steps), "log_every": int(log_every),
+                                "eval_every": big, "checkpoint_every": big},
+               "optim": {**cfg["optim"], "warmup_steps": warm}}
+    clips = data.synthetic(n_clips=4, seconds=20.0, seed=0)
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res = training.train(run_cfg, clips, [], tmp, steps=steps, progress=False)
+        wall = time.perf_counter() - t0
+        logged = [r for r in read_metrics_csv(f"{tmp}/{CSV_NAME}") if r["split"] == "train" and r["metric"] == "samples_per_s"]
+    steady = [r["value"] for r in sorted(logged, key=lambda r: r["step"])[1:]]
+    common = {"group": "train", "batch": int(batch), "status": "ok"}
+    rows = [harness.Result(f"train.{label}", {**common, "model": label, "steps": int(steps)},
+                           {"samples_per_s": float(np.mean(steady)) if steady else None,
+                            "loop_samples_per_s": res.samples_per_s, "run_wall_s": wall})]
+    pcfg = plain_flax.PlainConfig.from_config(cfg)
+    step, tx = plain_flax.train_step(pcfg)
+    params = plain_flax.init(pcfg, jax.random.PRNGKey(0))
+    opt = tx.init(params)
+    traj, pose = plain_flax.example_inputs(pcfg, batch)
+    ft, fp = jnp.repeat(traj[:, -1:], pcfg.future, 1), jnp.repeat(pose[:, -1:], pcfg.future, 1)
+    t, _, _ = measure(step, params, opt, traj, pose, ft, fp, effort=effort)
+    rows.append(harness.Result("train.plain", {**common, "model": f"plain({label})"}, {"samples_per_s": batch / t.p50_s}, t))
+    return rows
+
+
+__all__ = ["Effort", "measure", "tree_bytes", "tree_size", "model_config", "load", "core_fn", "history", "model_rows",
+           "planner_rows", "ekf_rows", "control_rows", "train_rows", "PRED_HZ"]

@@ -1,0 +1,121 @@
+"""The latency suite (benchmarks.latency): its rows, ratios, missing models and outputs; the plain Flax baseline's size."""
+
+from __future__ import annotations
+
+import sys
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+from benchmarks import harness, latency, latency_cases, machine_limits, plain_flax
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    """One --quick run on the small STPOTR config and the two unimplemented models."""
+    out = tmp_path_factory.mktemp("latency")
+    pyplot_before = "matplotlib.pyplot" in sys.modules
+    latency.main(["--quick", "--only", "stpotr_small", "--only", "dmmgan", "--only", "hiponly", "--out", str(out)])
+    doc, results = harness.read_json(out / "latency.json")
+    return out, doc, results, pyplot_before
+
+
+def _rows(results, name):
+    return {r.params["batch"]: r for r in results if r.name == name}
+
+
+def test_quick_run_rows_and_outputs(quick_run):
+    out, doc, results, pyplot_before = quick_run
+    assert doc["benchmark"] == "latency" and doc["settings"]["quick"] is True
+    batches = latency.settings(True)["batches"]
+    for name in ("stpotr_small.core", "stpotr_small.predict", "plain.forward"):
+        rows = _rows(results, name)
+        assert sorted(rows) == batches, name
+        for r in rows.values():
+            t = r.timing
+            assert r.params["status"] == "ok"
+            assert 0 < t.p50_s <= t.p90_s <= t.p99_s <= t.max_s
+            assert t.first_call_s > 0
+        if name != "stpotr_small.predict":  # jitted: compiled ahead of time
+            assert all(r.timing.compile_s > 0 for r in rows.values())
+    assert {r.name for r in results} >= {"bandwidth", "matmul"}
+    md = (out / "latency.md").read_text()
+    assert "stpotr_small.core" in md and "dmmgan is missing" in md and "| missing |" in md
+    assert (out / "latency.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    if not pyplot_before:
+        assert "matplotlib.pyplot" not in sys.modules
+
+
+def test_quick_run_ratios(quick_run):
+    _, doc, results, _ = quick_run
+    read = max(r.metrics["gb_per_s"] for r in results if r.name == "bandwidth" and r.params["op"] == "read")
+    limits = [r for r in results if r.name in ("bandwidth", "matmul")]
+    plain = _rows(results, "plain.forward")
+    for name in ("stpotr_small.core", "stpotr_small.predict"):
+        for b, r in _rows(results, name).items():
+            m, t = r.metrics, r.timing
+            assert m["budget_frac"] == pytest.approx(t.p99_s / 0.100)
+            assert m["thesis_ms"] == 25.0 and m["vs_thesis"] == pytest.approx(t.p50_s * 1e3 / 25.0)
+            assert m["x_plain"] == pytest.approx(t.p50_s / plain[b].timing.p50_s)
+            mem = m["weight_bytes"] / (read * 1e9)
+            comp = m["flops"] / machine_limits.flops_at(limits, 20 * b)
+            assert m["bound_ms"] == pytest.approx(1e3 * max(mem, comp))
+            assert m["bound_kind"] == ("memory" if mem > comp else "compute")
+            assert m["x_bound"] == pytest.approx(t.p50_s / max(mem, comp))
+    assert doc["summary"]["param_counts"]["stpotr_small"] == _rows(results, "stpotr_small.core")[1].metrics["params_count"]
+
+
+def test_quick_run_missing_models(quick_run):
+    _, doc, results, _ = quick_run
+    assert doc["summary"]["missing"] == ["dmmgan", "hiponly"]
+    for model, thesis in (("dmmgan", 100.0), ("hiponly", 18.0)):
+        (r,) = [r for r in results if r.params.get("model") == model]
+        assert r.params["status"] == "missing" and r.timing is None
+        assert model in r.metrics["reason"] and r.metrics["thesis_ms"] == thesis
+
+
+def test_missing_is_decided_by_the_registry(monkeypatch):
+    """A model the registry knows is no longer missing (nothing hard-coded)."""
+    from jaxfollow import models
+
+    spec = latency.MODELS["dmmgan"]
+    cfg, why = latency_cases.model_config(spec)
+    assert cfg is None and "dmmgan" in why
+    monkeypatch.setitem(models.TASKS, "dmmgan", lambda config: object())
+    cfg, why = latency_cases.model_config(spec)
+    assert why is None and cfg["model"]["name"] == "dmmgan"
+
+
+def test_bound_is_the_larger_limit():
+    assert machine_limits.bound_s(1e9, 1e9, 1e10, 1e11) == (0.1, "memory")
+    assert machine_limits.bound_s(1e9, 1e11, 1e10, 1e11) == (1.0, "compute")
+    assert machine_limits.bound_s(1e9, None, 1e10, None) == (0.1, "memory")
+    assert machine_limits.bound_s(0, None, None, None) == (None, None)
+    mm = [harness.Result("matmul", {"m": m, "dtype": "float32"}, {"gflop_per_s": float(m)}) for m in (1, 20, 320)]
+    assert machine_limits.flops_at(mm, 16) == 20e9 and machine_limits.flops_at(mm, 5000) == 320e9
+
+
+def test_effort_rejects_bad_settings():
+    with pytest.raises(ValueError, match="min_repeats"):
+        latency_cases.Effort(min_repeats=5, max_repeats=2)
+    with pytest.raises(ValueError, match="unknown --only"):
+        latency.run(("stpotr_tiny",))
+
+
+def test_plain_transformer_matches_stpotr_size():
+    """Paper size: the plain baseline has STPOTR's parameter count within 5 % (shapes only, nothing allocated)."""
+    from jaxfollow.configs import config_path
+    from jaxfollow.models.stpotr import STPOTR, STPOTRConfig
+    from jaxfollow.training.config import load_config
+
+    cfg = load_config(config_path("stpotr.yaml"))
+    pc = plain_flax.PlainConfig.from_config(cfg)
+    assert (pc.d_pose, pc.d_traj, pc.layers, pc.heads, pc.ffn) == (512, 64, 4, 8, 2048)
+    traj, pose = jnp.zeros((1, 5, 3)), jnp.zeros((1, 5, 16, 3))
+    st = jax.eval_shape(lambda k: STPOTR(STPOTRConfig.from_config(cfg)).init(k, traj, pose)["params"], jax.random.PRNGKey(0))
+    pl = jax.eval_shape(lambda k: plain_flax.PlainTransformer(pc).init(k, traj, pose)["params"], jax.random.PRNGKey(0))
+    n_st, n_pl = latency_cases.tree_size(st), plain_flax.param_count(pl)
+    assert 0.95 < n_pl / n_st < 1.05, (n_pl, n_st)
+    out = jax.eval_shape(plain_flax.forward(pc), pl, traj, pose)
+    assert out[0].shape == (1, 20, 3) and out[1].shape == (1, 20, 16, 3)
