@@ -301,7 +301,7 @@ def test_normal_equations_setting():
     from jaxfollow.follow.planner import plan_init_batch, plan_step_batch
     from jaxfollow.follow.planner.solver import _uses_dense
 
-    base = dict(n_poses=5, iterations=2)
+    base = dict(n_poses=4, iterations=2, line_search=1)
     assert PlannerParams().normal_equations == "auto"
     assert _uses_dense(PlannerParams(), 1) and not _uses_dense(PlannerParams(), 4)
     assert _uses_dense(PlannerParams(normal_equations="dense"), 4)
@@ -315,9 +315,10 @@ def test_normal_equations_setting():
     plans = plan_init_batch(pose, goal, PlannerParams(**base), person_xy=person)
     run = jax.jit(plan_step_batch, static_argnames=("params",))
     out = {m: run(plans, pose, jnp.zeros((B, 2)), goal, person, pvel, params=PlannerParams(**base, normal_equations=m))
-           for m in ("dense", "structured", "auto")}
+           for m in ("dense", "structured")}
+    assert float(jnp.abs(out["dense"][0]).max()) > 0.05  # a real command
     np.testing.assert_allclose(np.asarray(out["dense"][0]), np.asarray(out["structured"][0]), atol=1e-4)
-    np.testing.assert_array_equal(np.asarray(out["auto"][0]), np.asarray(out["structured"][0]))
+    np.testing.assert_allclose(np.asarray(out["dense"][1].poses), np.asarray(out["structured"][1].poses), atol=1e-3)
     assert pl.load_planner_params(_CONFIG).normal_equations == "auto"
     assert PlannerParams.from_dict({"normal_equations": "dense"}).normal_equations == "dense"
     with pytest.raises(ValueError, match="normal_equations"):
