@@ -348,7 +348,7 @@ def test_daz_rig_maps_without_a_user_mapping(tmp_path):
     assert [m[f"right_{p}"] for p in ("hip", "knee", "foot", "shoulder", "elbow", "wrist")] == [
         "rThigh", "rShin", "rFoot", "rShldr", "rForeArm", "rHand"]
     clip = load_bvh(path)
-    assert clip.subject == "cmu_035" and clip.joints.shape == (14, 17, 3)
+    assert clip.subject == "35" and clip.joints.shape == (14, 17, 3)
     for jname, pos in _expected_standing().items():
         np.testing.assert_allclose(clip.joints[0, skeleton.joint_index(jname)], pos, atol=1e-5,
                                    err_msg=jname)
@@ -490,7 +490,7 @@ def test_shared_cmu_clip_is_a_plausible_person(stem):
     J = clip.joints
     assert J.dtype == np.float32 and J.ndim == 3 and J.shape[1:] == (17, 3)
     assert clip.fps == 10.0 and clip.num_frames >= 15
-    assert clip.subject == "cmu_" + f"{int(stem.split('_')[1]):03d}"
+    assert clip.subject == str(int(stem.split("_")[1]))
     assert clip.action == ("run" if stem == "cmu_002_03_iclone" else "walk")
     # rigid bones: every jaxfollow bone keeps its length within a centimetre
     assert skeleton.bone_lengths(J).std(axis=0).max() < 0.01

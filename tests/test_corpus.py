@@ -60,10 +60,22 @@ def test_round_trip_within_the_stated_error(tmp_path, dtype, tol):
 
 
 def test_cmu_subject():
-    assert C.cmu_subject("cmu_35_01_cgspeed") == "35"
-    assert C.cmu_subject("cmu_002_01") == "2"
-    assert C.cmu_subject("/x/cmu_16_11.bvh") == "16"
-    assert C.cmu_subject("walk_3") == "walk_3"
+    from jaxfollow.data.bvh import cmu_subject
+
+    assert cmu_subject("cmu_35_01_cgspeed") == "35"
+    assert cmu_subject("cmu_002_01") == "2"
+    assert cmu_subject("/x/cmu_16_11.bvh") == "16"
+    assert cmu_subject("walk_3") == "walk_3"
+
+
+def test_one_subject_rule_for_every_cmu_source():
+    """load_bvh, embedded_cmu and the carried corpus label a CMU subject alike, so splits by subject hold across them."""
+    from jaxfollow import data
+
+    embedded = {c.name: c.subject for c in data.embedded_cmu(["cmu_002_01_iclone", "cmu_16_11"])}
+    assert embedded == {"cmu_002_01_iclone": "2", "cmu_16_11": "16"}
+    corpus = {c.name: c.subject for c in data.real_corpus(["2", "16"])}
+    assert all(corpus[n] == s for n, s in embedded.items())
 
 
 def test_clear_errors(tmp_path):

@@ -27,8 +27,8 @@ def test_demo_config_overrides_reach_the_model_config(path):
     ctx = demo.Context(config=cfg, out=Path("/nonexistent"), progress=False)
     m = ctx.model_config()  # raises on any override that is not key.sub=value or names no known key
     assert m["data"]["oversample"] == {"cmu": 20}
-    assert m["data"]["test_clips"] == ["cmu_16_11", "cmu_005_01_iclone"]
-    assert m["data"]["val_clips"] == ["cmu_003_02_iclone"]
+    assert m["data"]["test_subjects"] == ["32", "37", "38", "45", "46", "83"]  # real people never trained on
+    assert m["data"]["val_subjects"] == ["10", "16"] and m["data"]["test_clips"] == []
     assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"
     assert m["model"]["layers"] == 2  # stpotr_small.yaml, the shipped config demo.yaml names

@@ -2,12 +2,10 @@
 # Override any key: make demo ARGS="--set stpotr.steps=300 --set data.specs=[synthetic:40,cmu]"
 out: runs/demo
 data:
-  specs: [synthetic:160, cmu]        # training.load_data specs: the embedded synthetic set and the carried CMU clips
+  specs: [synthetic:160, cmu]        # training.load_data specs: the embedded synthetic set and the carried real corpus
   set:                               # overrides of the model config's data section, shared by every stage
-    - data.synthetic_seconds=20.0
-    - data.test_clips=[cmu_16_11, cmu_005_01_iclone]   # CMU clips never trained on (two rigs)
-    - data.val_clips=[cmu_003_02_iclone]
-    - "data.oversample={cmu: 20}"        # the 5 real training clips weigh ~9 % of the windows instead of 0.5 %
+    - data.synthetic_seconds=20.0    # real test / validation subjects: data.test_subjects / val_subjects of the model config
+    - "data.oversample={cmu: 20}"
 windows:
   stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:

@@ -46,3 +46,7 @@ data:
   canonical: none          # model-frame heading: none (world axes, paper) | facing | velocity
   val_fraction: 0.1
   test_fraction: 0.2
+  # recorded sources (cmu = the carried real corpus, bvh:DIR) are split by subject: these never train;
+  # test: 4 straight walks, 2 turns, 3 start/stops and a run, 20 % of the corpus seconds
+  test_subjects: ["32", "37", "38", "45", "46", "83"]
+  val_subjects: ["10", "16"]

@@ -19,7 +19,7 @@ from jaxfollow.data.clip import TARGET_FPS, MotionClip, resample, validate_joint
 # the function whatever is imported later.
 from jaxfollow.data.synthetic import synthetic
 from jaxfollow.data.h36m import H36M_TEST_SUBJECTS, H36M_TRAIN_SUBJECTS, load_h36m
-from jaxfollow.data.bvh import bvh_info, embedded_cmu, embedded_cmu_names, load_bvh, load_bvh_folder
+from jaxfollow.data.bvh import bvh_info, cmu_subject, embedded_cmu, embedded_cmu_names, load_bvh, load_bvh_folder
 from jaxfollow.data.corpus import (
     CMU_LICENCE,
     MOTION_KINDS,
@@ -35,6 +35,7 @@ from jaxfollow.data.windows import (
     WindowIterator,
     augment,
     from_model_frame,
+    split_by_subjects,
     split_clips,
     to_model_frame,
     windows,
@@ -44,7 +45,7 @@ __all__ = [
     "TARGET_FPS", "MotionClip", "resample", "validate_joints", "synthetic", "load_h36m",
     "H36M_TRAIN_SUBJECTS", "H36M_TEST_SUBJECTS", "load_bvh", "load_bvh_folder", "bvh_info",
     "embedded_cmu", "embedded_cmu_names", "windows", "to_model_frame", "from_model_frame",
-    "augment", "split_clips", "NormStats", "WindowBatch", "WindowIterator",
+    "augment", "split_clips", "split_by_subjects", "NormStats", "WindowBatch", "WindowIterator",
     "real_corpus", "build_corpus", "save_corpus", "load_corpus", "motion_kind", "MOTION_KINDS",
-    "CMU_LICENCE",
+    "CMU_LICENCE", "cmu_subject",
 ]

@@ -24,7 +24,7 @@ class MotionClip:
       joints: ``(T, 17, 3)`` float32, metres, z-up world frame.
       fps: frames per second (10.0 after loading).
       name: clip name (file stem, or ``subject/action``).
-      subject: who moved (``"S9"``, ``"cmu_16"``, ``"synthetic_3"``, ...).
+      subject: who moved (``"S9"``, ``"16"`` for CMU subject 16, ``"synthetic_3"``, ...).
       action: what they did, when known (``"Walking 1"``, ``"walk"``, ...).
     """
 

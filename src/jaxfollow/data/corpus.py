@@ -56,7 +56,7 @@ class Corpus:
 
     Attributes:
       clips: the clips, joints ``(T, 17, 3)`` float32 metres z-up at 10 Hz,
-        ``subject`` set (:func:`cmu_subject`).
+        ``subject`` set (:func:`~jaxfollow.data.bvh.cmu_subject`).
       rigs: per clip, the source rig (:func:`jaxfollow.data.bvh.rig_name`).
       licences: per clip, the licence string.
       meta: ``dtype``, ``fps``, ``max_error_m``, ``mean_error_m`` (see the module docstring).
@@ -74,13 +74,6 @@ class Corpus:
              "seconds": c.seconds, "kind": motion_kind(c)}
             for c, r, lic in zip(self.clips, self.rigs, self.licences)
         ]
-
-
-def cmu_subject(stem: str) -> str:
-    """CMU subject number from a file name: ``"cmu_35_01_cgspeed"`` -> ``"35"``,
-    ``"cmu_002_01"`` -> ``"2"``; a name without it -> the name itself."""
-    trial = cmu_trial(Path(stem).name)
-    return str(trial[0]) if trial else Path(stem).name
 
 
 def _quantise(joints: np.ndarray, dtype: str) -> tuple[np.ndarray, np.ndarray]:
@@ -124,8 +117,7 @@ def build_corpus(
         raise ValueError("build_corpus: no BVH files given")
     clips, rigs, licences = [], [], []
     for k, path in enumerate(paths):
-        clip = load_bvh(path, **load_kwargs)
-        clip = clip.replace(subject=cmu_subject(clip.name))
+        clip = load_bvh(path, **load_kwargs)  # subject: bvh.cmu_subject of the file name
         clips.append(clip)
         rigs.append(bvh_info(path, **{a: load_kwargs[a] for a in ("mapping", "up_axis", "units")
                                       if a in load_kwargs})["rig"])

@@ -407,6 +407,42 @@ def split_clips(
     return train, val, test
 
 
+
+def split_by_subjects(
+    clips: Sequence[MotionClip],
+    test_subjects: Sequence[str],
+    val_subjects: Sequence[str] = (),
+    source: str = "the data",
+) -> tuple[list[MotionClip], list[MotionClip], list[MotionClip]]:
+    """Split clips into train / validation / test by named subjects (``clip.subject``).
+
+    Every clip of a subject in ``test_subjects`` goes to test, of one in
+    ``val_subjects`` to validation, all others to train, so no subject is in
+    two splits.  Subjects are compared as text (``32`` and ``"32"`` alike).
+
+    Raises:
+      ValueError: a subject named in both lists, a named subject with no clip
+        in ``clips`` (the message names ``source`` and the subjects it has),
+        or no training subject left.
+    """
+    test_s = [str(s) for s in test_subjects]
+    val_s = [str(s) for s in val_subjects]
+    both = sorted(set(test_s) & set(val_s))
+    if both:
+        raise ValueError(f"subjects {both} are named for both test and validation")
+    clips = list(clips)
+    have = {c.subject for c in clips}
+    missing = [s for s in test_s + val_s if s not in have]
+    if missing:
+        known = sorted(have, key=lambda x: (len(x), x))
+        raise ValueError(f"named subjects {missing} are not in {source}; its subjects: {known}")
+    test = [c for c in clips if c.subject in test_s]
+    val = [c for c in clips if c.subject in val_s]
+    train = [c for c in clips if c.subject not in test_s and c.subject not in val_s]
+    if not train:
+        raise ValueError(f"no training subject left in {source} after holding out {test_s + val_s}")
+    return train, val, test
+
 class WindowIterator:
     """Shuffled minibatches of world-frame windows, numpy in memory -> device.
 

@@ -64,6 +64,8 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "split_seed": 0,
         "test_clips": [],  # clip names held out for test (overrides the random split of their source)
         "val_clips": [],  # clip names held out for validation
+        "test_subjects": [],  # subjects of the recorded sources (cmu, bvh) held out for test (a split by subject)
+        "val_subjects": [],  # subjects of the recorded sources held out for validation
         "synthetic_seed": 0,
         "synthetic_clips": 32,
         "synthetic_seconds": 20.0,

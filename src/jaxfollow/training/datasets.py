@@ -4,7 +4,8 @@ Specs (combine with commas or repeat the flag)::
 
     synthetic            the embedded procedural generator, data.synthetic_clips clips
     synthetic:N          N synthetic clips
-    cmu                  the CMU clips the project carries (data.embedded_cmu)
+    cmu                  the real motion corpus the project carries (data.real_corpus: 44 CMU
+                         clips, 19 subjects, 260 s)
     paths                the procedural body walking along the ETH/UCY pedestrian tracks the
                          project carries (real turns, stops and speed changes; pieces of
                          data.path_seconds, default 6 s; data.synthetic_seed)
@@ -13,11 +14,16 @@ Specs (combine with commas or repeat the flag)::
                          (thesis §2.3.2.1); validation clips are drawn from the train subjects
     bvh:DIR              every BVH file in DIR
 
-Sources other than H36M are split with :func:`jaxfollow.data.split_clips`
-(``data.val_fraction``, ``data.test_fraction``, ``data.split_by``,
-``data.split_seed``) — or, for a source holding clips named in
-``data.test_clips`` / ``data.val_clips``, by those names — per source, so that a test split is the same whatever
-other sources are combined with it.  ``data.oversample`` (``{kind: k}``)
+Recorded sources (``cmu``, ``bvh:DIR``) are split by the subjects the config
+names, ``data.test_subjects`` / ``data.val_subjects``
+(:func:`jaxfollow.data.split_by_subjects`: no subject in two splits; a named
+subject missing from the source is an error), when it names any.  Otherwise
+a source holding clips named in ``data.test_clips`` / ``data.val_clips`` is
+split by those names, and any other source (H36M aside) with
+:func:`jaxfollow.data.split_clips` (``data.val_fraction``,
+``data.test_fraction``, ``data.split_by``, ``data.split_seed``).  Splits are
+per source, so that a test split is the same whatever other sources are
+combined with it.  ``data.oversample`` (``{kind: k}``)
 repeats a source's training clips k times, so a small real set is not
 drowned by a large synthetic one; ``data.time_scales`` (``{kind: [s, ...]}``)
 replaces a source's training clips by copies replayed ``s`` times as fast
@@ -41,6 +47,8 @@ from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIter
 from jaxfollow.models.preprocess import Preprocessor
 
 KINDS = ("synthetic", "cmu", "h36m", "bvh", "paths")
+#: Sources of recorded people, split by ``data.test_subjects`` / ``data.val_subjects`` when the config names any.
+RECORDED = ("cmu", "bvh")
 
 
 def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]:
@@ -116,15 +124,26 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
     elif kind == "paths":
         clips = _path_clips(int(arg) if arg else None, data_cfg)
     elif kind == "cmu":
-        clips = jdata.embedded_cmu()
+        clips = jdata.real_corpus()
     else:  # bvh
         clips = jdata.load_bvh_folder(arg)
     clips = list(clips)
+    name = kind + (f":{arg}" if arg else "")
     if not clips:
-        raise ValueError(f"data source {kind}{':' + arg if arg else ''} yielded no clips")
+        raise ValueError(f"data source {name} yielded no clips")
+    test_s, val_s = list(data_cfg.get("test_subjects") or ()), list(data_cfg.get("val_subjects") or ())
     named_test = set(data_cfg.get("test_clips") or ())
     named_val = set(data_cfg.get("val_clips") or ())
-    if any(c.name in named_test | named_val for c in clips):
+    named = any(c.name in named_test | named_val for c in clips)
+    if kind in RECORDED and (test_s or val_s):
+        if named:
+            raise ValueError(f"data source {name}: the config names held-out clips (data.test_clips / val_clips) "
+                             "and subjects (data.test_subjects / val_subjects); name either clips or subjects")
+        try:
+            return jdata.split_by_subjects(clips, test_s, val_s, source=f"data source {name}")
+        except ValueError as e:
+            raise ValueError(f"{e} (data.test_subjects / data.val_subjects; set them to [] for a random split)") from None
+    if named:
         # the config names the held-out recordings of this source
         test = [c for c in clips if c.name in named_test]
         val = [c for c in clips if c.name in named_val and c.name not in named_test]

@@ -33,11 +33,11 @@ from jaxfollow.data.bvh.convert import (
     detect_units,
     detect_up_axis,
 )
-from jaxfollow.data.bvh.load import bvh_info, embedded_cmu, embedded_cmu_names, load_bvh, load_bvh_folder
+from jaxfollow.data.bvh.load import bvh_info, cmu_subject, embedded_cmu, embedded_cmu_names, load_bvh, load_bvh_folder
 
 __all__ = [
     "BvhSkeleton", "parse_bvh", "forward_kinematics", "HEAD_TO_LEG", "JOINT_ALIASES", "RIG_SIGNATURES",
     "JointMap", "map_joints", "normalize_joint_name", "rig_name", "ANKLE_HEIGHT_M", "UNIT_SCALES",
     "body_height", "bvh_to_clip", "convert_bvh", "detect_units", "detect_up_axis", "bvh_info",
-    "embedded_cmu", "embedded_cmu_names", "load_bvh", "load_bvh_folder",
+    "cmu_subject", "embedded_cmu", "embedded_cmu_names", "load_bvh", "load_bvh_folder",
 ]

@@ -32,11 +32,20 @@ def cmu_trial(stem: str) -> tuple[int, int] | None:
     return (int(m.group(1)), int(m.group(2))) if m else None
 
 
+def cmu_subject(stem: str) -> str:
+    """The subject label of a clip from its file name, the one rule of every
+    loader: the CMU subject number as text, ``"cmu_35_01_cgspeed"`` -> ``"35"``,
+    ``"cmu_002_01"`` -> ``"2"``; a name that is not ``cmu_<subject>_<trial>...``
+    -> the name itself (without folders)."""
+    trial = cmu_trial(Path(stem).name)
+    return str(trial[0]) if trial else Path(stem).name
+
+
 def _subject_action(stem: str) -> tuple[str, str]:
-    """``"cmu_002_01_iclone"`` -> (``"cmu_002"``, ``"walk"``); others -> (stem, keyword or "")."""
+    """``"cmu_002_01_iclone"`` -> (``"2"``, ``"walk"``); others -> (stem, keyword or "")."""
     trial = cmu_trial(stem)
     if trial:
-        return f"cmu_{trial[0]:03d}", _CMU_ACTIONS.get(trial, "")
+        return cmu_subject(stem), _CMU_ACTIONS.get(trial, "")
     low = stem.lower()
     return stem, next((w for w in _ACTION_WORDS if w in low), "")
 
@@ -75,8 +84,9 @@ def load_bvh(
         from head-above-feet when None.  Output is always z-up, right-handed.
       units: ``"m"``, ``"cm"``, ``"mm"``, ``"inch_cmu"`` or metres per unit;
         detected from the body height when None.
-      name, subject, action: clip labels; default from the file name (CMU
-        ``cmu_<subject>_<trial>`` files get ``"cmu_002"`` and the known action).
+      name, subject, action: clip labels; default from the file name
+        (:func:`cmu_subject`: CMU ``cmu_<subject>_<trial>`` files get the
+        subject number, ``"2"``, and the known action).
       min_frames: raise when fewer frames than this remain at ``fps``
         (``25`` = one 5+20 prediction window).
       ground: vertical placement.  ``"auto"`` (default) keeps the file's
