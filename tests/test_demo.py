@@ -68,8 +68,8 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     assert demo.stage_stpotr(ctx)["steps"] == 2000
     assert calls["train"] == ({"fake": "model config"}, ["t1", "t2"], ["v1"], tmp_path / "stpotr", 2000, False)
 
-    def evaluate_checkpoints(checkpoints, specs, out, stride):
-        calls["motion"] = (checkpoints, specs, out, stride)
+    def evaluate_checkpoints(checkpoints, specs, out, stride, kind_fn):
+        calls["motion"] = (checkpoints, specs, out, stride, kind_fn)
         out.mkdir(parents=True, exist_ok=True)
         (out / "motion_table.md").write_text("# table\n")
         return {"sets": {"cmu": {"windows": 3}}}
@@ -80,7 +80,11 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     (tmp_path / "stpotr" / "config.yaml").parent.mkdir(parents=True)
     (tmp_path / "stpotr" / "config.yaml").write_text("{}")
     assert demo.stage_motion_eval(ctx) == {"sets": {"cmu": {"windows": 3}}}
-    assert calls["motion"] == ([(str(tmp_path / "stpotr"), "STPOTR")], ["synthetic:160", "cmu"], tmp_path / "motion_eval", 1)
+    from jaxfollow.data import motion_kind
+
+    # per source and per motion kind (the real source's table then names its test subjects)
+    assert calls["motion"] == ([(str(tmp_path / "stpotr"), "STPOTR")], ["synthetic:160", "cmu"], tmp_path / "motion_eval", 1,
+                               motion_kind)
     assert ctx.load_json("motion_eval.json") == {"sets": {"cmu": {"windows": 3}}}
 
     from jaxfollow.eval import follow

@@ -105,7 +105,7 @@ def _log(msg: str) -> None:
 
 
 def stage_data(ctx: Context) -> dict:
-    """Build the synthetic dataset, load the CMU clips, print statistics, draw skeletons."""
+    """Build the synthetic dataset, load the real corpus, print statistics, draw skeletons."""
     from jaxfollow import skeleton, viz
     from jaxfollow.data.windows import count_windows
 
@@ -157,7 +157,7 @@ def stage_data(ctx: Context) -> dict:
 
 
 def stage_baselines(ctx: Context) -> dict:
-    """Zero- and constant-velocity baselines on the synthetic test split and the held-out CMU clips."""
+    """Zero- and constant-velocity baselines on the synthetic test split and the real test subjects."""
     from jaxfollow import metrics, viz
     from jaxfollow.models.baselines import constant_velocity, zero_velocity
 
@@ -204,7 +204,11 @@ def stage_stpotr(ctx: Context) -> dict:
 
 
 def stage_motion_eval(ctx: Context) -> dict:
-    """STPOTR against zero/constant velocity on every test split -> ``motion_eval/``."""
+    """STPOTR against zero/constant velocity on every test split, per source and per motion kind -> ``motion_eval/``.
+
+    The real source's table names its test subjects (``data.test_subjects``).
+    """
+    from jaxfollow.data import motion_kind
     from jaxfollow.eval.motion import evaluate_checkpoints
 
     ck = ctx.out / "stpotr"
@@ -212,7 +216,7 @@ def stage_motion_eval(ctx: Context) -> dict:
         raise RuntimeError(f"no trained STPOTR in {ck}: run the stpotr stage first")
     out = ctx.out / "motion_eval"
     result = evaluate_checkpoints([(str(ck), "STPOTR")], list(ctx.config["data"]["specs"]), out,
-                                  stride=int(ctx.config["windows"]["stride"]))
+                                  stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind)
     if not result["sets"]:
         raise RuntimeError("motion evaluation found no test windows")
     _log((out / "motion_table.md").read_text())
@@ -239,7 +243,8 @@ def stage_report(ctx: Context) -> dict:
     lines = ["# jaxfollow demo report", "", f"Config: `{ctx.config.get('_source', 'configs/demo.yaml')}`", ""]
     data_res = ctx.load_json("data.json")
     if data_res:
-        lines += ["## Data", "", "Embedded synthetic motion (procedural, `jaxfollow.data.synthetic`) and the CMU clips the project carries.", ""]
+        lines += ["## Data", "", "Embedded synthetic motion (procedural, `jaxfollow.data.synthetic`) and the real "
+                  "motion corpus the project carries (CMU motion capture, `jaxfollow.data.real_corpus`), split by subject.", ""]
         lines += [markdown_table(data_res["rows"], DATA_COLUMNS), ""]
         lines += ["![skeletons](figures/skeletons.png)", "", "![hip paths](figures/hip_paths.png)", ""]
     base = ctx.load_json("baselines.json")
@@ -267,9 +272,9 @@ def stage_report(ctx: Context) -> dict:
 
 STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "data": (stage_data, "dataset statistics -> results/data.json, figures/skeletons.png, figures/hip_paths.png"),
-    "baselines": (stage_baselines, "zero/constant velocity on synthetic test + CMU test -> results/baselines.json"),
+    "baselines": (stage_baselines, "zero/constant velocity on synthetic test + real test subjects -> results/baselines.json"),
     "stpotr": (stage_stpotr, "train STPOTR (small config) -> stpotr/ (checkpoints, norm stats, logs)"),
-    "motion_eval": (stage_motion_eval, "STPOTR vs baselines -> motion_eval/ (tables, figures)"),
+    "motion_eval": (stage_motion_eval, "STPOTR vs baselines per source and motion kind -> motion_eval/ (tables, figures)"),
     "follow": (stage_follow, "HC + heuristic on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
     "report": (stage_report, "everything above -> report.md"),
 }
