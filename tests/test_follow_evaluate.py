@@ -83,7 +83,7 @@ def test_named_policies_resolve():
 
 
 def test_plot_rollouts_writes_png(tmp_path):
-    from jaxfollow.viz_follow import plot_rollouts
+    from jaxfollow.viz.follow import plot_rollouts
 
     pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros((), jnp.int32))
     _, rolls = evaluation.evaluate(pol, {"a": _straight((1.5, 0.0)), "b": _straight((1.5, 90.0))}, n_episodes=1,

@@ -145,7 +145,7 @@ def _run(person, start, steps, limits, obs_out):
 # this world written here.
 
 # the polynomial coefficients of jaxfollow.follow.fastmath (sin, cos, atan)
-_S, _C, _A = fastmath._S, fastmath._C, fastmath._A
+_S, _C, _A = fastmath.SIN_COEFFS, fastmath.COS_COEFFS, fastmath.ATAN_COEFFS
 
 
 def _floorf(x):

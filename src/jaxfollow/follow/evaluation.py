@@ -29,6 +29,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxfollow.eval.tables import markdown_table, plus_minus, section
 from jaxfollow.follow import scenarios as scenarios_lib
 from jaxfollow.follow import reward as reward_lib
 from jaxfollow.follow import world
@@ -307,14 +308,20 @@ def evaluate(
 
 
 def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
-    """A markdown table of :func:`evaluate` results (Table 3.1 style plus the extra metrics)."""
-    lines = [f"### {title}", ""] if title else []
-    lines.append("| setting | distance (m) | angle (deg) | reward | in band | collisions | lost | min dist (m) | jerk (m/s³) |")
-    lines.append("|---|---|---|---|---|---|---|---|---|")
-    for k, m in results.items():
-        lines.append(
-            f"| {k} | {m['distance_mean']:.2f} ± {m['distance_std']:.2f} | {m['angle_mean']:.1f} ± {m['angle_std']:.1f} "
-            f"| {m['reward']:.2f} | {m['in_band']:.2f} | {m['collisions']:.2f} | {m['lost']:.2f} "
-            f"| {m['min_distance']:.2f} | {m['jerk']:.2f} |"
-        )
-    return "\n".join(lines) + "\n"
+    """A markdown table of :func:`evaluate` results (Table 3.1 style plus the extra metrics).
+
+    Written by :func:`jaxfollow.eval.tables.markdown_table`; with ``title`` the table sits under a ``###`` heading.
+    """
+    rows = [
+        {"setting": k, "distance (m)": plus_minus(m["distance_mean"], m["distance_std"]),
+         "angle (deg)": plus_minus(m["angle_mean"], m["angle_std"], ".1f"), "reward": m["reward"],
+         "in band": m["in_band"], "collisions": m["collisions"], "lost": m["lost"],
+         "min dist (m)": m["min_distance"], "jerk (m/s³)": m["jerk"]}
+        for k, m in results.items()
+    ]
+    table = markdown_table(rows, _MD_COLUMNS, formats={c: ".2f" for c in _MD_COLUMNS[3:]})
+    return section(title, table) if title else table + "\n"
+
+
+_MD_COLUMNS = ["setting", "distance (m)", "angle (deg)", "reward", "in band", "collisions", "lost", "min dist (m)",
+               "jerk (m/s³)"]

@@ -100,8 +100,7 @@ def push_history(hist: jax.Array, row: jax.Array) -> jax.Array:
 # ----------------------------------------------------------------------------- noise draws
 #
 # jax.random's threefry on CPU is lowered as a rolled 5-iteration loop, which
-# XLA cannot fuse with anything around it; per control step that loop was most
-# of the world's cost with observation noise.  The helpers below compute the
+# XLA cannot fuse with anything around it.  The helpers below compute the
 # *same* numbers as ``jax.random.split`` / ``jax.random.normal`` (threefry-2x32,
 # the partitionable counter layout that jax uses by default) as plain unrolled
 # uint32 arithmetic, and only for the entries that are needed; with any other
