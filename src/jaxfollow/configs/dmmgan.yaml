@@ -1,0 +1,61 @@
+# DMMGAN at thesis size (§2.2; sizes the thesis leaves open are our choices).
+# Variants by model.name: dmmgan | mmgan (no similarity loss) | hiponly (hip
+# module without the predicted-pose input).  Train on Human3.6M (S1 S5 S6 S7 S8).
+model:
+  name: dmmgan
+  n_samples: 10          # N generators (thesis N = 10)
+  d_model: 256           # pose encoder width
+  layers: 4
+  heads: 8
+  ffn: 1024
+  dropout: 0.1
+  norm: pre
+  latent: 256            # l_E
+  z_dim: 64              # one prior z_n = f(l_E)_n
+  gru_hidden: 256        # pose generator GRUs
+  hip_d: 64              # sigma, the hip module's encoder width
+  hip_layers: 2
+  hip_heads: 4
+  hip_ffn: 256
+  hip_gru_hidden: 128
+  hip_detach_pose: true  # hip losses do not reach the pose module through its samples
+  critic_d: 128
+  critic_layers: 2
+  critic_heads: 4
+  critic_ffn: 512
+  critic_steps: 5        # critic updates per generator update
+  critic_optim: {lr: 1.0e-4, b1: 0.5, b2: 0.9, weight_decay: 0.0, warmup_steps: 0, clip_norm: null, schedule: constant}
+  tf_prob: 0.5           # teacher forcing: probability that a step feeds the ground truth
+  adv_weight: 0.1        # generator adversarial loss (eq. 2.4)
+  gp_weight: 10.0        # lambda of eq. 2.3
+  best_weight: 1.0       # eq. 2.5
+  tf_weight: 1.0
+  sim_weight: 0.01       # eqs. 2.8-2.11
+  sim_steps: 20000       # M: similarity loss only for the first M steps
+  sim_threshold: 0.5     # epsilon of eq. 2.11 (normalised units, summed over frames)
+  joint_weight: 0.1      # eqs. 2.12-2.14
+  traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
+optim:
+  lr: 1.0e-4
+  weight_decay: 1.0e-5
+  b1: 0.9
+  b2: 0.999
+  warmup_steps: 1000
+  clip_norm: 1.0
+train:
+  batch_size: 16
+  steps: 50000
+  eval_every: 1000
+  checkpoint_every: 1000
+  keep: 3
+  input_noise_std: 0.0
+  seed: 0
+  augment: {yaw: true, mirror: true}
+data:
+  past: 5
+  future: 20
+  stride: 1
+  reference: last
+  canonical: none
+  val_fraction: 0.1
+  test_fraction: 0.2

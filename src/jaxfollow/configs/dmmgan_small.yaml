@@ -1,0 +1,60 @@
+# DMMGAN, small: the architecture of configs/dmmgan.yaml at CPU size, for tests and the demo.
+# Variants by model.name: dmmgan | mmgan (no similarity loss) | hiponly.
+model:
+  name: dmmgan
+  n_samples: 10          # N generators (thesis N = 10)
+  d_model: 32
+  layers: 1
+  heads: 2
+  ffn: 64
+  dropout: 0.0            # paper size 0.1; without dropout the CPU step compiles much faster
+  norm: pre
+  latent: 32
+  z_dim: 8
+  gru_hidden: 32
+  hip_d: 8
+  hip_layers: 1
+  hip_heads: 2
+  hip_ffn: 16
+  hip_gru_hidden: 32
+  hip_detach_pose: true  # hip losses do not reach the pose module through its samples
+  critic_d: 16
+  critic_layers: 1
+  critic_heads: 2
+  critic_ffn: 32
+  critic_steps: 2
+  critic_optim: {lr: 1.0e-3, b1: 0.5, b2: 0.9, weight_decay: 0.0, warmup_steps: 0, clip_norm: null, schedule: constant}
+  tf_prob: 0.5           # teacher forcing: probability that a step feeds the ground truth
+  adv_weight: 0.1        # generator adversarial loss (eq. 2.4)
+  gp_weight: 10.0        # lambda of eq. 2.3
+  best_weight: 1.0       # eq. 2.5
+  tf_weight: 1.0
+  sim_weight: 0.01       # eqs. 2.8-2.11
+  sim_steps: 1000
+  sim_threshold: 0.5     # epsilon of eq. 2.11 (normalised units, summed over frames)
+  joint_weight: 0.1      # eqs. 2.12-2.14
+  traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
+optim:
+  lr: 1.0e-3
+  weight_decay: 1.0e-5
+  b1: 0.9
+  b2: 0.999
+  warmup_steps: 100
+  clip_norm: 1.0
+train:
+  batch_size: 32
+  steps: 2000
+  eval_every: 250
+  checkpoint_every: 500
+  keep: 3
+  input_noise_std: 0.0
+  seed: 0
+  augment: {yaw: true, mirror: true}
+data:
+  past: 5
+  future: 20
+  stride: 2
+  reference: last
+  canonical: none
+  val_fraction: 0.1
+  test_fraction: 0.2
