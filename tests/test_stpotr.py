@@ -374,12 +374,18 @@ def test_velocity_residual_zero_head_is_constant_velocity():
         STPOTRConfig.from_config(tiny_config(traj_residual="quadratic"))
 
 
-@pytest.mark.parametrize("kind,gate", [("mean_velocity", False), ("mixed_velocity", False), ("mixed_velocity", True)])
-def test_ground_velocity_residuals_with_zero_head(kind, gate):
-    """mean_velocity / mixed_velocity (at its initial uniform mix, with or without the
-    zero-initialised per-window gate): with a zero trajectory head the hip moves on at the
-    average ground-plane velocity, its height held."""
-    t = build_task(tiny_config(traj_residual=kind, traj_mix_gate=gate))
+def test_retired_option_left_at_its_default_still_loads():
+    """Configs of older runs hold model.traj_mix_gate: false (the option has left the code): they load; true is an error."""
+    assert STPOTRConfig.from_config(tiny_config(traj_mix_gate=False)) == STPOTRConfig.from_config(tiny_config())
+    with pytest.raises(ValueError, match="traj_mix_gate=True is no longer supported"):
+        STPOTRConfig.from_config(tiny_config(traj_mix_gate=True))
+
+
+@pytest.mark.parametrize("kind", ["mean_velocity", "mixed_velocity"])
+def test_ground_velocity_residuals_with_zero_head(kind):
+    """mean_velocity / mixed_velocity (at its initial uniform mix): with a zero trajectory
+    head the hip moves on at the average ground-plane velocity, its height held."""
+    t = build_task(tiny_config(traj_residual=kind))
     batch = random_batch(jax.random.PRNGKey(8), 3)
     st = t.init(jax.random.PRNGKey(0), batch)
     params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
@@ -390,7 +396,6 @@ def test_ground_velocity_residuals_with_zero_head(kind, gate):
     else:
         vel = np.mean([(h[:, -1] - h[:, -1 - k]) / k for k in range(1, P)], axis=0)
         assert st.params["traj_velocity_mix"].shape == (P - 1,)
-        assert ("traj_mix_gate" in st.params) == gate
     vel[:, 2] = 0.0
     want = h[:, -1][:, None] + np.arange(1, F + 1)[None, :, None] * vel[:, None]
     np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)

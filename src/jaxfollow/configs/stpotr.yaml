@@ -17,7 +17,6 @@ model:
   decoder_ffn_residual: false   # published decoder returns the FFN output without residual
   query_embedding: repeat        # the 20 query copies go through the embedding (published)
   traj_residual: last         # published: trajectory offsets from the last observed hip
-  traj_mix_gate: false        # only with traj_residual: mixed_velocity
   pose_weight: 1.0
   traj_weight: 1.0
 optim:

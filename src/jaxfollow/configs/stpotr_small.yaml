@@ -18,7 +18,6 @@ model:
   decoder_ffn_residual: false
   query_embedding: broadcast   # embed the last frame once (paper: repeat); ~5x cheaper training step
   traj_residual: mixed_velocity  # offsets from constant velocity at a learned mix of 1-4 frame ground velocities (paper: last); see README
-  traj_mix_gate: false         # per-window mix from a linear gate on the observed hips; tried: CMU val traj 0.230/0.251 vs 0.217/0.235 without (2 seeds)
   pose_weight: 1.0
   traj_weight: 2.0            # paper 1.0; weighs the hip path up in a short run
 optim:

@@ -68,6 +68,10 @@ QUERY_EMBEDDING = ("repeat", "broadcast")
 TRAJ_RESIDUAL = ("last", "velocity", "mean_velocity", "mixed_velocity")
 
 
+#: Options that left the code, with the value older configs may still hold (dropped on reading).
+RETIRED_OPTIONS: dict[str, object] = {"traj_mix_gate": False}
+
+
 @dataclasses.dataclass(frozen=True)
 class STPOTRConfig:
     """STPOTR hyper-parameters (defaults = paper size, thesis §2.3.2.3).
@@ -97,7 +101,6 @@ class STPOTRConfig:
     # velocity over the observed frames, height held) | mixed_velocity (a learned
     # mix of the ground-plane velocities over 1..P-1 frames, height held)
     traj_residual: str = "last"
-    traj_mix_gate: bool = False  # mixed_velocity: mix weights per window from the observed hips (a linear gate)
     pose_weight: float = 1.0
     traj_weight: float = 1.0
     past: int = PAST
@@ -126,7 +129,7 @@ class STPOTRConfig:
             raise ValueError(f"model.traj_residual must be one of {TRAJ_RESIDUAL}, got {self.traj_residual!r}")
         if self.shared_attention not in SHARED_ATTENTION:
             raise ValueError(f"model.shared_attention must be one of {SHARED_ATTENTION}, got {self.shared_attention!r}")
-        for name in ("end_attention", "decoder_ffn_residual", "traj_mix_gate"):
+        for name in ("end_attention", "decoder_ffn_residual"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"model.{name} must be true or false, got {getattr(self, name)!r}")
         if self.pose_weight < 0 or self.traj_weight < 0:
@@ -139,6 +142,12 @@ class STPOTRConfig:
             raise ValueError("config must be a dict with a 'model' section")
         model = dict(config["model"] or {})
         model.pop("name", None)
+        for name, default in RETIRED_OPTIONS.items():
+            if name in model:
+                if model[name] != default:
+                    raise ValueError(f"model.{name}={model[name]!r} is no longer supported (removed; "
+                                     f"see docs/experiments.md); drop it or set it to {default!r}")
+                del model[name]  # configs of older runs that left it at its default still load
         data = config.get("data") or {}
         fields = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(model) - fields)
@@ -257,13 +266,9 @@ class STPOTR(nn.Module):
             # ones average out the gait's sway; training picks the balance.
             p = traj_past.shape[1]
             logits = self.param("traj_velocity_mix", nn.initializers.zeros, (max(p - 1, 1),), jnp.float32)
-            if c.traj_mix_gate:
-                # per window: the observed hips shift the mix (zero-initialised, so training starts at the global mix)
-                logits = logits + nn.Dense(max(p - 1, 1), kernel_init=nn.initializers.zeros, name="traj_mix_gate")(
-                    traj_past.reshape(b, -1).astype(jnp.float32))
             w = jax.nn.softmax(logits, axis=-1).astype(traj_past.dtype)
             lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
-            mix = jnp.einsum("bk,kbd->bd" if c.traj_mix_gate else "k,kbd->bd", w, jnp.stack(lags))
+            mix = jnp.einsum("k,kbd->bd", w, jnp.stack(lags))
             vel = mix * ground
             traj_ref = traj_ref + steps * vel[:, None]
         traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
