@@ -55,7 +55,8 @@ PRED_HZ = 10.0
 @dataclasses.dataclass(frozen=True)
 class Effort:
     """How hard each case is timed: ``budget_s`` of timed calls per case, clamped to ``[min_repeats, max_repeats]``,
-    after ``warmup`` untimed calls (fewer, at least one, when ``warmup`` calls would take over a quarter of ``budget_s``)."""
+    after ``warmup`` untimed calls (fewer, down to none, when they would take over a quarter of ``budget_s``; the
+    call that estimates the repeat count is always a warm one)."""
 
     budget_s: float = 2.0
     min_repeats: int = 5
@@ -94,7 +95,7 @@ def measure(fn: Callable, *args, effort: Effort = Effort()) -> tuple[harness.Tim
     jax.block_until_ready(exe(*args))
     est = max(time.perf_counter() - t0, 1e-7)
     repeats = int(min(max(effort.budget_s / est, effort.min_repeats), effort.max_repeats))
-    warmup = min(effort.warmup, max(1, int(effort.budget_s / (4 * est))))  # slow calls (large batches): fewer warm-ups
+    warmup = min(effort.warmup, int(effort.budget_s / (4 * est)))  # slow calls (large batches): fewer warm-ups
     t = harness.time_fn(exe, *args, warmup=warmup, repeats=repeats)
     return dataclasses.replace(t, compile_s=compile_s, first_call_s=first), exe, flops
 
