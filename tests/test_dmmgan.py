@@ -170,6 +170,23 @@ def test_sample_metrics_on_hand_made_samples():
     assert float(m["ade_n"]) == pytest.approx(float(m["ade_pose_n"] + m["ade_traj_n"]))
 
 
+def test_similarity_loss_only_for_the_first_m_steps(model):
+    task, state, batch = model
+    c = task.model_config
+    step = jax.jit(task.train_step)
+
+    def sim_part(at):
+        _, m = step(state.replace(step=jnp.asarray(at, jnp.int32)), batch, jax.random.PRNGKey(0))
+        rest = (c.adv_weight * m["adversarial"] + c.best_weight * m["best"] + c.tf_weight * m["teacher_forcing"]
+                + c.joint_weight * m["joint"])
+        return float(m["loss"] - rest), float(c.sim_weight * m["similarity"])
+
+    early, sim = sim_part(c.sim_steps - 1)
+    assert sim != 0 and early == pytest.approx(sim, rel=1e-3, abs=1e-6)  # L_sim counts before step M
+    late, sim = sim_part(c.sim_steps)
+    assert sim != 0 and late == pytest.approx(0.0, abs=1e-5)  # ... and not from step M on
+
+
 # ----------------------------------------------------------------------------- training
 
 
