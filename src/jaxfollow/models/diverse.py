@@ -21,12 +21,40 @@ units the caller passes (the Tasks pass normalised model-frame units).
 
 from __future__ import annotations
 
-from typing import Callable
+import dataclasses
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
 
 from jaxfollow import metrics, skeleton
+
+
+def model_options(cls: Any, config: dict, family: str, name_field: str | None = None) -> Any:
+    """A model-config dataclass ``cls`` from a full config dict.
+
+    Fields come from the ``model`` section (its ``name`` goes to field
+    ``name_field``, or is dropped) and ``data.past``/``data.future``.
+
+    Raises:
+      ValueError: no ``model`` section, or an option ``cls`` does not have (naming the known ones).
+    """
+    if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
+        raise ValueError("config must be a dict with a 'model' section")
+    model = dict(config["model"])
+    name = model.pop("name", None)
+    if name_field is not None and name is not None:
+        model[name_field] = name
+    fields = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(model) - fields)
+    if unknown:
+        known = sorted(fields - {"past", "future", name_field})
+        raise ValueError(f"unknown {family} model option(s) {unknown}; known: {known}")
+    data = config.get("data") or {}
+    for k in ("past", "future"):
+        if k in data:
+            model[k] = int(data[k])
+    return cls(**model)
 
 
 def _check_samples(pose: jax.Array, name: str = "pose") -> None:
@@ -157,6 +185,7 @@ def sample_metrics(traj: jax.Array, pose: jax.Array, traj_true: jax.Array, pose_
 
 
 __all__ = [
+    "model_options",
     "sequence_distance",
     "best_index",
     "take_sample",

@@ -76,19 +76,7 @@ class DLowConfig:
     @classmethod
     def from_config(cls, config: dict) -> "DLowConfig":
         """From the full config dict (``model`` section, ``name: dlow``; ``data.past``/``data.future``)."""
-        if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
-            raise ValueError("config must be a dict with a 'model' section")
-        model = dict(config["model"])
-        model.pop("name", None)
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(model) - fields)
-        if unknown:
-            raise ValueError(f"unknown DLow model option(s) {unknown}; known: {sorted(fields - {'past', 'future'})}")
-        data = config.get("data") or {}
-        for k in ("past", "future"):
-            if k in data:
-                model[k] = int(data[k])
-        return cls(**model)
+        return diverse.model_options(cls, config, "DLow")
 
 
 def to_frames(traj: jax.Array, pose: jax.Array) -> jax.Array:

@@ -135,19 +135,7 @@ class DMMGANConfig:
     @classmethod
     def from_config(cls, config: dict) -> "DMMGANConfig":
         """From the full config dict: ``model`` (``name`` = the variant) and ``data`` (``past``, ``future``)."""
-        if not isinstance(config, dict) or not isinstance(config.get("model"), dict):
-            raise ValueError("config must be a dict with a 'model' section")
-        model = dict(config["model"])
-        model["variant"] = model.pop("name", "dmmgan")
-        fields = {f.name for f in dataclasses.fields(cls)}
-        unknown = sorted(set(model) - fields)
-        if unknown:
-            raise ValueError(f"unknown DMMGAN model option(s) {unknown}; known: {sorted(fields - {'past', 'future', 'variant'})}")
-        data = config.get("data") or {}
-        for k in ("past", "future"):
-            if k in data:
-                model[k] = int(data[k])
-        return cls(**model)
+        return diverse.model_options(cls, config, "DMMGAN", name_field="variant")
 
 
 # ----------------------------------------------------------------------------- modules
