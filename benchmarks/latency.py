@@ -54,12 +54,13 @@ BENCHMARK = "latency"
 CONTROL_BUDGET_S = 0.100
 #: Thesis Table 2.3 inference durations, ms (laptop: i9-9980HK, RTX 2080 Max-Q).
 THESIS_MS = {"stpotr": 25.0, "stpotr_small": 25.0, "dmmgan": 100.0, "hiponly": 18.0}
-#: The motion models: suite label -> registry name, shipped config, samples drawn per call.
+#: The motion models: suite label -> registry name (``model.name``), shipped config, samples drawn per call
+#: (``None``: the config's ``model.n_samples``, else 1).  HipOnly is the DMMGAN config with ``name: hiponly``.
 MODELS = {
     "stpotr": {"model": "stpotr", "config": "stpotr.yaml", "n_samples": 1},
     "stpotr_small": {"model": "stpotr", "config": "stpotr_small.yaml", "n_samples": 1},
     "dmmgan": {"model": "dmmgan", "config": "dmmgan.yaml", "n_samples": 10},
-    "hiponly": {"model": "hiponly", "config": "hiponly.yaml", "n_samples": 1},
+    "hiponly": {"model": "hiponly", "config": "dmmgan.yaml", "n_samples": None},
 }
 GROUPS = tuple(MODELS) + ("planner", "ekf", "control", "train")
 COLUMNS = (
@@ -192,7 +193,7 @@ def run(groups=GROUPS, quick: bool = False, progress=print) -> tuple[list, list,
             if pred is not None:
                 if spec["model"] == "stpotr":
                     predictors[label] = pred
-                counts[label] = cases.tree_size(pred.params)
+                counts[label] = next(r.metrics["params_count"] for r in rows if r.name == f"{label}.core")
                 counts.update({r.params["model"]: r.metrics["params_count"] for r in rows if r.name == "plain.forward"})
     if "planner" in groups:
         progress("planner")

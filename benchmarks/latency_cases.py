@@ -116,9 +116,11 @@ def model_config(spec: dict) -> tuple[dict | None, str | None]:
     """``(config, None)`` for a model the registry builds, else ``(None, why it is missing)``.
 
     ``spec``: ``{"model": registry name, "config": shipped config file name}``.
-    The config is the shipped file when it exists, else ``{"model": {"name": ...}}``
-    with the defaults; the model is missing when ``jaxfollow.models.build_task``
-    raises ``ValueError`` for it.
+    The config is the shipped file with ``model.name`` set to the registry
+    name (a variant such as HipOnly shares DMMGAN's file), or
+    ``{"model": {"name": ...}}`` with the defaults when no such file ships;
+    the model is missing when ``jaxfollow.models.build_task`` raises
+    ``ValueError`` for it.
     """
     from jaxfollow.configs import config_path
     from jaxfollow.models import build_task
@@ -126,6 +128,7 @@ def model_config(spec: dict) -> tuple[dict | None, str | None]:
 
     try:
         cfg = load_config(config_path(spec["config"]))
+        cfg = {**cfg, "model": {**cfg["model"], "name": spec["model"]}}
     except ValueError:
         cfg = with_defaults({"model": {"name": spec["model"]}})
     try:
@@ -161,13 +164,15 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
 
     Returns the rows and the predictor (``None`` when missing), for :func:`control_rows`.
     """
-    base = {"model": label, "group": label, "n_samples": int(spec.get("n_samples", 1))}
     cfg, why = (predictor.config, None) if predictor is not None else model_config(spec)
+    n = spec.get("n_samples") or int(((cfg or {}).get("model") or {}).get("n_samples", 1))
+    base = {"model": label, "group": label, "n_samples": int(n)}
     if cfg is None:
         return [harness.Result(f"{label}.core", {**base, "batch": 1, "status": "missing"}, {"reason": why})], None
     pred = load(cfg) if predictor is None else predictor
     core, variables = core_fn(pred, base["n_samples"])
-    n_params, w_bytes = tree_size(pred.params), tree_bytes(variables)
+    weights = variables.get("params", variables) if isinstance(variables, dict) else variables
+    n_params, w_bytes = tree_size(weights), tree_bytes(variables)
     pcfg = plain_flax.PlainConfig.from_config(cfg) if cfg["model"].get("name") == "stpotr" else None
     plain_params = plain_flax.init(pcfg, jax.random.PRNGKey(0)) if pcfg else None
     plain_fwd = plain_flax.forward(pcfg) if pcfg else None

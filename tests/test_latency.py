@@ -14,9 +14,14 @@ from benchmarks import harness, latency, latency_cases, machine_limits, plain_fl
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory):
     """One --quick run on the small STPOTR config and the two unimplemented models."""
+    from jaxfollow import models
+
     out = tmp_path_factory.mktemp("latency")
     pyplot_before = "matplotlib.pyplot" in sys.modules
-    latency.main(["--quick", "--only", "stpotr_small", "--only", "dmmgan", "--only", "hiponly", "--out", str(out)])
+    with pytest.MonkeyPatch.context() as mp:  # the missing-model path, whatever the registry holds by now
+        for name in ("dmmgan", "hiponly"):
+            mp.delitem(models.TASKS, name, raising=False)
+        latency.main(["--quick", "--only", "stpotr_small", "--only", "dmmgan", "--only", "hiponly", "--out", str(out)])
     doc, results = harness.read_json(out / "latency.json")
     return out, doc, results, pyplot_before
 
@@ -79,12 +84,13 @@ def test_missing_is_decided_by_the_registry(monkeypatch):
     """A model the registry knows is no longer missing (nothing hard-coded)."""
     from jaxfollow import models
 
-    spec = latency.MODELS["dmmgan"]
-    cfg, why = latency_cases.model_config(spec)
-    assert cfg is None and "dmmgan" in why
-    monkeypatch.setitem(models.TASKS, "dmmgan", lambda config: object())
-    cfg, why = latency_cases.model_config(spec)
-    assert why is None and cfg["model"]["name"] == "dmmgan"
+    for name in ("dmmgan", "hiponly"):
+        monkeypatch.delitem(models.TASKS, name, raising=False)
+        cfg, why = latency_cases.model_config(latency.MODELS[name])
+        assert cfg is None and name in why
+        monkeypatch.setitem(models.TASKS, name, lambda config: object())
+        cfg, why = latency_cases.model_config(latency.MODELS[name])
+        assert why is None and cfg["model"]["name"] == name and cfg["model"]["n_samples"] == 10  # dmmgan.yaml's N
 
 
 def test_bound_is_the_larger_limit():
