@@ -7,16 +7,18 @@ conventions, ``GoalAction``), ``controller`` (the goal-mode layer: action
 -> velocity command), ``humans`` (person motion models), ``reward``
 (reward and the in-band rule), ``world`` (pure reset/step), ``env`` (the
 brax Env; ``evaluate`` runs through it), ``scenarios``, ``evaluation``;
-the optimiser, EKF and policies are ``planner``, ``ekf`` and ``policies``.
+the optimiser, EKF and policies are ``planner``, ``ekf`` and ``policies``;
+``learned`` wraps trained actors (``jaxfollow.rl``) as policies (``load_policy``).
 """
 
 from jaxfollow.follow import actions, controller, geometry, humans, obs, reward, robot, scenarios, world
 from jaxfollow.follow.env import FollowAheadEnv
 from jaxfollow.follow.evaluation import evaluate
+from jaxfollow.follow.learned import load_policy
 from jaxfollow.follow.world import EnvConfig
 
 __all__ = [
-    "FollowAheadEnv", "EnvConfig", "evaluate", "scenarios",
+    "FollowAheadEnv", "EnvConfig", "evaluate", "load_policy", "scenarios",
     "actions", "controller", "geometry", "humans", "obs", "reward", "robot", "world", "env", "evaluation",
 ]
 

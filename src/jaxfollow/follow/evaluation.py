@@ -23,6 +23,7 @@ episode ended; angles in degrees, distances in m):
 
 from __future__ import annotations
 
+import os
 from typing import Any, Mapping, Sequence
 
 import jax
@@ -44,11 +45,18 @@ METRICS = (
 
 
 def resolve_policy(policy, share_prediction: bool = False):
-    """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``.
+    """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``,
+    or from the folder of a learned policy (``follow.load_policy``, e.g. ``runs/demo/lbgp``).
 
     ``share_prediction``: build a named policy that hands its person
     prediction to the optimiser (``ValueError`` for one that has none).
     """
+    if isinstance(policy, (str, os.PathLike)) and os.path.isdir(policy):
+        from jaxfollow.follow.learned import load_policy
+
+        if share_prediction:
+            raise ValueError(f"policy {os.fspath(policy)!r} makes no person prediction to share (only 'hc' does)")
+        return load_policy(policy)
     if isinstance(policy, str):
         try:
             from jaxfollow.follow import policies
@@ -265,8 +273,8 @@ def evaluate(
     """Evaluate ``policy`` on every setting of a suite.
 
     Args:
-      policy: ``"hc"``, ``"heuristic"`` (through ``follow.policies.get_policy``)
-        or a policy object (``act``, ``init_state``, ``params``, ``action_type``).
+      policy: ``"hc"``, ``"heuristic"`` (through ``follow.policies.get_policy``),
+        the folder of a learned policy (``follow.load_policy``) or a policy object (``act``, ``init_state``, ``params``, ``action_type``).
       suite_or_scenarios: ``"table3_1"``, ``"table3_2_4"``, a ``{name: Scenario}``
         dict, a list of scenarios or one scenario.
       n_episodes: episodes per setting (they differ by the noise keys).

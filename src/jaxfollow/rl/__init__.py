@@ -1,0 +1,15 @@
+"""Learned follow-ahead policies: D4PG (LBGP, E2E) and APG in JAX (thesis §3.2.2.3; follow-notes.md).
+
+* :mod:`jaxfollow.rl.networks` — tanh actor, categorical critic, the support.
+* :mod:`jaxfollow.rl.losses` — n-step transitions, categorical TD (rlax), DPG, soft targets.
+* :mod:`jaxfollow.rl.collect` — parallel episodes with exploration, auto-reset and the curriculum's sources.
+* :mod:`jaxfollow.rl.config` — :class:`TrainConfig` (``configs/lbgp.yaml``).
+* :mod:`jaxfollow.rl.train` — ``make_train(config)``: ``init``, ``iteration``, ``run``, ``train(key)``.
+* :mod:`jaxfollow.rl.apg` — the goal policy trained through the differentiable world (variant ``apg``).
+* :mod:`jaxfollow.rl.checkpoint` — orbax checkpoints of a run (resume), CSV logs.
+"""
+
+from jaxfollow.rl.config import TrainConfig, load_config
+from jaxfollow.rl.train import RunnerState, make_train
+
+__all__ = ["TrainConfig", "load_config", "make_train", "RunnerState"]

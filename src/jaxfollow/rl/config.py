@@ -1,0 +1,237 @@
+"""Training settings of the learned follow-ahead policies (LBGP, E2E, APG; thesis §3.2.2.3, follow-notes.md).
+
+:class:`TrainConfig` is static (frozen, hashable): ``make_train`` closes over
+it.  Build it from ``configs/lbgp.yaml`` with :func:`load_config` (``--set
+key=value`` overrides, dotted for nested keys: ``--set curriculum.mode=none``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+__all__ = ["TrainConfig", "load_config", "apply_overrides", "VARIANTS", "SOURCES"]
+
+VARIANTS = ("lbgp", "e2e", "apg")
+#: The person sources a curriculum level mixes (humans.LEVELS plus recorded ETH/UCY paths).
+SOURCES = ("straight", "circle", "curve", "path", "real")
+
+_DEFAULT_LEVELS = (
+    (1.0, 0.0, 0.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 1.0, 0.0, 0.0),
+    (1 / 6, 1 / 6, 1 / 6, 0.5, 0.0),
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """Every training setting (YAML keys of the same names).
+
+    Attributes:
+      variant: ``"lbgp"`` (goal actions through the trajectory optimiser), ``"e2e"``
+        (velocity actions) or ``"apg"`` (the goal policy trained by differentiating
+        the return through world and optimiser, :mod:`jaxfollow.rl.apg`).
+      env: :class:`~jaxfollow.follow.world.EnvConfig` fields (``action`` follows ``variant``).
+      num_envs: parallel episodes collected per iteration.
+      unroll: steps per episode and iteration.
+      iterations: collection + learning iterations of a whole run.
+      chunk: iterations per jitted chunk (checkpoints and logs between chunks).
+      updates_per_iter: learner updates per iteration.
+      batch_size: transitions per learner update.
+      n_step, gamma: n-step returns with discount ``gamma`` (bootstrap ``gamma^n``).
+      tau: soft target update rate.
+      actor_lr, critic_lr: Adam learning rates.
+      max_grad_norm: global gradient-norm clip (0: none).
+      hidden: hidden layer sizes of actor and critic.
+      layer_norm: layer-normed MLPs (acme's D4PG).
+      num_atoms: critic atoms; ``v_max``: support bound (0: the largest discounted
+        return of an episode, ``networks.support_bound``).
+      init_action: the initial actor's action (``networks.Actor.init_action``; empty: about 0
+        as in the published code).
+      noise: ``"gaussian"`` or ``"ou"``; ``sigma`` its std; ``ou_theta`` the OU mean reversion.
+      exploit_fraction: share of the parallel episodes run with the noise-free
+        policy (the thesis's exploiting agent; their returns are the learning curve).
+      buffer_size, min_replay: replay capacity and the transitions needed before learning.
+      curriculum: ``mode`` (``"schedule"``: advance after ``schedule[i]`` finished
+        episodes; ``"threshold"``: when the exploiting episodes' mean return of the
+        last iteration reaches ``thresholds[i]``; ``"none"``: the last level from the
+        start), ``levels`` (probabilities over :data:`SOURCES` per level),
+        ``real_level`` (append a level with recorded ETH/UCY paths, weight ``real_weight``).
+      real_paths: ETH/UCY text files or folders for the ``real`` source (empty: the
+        carried ``jaxfollow/assets/paths``); the tracks ``follow.evaluate``'s real-path
+        setting uses (the longest ``eval_paths_per_file`` per file) are left out.
+      apg: APG settings (``horizon`` steps per differentiated segment, ``lr``, ``num_envs``).
+      log_every: iterations between progress callbacks (``train(key, progress=...)``).
+    """
+
+    variant: str = "lbgp"
+    env: Any = None
+    num_envs: int = 128
+    unroll: int = 16
+    iterations: int = 400
+    chunk: int = 20
+    updates_per_iter: int = 8
+    batch_size: int = 256
+    n_step: int = 5
+    gamma: float = 0.99
+    tau: float = 0.005
+    actor_lr: float = 5e-4
+    critic_lr: float = 5e-4
+    max_grad_norm: float = 40.0
+    hidden: tuple = (256, 256)
+    layer_norm: bool = True
+    num_atoms: int = 51
+    v_max: float = 0.0
+    init_action: tuple = ()
+    noise: str = "gaussian"
+    sigma: float = 0.3
+    ou_theta: float = 0.15
+    exploit_fraction: float = 0.25
+    buffer_size: int = 100_000
+    min_replay: int = 2048
+    curriculum: Any = None
+    real_paths: tuple = ()
+    eval_paths_per_file: int = 2
+    apg: Any = None
+    log_every: int = 1
+
+    def __post_init__(self):
+        def freeze(x):
+            if isinstance(x, dict):
+                return tuple(sorted((k, freeze(v)) for k, v in x.items()))
+            if isinstance(x, list):
+                return tuple(freeze(v) for v in x)
+            return x
+
+        for f in ("env", "curriculum", "apg"):
+            object.__setattr__(self, f, freeze(getattr(self, f) or {}))
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        object.__setattr__(self, "real_paths", tuple(str(p) for p in self.real_paths))
+        object.__setattr__(self, "init_action", tuple(float(a) for a in self.init_action))
+        if self.init_action and (len(self.init_action) != 2 or max(abs(a) for a in self.init_action) >= 1):
+            raise ValueError(f"TrainConfig.init_action must be 2 numbers in (-1, 1), got {self.init_action}")
+        if self.variant not in VARIANTS:
+            raise ValueError(f"TrainConfig.variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.noise not in ("gaussian", "ou"):
+            raise ValueError(f"TrainConfig.noise must be 'gaussian' or 'ou', got {self.noise!r}")
+        for name in ("num_envs", "unroll", "iterations", "chunk", "batch_size", "n_step", "num_atoms", "buffer_size"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"TrainConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.n_step > self.unroll + 1:
+            raise ValueError(f"TrainConfig: n_step ({self.n_step}) must be <= unroll + 1 ({self.unroll + 1})")
+        if not 0.0 <= self.exploit_fraction < 1.0:
+            raise ValueError(f"TrainConfig.exploit_fraction must be in [0, 1), got {self.exploit_fraction}")
+        if self.min_replay > self.buffer_size:
+            raise ValueError(f"TrainConfig: min_replay ({self.min_replay}) > buffer_size ({self.buffer_size})")
+        if self.min_replay < self.batch_size:
+            raise ValueError(f"TrainConfig: min_replay ({self.min_replay}) < batch_size ({self.batch_size})")
+        mode = self.curriculum_dict.get("mode", "schedule")
+        if mode not in ("schedule", "threshold", "none"):
+            raise ValueError(f"TrainConfig.curriculum.mode must be 'schedule', 'threshold' or 'none', got {mode!r}")
+        for lv in self.levels:
+            if len(lv) != len(SOURCES) or min(lv) < 0 or sum(lv) <= 0:
+                raise ValueError(f"TrainConfig.curriculum.levels: each level is {len(SOURCES)} probabilities over "
+                                 f"{SOURCES} (not all 0), got {lv}")
+
+    # -- derived -------------------------------------------------------------------------------
+    @property
+    def env_dict(self) -> dict:
+        d = {k: (dict(v) if isinstance(v, tuple) and v and isinstance(v[0], tuple) else v) for k, v in self.env}
+        d["action"] = "velocity" if self.variant == "e2e" else "goal"
+        return d
+
+    @property
+    def curriculum_dict(self) -> dict:
+        return dict(self.curriculum)
+
+    @property
+    def apg_dict(self) -> dict:
+        return {"horizon": 10, "lr": 3e-4, "num_envs": 64, **dict(self.apg)}
+
+    @property
+    def levels(self) -> tuple:
+        c = self.curriculum_dict
+        lv = tuple(tuple(float(p) for p in x) for x in c.get("levels", _DEFAULT_LEVELS))
+        if c.get("real_level", False):
+            w = float(c.get("real_weight", 0.25))
+            last = lv[-1]
+            s = sum(last)
+            lv = lv + (tuple(p / s * (1 - w) for p in last[:-1]) + (w,),)
+        if c.get("mode", "schedule") == "none":
+            lv = lv[-1:]
+        return lv
+
+    @property
+    def uses_real(self) -> bool:
+        return any(lv[-1] > 0 for lv in self.levels)
+
+    def to_dict(self) -> dict:
+        def thaw(x):
+            if isinstance(x, tuple) and x and all(isinstance(i, tuple) and len(i) == 2 and isinstance(i[0], str) for i in x):
+                return {k: thaw(v) for k, v in x}
+            if isinstance(x, tuple):
+                return [thaw(v) for v in x]
+            return x
+
+        return {f.name: thaw(getattr(self, f.name)) for f in dataclasses.fields(self)}
+
+    def replace(self, **kw) -> "TrainConfig":
+        d = self.to_dict()
+        d.update(kw)
+        return TrainConfig.from_dict(d)
+
+    @classmethod
+    def from_dict(cls, d: dict | None) -> "TrainConfig":
+        d = dict(d or {})
+        d = d.get("train", d) if set(d) == {"train"} else d
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - names
+        if unknown:
+            raise ValueError(f"TrainConfig: unknown keys {sorted(unknown)}; known: {sorted(names)}")
+        return cls(**d)
+
+
+def _parse_value(text: str):
+    return yaml.safe_load(text)
+
+
+def apply_overrides(d: dict, overrides) -> dict:
+    """``d`` with ``key=value`` overrides applied (YAML values; dotted keys go into nested dicts)."""
+    d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
+    for item in overrides or ():
+        if "=" not in item:
+            raise ValueError(f"override {item!r} is not key=value")
+        key, val = item.split("=", 1)
+        parts = key.strip().split(".")
+        node = d
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ValueError(f"override {item!r}: {p!r} is not a mapping")
+        node[parts[-1]] = _parse_value(val)
+    return d
+
+
+def load_config(path: str | os.PathLike | None = None, overrides=(), **kw) -> TrainConfig:
+    """A :class:`TrainConfig` from a YAML file (``None``: the defaults), ``--set`` style overrides, then ``kw``."""
+    d: dict = {}
+    if path:
+        p = Path(path)
+        if not p.is_file():
+            from importlib import resources
+
+            q = resources.files("jaxfollow") / "configs" / p.name
+            if not q.is_file():
+                raise ValueError(f"training config {path} does not exist")
+            p = Path(str(q))
+        d = yaml.safe_load(p.read_text()) or {}
+        if not isinstance(d, dict):
+            raise ValueError(f"training config {path} must hold a mapping")
+    d = apply_overrides(d, overrides)
+    d.update(kw)
+    return TrainConfig.from_dict(d)
