@@ -29,6 +29,7 @@ def main(argv=None):
     ap.add_argument("--out", default=None, help="run folder (default runs/<variant>)")
     ap.add_argument("--no-resume", action="store_true", help="refuse to continue an existing run")
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--max-minutes", type=float, default=None, help="stop (checkpointed, resumable) after this long")
     args = ap.parse_args(argv)
 
     from jaxfollow.rl.config import load_config
@@ -43,7 +44,8 @@ def main(argv=None):
         cfg = load_config(args.config, overrides)
         out = args.out or f"runs/{cfg.variant}"
         summary = train_run(cfg, out, seeds=args.seeds, seed=args.seed, resume=not args.no_resume,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress,
+                            max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

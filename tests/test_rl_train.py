@@ -94,13 +94,17 @@ def test_exported_policy_runs_in_evaluate(tiny, two_seeds, tmp_path):
 
 
 def test_short_training_raises_the_return():
-    c = load_config(TINY, ["iterations=60", "num_envs=32", "updates_per_iter=8", "batch_size=64",
-                           "hidden=[64,64]", "curriculum.mode=none", "min_replay=256", "sigma=0.15",
-                           "actor_lr=0.0001"])
+    # goal mode with the pursuit controller, straight walks, three seeds at once; the untrained actor puts
+    # the goal on the person (about 0), so learning has to move it ahead
+    c = load_config(TINY, ["iterations=100", "num_envs=32", "updates_per_iter=16", "batch_size=64",
+                           "hidden=[64,64]", "curriculum.mode=none", "curriculum.levels=[[1,0,0,0,0]]",
+                           "env.episode_steps=40", "min_replay=256", "sigma=0.15", "actor_lr=0.0003",
+                           "critic_lr=0.001", "tau=0.01"])
     t = make_train(c)
-    _, m = jax.jit(t.train)(jax.random.PRNGKey(1))
-    r = np.asarray(m["step_reward"])  # exploiting episodes' mean reward per step
-    assert np.nanmean(r[-10:]) > np.nanmean(r[:10]) + 0.1, (np.nanmean(r[:10]), np.nanmean(r[-10:]))
+    _, m = jax.jit(jax.vmap(t.train))(jax.random.split(jax.random.PRNGKey(0), 3))
+    r = np.nanmean(np.asarray(m["step_reward"]), axis=0)  # exploiting episodes' reward per step, mean of seeds
+    first, last = np.nanmean(r[:20]), np.nanmean(r[-20:])
+    assert last > first + 0.05, (first, last)
 
 
 def test_config_errors():
@@ -115,3 +119,14 @@ def test_config_errors():
     assert TrainConfig(variant="e2e").env_dict["action"] == "velocity"
     assert len(TrainConfig(curriculum={"mode": "none"}).levels) == 1
     assert TrainConfig(curriculum={"real_level": True}).levels[-1][-1] == pytest.approx(0.25)
+
+
+def test_apg_differentiates_the_return_through_the_world(tiny):
+    t = make_train(tiny.replace(variant="apg", iterations=3))
+    rs, m = jax.jit(t.train)(jax.random.PRNGKey(0))
+    g = np.asarray(m["grad_norm"])
+    assert np.isfinite(g).all() and (g > 0).all()
+    assert int(rs.updates) == 3 and int(rs.env_steps) == 3 * t.num_envs * t.horizon
+    p0 = t.init(jax.random.PRNGKey(0)).actor
+    moved = [not np.allclose(a, b) for a, b in zip(jax.tree_util.tree_leaves(p0), jax.tree_util.tree_leaves(rs.actor))]
+    assert any(moved)

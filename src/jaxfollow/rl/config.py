@@ -51,8 +51,8 @@ class TrainConfig:
       layer_norm: layer-normed MLPs (acme's D4PG).
       num_atoms: critic atoms; ``v_max``: support bound (0: the largest discounted
         return of an episode, ``networks.support_bound``).
-      init_action: the initial actor's action (``networks.Actor.init_action``; empty: about 0
-        as in the published code).
+      init_action: the initial actor's goal action in goal mode (``networks.Actor.init_action``;
+        empty: about 0 as in the published code; E2E always starts at about 0).
       noise: ``"gaussian"`` or ``"ou"``; ``sigma`` its std; ``ou_theta`` the OU mean reversion.
       exploit_fraction: share of the parallel episodes run with the noise-free
         policy (the thesis's exploiting agent; their returns are the learning curve).

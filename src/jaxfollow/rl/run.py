@@ -40,8 +40,11 @@ def _seed_keys(seed: int, n: int) -> jax.Array:
 
 
 def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: bool = True, progress: bool = True,
-              log=print) -> dict:
+              log=print, max_seconds: float | None = None) -> dict:
     """Train ``seeds`` runs of ``config`` at once (vmap) into folder ``out``; returns the summary dict.
+
+    ``max_seconds``: stop after the first chunk that ends past this wall-clock time (checkpoint,
+    policy and summary are written; rerunning resumes towards ``config.iterations``).
 
     Raises:
       ValueError: ``out`` holds a run of another config (resume), or ``seeds < 1``.
@@ -81,6 +84,7 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
         rs = init(keys)
     logger = RunLogger(out, start, total, progress=progress)
     t_train, it = 0.0, start
+    t_start = time.perf_counter()
     steps0, updates0 = None, None
     try:
         while it < total:
@@ -101,6 +105,9 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
             ckpt.save_latest(it, rs, {"iteration": it})
             curve = np.nanmean(m[CURVE_METRIC][:, -1]) if np.isfinite(m[CURVE_METRIC][:, -1]).any() else float("nan")
             logger.progress(n, disc_return=float(curve), level=int(np.asarray(rs.level).max()))
+            if max_seconds is not None and time.perf_counter() - t_start > max_seconds and it < total:
+                log(f"stopped at iteration {it} of {total} after {time.perf_counter() - t_start:.0f} s (max_seconds)")
+                break
     finally:
         logger.close()
     steps = int(np.asarray(rs.env_steps).sum()) - (steps0 or 0)
@@ -113,7 +120,8 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     save_policy(out, t.policy(jax.tree_util.tree_map(lambda x: x[best], rs.actor)),
                 {"variant": config.variant, "seed": best})
     summary = {
-        "variant": config.variant, "seeds": int(seeds), "iterations": total,
+        "variant": config.variant, "seeds": int(seeds), "iterations": it, "iterations_planned": total,
+        "wall_seconds": time.perf_counter() - t_start,
         "train_seconds_after_first_chunk": t_train,
         "env_steps_per_s": steps / t_train if t_train > 0 else float("nan"),
         "updates_per_s": updates / t_train if t_train > 0 else float("nan"),

@@ -74,8 +74,6 @@ class Trainer:
     def __init__(self, config: TrainConfig):
         from jaxfollow.follow.world import EnvConfig
 
-        if config.variant == "apg":
-            raise ValueError("make_train: variant 'apg' trains with jaxfollow.rl.apg.make_train_apg")
         self.config = c = config
         self.env_config = EnvConfig.from_dict(c.env_dict)
         self.env = FollowAheadEnv(self.env_config)
@@ -85,7 +83,8 @@ class Trainer:
         if c.exploit_fraction > 0:
             n_exploit = max(1, n_exploit)
         self.collector = Collector(self.env, self.sampler, c.num_envs, n_exploit, c.noise, c.sigma, c.ou_theta, c.gamma)
-        self.actor = Actor(hidden=c.hidden, layer_norm=c.layer_norm, init_action=c.init_action or None)
+        init_action = (c.init_action or None) if self.env_config.action == "goal" else None
+        self.actor = Actor(hidden=c.hidden, layer_norm=c.layer_norm, init_action=init_action)
         self.critic = Critic(hidden=c.hidden, num_atoms=c.num_atoms, layer_norm=c.layer_norm)
         v_max = c.v_max if c.v_max > 0 else support_bound(1.0, c.gamma, self.env_config.episode_steps)
         self.support = make_support(v_max, c.num_atoms)
