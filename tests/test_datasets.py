@@ -1,4 +1,4 @@
-"""Tests of the ``--data`` sources' splits by subject, named held-out clips, oversampling and time scales (training/datasets.py)."""
+"""Tests of the ``--data`` sources' splits by subject, named held-out clips and oversampling (training/datasets.py)."""
 
 from __future__ import annotations
 
@@ -76,25 +76,12 @@ def test_oversample_repeats_only_the_training_clips_of_a_source():
             load_data(["cmu"], load_config(path, base + [f"data.oversample={bad}"]))
 
 
-def test_time_scales_replay_training_clips_faster_and_slower():
+def test_removed_time_scales_is_a_clear_error():
     from jaxfollow.training import load_config, load_data
 
-    base = []
-    path = CONFIG
-    plain = load_data(["cmu"], load_config(path, base))
-    scaled = load_data(["cmu"], load_config(path, base + ["data.time_scales={cmu: [0.8, 1.0, 1.25]}", "data.oversample={cmu: 2}"]))
-    assert len(scaled.train) == 2 * 3 * len(plain.train)
-    by_name = {c.name: c for c in scaled.train}
-    for clip in plain.train:
-        slow, fast = by_name[f"{clip.name}@x0.8"], by_name[f"{clip.name}@x1.25"]
-        assert by_name[clip.name] is not None and slow.fps == fast.fps == clip.fps
-        # frame counts scale with 1 / s; the hip covers the same ground, so its speed scales with s
-        assert abs(slow.num_frames - clip.num_frames / 0.8) <= 1.5 and abs(fast.num_frames - clip.num_frames / 1.25) <= 1.5
-        speed = lambda c: np.linalg.norm(np.diff(c.joints[:, 0, :2], axis=0), axis=1).mean() * c.fps  # noqa: E731
-        assert speed(fast) == pytest.approx(1.25 * speed(clip), rel=0.05)
-        assert speed(slow) == pytest.approx(0.8 * speed(clip), rel=0.05)
-    names = lambda clips: [c.name for c in clips]  # noqa: E731
-    assert names(scaled.val) == names(plain.val) and names(scaled.test) == names(plain.test)
-    for bad, msg in (("{cmu: []}", "non-empty list"), ("{cmu: [0]}", "speed factors"), ("{mocap: [1.0]}", "unknown data source")):
-        with pytest.raises(ValueError, match=msg):
-            load_data(["cmu"], load_config(path, base + [f"data.time_scales={bad}"]))
+    with pytest.raises(ValueError, match="unknown config key 'data.time_scales'"):
+        load_config(CONFIG, ["data.time_scales={cmu: [0.8, 1.0]}"])
+    cfg = load_config(CONFIG)
+    cfg["data"]["time_scales"] = {"cmu": [0.8, 1.0]}  # an older run's config file
+    with pytest.raises(ValueError, match="data.time_scales is no longer supported"):
+        load_data(["cmu"], cfg)

@@ -25,11 +25,8 @@ split by those names, and any other source (H36M aside) with
 per source, so that a test split is the same whatever other sources are
 combined with it.  ``data.oversample`` (``{kind: k}``)
 repeats a source's training clips k times, so a small real set is not
-drowned by a large synthetic one; ``data.time_scales`` (``{kind: [s, ...]}``)
-replaces a source's training clips by copies replayed ``s`` times as fast
-(1.0 = as recorded; linear interpolation in time), a speed and cadence
-augmentation for small real sets.  Validation and test clips are never
-repeated or rescaled.  Everything here is deterministic.
+drowned by a large synthetic one.  Validation and test clips are never
+repeated.  Everything here is deterministic.
 """
 
 from __future__ import annotations
@@ -179,42 +176,19 @@ def _oversample(spec: Mapping | None) -> dict[str, int]:
     return out
 
 
-def _time_scales(spec: Mapping | None) -> dict[str, tuple[float, ...]]:
-    """``data.time_scales`` -> ``{kind: (s, ...)}``, checked (known kinds, non-empty lists of factors in (0.25, 4])."""
-    out = {}
-    for kind, scales in dict(spec or {}).items():
-        if kind not in KINDS:
-            raise ValueError(f"data.time_scales: unknown data source {kind!r}; use one of {KINDS}")
-        if isinstance(scales, (int, float)) and not isinstance(scales, bool):
-            scales = [scales]
-        ok = isinstance(scales, (list, tuple)) and len(scales) > 0
-        ok = ok and all(isinstance(x, (int, float)) and not isinstance(x, bool) and 0.25 < x <= 4.0 for x in scales)
-        if not ok:
-            raise ValueError(f"data.time_scales.{kind} must be a non-empty list of speed factors in (0.25, 4], got {scales!r}")
-        out[kind] = tuple(float(x) for x in scales)
-    return out
-
-
-def rescale_time(clip: MotionClip, scale: float) -> MotionClip:
-    """``clip`` replayed ``scale`` times as fast (same fps, ``1 / scale`` times as many frames; ``scale`` 1 = itself)."""
-    if scale == 1.0:
-        return clip
-    joints = jdata.resample(clip.joints, clip.fps * scale, clip.fps)
-    return dataclasses.replace(clip, joints=joints, name=f"{clip.name}@x{scale:g}")
-
-
 def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
     """Load and split every source named in ``specs`` (see module docstring)."""
     data_cfg = config.get("data", {})
     oversample = _oversample(data_cfg.get("oversample"))
-    time_scales = _time_scales(data_cfg.get("time_scales"))
+    if data_cfg.get("time_scales"):
+        raise ValueError("data.time_scales is no longer supported (removed: no gain on the real validation "
+                         "subjects, see docs/experiments.md); drop it")
     train, val, test, sources = [], [], [], {}
     for kind, arg in parse_data_specs(specs):
         name = kind if arg is None else f"{kind}:{arg}"
         a, b, c = _load_source(kind, arg, data_cfg)
         sources[name] = (list(a), list(b), list(c))
-        a_train = [rescale_time(clip, sc) for sc in time_scales.get(kind, (1.0,)) for clip in a]
-        train += a_train * oversample.get(kind, 1)
+        train += list(a) * oversample.get(kind, 1)
         val += b
         test += c
     if not train:
