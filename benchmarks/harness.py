@@ -3,11 +3,14 @@
 Timing a function (:func:`time_fn`)
     1. ``compile_s``: for a jitted function (one with ``.lower``), the wall
        time of ``fn.lower(*args).compile()`` (trace, lower, XLA compile); the
-       compiled executable is what is then called.  ``None`` for any other
-       callable, or with ``aot=False`` (then the first call includes the
-       compile).
+       compiled executable is what is then called (and, with
+       ``return_executable``, returned).  ``None`` for any other callable, or
+       with ``aot=False`` (then the first call includes the compile).
     2. ``first_call_s``: the first call, through :func:`jax.block_until_ready`.
-    3. ``warmup`` untimed calls.
+    3. ``warmup`` untimed calls.  With ``budget_s``, the first of them is timed
+       to set the repeat count: ``budget_s`` / its duration, clamped to
+       ``[repeats, max_repeats]``; a slow function gets fewer warm-up calls
+       (those that fit a quarter of ``budget_s``, at least that one).
     4. ``repeats`` timed calls, each through :func:`jax.block_until_ready`:
        wall time (``time.perf_counter``) and process CPU time
        (``time.process_time``, all threads of the process) per call.
@@ -38,8 +41,10 @@ Result file (:func:`write_json`, :func:`read_json`): one JSON object ::
       "summary": {str: JSON value}              # run-level figures (ratios, checks)
     }
 
-:func:`markdown_table` renders results as a markdown table; a column's key is
-looked up in ``params``, then ``metrics``, then the timing's statistics.
+:func:`markdown_table` renders results as a markdown table through
+:func:`jaxfollow.eval.tables.markdown_table` (:func:`table_rows` makes the row
+dicts: a column's key is looked up in ``params``, then ``metrics``, then the
+timing's statistics).
 
 Numbers depend on the machine and on what else runs on it; the metadata
 records the machine, the devices and the versions.
@@ -183,19 +188,30 @@ class Result:
 
 
 def time_fn(fn: Callable, *args, warmup: int = 3, repeats: int = 50, aot: bool = True,
+            budget_s: float | None = None, max_repeats: int | None = None, return_executable: bool = False,
             clock: Callable[[], float] = time.perf_counter,
-            cpu_clock: Callable[[], float] = time.process_time) -> Timing:
+            cpu_clock: Callable[[], float] = time.process_time):
     """Time ``fn(*args)``: compile (jitted ``fn``, ``aot``), first call, ``warmup`` untimed, ``repeats`` timed calls.
 
     Every call's result goes through :func:`jax.block_until_ready`.  With
     ``aot`` and a jitted ``fn`` the calls go to ``fn.lower(*args).compile()``
     (positional array/pytree arguments only; ``aot=False`` for static ones).
+    With ``budget_s`` (seconds of timed calls) the repeat count follows from
+    one warm call, between ``repeats`` and ``max_repeats`` (default
+    ``repeats``), and that call is the first warm-up (module docstring).
     ``clock`` and ``cpu_clock`` (seconds) are for tests.
+
+    Returns the :class:`Timing`; with ``return_executable`` ``(timing, callable
+    that was timed)``: the compiled executable, or ``fn`` where none was compiled.
     """
     if warmup < 0:
         raise ValueError(f"warmup must be >= 0, got {warmup}")
     if repeats < 1:
         raise ValueError(f"repeats must be >= 1, got {repeats}")
+    if budget_s is not None and not budget_s > 0:
+        raise ValueError(f"budget_s must be > 0 seconds, got {budget_s}")
+    if max_repeats is not None and (budget_s is None or max_repeats < repeats):
+        raise ValueError(f"max_repeats ({max_repeats}) needs budget_s and must be >= repeats ({repeats})")
     import jax  # here, not at import: a benchmark may set XLA_FLAGS after importing the harness
 
     _block = jax.block_until_ready
@@ -207,7 +223,14 @@ def time_fn(fn: Callable, *args, warmup: int = 3, repeats: int = 50, aot: bool =
     t0 = clock()
     _block(fn(*args))
     first_call_s = clock() - t0
-    for _ in range(warmup):
+    done = 0
+    if budget_s is not None:
+        t0 = clock()
+        _block(fn(*args))
+        est = max(clock() - t0, 1e-9)
+        repeats = int(min(max(budget_s / est, repeats), repeats if max_repeats is None else max_repeats))
+        warmup, done = max(1, min(warmup, int(budget_s / (4 * est)))), 1
+    for _ in range(warmup - done):
         _block(fn(*args))
     wall, cpu = [], []
     for _ in range(repeats):
@@ -216,7 +239,8 @@ def time_fn(fn: Callable, *args, warmup: int = 3, repeats: int = 50, aot: bool =
         t1, c1 = clock(), cpu_clock()
         wall.append(t1 - t0)
         cpu.append(c1 - c0)
-    return Timing(tuple(wall), tuple(cpu), compile_s, first_call_s, warmup)
+    timing = Timing(tuple(wall), tuple(cpu), compile_s, first_call_s, warmup)
+    return (timing, fn) if return_executable else timing
 
 
 # ----------------------------------------------------------------------------- metadata
@@ -334,22 +358,25 @@ def read_json(path: str | os.PathLike) -> tuple[dict[str, Any], list[Result]]:
 
 # ----------------------------------------------------------------------------- table
 
-def _cell(v, fmt: str) -> str:
-    if v is None:
-        return ""
-    return format(v, fmt) if fmt else str(v)
+def table_rows(results: Sequence[Result], keys: Sequence[str]) -> list[dict[str, Any]]:
+    """One dict per result, ``key -> value`` for ``keys``: ``"name"`` gives the name, any other key :meth:`Result.get`."""
+    return [{k: r.name if k == "name" else r.get(k) for k in keys} for r in results]
 
 
 def markdown_table(results: Sequence[Result], columns: Sequence[tuple[str, str, str]]) -> str:
     """A markdown table: one row per result, ``columns`` as ``(header, key, format spec)``.
 
-    ``key`` is looked up by :meth:`Result.get` (``"name"`` gives the name); a
-    missing value or ``None`` leaves the cell empty.
+    Written by :func:`jaxfollow.eval.tables.markdown_table` on :func:`table_rows`;
+    an empty format spec shows ``str(value)``, a missing value or ``None`` an
+    empty cell.  Each key appears in one column only.
     """
+    from jaxfollow.eval.tables import markdown_table as _table
+
     if not columns:
         raise ValueError("markdown_table needs at least one column")
-    lines = ["| " + " | ".join(h for h, _, _ in columns) + " |", "|" + "---|" * len(columns)]
-    for r in results:
-        cells = [_cell(r.name if key == "name" else r.get(key), fmt) for _, key, fmt in columns]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    keys = [key for _, key, _ in columns]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise ValueError(f"markdown_table: key(s) {dup} in more than one column")
+    return _table(table_rows(results, keys), keys, headers={key: h for h, key, _ in columns},
+                  formats={key: spec or str for _, key, spec in columns})

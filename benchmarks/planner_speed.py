@@ -48,12 +48,6 @@ def problems(B: int, seed: int = 0):
     return pose, vel, goal, person, pvel
 
 
-def _output(jitted, args):
-    """``jitted(*args)`` through the executable ``time_fn`` compiled ahead of time (``lower().compile()`` again
-    finds it in jax's cache; a plain call does not always)."""
-    return jitted.lower(*args).compile()(*args)
-
-
 def _metrics(B: int, t: harness.Timing) -> dict:
     """Plans/s (fastest call) and the fastest and median call in ms."""
     return {"plans_per_s": B / t.min_s, "best_ms": t.min_s * 1e3, "p50_ms": t.p50_s * 1e3}
@@ -80,15 +74,15 @@ def main(argv=None):
         plans = plan_init_batch(pose, goal, p, person_xy=person)
         args = (plans, pose, vel, goal, person, pvel)
         lanes = jax.jit(lambda *x: plan_step_batch(*x, p))
-        tl = harness.time_fn(lanes, *args, warmup=a.warmup, repeats=a.repeats)
+        tl, lanes_exe = harness.time_fn(lanes, *args, warmup=a.warmup, repeats=a.repeats, return_executable=True)
         t_lanes = tl.min_s
         row = dict(batch=B, lanes_ms=t_lanes * 1e3, lanes_us_per_plan=t_lanes / B * 1e6, lanes_plans_per_s=B / t_lanes)
         results.append(harness.Result("plan_step_batch", {**params, "batch": B}, _metrics(B, tl), tl))
         if not a.no_vmap:
             vm = jax.jit(jax.vmap(lambda *x: plan_step(*x, p)))
-            tv = harness.time_fn(vm, *args, warmup=a.warmup, repeats=a.repeats)
+            tv, vm_exe = harness.time_fn(vm, *args, warmup=a.warmup, repeats=a.repeats, return_executable=True)
             t_vmap = tv.min_s
-            diff = float(jnp.max(jnp.abs(_output(lanes, args)[0] - _output(vm, args)[0])))
+            diff = float(jnp.max(jnp.abs(lanes_exe(*args)[0] - vm_exe(*args)[0])))
             row.update(vmap_ms=t_vmap * 1e3, speedup_vs_vmap=t_vmap / t_lanes, max_cmd_diff=diff)
             results.append(harness.Result("vmap(plan_step)", {**params, "batch": B},
                                           {**_metrics(B, tv), "speedup_of_lanes": t_vmap / t_lanes,

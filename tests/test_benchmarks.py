@@ -125,3 +125,60 @@ def test_markdown_table():
             harness.Result("b", {"mode": "m2", "episodes": 16})]
     table = harness.markdown_table(rows, [("mode", "mode", ""), ("B", "episodes", ""), ("env-steps/s", "steps_per_s", ",.0f")])
     assert table.splitlines() == ["| mode | B | env-steps/s |", "|---|---|---|", "| m1 | 4 | 12,346 |", "| m2 | 16 |  |"]
+    # an empty format spec is str(value): a float keeps its digits, a list its brackets (not eval.tables.fmt)
+    t2 = harness.markdown_table([harness.Result("c", {"x": 0.123456, "l": [1, 2]})], [("x", "x", ""), ("l", "l", "")])
+    assert t2.splitlines()[2] == "| 0.123456 | [1, 2] |"
+
+
+def test_time_fn_budget_sets_repeats_and_the_estimate_is_a_warmup():
+    """With budget_s: one warm call sets the repeat count (clamped) and counts as the first warm-up."""
+    wall, cpu = _Clock(), _Clock()
+    calls = []
+
+    def fn(x):
+        calls.append(x)
+        return _Pending(wall, cpu, 0.5 if len(calls) == 1 else 0.1)  # first call 0.5 s, then 0.1 s each
+
+    t, exe = harness.time_fn(fn, 1.0, warmup=3, repeats=2, budget_s=1.0, max_repeats=50, return_executable=True,
+                             clock=wall, cpu_clock=cpu)
+    assert exe is fn and t.compile_s is None and t.first_call_s == 0.5
+    # budget 1 s / 0.1 s -> 10 timed calls; warm-ups: those within budget/4 (2), the estimating call one of them
+    assert t.repeats == 10 and t.warmup == 2 and len(calls) == 1 + 2 + 10
+    wall.now, calls[:] = 0.0, []
+    t = harness.time_fn(fn, 1.0, warmup=3, repeats=2, budget_s=0.05, max_repeats=50, clock=wall, cpu_clock=cpu)
+    assert t.repeats == 2 and t.warmup == 1 and len(calls) == 1 + 1 + 2  # slow call: at least `repeats`, one warm-up
+    wall.now, calls[:] = 0.0, []
+    t = harness.time_fn(fn, 1.0, warmup=0, repeats=2, budget_s=100.0, max_repeats=7, clock=wall, cpu_clock=cpu)
+    assert t.repeats == 7 and t.warmup == 1  # capped at max_repeats; the estimating call is always made
+    with pytest.raises(ValueError, match="budget_s"):
+        harness.time_fn(fn, 1.0, budget_s=0.0)
+    with pytest.raises(ValueError, match="max_repeats"):
+        harness.time_fn(fn, 1.0, repeats=5, budget_s=1.0, max_repeats=2)
+
+
+def test_time_fn_returns_the_compiled_executable():
+    import jax
+    import jax.numpy as jnp
+
+    f = jax.jit(lambda x: x * 3.0)
+    t, exe = harness.time_fn(f, jnp.ones(4), warmup=0, repeats=2, return_executable=True)
+    assert t.compile_s > 0 and exe is not f and not hasattr(exe, "lower")  # the compiled one, not the jit wrapper
+    np.testing.assert_allclose(exe(jnp.ones(4)), 3.0)
+
+
+def test_markdown_table_is_written_by_eval_tables(monkeypatch):
+    from jaxfollow.eval import tables
+
+    seen = {}
+
+    def spy(rows, columns, **kw):
+        seen.update(rows=rows, columns=columns, **kw)
+        return "spy"
+
+    monkeypatch.setattr(tables, "markdown_table", spy)
+    rows = [harness.Result("a", {"episodes": 4}, {"steps_per_s": 1.5})]
+    assert harness.markdown_table(rows, [("case", "name", ""), ("env-steps/s", "steps_per_s", ".1f")]) == "spy"
+    assert seen["rows"] == [{"name": "a", "steps_per_s": 1.5}] and seen["columns"] == ["name", "steps_per_s"]
+    assert seen["headers"] == {"name": "case", "steps_per_s": "env-steps/s"}
+    with pytest.raises(ValueError, match="more than one column"):
+        harness.markdown_table(rows, [("a", "episodes", ""), ("b", "episodes", ".1f")])
