@@ -1,15 +1,17 @@
 """Latency suite (issue 14): jitted inference on this CPU against the 100 ms control budget.
 
-    .venv/bin/python -m benchmarks.latency                    # everything -> runs/latency/
+    .venv/bin/python -m benchmarks.latency                    # every group, batches 1 and 16 -> runs/latency/
+    .venv/bin/python -m benchmarks.latency --full             # also batch 256 and DMMGAN/HipOnly at thesis size
     .venv/bin/python -m benchmarks.latency --quick --only stpotr_small --only control
-    make latency
+    make latency ARGS=--full
 
 Measures, in one process (cases in :mod:`benchmarks.latency_cases`):
 
 * motion models with random weights (``jaxfollow.load_predictor(config=...,
   random_init=True, seed=0)``): STPOTR at paper size (``stpotr.yaml``) and
   small (``stpotr_small.yaml``), DMMGAN with N = 10 samples and HipOnly
-  (``missing`` rows while ``jaxfollow.models.build_task`` does not know
+  (``dmmgan_small.yaml``; the thesis size ``dmmgan.yaml`` with ``--full``;
+  ``missing`` rows while ``jaxfollow.models.build_task`` does not know
   them); ``<model>.predict`` end to end and ``<model>.core`` (the jitted
   model alone), each next to ``plain.forward``, a plain jitted Flax
   transformer of the same size (:mod:`benchmarks.plain_flax`);
@@ -21,8 +23,8 @@ Measures, in one process (cases in :mod:`benchmarks.latency_cases`):
 * the machine limits (:mod:`benchmarks.machine_limits`): memory bandwidth
   and matmul FLOP/s at the model's shapes.
 
-Batch 1 (the robot's case) and batched (16, 256); p50/p90/p99 of the timed
-calls after warm-up; ahead-of-time compile and first-call time.  Ratios per
+Batch 1 (the robot's case) and 16 (256 as well with ``--full``); p50/p90/p99
+of the timed calls after warm-up; ahead-of-time compile and first-call time.  Ratios per
 row: ``budget_frac`` = p99 / 100 ms (thesis §2.3.2.6: prediction, pose
 estimation and planning within 100 ms at the 10 Hz input rate);
 ``vs_thesis`` = p50 / the thesis's inference duration (Table 2.3: STPOTR
@@ -54,17 +56,18 @@ BENCHMARK = "latency"
 CONTROL_BUDGET_S = 0.100
 #: Thesis Table 2.3 inference durations, ms (laptop: i9-9980HK, RTX 2080 Max-Q).
 THESIS_MS = {"stpotr": 25.0, "stpotr_small": 25.0, "dmmgan": 100.0, "hiponly": 18.0}
-#: The motion models: suite label -> registry name (``model.name``), shipped config, samples drawn per call
-#: (``None``: the config's ``model.n_samples``, else 1).  HipOnly is the DMMGAN config with ``name: hiponly``.
+#: The motion models: suite label -> registry name (``model.name``), shipped config, the config of a ``--full``
+#: run (``full_config``, where it differs), samples drawn per call (``None``: the config's ``model.n_samples``,
+#: else 1).  HipOnly is the DMMGAN config with ``name: hiponly``.
 MODELS = {
     "stpotr": {"model": "stpotr", "config": "stpotr.yaml", "n_samples": 1},
     "stpotr_small": {"model": "stpotr", "config": "stpotr_small.yaml", "n_samples": 1},
-    "dmmgan": {"model": "dmmgan", "config": "dmmgan.yaml", "n_samples": 10},
-    "hiponly": {"model": "hiponly", "config": "dmmgan.yaml", "n_samples": None},
+    "dmmgan": {"model": "dmmgan", "config": "dmmgan_small.yaml", "full_config": "dmmgan.yaml", "n_samples": 10},
+    "hiponly": {"model": "hiponly", "config": "dmmgan_small.yaml", "full_config": "dmmgan.yaml", "n_samples": None},
 }
 GROUPS = tuple(MODELS) + ("planner", "ekf", "control", "train")
 COLUMNS = (
-    ("case", "name", ""), ("model", "model", ""), ("B", "batch", "d"), ("status", "status", ""),
+    ("case", "name", ""), ("model", "model", ""), ("config", "config", ""), ("B", "batch", "d"), ("status", "status", ""),
     ("p50 ms", "p50_ms", ".2f"), ("p90 ms", "p90_ms", ".2f"), ("p99 ms", "p99_ms", ".2f"),
     ("compile s", "compile_s", ".2f"), ("first call s", "first_call_s", ".3f"),
     ("p99/100 ms", "budget_frac", ".2f"), ("thesis ms", "thesis_ms", ".0f"), ("p50/thesis", "vs_thesis", ".2f"),
@@ -78,15 +81,28 @@ LIMIT_COLUMNS = (("what", "name", ""), ("lib", "lib", ""), ("op", "op", ""), ("M
                  ("GFLOP/s", "gflop_per_s", ".1f"))
 
 
-def settings(quick: bool) -> dict:
-    """Batches, timing effort and sizes of a default or ``--quick`` run."""
+def settings(quick: bool, full: bool = False) -> dict:
+    """Batches, timing effort and sizes of a default, ``--quick`` or ``--full`` run (not both)."""
+    if quick and full:
+        raise ValueError("settings: --quick and --full exclude each other")
     if quick:
         return {"batches": [1, 2], "effort": cases.Effort(budget_s=0.3, min_repeats=3, max_repeats=20, warmup=1),
                 "bandwidth_mb": 16, "matmul_rows": [1, 20, 40], "limit_repeats": 3,
                 "train_model": "stpotr_small", "train_batch": 4, "train_steps": 4, "train_log_every": 2}
-    return {"batches": [1, 16, 256], "effort": cases.Effort(budget_s=2.0, min_repeats=3, max_repeats=200, warmup=3),
+    return {"batches": [1, 16, 256] if full else [1, 16], "effort": cases.Effort(budget_s=2.0, min_repeats=3, max_repeats=200, warmup=3),
             "bandwidth_mb": 256, "matmul_rows": [1, 5, 20, 80, 320, 5120], "limit_repeats": 10,
             "train_model": "stpotr", "train_batch": 16, "train_steps": 12, "train_log_every": 4}
+
+
+def model_spec(label: str, full: bool = False) -> dict:
+    """``MODELS[label]`` with ``config`` the ``full_config`` in a ``--full`` run (ValueError for an unknown label)."""
+    if label not in MODELS:
+        raise ValueError(f"unknown model label {label!r}; known: {list(MODELS)}")
+    spec = dict(MODELS[label])
+    full_config = spec.pop("full_config", None)
+    if full and full_config:
+        spec["config"] = full_config
+    return spec
 
 
 def _ms(x):
@@ -174,20 +190,21 @@ def report(results, limits, summary: dict) -> str:
     return "\n".join(parts)
 
 
-def run(groups=GROUPS, quick: bool = False, progress=print) -> tuple[list, list, dict, dict]:
+def run(groups=GROUPS, quick: bool = False, progress=print, full: bool = False) -> tuple[list, list, dict, dict]:
     """Run the suite for ``groups``; returns ``(latency and training rows, limit rows, summary, settings)``."""
     unknown = [g for g in groups if g not in GROUPS]
     if unknown:
         raise ValueError(f"unknown --only name(s) {unknown}; known: {list(GROUPS)}")
-    s = settings(quick)
+    s = settings(quick, full)
     eff, batches = s["effort"], s["batches"]
     progress(f"machine limits (bandwidth {s['bandwidth_mb']} MB, matmul rows {s['matmul_rows']})")
     limits = machine_limits.bandwidth(s["bandwidth_mb"], repeats=s["limit_repeats"]) + \
         machine_limits.matmul_flops(rows=s["matmul_rows"], repeats=s["limit_repeats"])
     results, predictors, counts = [], {}, {}
-    for label, spec in MODELS.items():
+    for label in MODELS:
         if label in groups:
-            progress(f"{label}: batches {batches}")
+            spec = model_spec(label, full)
+            progress(f"{label} ({spec['config']}): batches {batches}")
             rows, pred = cases.model_rows(label, spec, batches, eff)
             results += rows
             if pred is not None:
@@ -208,7 +225,7 @@ def run(groups=GROUPS, quick: bool = False, progress=print) -> tuple[list, list,
     if "train" in groups:
         label = s["train_model"]
         progress(f"training {label}, batch {s['train_batch']}, {s['train_steps']} steps")
-        cfg = predictors[label].config if label in predictors else cases.model_config(MODELS[label])[0]
+        cfg = predictors[label].config if label in predictors else cases.model_config(model_spec(label, full))[0]
         results += cases.train_rows(label, cfg, s["train_batch"], s["train_steps"], s["train_log_every"], eff)
         add_train_ratios(results)
     read = machine_limits.peak(limits, "bandwidth", "gb_per_s", op="read")
@@ -219,20 +236,25 @@ def run(groups=GROUPS, quick: bool = False, progress=print) -> tuple[list, list,
                                  and r.metrics.get("budget_frac", 2) <= 1.0}),
     }
     sett = {k: (v.__dict__ if isinstance(v, cases.Effort) else v) for k, v in s.items()}
-    sett.update(groups=list(groups), quick=quick)
+    sett.update(groups=list(groups), quick=quick, full=full,
+                configs={m: model_spec(m, full)["config"] for m in MODELS if m in groups})
     return results, limits, summary, sett
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="runs/latency", help="output folder (latency.json, latency.md, latency.png)")
-    ap.add_argument("--quick", action="store_true", help="few repeats, batches 1 and 2, small training run (for tests)")
+    size = ap.add_mutually_exclusive_group()
+    size.add_argument("--quick", action="store_true", help="few repeats, batches 1 and 2, small training run (for tests)")
+    size.add_argument("--full", action="store_true",
+                      help="also batch 256, and DMMGAN/HipOnly at thesis size (dmmgan.yaml; default dmmgan_small.yaml)")
     ap.add_argument("--only", action="append", choices=GROUPS, metavar="NAME",
                     help=f"run only this group (repeatable): {', '.join(GROUPS)}")
     a = ap.parse_args(argv)
     groups = tuple(a.only) if a.only else GROUPS
     t0 = time.perf_counter()
-    results, limits, summary, sett = run(groups, a.quick, progress=lambda m: print(f"[{time.perf_counter() - t0:6.1f} s] {m}", flush=True))
+    results, limits, summary, sett = run(groups, a.quick, full=a.full,
+                                         progress=lambda m: print(f"[{time.perf_counter() - t0:6.1f} s] {m}", flush=True))
     out = Path(a.out)
     doc = harness.write_json(out / "latency.json", results + limits, benchmark=BENCHMARK, settings=sett, summary=summary)
     md = report(results, limits, summary)

@@ -2,13 +2,13 @@
 
 Every case function returns :class:`benchmarks.harness.Result` rows; the
 suite adds the ratios (budget, thesis, bound, plain baseline) afterwards.
-Timing (:func:`measure`): for a jitted function, the ahead-of-time compile
+Timing (:func:`measure`): :func:`benchmarks.harness.time_fn` with an
+:class:`Effort`'s budget: for a jitted function the ahead-of-time compile
 (``compile_s``), the first call of the compiled executable
-(``first_call_s``), then :func:`benchmarks.harness.time_fn` on that
-executable with a repeat count that fits ``budget_s`` (between
-``min_repeats`` and ``max_repeats``).  For a plain Python callable (``predict``
-end to end) ``compile_s`` is ``None`` and the first call includes whatever it
-compiles.
+(``first_call_s``), then timed calls of that executable, as many as fit
+``budget_s`` (between ``min_repeats`` and ``max_repeats``).  For a plain
+Python callable (``predict`` end to end) ``compile_s`` is ``None`` and the
+first call includes whatever it compiles.
 
 Cases:
 
@@ -82,22 +82,9 @@ def _flops(exe) -> float | None:
 
 def measure(fn: Callable, *args, effort: Effort = Effort()) -> tuple[harness.Timing, Any, float | None]:
     """Time ``fn(*args)`` (module docstring); returns ``(timing, executable, flops per call or None)``."""
-    compile_s, exe, flops = None, fn, None
-    if hasattr(fn, "lower"):
-        t0 = time.perf_counter()
-        exe = fn.lower(*args).compile()
-        compile_s = time.perf_counter() - t0
-        flops = _flops(exe)
-    t0 = time.perf_counter()
-    jax.block_until_ready(exe(*args))
-    first = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    jax.block_until_ready(exe(*args))
-    est = max(time.perf_counter() - t0, 1e-7)
-    repeats = int(min(max(effort.budget_s / est, effort.min_repeats), effort.max_repeats))
-    warmup = min(effort.warmup, int(effort.budget_s / (4 * est)))  # slow calls (large batches): fewer warm-ups
-    t = harness.time_fn(exe, *args, warmup=warmup, repeats=repeats)
-    return dataclasses.replace(t, compile_s=compile_s, first_call_s=first), exe, flops
+    t, exe = harness.time_fn(fn, *args, warmup=effort.warmup, repeats=effort.min_repeats, budget_s=effort.budget_s,
+                             max_repeats=effort.max_repeats, return_executable=True)
+    return t, exe, None if t.compile_s is None else _flops(exe)
 
 
 def tree_bytes(tree: Any) -> int:
@@ -166,7 +153,7 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
     """
     cfg, why = (predictor.config, None) if predictor is not None else model_config(spec)
     n = spec.get("n_samples") or int(((cfg or {}).get("model") or {}).get("n_samples", 1))
-    base = {"model": label, "group": label, "n_samples": int(n)}
+    base = {"model": label, "group": label, "config": spec["config"], "n_samples": int(n)}
     if cfg is None:
         return [harness.Result(f"{label}.core", {**base, "batch": 1, "status": "missing"}, {"reason": why})], None
     pred = load(cfg) if predictor is None else predictor

@@ -125,3 +125,27 @@ def test_plain_transformer_matches_stpotr_size():
     assert 0.95 < n_pl / n_st < 1.05, (n_pl, n_st)
     out = jax.eval_shape(plain_flax.forward(pc), pl, traj, pose)
     assert out[0].shape == (1, 20, 3) and out[1].shape == (1, 20, 16, 3)
+
+
+def test_default_run_leaves_the_slow_cases_to_full():
+    """Default: batches 1 and 16, DMMGAN/HipOnly small; --full adds batch 256 and the thesis-size DMMGAN config."""
+    assert latency.settings(False)["batches"] == [1, 16]
+    assert latency.settings(False, full=True)["batches"] == [1, 16, 256]
+    for label in ("dmmgan", "hiponly"):
+        assert latency.model_spec(label)["config"] == "dmmgan_small.yaml"
+        assert latency.model_spec(label, full=True)["config"] == "dmmgan.yaml"
+        assert "full_config" not in latency.model_spec(label, full=True)
+    assert latency.model_spec("stpotr", full=True)["config"] == latency.model_spec("stpotr")["config"] == "stpotr.yaml"
+    with pytest.raises(ValueError, match="exclude"):
+        latency.settings(True, full=True)
+    with pytest.raises(ValueError, match="unknown model label"):
+        latency.model_spec("stpotr_tiny")
+    with pytest.raises(SystemExit):
+        latency.main(["--quick", "--full"])
+
+
+def test_rows_name_their_config(quick_run):
+    _, doc, results, _ = quick_run
+    assert {r.params["config"] for r in results if r.name.startswith("stpotr_small.")} == {"stpotr_small.yaml"}
+    assert [r.params["config"] for r in results if r.params.get("model") == "dmmgan"] == ["dmmgan_small.yaml"]
+    assert doc["settings"]["full"] is False and doc["settings"]["configs"]["dmmgan"] == "dmmgan_small.yaml"
