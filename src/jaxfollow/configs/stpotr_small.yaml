@@ -42,7 +42,7 @@ data:
   future: 20
   stride: 2
   reference: last
-  canonical: none          # model-frame heading: none (world axes, paper) | facing | velocity
+  canonical: velocity      # model-frame heading: none (world axes, paper) | facing | velocity (each window turned so the observed hips move along +x)
   val_fraction: 0.1
   test_fraction: 0.2
   # recorded sources (cmu = the carried real corpus, bvh:DIR) are split by subject: these never train;
