@@ -6,7 +6,7 @@
 * :mod:`jaxfollow.rl.config` — :class:`TrainConfig` (``configs/lbgp.yaml``).
 * :mod:`jaxfollow.rl.train` — ``make_train(config)``: ``init``, ``iteration``, ``run``, ``train(key)``.
 * :mod:`jaxfollow.rl.apg` — the goal policy trained through the differentiable world (variant ``apg``).
-* :mod:`jaxfollow.rl.checkpoint` — orbax checkpoints of a run (resume), CSV logs.
+* :mod:`jaxfollow.rl.run` — a run on disk: chunks vmapped over seeds, orbax checkpoints (resume), logs, the policy, Fig. 3.9.
 """
 
 from jaxfollow.rl.config import TrainConfig, load_config

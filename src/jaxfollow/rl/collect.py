@@ -109,7 +109,7 @@ class CollectorState:
       env: the brax ``State`` of every episode.
       noise: ``(B, 2)`` OU noise state (zeros for Gaussian noise).
       ep_return, ep_disc_return, ep_len: ``(B,)`` running episode sums.
-      pending: the last ``n_step - 1`` steps ``{field: (B, n_step - 1, ...)}``.
+      pending: the last ``n_step - 1`` steps ``{field: (B, n_step - 1, ...)}`` (``{}`` for none).
     """
 
     env: Any
@@ -149,7 +149,7 @@ class Collector:
         B = self.B
         z = jnp.zeros((B,), jnp.float32)
         obs_dim = st.obs.shape[-1]
-        pending = {
+        pending = {} if n_pending == 0 else {
             "obs": jnp.zeros((B, n_pending, obs_dim)), "action": jnp.zeros((B, n_pending, 2)),
             "reward": jnp.zeros((B, n_pending)), "terminal": jnp.zeros((B, n_pending)), "done": jnp.zeros((B, n_pending)),
             "next_obs": jnp.zeros((B, n_pending, obs_dim)), "valid": jnp.zeros((B, n_pending)),

@@ -112,9 +112,12 @@ class Trainer:
 
     def _transitions(self, pending, traj):
         c = self.config
-        seq = jax.tree_util.tree_map(lambda p, t: jnp.concatenate([p, t], axis=1), pending, traj)
+        if pending:
+            seq = jax.tree_util.tree_map(lambda p, t: jnp.concatenate([p, t], axis=1), pending, traj)
+        else:  # n_step == 1
+            seq = traj
         tr = jax.vmap(lambda s: losses.nstep_transitions(s, c.gamma, c.n_step))(seq)
-        new_pending = jax.tree_util.tree_map(lambda x: x[:, x.shape[1] - (c.n_step - 1):], seq)
+        new_pending = jax.tree_util.tree_map(lambda x: x[:, x.shape[1] - (c.n_step - 1):], seq) if pending else {}
         item = {k: tr[k].reshape((-1,) + tr[k].shape[2:]) for k in ("obs", "action", "reward", "discount", "next_obs")}
         return item, new_pending
 
