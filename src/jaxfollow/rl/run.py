@@ -172,7 +172,7 @@ def plot_learning_curve(curves, title: str = "", smooth: int = 10, labels=None):
     from matplotlib.figure import Figure
 
     if not isinstance(curves, dict):
-        curves = {title or "return": np.asarray(curves)}
+        curves = {"mean over seeds ± std/2": np.asarray(curves)}
     fig = Figure(figsize=(6, 3.5))
     ax = fig.add_subplot(1, 1, 1)
     for label, c in curves.items():
