@@ -8,8 +8,10 @@ training and :func:`jaxfollow.predict` share.
 ``build_task(config)`` picks the model family by ``config["model"]["name"]``:
 
 * ``"stpotr"`` — :class:`jaxfollow.models.stpotr.STPOTRTask` (thesis §2.3).
-
-Later families (``"dmmgan"``, ...) register here.
+* ``"dmmgan"``, ``"mmgan"``, ``"hiponly"`` —
+  :class:`jaxfollow.models.dmmgan.DMMGANTask` (thesis §2.2; the name is the variant).
+* ``"dlow"`` — :class:`jaxfollow.models.dlow.DLowTask`, the adapted DLow
+  baseline of Tables 2.1/2.2.
 """
 
 from __future__ import annotations
@@ -26,8 +28,21 @@ def _stpotr(config: dict) -> Task:
     return STPOTRTask(config)
 
 
+def _dmmgan(config: dict) -> Task:
+    from jaxfollow.models.dmmgan import DMMGANTask
+
+    return DMMGANTask(config)
+
+
+def _dlow(config: dict) -> Task:
+    from jaxfollow.models.dlow import DLowTask
+
+    return DLowTask(config)
+
+
 #: model name -> factory(config) -> Task
-TASKS: dict[str, Callable[[dict], Task]] = {"stpotr": _stpotr}
+TASKS: dict[str, Callable[[dict], Task]] = {"stpotr": _stpotr, "dmmgan": _dmmgan, "mmgan": _dmmgan,
+                                            "hiponly": _dmmgan, "dlow": _dlow}
 
 
 def build_task(config: dict) -> Task:

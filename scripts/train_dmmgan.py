@@ -1,0 +1,96 @@
+#!/usr/bin/env python
+"""Train DMMGAN, MMGAN, HipOnly (thesis §2.2) or the adapted DLow baseline with the shared training loop.
+
+    python scripts/train_dmmgan.py --variant dmmgan --config configs/dmmgan_small.yaml --data synthetic,cmu \\
+        --steps 2000 --out runs/demo/dmmgan
+    python scripts/train_dmmgan.py --variant mmgan --config dmmgan_small --out runs/demo/mmgan
+    python scripts/train_dmmgan.py --variant dlow --config dlow_small --out runs/demo/dlow
+
+``--variant`` becomes ``model.name``; the default ``--config`` is the thesis
+size of its family (``configs/dmmgan.yaml`` for dmmgan | mmgan | hiponly,
+``configs/dlow.yaml`` for dlow), both with N = 10 samples
+(``--set model.n_samples=K`` for another N).  Without ``--variant`` the
+config's ``model.name`` is trained.  Checkpoints, resume (rerun the same
+command), data sources, sharding, logs and progress are those of
+``scripts/train_stpotr.py``, which runs the training.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+#: variant -> (family, the family's thesis-size config)
+FAMILIES = {"dmmgan": ("dmmgan", "dmmgan"), "mmgan": ("dmmgan", "dmmgan"), "hiponly": ("dmmgan", "dmmgan"),
+            "dlow": ("dlow", "dlow")}
+
+
+def _train_main():
+    """``main`` of scripts/train_stpotr.py: load_config, load_data, training.train, the summary line."""
+    path = Path(__file__).with_name("train_stpotr.py")
+    spec = importlib.util.spec_from_file_location("train_stpotr", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main
+
+
+def variant_overrides(variant: str | None, config: str | None, overrides: list[str]) -> tuple[str, list[str]]:
+    """The config to read and its overrides for ``--variant``/``--config``/``--set``.
+
+    Raises:
+      ValueError: the variant is not of the config's model family, or
+        ``--set model.name=...`` disagrees with ``--variant``.
+    """
+    from jaxfollow.training import load_config
+
+    if config is None:
+        config = FAMILIES[variant or "dmmgan"][1]
+    name = load_config(config).get("model", {}).get("name")
+    if name not in FAMILIES:
+        raise ValueError(f"config {config} has model.name {name!r}; this script trains {sorted(FAMILIES)}")
+    if variant is None:
+        return config, list(overrides)
+    if FAMILIES[variant][0] != FAMILIES[name][0]:
+        raise ValueError(f"--variant {variant} needs a {FAMILIES[variant][0]} config "
+                         f"(e.g. configs/{FAMILIES[variant][1]}.yaml); {config} is a {FAMILIES[name][0]} config")
+    named = [o.split("=", 1)[1].strip() for o in overrides if o.split("=", 1)[0].strip() == "model.name"]
+    if any(n != variant for n in named):
+        raise ValueError(f"--variant {variant} disagrees with --set model.name={named[-1]}")
+    return config, [f"model.name={variant}", *overrides]
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--variant", choices=sorted(FAMILIES), default=None,
+                    help="model.name to train (default: the config's)")
+    ap.add_argument("--config", default=None,
+                    help="YAML config or a shipped name (default: dmmgan, or dlow for --variant dlow)")
+    ap.add_argument("--data", action="append", default=None, help="data sources (default: synthetic); repeatable")
+    ap.add_argument("--steps", type=int, default=None, help="total training steps (default: train.steps)")
+    ap.add_argument("--out", required=True, help="run directory (checkpoints, logs)")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config key, e.g. --set model.n_samples=5 (repeatable)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    args = ap.parse_args(argv)
+
+    try:
+        config, overrides = variant_overrides(args.variant, args.config, args.overrides)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    forward = ["--config", str(config), "--out", args.out]
+    for d in args.data or []:
+        forward += ["--data", d]
+    if args.steps is not None:
+        forward += ["--steps", str(args.steps)]
+    for o in overrides:
+        forward += ["--set", o]
+    if args.no_progress:
+        forward.append("--no-progress")
+    return _train_main()(forward)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
