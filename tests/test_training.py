@@ -305,10 +305,9 @@ def test_parse_data_specs():
     assert parse_data_specs("synthetic") == [("synthetic", None)]
     assert parse_data_specs(["synthetic:8,cmu", "bvh:/x/y"]) == [("synthetic", "8"), ("cmu", None), ("bvh", "/x/y")]
     assert parse_data_specs("h36m:/d/h36m.npz") == [("h36m", "/d/h36m.npz")]
-    assert parse_data_specs("paths:40,paths") == [("paths", "40"), ("paths", None)]
     for bad, match in [("mnist", "unknown data source"), ("h36m", "needs a path"), ("synthetic:x", "integer"),
                        ("synthetic:0", ">= 1"), ("cmu:3", "no argument"), ("", "no data source"),
-                       ("paths:x", "integer"), ("paths:0", ">= 1")]:
+                       ("paths", "unknown data source")]:  # the ETH/UCY walkers left the data sources
         with pytest.raises(ValueError, match=match):
             parse_data_specs(bad)
 
@@ -331,19 +330,6 @@ def test_load_data_splits(monkeypatch):
     assert len(ste) == 2 and len(sva) == 1 and len(str_) == 7
     again = load_data("h36m:/fake.npz,synthetic:10", cfg)
     assert [c.name for c in again.test] == [c.name for c in splits.test]  # deterministic
-
-
-def test_paths_source_walks_the_carried_tracks_split_by_track():
-    cfg = with_defaults({"data": {"path_seconds": 5.0}})
-    splits = load_data("paths:30", cfg)
-    tr, va, te = splits.sources["paths:30"]
-    clips = tr + va + te
-    assert len(clips) == 30 and all(c.joints.shape == (50, 17, 3) for c in clips)
-    assert tr and va and te
-    subjects = [{c.subject for c in part} for part in (tr, va, te)]
-    assert not (subjects[0] & subjects[1]) and not (subjects[0] & subjects[2]) and not (subjects[1] & subjects[2])
-    speed = np.concatenate([np.linalg.norm(np.diff(c.joints[:, 0, :2], axis=0), axis=1) * 10 for c in clips])
-    assert 0.6 < np.median(speed) < 1.6  # pedestrians, m/s
 
 
 # ----------------------------------------------------------------------------- pipeline

@@ -144,12 +144,10 @@ def stage_data(ctx: Context) -> dict:
     for c in splits.train:
         if c.subject.startswith("synthetic"):
             by_kind.setdefault(c.action, c)
-    generated = ("synthetic", "path_")  # procedural clips (synthetic kinds, walkers on ETH/UCY tracks)
-    picks = list(by_kind.values())[:6] + [c for c in splits.test if not c.subject.startswith(generated)][:2]
+    picks = list(by_kind.values())[:6] + [c for c in splits.test if not c.subject.startswith("synthetic")][:2]
     fig = viz.plot_clips(picks, seconds=3.0, every=5)
     fig.savefig(ctx.path("figures", "skeletons.png"), dpi=90)
-    walkers = [c for c in splits.train if c.subject.startswith("path_")][:10]
-    fig = viz.plot_hip_paths(splits.train[:20] + walkers + [c for c in splits.train if not c.subject.startswith(generated)])
+    fig = viz.plot_hip_paths(splits.train[:20] + [c for c in splits.train if not c.subject.startswith("synthetic")])
     fig.savefig(ctx.path("figures", "hip_paths.png"), dpi=90)
     result = {"rows": rows, "load_seconds": t_load, "figures": ["figures/skeletons.png", "figures/hip_paths.png"]}
     ctx.save_json("data.json", result)

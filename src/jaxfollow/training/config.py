@@ -70,7 +70,6 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "synthetic_clips": 32,
         "synthetic_seconds": 20.0,
         "canonical": "none",  # model frame yaw: none | facing | velocity (data.windows.canonical_yaw)
-        "path_seconds": 6.0,  # length of the clips the `paths` data spec walks along the ETH/UCY tracks, s
         "oversample": {},  # {source kind: k}: repeat that source's training clips k times (e.g. {cmu: 20}); val/test untouched
     },
 }

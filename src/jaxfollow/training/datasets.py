@@ -6,10 +6,6 @@ Specs (combine with commas or repeat the flag)::
     synthetic:N          N synthetic clips
     cmu                  the real motion corpus the project carries (data.real_corpus: 44 CMU
                          clips, 19 subjects, 260 s)
-    paths                the procedural body walking along the ETH/UCY pedestrian tracks the
-                         project carries (real turns, stops and speed changes; pieces of
-                         data.path_seconds, default 6 s; data.synthetic_seed)
-    paths:N              at most N such clips
     h36m:PATH            a Human3.6M positions file: S1 S5 S6 S7 S8 train, S9 S11 test
                          (thesis §2.3.2.1); validation clips are drawn from the train subjects
     bvh:DIR              every BVH file in DIR
@@ -43,7 +39,7 @@ from jaxfollow.data.clip import MotionClip
 from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, windows
 from jaxfollow.models.preprocess import Preprocessor
 
-KINDS = ("synthetic", "cmu", "h36m", "bvh", "paths")
+KINDS = ("synthetic", "cmu", "h36m", "bvh")
 #: Sources of recorded people, split by ``data.test_subjects`` / ``data.val_subjects`` when the config names any.
 RECORDED = ("cmu", "bvh")
 
@@ -66,12 +62,12 @@ def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]
             kind = kind.strip().lower()
             arg = arg.strip() or None
             if kind not in KINDS:
-                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, paths, paths:N, cmu, h36m:PATH, bvh:DIR")
+                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, cmu, h36m:PATH, bvh:DIR")
             if kind in ("h36m", "bvh") and arg is None:
                 raise ValueError(f"data source {spec!r} needs a path: {kind}:PATH")
             if kind == "cmu" and arg is not None:
                 raise ValueError(f"data source {spec!r}: 'cmu' takes no argument (use bvh:DIR for a folder)")
-            if kind in ("synthetic", "paths") and arg is not None:
+            if kind == "synthetic" and arg is not None:
                 try:
                     n = int(arg)
                 except ValueError:
@@ -118,8 +114,6 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
     if kind == "synthetic":
         n = int(arg) if arg else int(data_cfg.get("synthetic_clips", 32))
         clips = jdata.synthetic(n_clips=n, seconds=float(data_cfg.get("synthetic_seconds", 20.0)), seed=int(data_cfg.get("synthetic_seed", 0)))
-    elif kind == "paths":
-        clips = _path_clips(int(arg) if arg else None, data_cfg)
     elif kind == "cmu":
         clips = jdata.real_corpus()
     else:  # bvh
@@ -147,21 +141,6 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
         train = [c for c in clips if c.name not in named_test | named_val]
         return train, val, test
     return tuple(jdata.split_clips(clips, val_f, test_f, seed, by=by))
-
-
-def _path_clips(max_clips: int | None, data_cfg: Mapping) -> list[MotionClip]:
-    """The ``paths`` source: synthetic walkers on the carried ETH/UCY tracks (thesis §3.2.3 data)."""
-    import importlib.resources
-
-    from jaxfollow.data.synthetic import synthetic_along_paths
-    from jaxfollow.follow.scenarios import load_eth_ucy
-
-    from jaxfollow.training.config import DEFAULTS
-
-    seconds = float(data_cfg.get("path_seconds", DEFAULTS["data"]["path_seconds"]))
-    with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as folder:
-        tracks = load_eth_ucy(folder, min_seconds=seconds)
-    return synthetic_along_paths(tracks, seconds=seconds, seed=int(data_cfg.get("synthetic_seed", 0)), max_clips=max_clips)
 
 
 def _oversample(spec: Mapping | None) -> dict[str, int]:
