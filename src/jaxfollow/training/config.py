@@ -151,7 +151,9 @@ def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
     """Read a YAML config, fill in the infrastructure defaults, apply overrides.
 
     Args:
-      path: YAML file (``None``: the defaults alone, no ``model`` section).
+      path: YAML file, or the name of a shipped config (``"stpotr_small"``,
+        see :func:`jaxfollow.configs.config_path`); ``None``: the defaults
+        alone, no ``model`` section.
       overrides: strings ``"key.sub=value"`` (``--set`` on the command line).
     Returns:
       the config dict.
@@ -160,9 +162,9 @@ def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
     """
     raw: dict = {}
     if path is not None:
-        p = Path(path)
-        if not p.is_file():
-            raise ValueError(f"config file {p} does not exist")
+        from jaxfollow.configs import config_path
+
+        p = config_path(path)
         try:
             raw = yaml.safe_load(p.read_text()) or {}
         except yaml.YAMLError as e:
