@@ -579,7 +579,7 @@ def test_embedded_clips_load():
     assert names == sorted(SHARED_CLIPS)
     clips = embedded_cmu(["cmu_16_11.bvh", "cmu_002_03_iclone"])
     assert [c.name for c in clips] == ["cmu_16_11", "cmu_002_03_iclone"]
-    assert clips[0].subject == "cmu_016" and clips[1].action == "run"
+    assert clips[0].subject == "16" and clips[1].action == "run"
     assert all(c.fps == 10.0 and c.joints.shape[1:] == (17, 3) for c in clips)
     with pytest.raises(ValueError, match="unknown embedded CMU clips.*available"):
         embedded_cmu(["cmu_999_01"])
