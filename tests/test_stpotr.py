@@ -236,16 +236,16 @@ def test_task_owns_optimiser_and_names_select_metric():
     task = build_task(cfg)
     assert task.select_metric == "traj_loss_last"
     assert build_task(tiny_config()).select_metric == "loss"
-    state = task.init(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
+    state = jax.jit(task.init)(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
     assert int(state.step) == 0 and jax.tree_util.tree_leaves(state.opt_state)
     # the schedule is the config's: warm-up from 0, so the first update is zero
     grads = jax.tree_util.tree_map(jnp.ones_like, state.params)
-    moved = state.apply_gradients(grads=grads)
+    moved = jax.jit(lambda st, g: st.apply_gradients(grads=g))(state, grads)
     assert all(float(jnp.abs(a - b).max()) == 0.0 for a, b in zip(jax.tree_util.tree_leaves(moved.params),
                                                                      jax.tree_util.tree_leaves(state.params)))
     cfg["train"]["steps"] = 2  # cosine over fewer steps than the warm-up: the config's error
     with pytest.raises(ValueError, match="cosine"):
-        build_task(cfg).init(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
+        jax.eval_shape(build_task(cfg).init, jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
 
 
 # -- residual, determinism, deep supervision ----------------------------------------
