@@ -308,6 +308,26 @@ def load_eth_ucy(path, min_seconds: float = 8.0, fps: float = 2.5) -> list[np.nd
     return out
 
 
+def path_files(sources, caller: str = "path_files") -> list[str]:
+    """The ETH/UCY ``.txt`` files of ``sources`` (files or folders, a folder's files sorted).
+
+    Raises:
+      ValueError: a source that is neither a file nor a directory (named, with ``caller``).
+    """
+    if isinstance(sources, (str, os.PathLike)):
+        sources = [sources]
+    files = []
+    for s in sources:
+        s = os.fspath(s)
+        if os.path.isdir(s):
+            files += sorted(os.path.join(s, f) for f in os.listdir(s) if f.endswith(".txt"))
+        elif os.path.isfile(s):
+            files.append(s)
+        else:
+            raise ValueError(f"{caller}: no such file or directory: {s}")
+    return files
+
+
 def real_path_scenarios(
     sources,
     n_per_file: int = 2,
@@ -331,17 +351,7 @@ def real_path_scenarios(
     Raises:
       ValueError: a source that is neither a file nor a directory (named).
     """
-    if isinstance(sources, (str, os.PathLike)):
-        sources = [sources]
-    files = []
-    for s in sources:
-        s = os.fspath(s)
-        if os.path.isdir(s):
-            files += sorted(os.path.join(s, f) for f in os.listdir(s) if f.endswith(".txt"))
-        elif os.path.isfile(s):
-            files.append(s)
-        else:
-            raise ValueError(f"real_path_scenarios: no such file or directory: {s}")
+    files = path_files(sources, "real_path_scenarios")
     out = {}
     for f in files:
         tracks = load_eth_ucy(f, min_seconds=min_seconds)

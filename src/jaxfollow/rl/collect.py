@@ -13,7 +13,6 @@ action.  The last ``n_step - 1`` steps of an iteration are kept
 
 from __future__ import annotations
 
-import os
 from typing import Any
 
 import jax
@@ -39,15 +38,9 @@ def real_training_tracks(sources=(), skip_longest: int = 2, min_seconds: float =
 
     if not sources:
         sources = [str(resources.files("jaxfollow") / "assets" / "paths")]
-    files = []
-    for s in sources:
-        s = os.fspath(s)
-        if os.path.isdir(s):
-            files += sorted(os.path.join(s, f) for f in os.listdir(s) if f.endswith(".txt"))
-        elif os.path.isfile(s):
-            files.append(s)
-        else:
-            raise ValueError(f"real_training_tracks: no such file or directory: {s}")
+    from jaxfollow.follow.scenarios import path_files
+
+    files = path_files(sources, "real_training_tracks")
     out = []
     for f in files:
         tracks = sorted(scenarios_lib.load_eth_ucy(f, min_seconds=min_seconds), key=len, reverse=True)
