@@ -26,15 +26,7 @@ from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
 from test_training import make_clips, tiny_config
 
 
-class GANState(struct.PyTreeNode):
-    step: jax.Array
-    critic_updates: jax.Array
-    gen: Any
-    critic: Any
-    gen_opt: Any
-    critic_opt: Any
-    gen_tx: optax.GradientTransformation = struct.field(pytree_node=False)
-    critic_tx: optax.GradientTransformation = struct.field(pytree_node=False)
+from jaxfollow.models.dmmgan import GANState  # noqa: E402  (the generator/critic state the DMMGAN Task uses)
 
 
 class _MLP(nn.Module):

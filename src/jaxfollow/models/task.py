@@ -109,8 +109,8 @@ def check_n_samples(n_samples: int | None, max_samples: int | None, name: str = 
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise ValueError(f"n_samples must be a positive integer or None, got {n_samples!r}")
     if max_samples is not None and n > max_samples:
-        kind = "deterministic: " if max_samples == 1 else ""
-        raise ValueError(f"{name} is {kind}it draws at most {max_samples} sample(s), got n_samples={n}")
+        kind = " is deterministic: it" if max_samples == 1 else ""
+        raise ValueError(f"{name}{kind} draws at most {max_samples} sample(s), got n_samples={n}")
     return n
 
 

@@ -208,9 +208,9 @@ class MotionPipeline:
                  norm_stats: NormStats | None = None, max_stat_windows: int = 50000,
                  preprocess: Preprocessor | None = None):
         d, t = config["data"], config["train"]
-        self.past_len, self.future_len = int(d["past"]), int(d["future"])
-        self.reference = d.get("reference", "last")
-        self.canonical = d.get("canonical", "none") or "none"
+        frame = Preprocessor.frame_settings(config)  # the one reading of the frame keys and their defaults
+        self.past_len, self.future_len = frame["past"], frame["future"]
+        self.reference, self.canonical = frame["reference"], frame["canonical"]
         if self.canonical not in CANONICAL:
             raise ValueError(f"data.canonical must be one of {CANONICAL}, got {self.canonical!r}")
         self.batch_size = int(t["batch_size"])
