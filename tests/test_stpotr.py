@@ -400,3 +400,36 @@ def test_ground_velocity_residuals_with_zero_head(kind):
     want = h[:, -1][:, None] + np.arange(1, F + 1)[None, :, None] * vel[:, None]
     np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)
     np.testing.assert_allclose(np.asarray(traj)[..., 2], np.repeat(h[:, -1:, 2], F, 1), atol=1e-6)
+
+
+def test_ema_update_formula_and_warmup():
+    from jaxfollow.models.task import EMATrainState, ema_update
+
+    import optax
+
+    st = EMATrainState.create(apply_fn=None, params={"w": jnp.ones(2)}, tx=optax.sgd(1.0), ema_params={"w": jnp.zeros(2)})
+    # step 0: warm-up decay min(0.99, 1/10) = 0.1 -> ema = 0.1*0 + 0.9*1
+    np.testing.assert_allclose(ema_update(st, 0.99).ema_params["w"], 0.9, rtol=1e-6)
+    late = st.replace(step=jnp.asarray(10_000))
+    np.testing.assert_allclose(ema_update(late, 0.99).ema_params["w"], 0.01, rtol=1e-4)
+
+
+def test_ema_weights_are_what_validation_and_inference_use():
+    cfg = tiny_config()
+    cfg["train"] = {"ema": 0.9}
+    task = build_task(cfg)
+    batch = sinusoid_batch(4)
+    state = jit(task.init)(jax.random.PRNGKey(0), batch)
+    step = jit(task.train_step)
+    for _ in range(5):
+        state, _ = step(state, batch, jax.random.PRNGKey(1))
+    ema, raw = state.ema_params, state.params
+    diff = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: float(jnp.abs(a - b).max()), ema, raw))
+    assert max(diff) > 1e-5  # the average lags the raw weights
+    inf = task.inference_params(state)
+    assert all(jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: bool((a == b).all()), inf["params"], ema)))
+    with_ema = float(task.eval_step(state, batch)["loss"])
+    raw_loss = float(task.eval_step(state.replace(ema_params=raw), batch)["loss"])
+    assert with_ema != raw_loss
+    with pytest.raises(ValueError, match="train.ema"):
+        build_task({**cfg, "train": {"ema": 1.0}})

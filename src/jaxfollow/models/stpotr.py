@@ -61,7 +61,7 @@ import optax
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, PAST, WindowBatch
 from jaxfollow.models import layers as L
-from jaxfollow.models.task import TrainState
+from jaxfollow.models.task import EMATrainState, TrainState, ema_update
 
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
@@ -338,7 +338,11 @@ class STPOTRTask:
         self.config = config
         self.model_config = STPOTRConfig.from_config(config)
         self.model = STPOTR(self.model_config)
-        self.select_metric = str(((config.get("train") or {}).get("select_metric")) or "loss")
+        train_cfg = config.get("train") or {}
+        self.select_metric = str(train_cfg.get("select_metric") or "loss")
+        self.ema = float(train_cfg.get("ema") or 0.0)
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"train.ema must be a decay in [0, 1), got {self.ema}")
         self._init = jax.jit(self.model.init, static_argnames="train")
 
     # -- seam ---------------------------------------------------------------
@@ -356,12 +360,11 @@ class STPOTRTask:
         variables = self._init(
             {"params": k_param, "dropout": k_drop}, jnp.asarray(example.traj_past), jnp.asarray(example.pose_past), train=False
         )
-        return TrainState.create(
-            apply_fn=self.model.apply,
-            params=variables["params"],
-            tx=self.make_optimizer(),
-            batch_stats=variables.get("batch_stats", {}),
-        )
+        fields = dict(apply_fn=self.model.apply, params=variables["params"], tx=self.make_optimizer(),
+                      batch_stats=variables.get("batch_stats", {}))
+        if self.ema:
+            return EMATrainState.create(**fields, ema_params=variables["params"])
+        return TrainState.create(**fields)
 
     def train_step(self, state: TrainState, batch: WindowBatch, key: jax.Array) -> tuple[TrainState, dict[str, jax.Array]]:
         """One AdamW (or any ``state.tx``) step on a normalised batch.
@@ -387,17 +390,24 @@ class STPOTRTask:
 
         (_, (metrics, updates)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
         state = state.apply_gradients(grads=grads, batch_stats=updates.get("batch_stats", state.batch_stats))
+        if self.ema:
+            state = ema_update(state, self.ema)
         return state, {**metrics, "grad_norm": optax.tree.norm(grads)}
 
     def eval_step(self, state: TrainState, batch: WindowBatch, key: jax.Array | None = None) -> dict[str, jax.Array]:
         """Deterministic losses on a normalised batch (``key`` unused)."""
         c = self.model_config
-        traj, pose = self.apply(state.params, state.batch_stats, batch.traj_past, batch.pose_past)
+        traj, pose = self.apply(self._eval_params(state), state.batch_stats, batch.traj_past, batch.pose_past)
         return stpotr_loss(traj, pose, batch.traj_future, batch.pose_future, c.pose_weight, c.traj_weight)
 
     def inference_params(self, state: TrainState) -> dict:
-        """``{"params", "batch_stats"}``: what :meth:`infer` needs."""
-        return {"params": state.params, "batch_stats": state.batch_stats}
+        """``{"params", "batch_stats"}``: what :meth:`infer` needs (the
+        weight average when ``train.ema`` is on)."""
+        return {"params": self._eval_params(state), "batch_stats": state.batch_stats}
+
+    def _eval_params(self, state: TrainState) -> Any:
+        """The weights validation and inference use: ``ema_params`` when ``train.ema > 0``."""
+        return state.ema_params if self.ema else state.params
 
     def infer(self, variables: dict, traj_past: jax.Array, pose_past: jax.Array, key: jax.Array | None = None,
               n_samples: int = 1) -> tuple[jax.Array, jax.Array]:

@@ -55,6 +55,25 @@ class TrainState(train_state.TrainState):
     batch_stats: Any = struct.field(default_factory=dict)
 
 
+class EMATrainState(TrainState):
+    """:class:`TrainState` plus ``ema_params``, a Polyak (exponential moving)
+    average of ``params`` (``train.ema`` decay), updated by
+    :func:`ema_update` after every optimiser step; validation and inference
+    read it instead of the raw parameters."""
+
+    ema_params: Any = None
+
+
+def ema_update(state: EMATrainState, decay: float) -> EMATrainState:
+    """``ema <- d ema + (1 - d) params`` with the warm-up decay
+    ``d = min(decay, (1 + step) / (10 + step))`` (early averages are not
+    dominated by the random initialisation); ``step`` is the count after
+    the optimiser step."""
+    d = jax.numpy.minimum(decay, (1.0 + state.step) / (10.0 + state.step))
+    ema = jax.tree_util.tree_map(lambda e, p: d * e + (1.0 - d) * p, state.ema_params, state.params)
+    return state.replace(ema_params=ema)
+
+
 @runtime_checkable
 class Task(Protocol):
     """What every trainable motion model provides (see the module docstring)."""
@@ -114,4 +133,4 @@ def check_n_samples(n_samples: int | None, max_samples: int | None, name: str = 
     return n
 
 
-__all__ = ["TrainState", "Task", "select_metric", "check_n_samples"]
+__all__ = ["TrainState", "EMATrainState", "ema_update", "Task", "select_metric", "check_n_samples"]

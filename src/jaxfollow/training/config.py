@@ -51,6 +51,7 @@ DEFAULTS: dict[str, dict[str, Any]] = {
         "input_noise_std": 0.0,  # metres, Gaussian noise on the observed joints (thesis §3.3.1)
         "early_stop_patience": None,  # stop after this many evaluations without improvement
         "seed": 0,
+        "ema": 0.0,  # Polyak average of the weights for validation and inference (decay; 0 = off)
         "augment": {"yaw": True, "mirror": True},
     },
     "data": {
