@@ -11,29 +11,21 @@ size of its family (``configs/dmmgan.yaml`` for dmmgan | mmgan | hiponly,
 ``configs/dlow.yaml`` for dlow), both with N = 10 samples
 (``--set model.n_samples=K`` for another N).  Without ``--variant`` the
 config's ``model.name`` is trained.  Checkpoints, resume (rerun the same
-command), data sources, sharding, logs and progress are those of
-``scripts/train_stpotr.py``, which runs the training.
+command), data sources, sharding, logs, progress and the summary line are
+those of ``scripts/train_stpotr.py`` (``training.train``); the run goes
+through :func:`jaxfollow.models.diverse.train_diverse`, which gives the
+DMMGAN task the training statistics (its joint loss is in metres).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.util
+import json
 import sys
-from pathlib import Path
 
 #: variant -> (family, the family's thesis-size config)
 FAMILIES = {"dmmgan": ("dmmgan", "dmmgan"), "mmgan": ("dmmgan", "dmmgan"), "hiponly": ("dmmgan", "dmmgan"),
             "dlow": ("dlow", "dlow")}
-
-
-def _train_main():
-    """``main`` of scripts/train_stpotr.py: load_config, load_data, training.train, the summary line."""
-    path = Path(__file__).with_name("train_stpotr.py")
-    spec = importlib.util.spec_from_file_location("train_stpotr", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod.main
 
 
 def variant_overrides(variant: str | None, config: str | None, overrides: list[str]) -> tuple[str, list[str]]:
@@ -80,17 +72,34 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    forward = ["--config", str(config), "--out", args.out]
-    for d in args.data or []:
-        forward += ["--data", d]
-    if args.steps is not None:
-        forward += ["--steps", str(args.steps)]
-    for o in overrides:
-        forward += ["--set", o]
-    if args.no_progress:
-        forward.append("--no-progress")
-    return _train_main()(forward)
+    from jaxfollow.models.diverse import train_diverse
+    from jaxfollow.training import NonFiniteLossError, load_config, load_data
 
+    try:
+        cfg = load_config(config, overrides)
+        splits = load_data(args.data or ["synthetic"], cfg)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(splits.describe(), file=sys.stderr)
+    try:
+        res = train_diverse(cfg, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress)
+    except NonFiniteLossError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(summary(res)))
+    return 0
+
+
+def summary(res) -> dict:
+    """The one-line JSON summary of a ``TrainResult`` (the keys ``train_stpotr.py`` prints)."""
+    return {"out": str(res.out_dir), "step": res.step, "resumed_from": res.start_step,
+            "final_loss": float(res.losses[-1]) if len(res.losses) else None,
+            "best_step": res.best_step, "best_val": res.best_metric,
+            "samples_per_s": res.samples_per_s, "stopped_early": res.stopped_early}
 
 if __name__ == "__main__":
     sys.exit(main())

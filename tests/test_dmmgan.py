@@ -181,6 +181,31 @@ def test_joint_loss_is_zero_for_correct_bones():
     assert float(diverse.joint_loss(jnp.asarray(pred), jnp.asarray(true[None]))) == pytest.approx(want, rel=1e-4)
 
 
+def test_task_joint_loss_is_in_metres():
+    """The task's joint loss denormalises first: per-axis statistics would otherwise change bone lengths."""
+    from jaxfollow.data.windows import NormStats
+
+    j = standing_pose()
+    frames = np.stack([skeleton.rotate_yaw(j, a, center=j[0]) for a in np.linspace(0, 1.5, 20)])
+    _, true = skeleton.split_hip(frames)  # (20, 16, 3) metres
+    _, turned = skeleton.split_hip(skeleton.rotate_yaw(frames, 1.2, center=frames[:, :1]))  # same bones, turned
+    rng = np.random.default_rng(3)
+    norm = NormStats(pose_mean=jnp.asarray(rng.normal(size=(16, 3)) * 0.2, jnp.float32),
+                     pose_std=jnp.asarray(np.tile([0.1, 0.25, 0.6], (16, 1)), jnp.float32),  # per axis
+                     traj_mean=jnp.zeros(3), traj_std=jnp.ones(3))
+    to_norm = lambda x: (jnp.asarray(x, jnp.float32) - norm.pose_mean) / norm.pose_std
+    task = DMMGANTask(tiny_config(), norm=norm)
+    pred = to_norm(np.stack([true, turned])[None])  # (1, 2, 20, 16, 3) normalised
+    assert float(task.joint_loss(pred, to_norm(true[None]))) == pytest.approx(0.0, abs=1e-8)
+    # the same loss on the normalised numbers is not zero for the turned sample: not an equivalent form
+    assert float(diverse.joint_loss(pred, to_norm(true[None]))) > 1e-2
+    stretched = to_norm((1.5 * true)[None, None])
+    want = float(np.sum((0.5 * skeleton.bone_lengths(j)) ** 2))  # every bone 1.5x, metres²
+    assert float(task.joint_loss(stretched, to_norm(true[None]))) == pytest.approx(want, rel=1e-4)
+    with pytest.raises(ValueError, match="training statistics"):
+        DMMGANTask(tiny_config()).joint_loss(pred, to_norm(true[None]))
+
+
 def test_sample_metrics_on_hand_made_samples():
     pose_true = jnp.zeros((1, 20, 16, 3))
     traj_true = jnp.zeros((1, 20, 3))
@@ -263,6 +288,20 @@ def test_fit_trains_both_optimisers(trained):
     ade = {r["step"]: r["value"] for r in rows if r["split"] == "val" and r["metric"] == "ade_n"}
     assert sorted(ade) == [2, 4] and summary["best_step"] == min(ade, key=ade.get)  # selected by best-of-N ADE
     assert {"ade_pose_n", "ade_traj_n", "apd_n"} <= {r["metric"] for r in rows if r["split"] == "val"}
+
+
+def test_run_trains_with_the_pipeline_statistics(trained):
+    """train_diverse gives the task the statistics the run saved (preprocess.json), fresh or resumed."""
+    from jaxfollow.models.preprocess import Preprocessor
+    from jaxfollow.training import load_data
+
+    cfg, out, _, _ = trained
+    clips = load_data(["synthetic:6"], cfg).train
+    saved = Preprocessor.load(out, cfg).norm
+    for resume in (True, False):  # the saved file / a new pipeline on the same clips
+        got = diverse.training_norm(cfg, clips, out, resume=resume)
+        np.testing.assert_allclose(got.pose_std, saved.pose_std, rtol=1e-6)
+        np.testing.assert_allclose(got.pose_mean, saved.pose_mean, rtol=1e-6, atol=1e-7)
 
 
 def test_similarity_loss_only_for_the_first_m_steps(trained):

@@ -27,7 +27,8 @@ are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`
   (own optimiser, ``model.critic_optim`` over ``optim``) on that forward
   pass's detached samples; both in one :class:`GANState`.  Generator loss:
   ``adv_weight·L_g + best_weight·L_best + tf_weight·L_TF + sim_weight·L_sim
-  + joint_weight·L_joint``; ``L_best`` (eq. 2.5) and ``L_TF`` act on sample
+  + joint_weight·L_joint`` (``L_joint`` on bone lengths in metres: the task
+  needs the training statistics, see :class:`DMMGANTask`); ``L_best`` (eq. 2.5) and ``L_TF`` act on sample
   Γ (eq. 2.6) — ``L_TF`` is the same MSE on a second roll-out in which each
   step feeds the ground truth with probability ``tf_prob`` (pose and hip
   GRUs); ``L_sim`` (eqs. 2.8–2.11) only for steps ``< sim_steps`` (M);
@@ -349,8 +350,17 @@ class DMMGANTask:
     ``DMMGANTask(config, norm=None)``: full config (``model.name`` the
     variant; ``optim`` the generator optimiser, ``model.critic_optim`` over
     it the critic's; ``train.steps`` for cosine schedules).  ``norm``: the
-    training statistics; with them the joint loss compares bone lengths in
-    metres, without them in normalised units.  ``select_metric`` is
+    training statistics, needed by :meth:`train_step` whenever
+    ``model.joint_weight > 0``: the joint loss (eqs. 2.12–2.14) compares bone
+    lengths of the *denormalised* poses, in metres.  Normalised units are not
+    equivalent: the statistics are per joint and per axis
+    (``pose = (x - mean_jk) / std_jk``), so a normalised bone vector is
+    ``(x_a - mean_a)/std_a - (x_b - mean_b)/std_b``, which is neither a
+    rescaled metric bone nor independent of where the bone points.
+    :func:`jaxfollow.models.diverse.train_diverse` (what
+    ``scripts/train_dmmgan.py`` and the demo call) builds the task with the
+    statistics the training pipeline computes; the registry's
+    ``build_task(config)`` has none and serves init and inference.  ``select_metric`` is
     ``"ade_n"`` (best-of-N pose + trajectory ADE, normalised units);
     ``max_samples`` is N (``infer`` with ``n_samples < N`` returns the first
     ``n_samples`` generators; the samples do not depend on the key).
@@ -384,8 +394,23 @@ class DMMGANTask:
         zero = jnp.zeros((), jnp.int32)
         return GANState(zero, zero, gen, critic, gtx.init(gen), ctx.init(critic), gtx, ctx)
 
-    def _bones(self, pose: jax.Array) -> jax.Array:
-        return pose if self.norm is None else self.norm.denormalize_pose(pose)
+    def joint_loss(self, pose: jax.Array, pose_true: jax.Array) -> jax.Array:
+        """Eqs. 2.12–2.14 on normalised model outputs, in metres² (:func:`diverse.joint_loss` of the denormalised poses).
+
+        ``pose (B, N, F, 16, 3)``, ``pose_true (B, F, 16, 3)``, normalised.
+
+        Raises:
+          ValueError: the task has no training statistics (``norm``).
+        """
+        return diverse.joint_loss(self._metres(pose), self._metres(pose_true))
+
+    def _metres(self, pose: jax.Array) -> jax.Array:
+        """Normalised hip-relative poses ``(..., 16, 3)`` -> metres."""
+        if self.norm is None:
+            raise ValueError("DMMGAN's joint loss (model.joint_weight > 0) compares bone lengths in metres and needs "
+                             "the training statistics: train with jaxfollow.models.diverse.train_diverse "
+                             "(scripts/train_dmmgan.py) or DMMGANTask(config, norm=...), or set model.joint_weight=0")
+        return self.norm.denormalize_pose(pose)
 
     def train_step(self, state: GANState, batch: WindowBatch, key: jax.Array) -> tuple[GANState, dict]:
         """One generator update, then ``critic_steps`` critic updates (keys from ``fold_in(key, step)``).
@@ -412,8 +437,10 @@ class DMMGANTask:
             m = {"best": best["loss"], "best_pose": best["pose"], "best_traj": best["traj"]}
             fake = _motion(rep(tp), rep(pp), _flat_samples(out["traj"]), _flat_samples(out["pose"]))
             m["adversarial"] = -jnp.mean(self.critic.apply({"params": state.critic}, *fake))  # eq. 2.4
-            m["joint"] = diverse.joint_loss(self._bones(out["pose"]), self._bones(batch.pose_future))
-            total = c.adv_weight * m["adversarial"] + c.best_weight * m["best"] + c.joint_weight * m["joint"]
+            total = c.adv_weight * m["adversarial"] + c.best_weight * m["best"]
+            if c.joint_weight > 0:  # eqs. 2.12-2.14 on bone lengths in metres
+                m["joint"] = self.joint_loss(out["pose"], batch.pose_future)
+                total = total + c.joint_weight * m["joint"]
             if tf is not None:
                 m["teacher_forcing"] = diverse.best_of_n_mse(out["pose_tf"], out["traj_tf"], batch.pose_future,
                                                              batch.traj_future, c.traj_weight, best["index"])["loss"]
