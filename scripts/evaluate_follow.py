@@ -1,12 +1,19 @@
 """Evaluate follow-ahead policies on the scenario suites and on real walking paths.
 
-    .venv/bin/python scripts/evaluate_follow.py --policy hc heuristic --suite table3_1 table3_2_4 \
-        --paths ../shared/data/paths --out runs/demo/follow_eval
+    .venv/bin/python scripts/evaluate_follow.py --policy hc heuristic lbgp=runs/demo/lbgp \
+        --suite table3_1 table3_2_4 --paths src/jaxfollow/assets/paths --out runs/demo/follow_eval
+    .venv/bin/python scripts/evaluate_follow.py --policy hc lbgp=runs/lbgp e2e=runs/e2e --suite table3_1 \
+        --mismatch --mismatch-set delay_steps=2 --out runs/mismatch
 
 Writes ``results.json`` ({policy: {suite: {setting: {metric: value}}}}),
-``results.md`` (one table per policy and suite) and a figure per policy and
-suite (robot arrows, person triangles, like thesis Fig. 3.8) into ``--out``.
-The work is ``jaxfollow.eval.follow.run``.
+``results.md`` (one table per policy and suite, then the policies side by side
+per suite in the thesis Table 3.1 form) and a figure per policy and suite
+(robot arrows, person triangles, like thesis Fig. 3.8) into ``--out``.  A
+learned policy is a folder of ``scripts/train_lbgp.py`` (``label=folder``).
+``--mismatch`` instead evaluates every policy with and without the robot
+dynamics mismatch (``jaxfollow.eval.follow.DEFAULT_MISMATCH``, changed by
+``--mismatch-set``) and writes ``mismatch.json`` / ``mismatch.md``.
+The work is ``jaxfollow.eval.follow.run`` / ``mismatch_run``.
 """
 
 from __future__ import annotations
@@ -17,7 +24,8 @@ import sys
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--policy", nargs="+", default=["hc", "heuristic"], help="policy names (follow.policies.get_policy)")
+    ap.add_argument("--policy", nargs="+", default=["hc", "heuristic"],
+                    help="'hc', 'heuristic', or a learned policy's folder (label=folder)")
     ap.add_argument("--suite", nargs="*", default=["table3_1", "table3_2_4"])
     ap.add_argument("--paths", nargs="*", default=[], help="ETH/UCY text files or directories of them")
     ap.add_argument("--paths-per-file", type=int, default=2)
@@ -26,8 +34,13 @@ def main(argv=None):
     ap.add_argument("--n-episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--env-config", default=None, help="YAML/JSON file with EnvConfig fields")
+    ap.add_argument("--mismatch", action="store_true", help="evaluate with and without the robot dynamics mismatch")
+    ap.add_argument("--mismatch-set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="robot field of the mismatch (RobotParams; default eval.follow.DEFAULT_MISMATCH)")
     ap.add_argument("--out", default="runs/demo/follow_eval")
     args = ap.parse_args(argv)
+
+    import yaml
 
     from jaxfollow.eval import follow
 
@@ -35,10 +48,30 @@ def main(argv=None):
         cfg = follow.load_env_config(args.env_config)
         suites = follow.suites_with_paths(args.suite, args.paths, args.paths_per_file, args.min_seconds,
                                           args.max_path_steps)
+        labelled = [follow.policy_label(p) for p in args.policy]  # fail early on a missing folder
+        mm = dict(follow.DEFAULT_MISMATCH)
+        for item in args.mismatch_set:
+            k, sep, v = item.partition("=")
+            if not sep:
+                raise ValueError(f"--mismatch-set {item!r} is not FIELD=VALUE")
+            mm[k.strip()] = yaml.safe_load(v)
+        if args.mismatch:
+            follow.mismatch_config(cfg, mm)  # validates the fields
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    follow.run(args.policy, suites, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg, out_dir=args.out)
+    pols = [f"{n}={p}" if n != p else p for n, p in labelled]
+    if args.mismatch:
+        res = follow.mismatch_run(pols, suites, mm, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg,
+                                  out_dir=args.out)
+        print(res["markdown"])
+        print(f"wrote {args.out}/mismatch.json, mismatch.md")
+        return 0
+    run = follow.run(pols, suites, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg, out_dir=args.out)
+    if len(pols) > 1:
+        run.markdown += "".join(f"\n### All policies — {s}\n\n{follow.comparison_table(run.results, s)}\n" for s in suites)
+        follow.write(run, args.out)
+    print(run.markdown[run.markdown.find("### All policies"):] if len(pols) > 1 else "")
     print(f"wrote {args.out}/results.json, results.md and figures")
     return 0
 

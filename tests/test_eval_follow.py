@@ -87,3 +87,62 @@ def test_evaluate_follow_script_is_a_shim(tmp_path, monkeypatch, capsys):
                                                             "out_dir": str(tmp_path)})]
     assert script.main(["--paths", str(tmp_path / "missing")]) == 2
     assert "no such file or directory" in capsys.readouterr().err
+
+
+def test_policy_label_names_builtins_folders_and_labels(tmp_path):
+    (tmp_path / "lbgp").mkdir()
+    assert follow.policy_label("hc") == ("hc", "hc")
+    assert follow.policy_label(str(tmp_path / "lbgp")) == ("lbgp", str(tmp_path / "lbgp"))
+    assert follow.policy_label(f"mine={tmp_path / 'lbgp'}") == ("mine", str(tmp_path / "lbgp"))
+    assert follow.policy_label("lbgp", base_dir=tmp_path) == ("lbgp", str(tmp_path / "lbgp"))
+    with pytest.raises(ValueError, match="no learned-policy folder"):
+        follow.policy_label("e2e", base_dir=tmp_path)
+    with pytest.raises(ValueError, match="share a label"):
+        follow.run([str(tmp_path / "lbgp"), f"lbgp={tmp_path / 'lbgp'}"], {}, log=None)
+
+
+def test_comparison_table_puts_policies_side_by_side():
+    res = {"hc": {"t": {"a": {"reward": 1.0, "collisions": 0.0}, "b": {"reward": 3.0, "collisions": 0.5}}},
+           "lbgp": {"t": {"a": {"reward": 2.0, "collisions": 0.0}, "b": {"reward": 4.0, "collisions": 0.0}}},
+           "other": {"u": {}}}
+    md = follow.comparison_table(res, "t").splitlines()
+    assert md[0] == "| setting | hc reward | hc collisions | lbgp reward | lbgp collisions |"
+    assert md[2:] == ["| a | 1.00 | 0.00 | 2.00 | 0.00 |", "| b | 3.00 | 0.50 | 4.00 | 0.00 |",
+                      "| mean | 2.00 | 0.25 | 3.00 | 0.00 |"]
+    with pytest.raises(ValueError, match="no policy"):
+        follow.comparison_table(res, "nope")
+
+
+def test_mismatch_config_changes_the_robot_not_the_planner():
+    from jaxfollow.follow.world import EnvConfig
+
+    nominal = EnvConfig.from_dict({})
+    cfg = EnvConfig.from_dict(follow.mismatch_config({}, {"delay_steps": 2, "max_acc": 0.5, "vel_noise": 0.1}))
+    assert (cfg.robot.delay_steps, cfg.robot.max_acc, cfg.robot.vel_noise) == (2, 0.5, 0.1)
+    assert cfg.robot.max_v == nominal.robot.max_v
+    pp, pn = cfg.planner_params(), nominal.planner_params()
+    assert (pp.max_acc, pp.max_v, pp.max_ang_acc) == (pn.max_acc, pn.max_v, pn.max_ang_acc)
+    assert EnvConfig.from_dict(follow.mismatch_config()).robot.delay_steps == follow.DEFAULT_MISMATCH["delay_steps"]
+    with pytest.raises(ValueError, match="unknown robot fields"):
+        follow.mismatch_config({}, {"delay": 1})
+
+
+def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, monkeypatch):
+    calls = []
+    base = _fake_evaluate(calls)
+
+    def evaluate(policy, suite, n_episodes, seed, env_config, return_rollouts):
+        res, rolls = base(policy, suite, n_episodes, seed, env_config, return_rollouts)
+        worse = env_config is not None and "robot" in env_config
+        return {n: dict(m, reward=m["reward"] - (0.5 if worse else 0.0)) for n, m in res.items()}, rolls
+
+    monkeypatch.setattr(evaluation, "evaluate", evaluate)
+    monkeypatch.setattr(evaluation, "resolve_policy", lambda p: p)
+    out = follow.mismatch_run(["hc"], {"t": "t"}, {"delay_steps": 1}, n_episodes=1, out_dir=tmp_path, log=None)
+    assert [c[4] is None for c in calls] == [True, False] and calls[1][4]["robot"]["delay_steps"] == 1
+    assert [(r["condition"], r["reward"], r["reward_change"]) for r in out["summary"]] == [
+        ("nominal", 0.9, 0.0), ("mismatch", pytest.approx(0.4), pytest.approx(-0.5))]
+    md = (tmp_path / "mismatch.md").read_text()
+    assert md.startswith("### Dynamics mismatch (delay_steps 1;") and "| hc | t | mismatch | 0.40 |" in md
+    saved = json.loads((tmp_path / "mismatch.json").read_text())
+    assert saved["mismatch"] == {"delay_steps": 1} and set(saved["results"]) == {"nominal", "mismatch"}

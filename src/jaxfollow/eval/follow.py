@@ -7,6 +7,15 @@ through ``follow.evaluation.evaluate``; with ``out_dir`` it writes
 ``results.json`` (``{policy: {suite: {setting: {metric: value}}}}``),
 ``results.md`` (one table per policy and suite) and a figure per policy and
 suite (robot arrows, person triangles, like thesis Fig. 3.8).
+
+A learned policy is named by the folder ``scripts/train_lbgp.py`` wrote
+(``follow.load_policy``), optionally labelled: ``lbgp=runs/demo/lbgp``; a bare
+name that is no built-in policy is looked up as a folder below ``base_dir``
+(the demo passes its output folder, so ``lbgp`` means ``runs/demo/lbgp``).
+:func:`comparison_table` puts the policies side by side (thesis Table 3.1
+form) and :func:`mismatch_run` evaluates them with and without a robot
+dynamics mismatch (actuation delay, acceleration limits, velocity noise;
+thesis §3.2.4's sim-to-real finding).
 """
 
 from __future__ import annotations
@@ -20,6 +29,12 @@ from typing import Callable, Mapping, Sequence
 
 #: The suite name of the real-path scenarios.
 REAL_PATHS = "real_paths"
+#: Policy names built into ``follow.policies.get_policy``.
+BUILTIN = ("hc", "heuristic")
+#: The default robot mismatch of :func:`mismatch_run`: ``EnvConfig.robot`` fields that the
+#: simulated robot gets while the planner keeps the nominal limits (one 0.2 s step of actuation
+#: delay, half the acceleration limits, 10 % multiplicative velocity noise).
+DEFAULT_MISMATCH = {"delay_steps": 1, "max_acc": 1.0, "max_ang_acc": 1.5, "vel_noise": 0.1}
 
 
 def _print(line: str) -> None:
@@ -77,17 +92,47 @@ def suites_with_paths(suites: Sequence[str], paths: Sequence[str | os.PathLike] 
     return sets
 
 
+def policy_label(policy, base_dir: str | os.PathLike | None = None):
+    """``(label, policy)``: the name results are filed under and what ``evaluation.resolve_policy`` takes.
+
+    ``policy``: a built-in name (``"hc"``), ``"label=folder"``, a learned policy's folder (label: the
+    folder's name), a bare name of a folder below ``base_dir``, or a policy object (its ``name``).
+
+    Raises:
+      ValueError: a string that is none of these (names the folders tried).
+    """
+    if not isinstance(policy, (str, os.PathLike)):
+        return getattr(policy, "name", type(policy).__name__), policy
+    text = os.fspath(policy)
+    if text in BUILTIN:
+        return text, text
+    label, sep, path = text.partition("=")
+    if not sep:
+        label, path = Path(text).name, text
+    tried = [Path(path)]
+    if base_dir is not None and not Path(path).is_absolute():
+        tried.append(Path(base_dir) / path)
+    for cand in tried:
+        if cand.is_dir():
+            return label, str(cand)
+    raise ValueError(f"policy {text!r}: not one of {BUILTIN} and no learned-policy folder at "
+                     f"{', '.join(str(t) for t in tried)} (train one with scripts/train_lbgp.py --out FOLDER)")
+
+
 def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0, env_config: dict | None = None,
-        out_dir: str | os.PathLike | None = None, log: Callable[[str], None] | None = _print) -> FollowRun:
+        out_dir: str | os.PathLike | None = None, log: Callable[[str], None] | None = _print,
+        base_dir: str | os.PathLike | None = None) -> FollowRun:
     """Evaluate every policy on every suite; write results and figures into ``out_dir`` when given.
 
     Args:
-      policies: policy names (``follow.policies.get_policy``) or policy objects.
+      policies: policy names (``follow.policies.get_policy``), learned-policy folders (``label=folder``
+        or a folder; a bare name below ``base_dir``; :func:`policy_label`) or policy objects.
       suites: ``{name: suite name or {setting: Scenario}}`` (:func:`suites_with_paths`).
       n_episodes, seed: episodes a setting and the PRNG seed of ``follow.evaluation.evaluate``.
       env_config: ``EnvConfig`` fields, or None for the defaults.
       out_dir: folder for ``results.json``, ``results.md`` and ``<policy>_<suite>.png``; None writes nothing.
       log: called with one line per evaluated suite (None: silent).
+      base_dir: where bare names of learned policies are looked up (e.g. the demo's output folder).
     """
     from jaxfollow.follow import evaluation
     from jaxfollow.viz.follow import plot_rollouts
@@ -96,8 +141,10 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
         os.makedirs(out_dir, exist_ok=True)
     results, seconds, figures = {}, {}, []
     md = ["# Follow-ahead evaluation", ""]
-    for pol in policies:
-        name = pol if isinstance(pol, str) else getattr(pol, "name", type(pol).__name__)
+    labelled = [policy_label(p, base_dir) for p in policies]
+    if len({n for n, _ in labelled}) != len(labelled):
+        raise ValueError(f"run: two policies share a label in {[n for n, _ in labelled]}; label them (name=folder)")
+    for name, pol in labelled:
         results[name], seconds[name] = {}, {}
         policy = evaluation.resolve_policy(pol)  # one object: suites of one padded size share the compiled rollout
         for sname, suite in suites.items():
@@ -119,6 +166,92 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
     return out
 
 
+def comparison_table(results: Mapping, suite: str, metrics: Sequence[str] = ("reward", "collisions")) -> str:
+    """The thesis Table 3.1 form: a row per setting of ``suite``, a column per policy and metric, a mean row.
+
+    ``results``: :attr:`FollowRun.results` (``{policy: {suite: {setting: {metric: value}}}}``); policies
+    without ``suite`` are left out.
+    """
+    from jaxfollow.eval.tables import markdown_table
+
+    import numpy as np
+
+    pols = [p for p in results if suite in results[p]]
+    if not pols:
+        raise ValueError(f"comparison_table: no policy has results on {suite!r}")
+    settings = list(results[pols[0]][suite])
+    cols = [f"{p} {m}" for p in pols for m in metrics]
+    rows = [{"setting": s, **{f"{p} {m}": results[p][suite].get(s, {}).get(m, float("nan")) for p in pols
+                              for m in metrics}} for s in settings]
+    rows.append({"setting": "mean", **{c: float(np.nanmean([r[c] for r in rows])) for c in cols}})
+    return markdown_table(rows, ["setting"] + cols, formats={c: ".2f" for c in cols})
+
+
+def mismatch_config(env_config: dict | None = None, mismatch: Mapping | None = None) -> dict:
+    """``EnvConfig`` fields of ``env_config`` with the robot ``mismatch`` (:data:`DEFAULT_MISMATCH` when None).
+
+    The planner keeps the nominal robot's velocity and acceleration limits (it does not know the
+    mismatch); only the simulated robot changes.
+    """
+    from jaxfollow.follow.robot import RobotParams
+    from jaxfollow.follow.world import EnvConfig
+
+    base = EnvConfig.from_dict(dict(env_config or {}))
+    mm = dict(DEFAULT_MISMATCH if mismatch is None else mismatch)
+    nominal = base.planner_params()
+    planner = dict(base.planner or ())
+    for k in ("max_v", "min_v", "max_w", "max_acc", "max_ang_acc"):
+        planner.setdefault(k, float(getattr(nominal, k)))
+    robot = {f: getattr(base.robot, f) for f in RobotParams.__dataclass_fields__}
+    unknown = set(mm) - set(robot)
+    if unknown:
+        raise ValueError(f"mismatch_config: unknown robot fields {sorted(unknown)}; known: {sorted(robot)}")
+    robot.update(mm)
+    d = dict(env_config or {})
+    d.update(robot=robot, planner=planner)
+    return d
+
+
+def mismatch_run(policies: Sequence, suites: Mapping, mismatch: Mapping | None = None, n_episodes: int = 4,
+                 seed: int = 0, env_config: dict | None = None, out_dir: str | os.PathLike | None = None,
+                 log: Callable[[str], None] | None = _print, base_dir: str | os.PathLike | None = None) -> dict:
+    """Every policy on every suite, nominal and with the robot ``mismatch`` (:func:`mismatch_config`).
+
+    Returns ``{"mismatch": fields, "results": {condition: FollowRun.results}, "summary": rows, "markdown": text}``;
+    a summary row per policy, suite and condition averages the settings (reward, in band, collisions,
+    lost, jerk) and ``reward_change`` is the mismatched minus the nominal reward.  With ``out_dir``:
+    ``mismatch.json`` and ``mismatch.md``.
+    """
+    from jaxfollow.eval.tables import markdown_table
+
+    import numpy as np
+
+    mm = dict(DEFAULT_MISMATCH if mismatch is None else mismatch)
+    conds = {"nominal": env_config, "mismatch": mismatch_config(env_config, mm)}
+    results = {c: run(policies, suites, n_episodes=n_episodes, seed=seed, env_config=cfg, out_dir=None, log=log,
+                      base_dir=base_dir).results for c, cfg in conds.items()}
+    keys = ("reward", "in_band", "collisions", "lost", "jerk")
+    rows = []
+    for pol in results["nominal"]:
+        for suite in results["nominal"][pol]:
+            means = {c: {k: float(np.mean([m[k] for m in results[c][pol][suite].values()])) for k in keys}
+                     for c in conds}
+            for c in conds:
+                rows.append({"policy": pol, "suite": suite, "condition": c, **means[c],
+                             "reward_change": means[c]["reward"] - means["nominal"]["reward"]})
+    title = ", ".join(f"{k} {v}" for k, v in mm.items())
+    md = (f"### Dynamics mismatch ({title}; planner keeps the nominal limits; {n_episodes} episodes a setting, "
+          "means over the settings)\n\n" + markdown_table(rows, ["policy", "suite", "condition", *keys, "reward_change"],
+                                                           formats={k: ".2f" for k in (*keys, "reward_change")}) + "\n")
+    out = {"mismatch": mm, "results": results, "summary": rows, "markdown": md}
+    if out_dir is not None:
+        o = Path(out_dir)
+        o.mkdir(parents=True, exist_ok=True)
+        (o / "mismatch.json").write_text(json.dumps({k: v for k, v in out.items() if k != "markdown"}, indent=2))
+        (o / "mismatch.md").write_text(md)
+    return out
+
+
 def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
     """``results.json`` and ``results.md`` of a :class:`FollowRun` into ``out_dir``; returns the paths."""
     out = Path(out_dir)
@@ -129,4 +262,5 @@ def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
     return paths
 
 
-__all__ = ["FollowRun", "REAL_PATHS", "load_env_config", "run", "suites_with_paths", "write"]
+__all__ = ["BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATHS", "comparison_table", "load_env_config",
+           "mismatch_config", "mismatch_run", "policy_label", "run", "suites_with_paths", "write"]
