@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_stages_in_run_order_and_listed(capsys):
-    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "follow", "report"]
+    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "dmmgan", "diverse_eval", "lbgp", "follow", "report"]
     assert demo.main(["--list"]) == 0
     listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
     assert listed == list(demo.STAGES)
@@ -89,8 +89,8 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
 
     from jaxfollow.eval import follow
 
-    def run(policies, suites, n_episodes, out_dir):
-        calls["follow"] = (policies, suites, n_episodes, out_dir)
+    def run(policies, suites, n_episodes, out_dir, base_dir):
+        calls["follow"] = (policies, suites, n_episodes, out_dir, base_dir)
         return follow.FollowRun(results={"hc": {"table3_1": {"s": {"reward": 1.0}}}}, markdown="", seconds={}, figures=[])
 
     def suites_with_paths(suites, paths, paths_per_file):
@@ -101,9 +101,13 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     monkeypatch.setattr(follow, "suites_with_paths", suites_with_paths)
     assert demo.stage_follow(ctx) == {"hc": {"table3_1": {"s": {"reward": 1.0}}}}
     assert calls["suites"] == (["table3_1", "table3_2_4"], ["paths"], 2)
+    # no lbgp/ trained yet: the learned policy is left out, the built-in ones run
     assert calls["follow"] == (["hc", "heuristic"], {"table3_1": "table3_1", "table3_2_4": "table3_2_4"}, 4,
-                               tmp_path / "follow")
+                               tmp_path / "follow", tmp_path)
     assert ctx.load_json("follow.json") == {"hc": {"table3_1": {"s": {"reward": 1.0}}}}
+    (tmp_path / "lbgp").mkdir()
+    demo.stage_follow(ctx)
+    assert calls["follow"][0] == ["hc", "heuristic", "lbgp"]
 
 
 def _fake_results(out: Path) -> None:

@@ -231,9 +231,45 @@ def stage_follow(ctx: Context) -> dict:
     cfg = ctx.config["follow"]
     with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as paths:
         suites = follow.suites_with_paths(list(cfg["suites"]), [paths], paths_per_file=int(cfg["paths_per_file"]))
-    run = follow.run(list(cfg["policies"]), suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / "follow")
+    policies = [p for p in cfg["policies"] if p in follow.BUILTIN or (ctx.out / str(p).split("=")[-1]).is_dir()]
+    missing = [p for p in cfg["policies"] if p not in policies]
+    if missing:
+        _log(f"follow: no trained {missing} under {ctx.out} (run their stages first); evaluating {policies}")
+    run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / "follow", base_dir=ctx.out)
     ctx.save_json("follow.json", run.results)
     return run.results
+
+
+def stage_dmmgan(ctx: Context) -> dict:
+    """Train the small diverse predictors (DMMGAN; MMGAN, HipOnly, DLow as configured) -> ``dmmgan/`` ...
+
+    (:func:`jaxfollow.eval.diverse_stage.stage_dmmgan`)."""
+    from jaxfollow.eval import diverse_stage
+
+    return diverse_stage.stage_dmmgan(ctx)
+
+
+def stage_diverse_eval(ctx: Context) -> dict:
+    """Tables 2.1/2.2 of the diverse predictors against STPOTR and the baselines -> ``diverse_eval/``.
+
+    (:func:`jaxfollow.eval.diverse_stage.stage_diverse_eval`)."""
+    from jaxfollow.eval import diverse_stage
+
+    return diverse_stage.stage_diverse_eval(ctx)
+
+
+def stage_lbgp(ctx: Context) -> dict:
+    """Train a small LBGP (D4PG goal policy) -> ``lbgp/`` (:func:`jaxfollow.rl.demo_stage.stage_lbgp`)."""
+    from jaxfollow.rl import demo_stage
+
+    return demo_stage.stage_lbgp(ctx)
+
+
+def _section(module: str, ctx: Context) -> list[str]:
+    """A stage module's ``report_section(ctx)`` lines, or none when the module is not importable."""
+    import importlib
+
+    return list(importlib.import_module(module).report_section(ctx))
 
 
 def stage_report(ctx: Context) -> dict:
@@ -257,10 +293,14 @@ def stage_report(ctx: Context) -> dict:
         lines += ["## STPOTR against the baselines", "", f"Checkpoint: `stpotr/` (trained by the stpotr stage).", ""]
         lines += [demote_headings(motion_md.read_text()), ""]
         lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
+    if ctx.load_json("diverse_eval.json") or ctx.load_json("dmmgan.json"):
+        lines += _section("jaxfollow.eval.diverse_stage", ctx)
+    if ctx.load_json("lbgp.json"):
+        lines += _section("jaxfollow.rl.demo_stage", ctx)
     follow_md = ctx.out / "follow" / "results.md"
     if ctx.load_json("follow.json") and follow_md.exists():
         text = demote_headings(follow_md.read_text()).replace("](", "](follow/")
-        lines += ["## Following ahead: HC and the heuristic", "", text, ""]
+        lines += [f"## Following ahead: {', '.join(ctx.load_json('follow.json'))}", "", text, ""]
     stages_done = [p.stem for p in sorted((ctx.out / "results").glob("*.json"))]
     lines += ["---", f"Stages with results: {', '.join(stages_done)}."]
     ctx.path("report.md").write_text("\n".join(lines) + "\n")
@@ -273,7 +313,10 @@ STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "baselines": (stage_baselines, "zero/constant velocity on synthetic test + real test subjects -> results/baselines.json"),
     "stpotr": (stage_stpotr, "train STPOTR (small config) -> stpotr/ (checkpoints, norm stats, logs)"),
     "motion_eval": (stage_motion_eval, "STPOTR vs baselines per source and motion kind -> motion_eval/ (tables, figures)"),
-    "follow": (stage_follow, "HC + heuristic on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
+    "dmmgan": (stage_dmmgan, "train small DMMGAN (and the variants the config names) -> dmmgan/ ..."),
+    "diverse_eval": (stage_diverse_eval, "Tables 2.1/2.2: diverse predictors vs STPOTR and baselines -> diverse_eval/"),
+    "lbgp": (stage_lbgp, "train a small LBGP (D4PG goal policy) -> lbgp/"),
+    "follow": (stage_follow, "HC, heuristic and the trained LBGP on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
     "report": (stage_report, "everything above -> report.md"),
 }
 

@@ -13,7 +13,7 @@ stpotr:
   steps: 2000
   set: []                            # extra --set overrides for training
 follow:
-  policies: [hc, heuristic]
+  policies: [hc, heuristic, lbgp]   # lbgp: the lbgp stage's policy (runs/demo/lbgp), left out until trained
   suites: [table3_1, table3_2_4]
   paths_per_file: 2                  # longest tracks of each carried ETH/UCY file
   n_episodes: 4
