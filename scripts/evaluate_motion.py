@@ -25,7 +25,22 @@ by one per motion kind of the clips (``jaxfollow.data.motion_kind``: straight
 walk, turn, start/stop, run, other) with the baselines in every row; the JSON
 gains the error at every predicted frame, which the horizon figures plot.
 --no-by-kind turns it off.
-The work is ``jaxfollow.eval.motion.evaluate_checkpoints``.
+
+Diverse checkpoints (DMMGAN, MMGAN, HipOnly, adapted DLow: models that draw
+several samples) also get the thesis's Tables 2.1 (3D pose) and 2.2 (full
+motion) in ``diverse_tables.md`` / ``.json``: APD, best-of-N ADE/FDE and
+MADE/MFDE of pose and trajectory (N = --n-samples, default 10) for every
+checkpoint (a deterministic one with one sample) and the baselines, on at
+most --diverse-windows windows a set, with the N end poses
+(``end_poses_<source>.png``, thesis Fig. 2.11 form) and the N hip paths over
+the ground plane (``hip_paths_<source>.png``) of the first diverse checkpoint::
+
+    python scripts/evaluate_motion.py --checkpoint runs/demo/dmmgan=DMMGAN --checkpoint runs/demo/mmgan=MMGAN \
+        --checkpoint runs/demo/stpotr=STPOTR --data synthetic:160,cmu --out runs/demo/diverse
+
+--diverse / --no-diverse forces them on or off (default: on when a checkpoint
+draws several samples).  The work is ``jaxfollow.eval.motion.evaluate_checkpoints``
+and ``jaxfollow.eval.diverse.evaluate_diverse_checkpoints``.
 """
 
 from __future__ import annotations
@@ -54,6 +69,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--by-kind", action=argparse.BooleanOptionalAction, default=None,
                     help="tables per motion kind of each recorded source (default: on when --data names one)")
+    ap.add_argument("--diverse", action=argparse.BooleanOptionalAction, default=None,
+                    help="Tables 2.1/2.2 (default: on when a checkpoint draws several samples)")
+    ap.add_argument("--n-samples", type=int, default=10, help="N of the diverse tables")
+    ap.add_argument("--diverse-windows", type=int, default=300, help="cap per data set for the diverse tables")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
 
@@ -71,7 +90,24 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print((Path(args.out) / "motion_table.md").read_text())
-    return 0 if res["sets"] else 1
+    if not res["sets"]:
+        return 1
+    diverse = args.diverse
+    if diverse is None:
+        import jaxfollow
+
+        diverse = any(jaxfollow.load_predictor(parse_checkpoint(c)[0]).max_samples != 1 for c in args.checkpoint)
+    if diverse:
+        from jaxfollow.eval.diverse import evaluate_diverse_checkpoints
+
+        if args.n_samples < 1:
+            print("error: --n-samples must be >= 1", file=sys.stderr)
+            return 2
+        evaluate_diverse_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out, split=args.split,
+                                     stride=args.stride, max_windows=args.diverse_windows, batch=min(args.batch, 64),
+                                     n_samples=args.n_samples, figures=not args.no_figures)
+        print((Path(args.out) / "diverse_tables.md").read_text())
+    return 0
 
 
 if __name__ == "__main__":

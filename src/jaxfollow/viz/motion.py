@@ -152,3 +152,68 @@ def plot_horizon_pair(pose: dict[str, dict[float, float]], traj: dict[str, dict[
     axes[1].set_title(f"{title}: trajectory" if title else "trajectory")
     fig.tight_layout()
     return fig
+
+
+def plot_end_poses(pasts: Sequence[np.ndarray], futures: Sequence[np.ndarray], samples: Sequence[np.ndarray],
+                   titles: Sequence[str] | None = None, spacing: float = 0.8):
+    """The N predicted end poses of a few windows beside the true one (thesis Fig. 2.11).
+
+    One 3D panel per window: the last observed pose (blue), the true final
+    pose (green) and the final pose of each of the ``N`` samples (red), all
+    hip-relative and set side by side ``spacing`` metres apart along x.
+
+    Args:
+      pasts: per window ``(P, 17, 3)``; futures ``(F, 17, 3)``; samples ``(N, F, 17, 3)`` (metres).
+    """
+    n = len(pasts)
+    fig = Figure(figsize=(min(4.0 + 1.2 * max(s.shape[0] for s in samples), 16.0), 3.6 * n))
+    for i in range(n):
+        ax = fig.add_subplot(n, 1, i + 1, projection="3d")
+        poses = [(pasts[i][-1], COLORS["observed"]), (futures[i][-1], COLORS["truth"])]
+        poses += [(s[-1], COLORS["prediction"]) for s in samples[i]]
+        pts = []
+        for k, (pose, color) in enumerate(poses):
+            rel = pose - pose[skeleton.ROOT] * np.array([1.0, 1.0, 0.0])  # hip over (k·spacing, 0), height kept
+            rel = rel + np.array([k * spacing, 0.0, 0.0])
+            draw_skeleton(ax, rel, color)
+            pts.append(rel)
+        _equal_axes(ax, np.stack(pts))
+        ax.view_init(elev=10, azim=-90)
+        ax.set_title((titles[i] + ": " if titles else "") + "observed last, true end, then the N predicted end poses",
+                     fontsize=9)
+    fig.tight_layout()
+    return fig
+
+
+def plot_sample_paths(pasts: Sequence[np.ndarray], futures: Sequence[np.ndarray], samples: Sequence[np.ndarray],
+                      titles: Sequence[str] | None = None, cols: int = 3):
+    """Top view of the N predicted hip paths of a few windows over the ground plane (x, y).
+
+    Observed hips blue, the true future green, each sample a thin red line
+    starting at the last observed hip.  ``pasts`` ``(P, 17, 3)``, ``futures``
+    ``(F, 17, 3)``, ``samples`` ``(N, F, 17, 3)`` per window (metres).
+    """
+    n = len(pasts)
+    cols = min(cols, n)
+    rows = int(np.ceil(n / cols))
+    fig = Figure(figsize=(4.0 * cols, 4.0 * rows))
+    for i in range(n):
+        ax = fig.add_subplot(rows, cols, i + 1)
+        hip = pasts[i][:, skeleton.ROOT, :2]
+        start = hip[-1:]
+        for s in samples[i]:
+            xy = np.concatenate([start, s[:, skeleton.ROOT, :2]])
+            ax.plot(xy[:, 0], xy[:, 1], color=COLORS["prediction"], lw=0.8, alpha=0.7)
+        true = np.concatenate([start, futures[i][:, skeleton.ROOT, :2]])
+        ax.plot(true[:, 0], true[:, 1], color=COLORS["truth"], lw=2.0, label="truth")
+        ax.plot(hip[:, 0], hip[:, 1], color=COLORS["observed"], lw=2.0, marker="o", ms=3, label="observed")
+        ax.plot([], [], color=COLORS["prediction"], lw=0.8, label=f"{len(samples[i])} samples")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        if titles:
+            ax.set_title(titles[i], fontsize=9)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,246 @@
+"""The main job's diverse-prediction stages (thesis §2.2): train DMMGAN and its rivals, Tables 2.1/2.2.
+
+* :func:`stage_dmmgan` trains the variants of ``dmmgan.variants`` in order
+  (default DMMGAN, MMGAN, HipOnly, adapted DLow) on the demo's training
+  clips (``ctx.splits()``) into ``ctx.out/<variant>`` through
+  :func:`jaxfollow.models.diverse.train_diverse` (checkpoints, resume: a
+  rerun continues each run from its latest checkpoint, a finished run is
+  left as it is; progress bar).  ``dmmgan.budget_s`` bounds the stage:
+  a variant not yet started when the stage has used that many seconds is
+  skipped and named in ``results/dmmgan.json`` (``skipped``).
+* :func:`stage_diverse_eval` evaluates every trained variant, STPOTR
+  (``ctx.out/<dmmgan.stpotr>`` when it holds a run) and the zero/constant
+  velocity baselines on the test windows of every source (the synthetic test
+  split and the real CMU test subjects, :meth:`Context.test_sets`):
+  :mod:`jaxfollow.eval.diverse` (APD, best-of-N ADE/FDE, MADE/MFDE, pose and
+  trajectory; N = ``dmmgan.n_samples``) -> ``diverse_eval/diverse_tables.md``,
+  ``results/diverse_eval.json`` and two figures per set: the N end poses of
+  a few windows (Fig. 2.11 form) and the N hip paths over the ground plane.
+* :func:`report_section` gives the report's markdown lines.
+
+Each variant's config is its family's shipped config (``dmmgan.configs``)
+with ``model.name`` the variant, the ``data`` section of the demo's STPOTR
+config (``ctx.model_config()``: the same splits, test subjects and model
+frame as STPOTR, so the tables compare like with like), ``train.steps`` from
+``dmmgan.steps`` (``dmmgan.steps_per_variant`` per variant; a ``train.steps``
+override does not count) and the overrides ``dmmgan.set`` (every variant),
+``dmmgan.family_set[family]`` (``dmmgan`` or ``dlow``) and
+``dmmgan.variant_set[variant]``, in that order.  DLow's CVAE
+stage is ``dmmgan.dlow_cvae_fraction`` of its steps.
+
+The ``dmmgan:`` keys and their defaults are :data:`DEFAULTS`.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import sys
+import time
+
+import numpy as np
+
+#: The ``dmmgan:`` section of the demo config (any key left out takes this value).
+DEFAULTS = {
+    "variants": ["dmmgan", "mmgan", "hiponly", "dlow"],  # trained in this order
+    "configs": {"dmmgan": "dmmgan_small.yaml", "dlow": "dlow_small.yaml"},  # per family
+    "steps": 600,
+    "steps_per_variant": {},  # {variant: steps}
+    "dlow_cvae_fraction": 0.5,  # DLow: CVAE for this fraction of its steps, then the mapping
+    "set": [],  # overrides for every variant
+    "family_set": {},  # {dmmgan | dlow: [overrides]}: for the variants of one family (model keys differ)
+    "variant_set": {},  # {variant: [overrides]}
+    "budget_s": None,  # seconds: variants not started by then are skipped
+    "n_samples": 10,  # N of the tables
+    "eval_windows": 300,  # test windows per set (evenly spaced)
+    "eval_batch": 64,
+    "figure_windows": 3,
+    "figure_model": "dmmgan",  # whose samples the figures show
+    "stpotr": "stpotr",  # STPOTR run folder under ctx.out (skipped when absent)
+}
+FAMILY = {"dmmgan": "dmmgan", "mmgan": "dmmgan", "hiponly": "dmmgan", "dlow": "dlow"}
+LABELS = {"dmmgan": "DMMGAN", "mmgan": "MMGAN", "hiponly": "HipOnly", "dlow": "Adapted DLow"}
+OUT = "diverse_eval"
+
+
+def settings(ctx) -> dict:
+    """The ``dmmgan:`` section over :data:`DEFAULTS`.
+
+    Raises:
+      ValueError: an unknown key or variant, or a bad number.
+    """
+    given = dict(ctx.config.get("dmmgan") or {})
+    unknown = sorted(set(given) - set(DEFAULTS))
+    if unknown:
+        raise ValueError(f"unknown dmmgan option(s) {unknown}; known: {sorted(DEFAULTS)}")
+    s = {**copy.deepcopy(DEFAULTS), **given}
+    s["configs"] = {**DEFAULTS["configs"], **(given.get("configs") or {})}
+    bad = [v for v in s["variants"] if v not in FAMILY]
+    if bad:
+        raise ValueError(f"dmmgan.variants: unknown {bad}; known: {sorted(FAMILY)}")
+    for k in ("steps", "n_samples", "eval_windows", "eval_batch", "figure_windows"):
+        if isinstance(s[k], bool) or not isinstance(s[k], int) or s[k] < 1:
+            raise ValueError(f"dmmgan.{k} must be a positive integer, got {s[k]!r}")
+    if not 0.0 < float(s["dlow_cvae_fraction"]) < 1.0:
+        raise ValueError(f"dmmgan.dlow_cvae_fraction must be in (0, 1), got {s['dlow_cvae_fraction']!r}")
+    return s
+
+
+def variant_steps(s: dict, variant: str) -> int:
+    return int((s["steps_per_variant"] or {}).get(variant, s["steps"]))
+
+
+def variant_config(ctx, variant: str) -> dict:
+    """The full training config of ``variant`` (module docstring)."""
+    from jaxfollow.configs import config_path
+    from jaxfollow.training import apply_overrides, load_config
+
+    s = settings(ctx)
+    cfg = load_config(config_path(s["configs"][FAMILY[variant]]), [f"model.name={variant}"])
+    cfg["data"] = copy.deepcopy(ctx.model_config()["data"])
+    steps = variant_steps(s, variant)
+    first = [f"model.cvae_steps={max(1, int(float(s['dlow_cvae_fraction']) * steps))}"] if variant == "dlow" else []
+    user = (list(s["set"] or []) + list((s["family_set"] or {}).get(FAMILY[variant]) or [])
+            + list((s["variant_set"] or {}).get(variant) or []))
+    return apply_overrides(cfg, first + user + [f"train.steps={steps}"])  # steps: dmmgan.steps(_per_variant) only
+
+
+def _log(msg: str) -> None:
+    print(msg, flush=True)
+
+
+def stage_dmmgan(ctx) -> dict:
+    """Train the ``dmmgan.variants`` into ``ctx.out/<variant>`` (resumes; ``budget_s`` skips the rest)."""
+    from jaxfollow.models.diverse import train_diverse
+    from jaxfollow.training import NonFiniteLossError
+
+    s = settings(ctx)
+    splits = ctx.splits()
+    t0 = time.perf_counter()
+    runs, skipped = {}, []
+    for variant in s["variants"]:
+        spent = time.perf_counter() - t0
+        if s["budget_s"] is not None and runs and spent > float(s["budget_s"]):
+            skipped.append(variant)
+            _log(f"dmmgan stage: {spent:.0f} s spent (budget {s['budget_s']} s): {variant} not trained")
+            continue
+        cfg, steps = variant_config(ctx, variant), variant_steps(s, variant)
+        t1 = time.perf_counter()
+        try:
+            res = train_diverse(cfg, splits.train, splits.val, ctx.out / variant, steps=steps, progress=ctx.progress)
+        except (NonFiniteLossError, ValueError) as e:
+            raise RuntimeError(f"{variant} training failed: {e}") from e
+        runs[variant] = {"out": variant, "steps": steps, "step": res.step, "resumed_from": res.start_step,
+                         "best_step": res.best_step, "best_val": res.best_metric,
+                         "samples_per_s": res.samples_per_s, "seconds": time.perf_counter() - t1}
+        _log(json.dumps({variant: runs[variant]}))
+    result = {"runs": runs, "skipped": skipped, "seconds": time.perf_counter() - t0}
+    ctx.save_json("dmmgan.json", result)
+    return result
+
+
+def _predictors(ctx, s: dict) -> dict:
+    """``{label: Predictor}`` of the trained variants (in ``variants`` order) and STPOTR, those that exist."""
+    import jaxfollow
+
+    found = {}
+    for variant in s["variants"]:
+        if (ctx.out / variant / "config.yaml").exists():
+            found[LABELS[variant]] = jaxfollow.load_predictor(ctx.out / variant)
+    st = ctx.out / str(s["stpotr"])
+    if (st / "config.yaml").exists():
+        found["STPOTR"] = jaxfollow.load_predictor(st)
+    return found
+
+
+def stage_diverse_eval(ctx) -> dict:
+    """Tables 2.1/2.2 on every test set -> ``diverse_eval/``, ``results/diverse_eval.json``."""
+    from jaxfollow.eval.diverse import evaluate_diverse, sample_methods, tables_markdown, write_sample_figures, write_tables
+
+    s = settings(ctx)
+    predictors = _predictors(ctx, s)
+    if not any(label in predictors for label in (LABELS[v] for v in s["variants"])):
+        raise RuntimeError(f"no trained diverse model under {ctx.out} ({', '.join(s['variants'])}): "
+                           "run the dmmgan stage first")
+    future_len = int(ctx.model_config()["data"]["future"])
+    sets = {}
+    for name, (past, fut) in ctx.test_sets().items():
+        keep = np.linspace(0, past.shape[0] - 1, min(past.shape[0], s["eval_windows"])).astype(int)
+        clips = [c for c in ctx.splits().sources[name][2]]
+        sets[name] = (past[keep], fut[keep], len(clips))
+    if not sets:
+        raise RuntimeError("diverse evaluation found no test windows")
+    out = ctx.out / OUT
+    out.mkdir(parents=True, exist_ok=True)
+    fig_label = LABELS.get(s["figure_model"], s["figure_model"])
+    figures = {}
+
+    def on_set(name, past, future, samples, entry):
+        label = fig_label if fig_label in samples else next(iter(samples))
+        figures[name] = write_sample_figures(out, name, past, future, samples[label], label, s["figure_windows"])
+
+    t0 = time.perf_counter()
+    res_sets = evaluate_diverse(sample_methods(predictors, future_len, s["n_samples"]), sets,
+                                batch=s["eval_batch"], on_set=on_set, progress=ctx.progress)
+    result = {"n_samples": s["n_samples"], "units": "metres",
+              "checkpoints": {label: {"path": str(p.path), "step": p.step, "which": p.which}
+                              for label, p in predictors.items()},
+              "sets": res_sets, "figures": figures, "seconds": time.perf_counter() - t0}
+    write_tables(result, out)
+    _log(tables_markdown(result))
+    ctx.save_json("diverse_eval.json", result)
+    return result
+
+
+def findings(result: dict) -> list[str]:
+    """The thesis's four claims (§2.2.3.2) checked on each set of a :func:`stage_diverse_eval` result."""
+    lines = []
+    for name, s in result["sets"].items():
+        t = s["table"]
+        d = t.get("DMMGAN")
+        if d is None:
+            continue
+        said = []
+        if "MMGAN" in t and d["apd"] is not None and t["MMGAN"]["apd"] is not None:
+            said.append(f"APD DMMGAN {d['apd']:.3f} vs MMGAN {t['MMGAN']['apd']:.3f}")
+        if "STPOTR" in t:
+            said.append(f"ADE pose/traj DMMGAN {d['ade_pose']:.3f}/{d['ade_traj']:.3f} vs STPOTR "
+                        f"{t['STPOTR']['ade_pose']:.3f}/{t['STPOTR']['ade_traj']:.3f}")
+        if "HipOnly" in t:
+            said.append(f"ADE traj HipOnly {t['HipOnly']['ade_traj']:.3f} vs DMMGAN {d['ade_traj']:.3f}")
+        if "Adapted DLow" in t:
+            dl = t["Adapted DLow"]
+            said.append(f"DLow APD {dl['apd']:.3f}, ADE pose/traj {dl['ade_pose']:.3f}/{dl['ade_traj']:.3f}")
+        if said:
+            lines.append(f"- {name}: " + "; ".join(said) + ".")
+    return lines
+
+
+def report_section(ctx) -> list[str]:
+    """The report's markdown lines for the two stages (empty when neither has run)."""
+    from jaxfollow.eval.tables import demote_headings, markdown_table
+
+    train_res, ev = ctx.load_json("dmmgan.json"), ctx.load_json("diverse_eval.json")
+    if not train_res and not ev:
+        return []
+    lines = ["## Diverse prediction: DMMGAN, MMGAN, HipOnly, adapted DLow (thesis §2.2)", ""]
+    if train_res:
+        rows = [{"model": LABELS.get(v, v), **r} for v, r in train_res["runs"].items()]
+        lines += [markdown_table(rows, ["model", "steps", "best_step", "best_val", "samples_per_s", "seconds"],
+                                 headers={"best_val": "best val ADE (normalised)", "samples_per_s": "windows/s"}), ""]
+        if train_res.get("skipped"):
+            lines += [f"Not trained within `dmmgan.budget_s`: {', '.join(train_res['skipped'])}.", ""]
+    md = ctx.out / OUT / "diverse_tables.md"
+    if ev and md.exists():
+        lines += [demote_headings(md.read_text(), 1), ""]
+        claims = findings(ev)
+        if claims:
+            lines += ["The thesis's comparisons (§2.2.3.2) on these runs:", ""] + claims + [""]
+        for name, files in ev.get("figures", {}).items():
+            lines += [f"![{f.rsplit('.', 1)[0]}]({OUT}/{f})" for f in files]
+        lines.append("")
+    return lines
+
+
+__all__ = ["DEFAULTS", "findings", "report_section", "settings", "stage_diverse_eval", "stage_dmmgan",
+           "variant_config"]
