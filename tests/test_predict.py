@@ -347,3 +347,73 @@ def test_real_stpotr_train_script_predict_and_evaluate(tmp_path, capsys):
     assert (ev / "ablation_table.md").exists() and (ev / "motion_table.md").read_text().count("|") > 20
     assert (ev / "predictions_synthetic_6.png").stat().st_size > 1000
     assert (ev / "horizon_synthetic_6.png").stat().st_size > 1000
+
+
+def _stpotr_tiny(**over):
+    from jaxfollow.training import load_config
+
+    return load_config(_stpotr_small(), ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1",
+                                         "model.heads=2", "model.gcn_hidden=16"] + [f"{k}={v}" for k, v in over.items()])
+
+
+def test_joints_fn_is_traceable_inside_a_callers_jit(run):
+    """The control step's path: Predictor.joints_fn with the weights as an argument, inside the caller's jit."""
+    out, _, cfg, past, _ = run
+    p = load_predictor(out, task=StandInTask(cfg))
+
+    @jax.jit
+    def hip_path(variables, history):  # e.g. what a planner takes: the hip path on the ground, (B, F, 2)
+        return p.joints_fn(variables, history)[:, 0, :, 0, :2]
+
+    got = hip_path(p.variables, jnp.asarray(past[:3]))
+    np.testing.assert_allclose(np.asarray(got), p.predict(past[:3]).trajectory[..., :2], atol=1e-6)
+    exe = p.compiled((3, 5, 17, 3))
+    np.testing.assert_allclose(np.asarray(exe(p.variables, past[:3], jax.random.PRNGKey(0)))[:, 0],
+                               p.predict(past[:3]).joints, atol=1e-6)
+
+
+def test_predictor_options_and_bf16_weight_storage():
+    from jaxfollow.predictor import predictor_options, widen
+
+    assert predictor_options({}) == {"weights_dtype": "float32", "compile_cache_dir": None}
+    assert predictor_options({"predictor": {"weights_dtype": "bfloat16"}})["weights_dtype"] == "bfloat16"
+    assert predictor_options({"predictor": {"weights_dtype": "bfloat16"}}, {"weights_dtype": "float32"})["weights_dtype"] == "float32"
+    with pytest.raises(ValueError, match="weights_dtype must be one of"):
+        predictor_options({"predictor": {"weights_dtype": "float16"}})
+    with pytest.raises(ValueError, match="unknown predictor option"):
+        predictor_options({}, {"weight_dtype": "bfloat16"})
+    cfg = _stpotr_tiny()
+    f32 = load_predictor(config=cfg, random_init=True, seed=0)
+    bf = load_predictor(config={**cfg, "predictor": {"weights_dtype": "bfloat16"}}, random_init=True, seed=0)
+    assert f32.weights_dtype == "float32" and bf.weights_dtype == "bfloat16"
+    dts = {(np.ndim(x) >= 2, str(x.dtype)) for x in jax.tree.leaves(bf.variables)}
+    assert dts == {(True, "bfloat16"), (False, "float32")}  # matrices halved, vectors kept f32
+    assert all(x.dtype == jnp.float32 for x in jax.tree.leaves(widen(bf.variables)))
+    # the same weights rounded to bf16: the predictions agree to the rounding
+    clips = make_clips(1, 30)
+    past, _ = windows(clips, 5, 20, stride=10)
+    a, b = f32.predict(past).joints, bf.predict(past).joints
+    off = np.abs(a - past[:, -1:]).mean()  # the model's own part of the prediction
+    assert 0 < np.abs(a - b).max() and np.abs(a - b).mean() < 0.05 * off
+
+
+def test_random_init_is_cheap_and_follows_its_scheme():
+    """random_init draws values with numpy on eval_shape's shapes: no XLA compile of the model's init."""
+    import time
+
+    from jaxfollow.predictor import random_variables
+
+    cfg = _stpotr_tiny()
+    t0 = time.perf_counter()
+    p = load_predictor(config=cfg, random_init=True, seed=3)
+    built = time.perf_counter() - t0
+    leaves = jax.tree_util.tree_leaves_with_path(p.variables)
+    names = {str(path[-1].key): leaf for path, leaf in leaves}
+    assert float(jnp.abs(names["bias"]).max()) == 0.0 and float(names["scale"].min()) == 1.0
+    kernels = np.concatenate([np.ravel(x) for path, x in leaves if path[-1].key == "kernel"])
+    assert 0.015 < kernels.std() < 0.025
+    same = load_predictor(config=cfg, random_init=True, seed=3)
+    np.testing.assert_array_equal(_flat(same.variables), _flat(p.variables))
+    abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), p.variables)
+    np.testing.assert_array_equal(_flat(random_variables(abstract, 3)), _flat(p.variables))
+    assert built < 60.0  # loose (a shared CPU); the jitted init took 15 s at paper size

@@ -35,6 +35,96 @@ _MAX_ABS_M = 100.0
 _MAX_MEDIAN_BONE_M = 3.0
 
 
+#: Inference options: the config's ``predictor`` section (``load_predictor(options=...)`` overrides it).
+#: ``weights_dtype``: how the weights are *stored* on the predictor — ``float32`` (default) or
+#: ``bfloat16`` (half the bytes read per call; widened to float32 inside the compiled call, so the
+#: model computes and accumulates in f32).  The default is what measured fastest at equal accuracy
+#: on this project's CPU (``benchmarks/predict_speed.py``; docs/experiments.md).
+#: ``compile_cache_dir``: a folder for JAX's persistent compilation cache (``None``: off).  Set, the
+#: ahead-of-time compile of :meth:`Predictor.compiled` is read back from disk in a later process
+#: (paper-size STPOTR here: about 16 s cold, 2 s warm).  It sets the *process-wide* option
+#: ``jax_compilation_cache_dir``, so every later compile of the process uses that cache too.
+PREDICTOR_DEFAULTS: dict[str, Any] = {"weights_dtype": "float32", "compile_cache_dir": None}
+WEIGHT_DTYPES = ("float32", "bfloat16")
+
+
+def predictor_options(config: Mapping | None = None, overrides: Mapping | None = None) -> dict:
+    """:data:`PREDICTOR_DEFAULTS` updated by ``config["predictor"]`` and then ``overrides`` (validated).
+
+    Raises:
+      ValueError: an unknown option, or a ``weights_dtype`` not in :data:`WEIGHT_DTYPES`.
+    """
+    section = (config or {}).get("predictor") or {}
+    if not isinstance(section, Mapping):
+        raise ValueError(f"config section 'predictor' must be a mapping, got {type(section).__name__}")
+    opts = {**PREDICTOR_DEFAULTS, **dict(section), **dict(overrides or {})}
+    unknown = sorted(set(opts) - set(PREDICTOR_DEFAULTS))
+    if unknown:
+        raise ValueError(f"unknown predictor option(s) {unknown}; known: {sorted(PREDICTOR_DEFAULTS)}")
+    if opts["weights_dtype"] not in WEIGHT_DTYPES:
+        raise ValueError(f"predictor.weights_dtype must be one of {WEIGHT_DTYPES}, got {opts['weights_dtype']!r}")
+    if opts["compile_cache_dir"] is not None and not isinstance(opts["compile_cache_dir"], (str, Path)):
+        raise ValueError(f"predictor.compile_cache_dir must be a folder path or null, got {opts['compile_cache_dir']!r}")
+    return opts
+
+
+def use_compile_cache(folder: str | Path | None) -> None:
+    """Point JAX's persistent compilation cache at ``folder`` (created; process-wide); ``None`` does nothing."""
+    if folder is None:
+        return
+    folder = Path(folder).expanduser()
+    folder.mkdir(parents=True, exist_ok=True)
+    jax.config.update("jax_compilation_cache_dir", str(folder))
+
+
+def store_weights(variables: Any, dtype: str) -> Any:
+    """``variables`` with every float32 array of rank >= 2 (kernels, adjacency matrices) cast to ``dtype``.
+
+    Biases, norm scales and batch statistics (rank <= 1, a tiny part of the
+    bytes) stay float32.  ``dtype="float32"`` returns ``variables`` unchanged.
+    """
+    if dtype == "float32":
+        return variables
+    dt = jnp.dtype(dtype)
+
+    def cast(x):
+        return x.astype(dt) if getattr(x, "dtype", None) == jnp.float32 and np.ndim(x) >= 2 else x
+
+    return jax.tree_util.tree_map(cast, variables)
+
+
+def widen(variables: Any) -> Any:
+    """``variables`` with every bfloat16 array cast to float32 (traceable; a no-op for f32 weights)."""
+    return jax.tree_util.tree_map(lambda x: x.astype(jnp.float32) if getattr(x, "dtype", None) == jnp.bfloat16 else x,
+                                  variables)
+
+
+def random_variables(abstract: Any, seed: int = 0, kernel_std: float = 0.02) -> Any:
+    """Random values for a pytree of shapes (``jax.ShapeDtypeStruct`` leaves), drawn by numpy: nothing is compiled.
+
+    By the leaf's name: ``bias`` and ``mean`` 0; ``scale`` and ``var`` 1;
+    every other float leaf (kernels, adjacency matrices, embeddings)
+    N(0, ``kernel_std``²) (GPT-2 style); integer leaves 0.  These are *not* the
+    model's own initialisers (compiling a model's init costs seconds to
+    minutes of XLA time on a small CPU): for benchmarks and tests, whose
+    predictions are meaningless anyway.
+    """
+    rng = np.random.default_rng(seed)
+
+    def value(path, leaf):
+        name = str(getattr(path[-1], "key", getattr(path[-1], "name", ""))) if path else ""
+        dt = np.dtype(leaf.dtype)
+        if not np.issubdtype(dt, np.floating) and dt != jnp.bfloat16:
+            return jnp.zeros(leaf.shape, leaf.dtype)
+        if name in ("bias", "mean"):
+            return jnp.zeros(leaf.shape, leaf.dtype)
+        if name in ("scale", "var"):
+            return jnp.ones(leaf.shape, leaf.dtype)
+        return jnp.asarray(rng.normal(0.0, kernel_std, leaf.shape).astype(np.float32)).astype(leaf.dtype)
+
+    return jax.tree_util.tree_map_with_path(value, abstract)
+
+
 def _prediction_cls():
     from jaxfollow.models.baselines import Prediction
 
@@ -90,7 +180,9 @@ class Predictor:
     ``preprocess`` (the :class:`~jaxfollow.models.preprocess.Preprocessor`
     the model was trained with), ``config``, ``path`` (the checkpoint
     directory, ``None`` when randomly initialised), ``step`` (training step of
-    the weights), ``which`` (``"best"``, ``"latest"`` or ``"random"``).
+    the weights), ``which`` (``"best"``, ``"latest"`` or ``"random"``),
+    ``options`` (:func:`predictor_options`; ``variables`` are stored in its
+    ``weights_dtype``).
     """
 
     task: Any
@@ -100,7 +192,9 @@ class Predictor:
     path: Path | None = None
     step: int | None = None
     which: str = "random"
+    options: dict = dataclasses.field(default_factory=lambda: dict(PREDICTOR_DEFAULTS))
     _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
+    _default_key: Any = dataclasses.field(default=None, repr=False)
 
     @property
     def params(self) -> Any:
@@ -118,6 +212,11 @@ class Predictor:
         return self.preprocess.norm
 
     @property
+    def weights_dtype(self) -> str:
+        """How the weights are stored: ``"float32"`` or ``"bfloat16"`` (computation is f32 either way)."""
+        return str(self.options.get("weights_dtype", "float32"))
+
+    @property
     def past_len(self) -> int:
         return int(self.preprocess.past)
 
@@ -130,19 +229,35 @@ class Predictor:
         """Samples the model can draw per history (1: deterministic; ``None``: no limit)."""
         return getattr(self.task, "max_samples", 1)
 
-    def _joints_fn(self, variables, history, key, n_samples: int):
+    def joints_fn(self, variables, history: jax.Array, key: jax.Array | None = None, n_samples: int = 1) -> jax.Array:
+        """The traceable map ``variables, history (B, P, 17, 3) world m -> joints (B, N, F, 17, 3) world m``.
+
+        Pure and jit-able: model frame and normalisation (the run's
+        preprocessor), the Task's ``infer`` (``N = n_samples``, static; ``key``
+        draws the samples, default ``PRNGKey(0)``), back to the world frame.
+        It does no input checks (see :func:`check_history`).  Call it inside
+        your own ``jax.jit`` (e.g. a control step, thesis §2.3.2.6: prediction
+        and planning in one compiled call) with ``variables=predictor.variables``
+        passed as an *argument*: closed over, the weights would become
+        constants of the compiled program (slow to compile, held twice).
+        Weights stored in bfloat16 (``predictor.weights_dtype``) are widened
+        to float32 here, inside the compiled call: the model computes in f32.
+        """
+        key = jax.random.PRNGKey(0) if key is None else key
+        variables = widen(variables)
         b = self.preprocess.to_model(history)
         traj_n, pose_n = self.task.infer(variables, b.traj_past, b.pose_past, key, n_samples)
         return self.preprocess.to_world(traj_n, pose_n, b)
 
     def compiled(self, shape: tuple[int, ...], n_samples: int = 1):
-        """The compiled ``(history, key) -> joints (B, N, F, 17, 3)`` for one input shape and N (cached here)."""
+        """``(variables, history, key) -> joints (B, N, F, 17, 3)``, :meth:`joints_fn` compiled ahead of time
+        (``jax.jit(...).lower(...).compile()``) for one history shape and N; cached on this predictor."""
         shape = tuple(int(s) for s in shape)
         cache_key = (shape, int(n_samples))
         fn = self._compiled.get(cache_key)
         if fn is None:
             spec = jax.ShapeDtypeStruct(shape, jnp.float32)
-            jitted = jax.jit(self._joints_fn, static_argnums=3)
+            jitted = jax.jit(self.joints_fn, static_argnums=3)
             fn = jitted.lower(self.variables, spec, jax.random.PRNGKey(0), int(n_samples)).compile()
             self._compiled[cache_key] = fn
         return fn
@@ -153,7 +268,9 @@ class Predictor:
         ``n_samples=None``: ``.joints (B, F, 17, 3)``, ``.trajectory (B, F, 3)``,
         ``.pose (B, F, 16, 3)``; ``n_samples=k``: ``(B, k, F, 17, 3)``,
         ``(B, k, F, 3)``, ``(B, k, F, 16, 3)``, drawn with ``key`` (default
-        ``PRNGKey(0)``).
+        ``PRNGKey(0)``).  A thin wrapper: one check of the history on the host,
+        one call of the compiled :meth:`joints_fn` (:meth:`compiled`), one
+        copy of the joints back to numpy.
 
         Raises:
           ValueError: a bad history (:func:`check_history`), or ``n_samples``
@@ -163,9 +280,12 @@ class Predictor:
 
         n = check_n_samples(n_samples, self.max_samples, f"model {self.config.get('model', {}).get('name', '?')!r}")
         h = check_history(history, self.past_len)
-        key = jax.random.PRNGKey(0) if key is None else key
+        if key is None:  # made once: a new PRNGKey per call is a dispatched op on the host's critical path
+            if self._default_key is None:
+                self._default_key = jax.random.PRNGKey(0)
+            key = self._default_key
         fn = self.compiled(h.shape, n)
-        joints = np.asarray(fn(self.variables, jnp.asarray(h), key))
+        joints = np.asarray(fn(self.variables, h, key))
         if n_samples is None:
             joints = joints[:, 0]
         return _prediction_cls().from_joints(joints)
@@ -199,7 +319,8 @@ def _example_batch(config: Mapping):
 
 
 def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Path | None = None,
-                   random_init: bool = False, seed: int = 0, which: str | None = None, task: Any = None) -> Predictor:
+                   random_init: bool = False, seed: int = 0, which: str | None = None, task: Any = None,
+                   options: Mapping | None = None) -> Predictor:
     """Load a trained predictor from a run directory, or build an untrained one.
 
     Args:
@@ -209,9 +330,13 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
       config: with ``random_init=True``: a config dict or YAML path.
       random_init: build fresh random weights (``seed``) with the config's
         model frame and identity normalisation — for benchmarks and tests, predictions are meaningless.
+        The shapes come from ``jax.eval_shape`` of the Task's init and the values from
+        :func:`random_variables` (numpy): nothing is compiled, not the model's own initialisers.
       which: ``"best"`` (best-by-validation) or ``"latest"``; default best if
         present, else latest.
       task: a Task to use instead of ``models.build_task(config)``.
+      options: inference options over the config's ``predictor`` section
+        (:func:`predictor_options`, e.g. ``{"weights_dtype": "bfloat16"}``).
     Raises:
       ValueError: missing directory, not a checkpoint directory, missing or
         corrupt config / preprocessor / checkpoint, a preprocessor that
@@ -232,10 +357,13 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
             from jaxfollow.models import build_task
 
             task = build_task(cfg)
-        variables = jax.jit(lambda k: task.inference_params(task.init(k, _example_batch(cfg))))(jax.random.PRNGKey(seed))
+        opts = predictor_options(cfg, options)
+        use_compile_cache(opts["compile_cache_dir"])
+        abstract = jax.eval_shape(lambda k: task.inference_params(task.init(k, _example_batch(cfg))), jax.random.PRNGKey(seed))
+        variables = store_weights(random_variables(abstract, seed), opts["weights_dtype"])
         from jaxfollow.models.preprocess import Preprocessor
 
-        return Predictor(task, variables, Preprocessor.identity(cfg), cfg, None, 0, "random")
+        return Predictor(task, variables, Preprocessor.identity(cfg), cfg, None, 0, "random", opts)
 
     if path is None:
         raise ValueError("load_predictor needs a checkpoint directory path (or random_init=True with config=)")
@@ -243,6 +371,8 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
     if not path.is_dir():
         raise ValueError(f"checkpoint directory {path} does not exist")
     cfg = _read_config(path)
+    opts = predictor_options(cfg, options)
+    use_compile_cache(opts["compile_cache_dir"])
     from jaxfollow.models.preprocess import Preprocessor
     from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
 
@@ -273,7 +403,8 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
             variables = task.inference_params(state)
     finally:
         ckpts.close()
-    return Predictor(task, variables, pre, cfg, path, int(meta.get("step", step)), which)
+    variables = store_weights(variables, opts["weights_dtype"])
+    return Predictor(task, variables, pre, cfg, path, int(meta.get("step", step)), which, opts)
 
 
 def predict(history, model: Predictor | str | Path | None = None, n_samples: int | None = None,
