@@ -83,3 +83,22 @@ def test_eval_stage_tables_figures_and_report(staged):
 def test_eval_without_a_trained_model_is_a_clear_error(tmp_path):
     with pytest.raises(RuntimeError, match="run the dmmgan stage first"):
         ds.stage_diverse_eval(_ctx(tmp_path))
+
+
+def test_evaluate_motion_script_writes_the_diverse_tables(staged, tmp_path, capsys):
+    import importlib.util
+
+    ctx, _ = staged
+    spec = importlib.util.spec_from_file_location("evaluate_motion", Path(__file__).parents[1] / "scripts" / "evaluate_motion.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "eval"
+    argv = ["--checkpoint", f"{ctx.out / 'dmmgan'}=DMMGAN", "--data", "synthetic:6", "--out", str(out), "--stride", "4",
+            "--max-windows", "8", "--diverse-windows", "8", "--n-samples", "2", "--repeats", "1", "--batch", "4",
+            "--no-by-kind"]
+    assert mod.main(argv) == 0  # a checkpoint that draws several samples: the diverse tables by default
+    printed = capsys.readouterr().out
+    assert "Table 2.2 form (full 3D motion)" in printed and (out / "motion_table.md").exists()
+    res = __import__("json").loads((out / "diverse_tables.json").read_text())
+    assert res["n_samples"] == 2 and all(s["table"]["DMMGAN"]["samples"] == 2 for s in res["sets"].values())
+    assert all((out / f).exists() for files in res["figures"].values() for f in files)
