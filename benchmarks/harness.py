@@ -20,6 +20,10 @@ Timing a function (:func:`time_fn`)
 interpolation between order statistics, ``numpy.percentile``'s default) and
 ``cpu_min_s``, ``cpu_p50_s``.
 
+Comparing functions (:func:`interleaved`): one round calls every case once,
+in an order rotated each round, so that the load of a shared machine falls on
+all of them alike; compare their p50s as ratios.
+
 Result file (:func:`write_json`, :func:`read_json`): one JSON object ::
 
     {
@@ -241,6 +245,52 @@ def time_fn(fn: Callable, *args, warmup: int = 3, repeats: int = 50, aot: bool =
         cpu.append(c1 - c0)
     timing = Timing(tuple(wall), tuple(cpu), compile_s, first_call_s, warmup)
     return (timing, fn) if return_executable else timing
+
+
+def interleaved(cases: dict[str, tuple[Callable, tuple]], rounds: int = 50, warmup: int = 2,
+                budget_s: float | None = None, clock: Callable[[], float] = time.perf_counter,
+                cpu_clock: Callable[[], float] = time.process_time) -> dict[str, Timing]:
+    """Time several functions A/B-style: ``rounds`` rounds, each calling every case once, through
+    :func:`jax.block_until_ready`, the order rotated by one each round (no case always runs first).
+
+    On a shared machine the load drifts; interleaving gives every case the same
+    load, so the ratios of their percentiles are fair even when the absolute
+    times are not.  ``cases``: ``name -> (fn, args)``; ``warmup`` untimed
+    rounds first (the first includes any compile: compile ahead of time to
+    measure it apart).  With ``budget_s`` the rounds stop once that many
+    seconds of timed rounds have passed (at least 3 rounds).  Returns
+    ``name -> Timing`` (``compile_s`` ``None``; ``first_call_s`` the first
+    warm-up call, or the first timed one without warm-up).
+    """
+    if not cases:
+        raise ValueError("interleaved needs at least one case")
+    if rounds < 1 or warmup < 0:
+        raise ValueError(f"interleaved: need rounds >= 1 and warmup >= 0, got rounds={rounds}, warmup={warmup}")
+    import jax
+
+    names = list(cases)
+    first: dict[str, float] = {}
+    wall: dict[str, list] = {n: [] for n in names}
+    cpu: dict[str, list] = {n: [] for n in names}
+    for _ in range(warmup):
+        for n in names:
+            fn, args = cases[n]
+            t0 = clock()
+            jax.block_until_ready(fn(*args))
+            first.setdefault(n, clock() - t0)
+    start = clock()
+    for r in range(rounds):
+        k = r % len(names)
+        for n in names[k:] + names[:k]:
+            fn, args = cases[n]
+            t0, c0 = clock(), cpu_clock()
+            jax.block_until_ready(fn(*args))
+            t1, c1 = clock(), cpu_clock()
+            wall[n].append(t1 - t0)
+            cpu[n].append(c1 - c0)
+        if budget_s is not None and r >= 2 and clock() - start > budget_s:
+            break
+    return {n: Timing(tuple(wall[n]), tuple(cpu[n]), None, first.get(n, wall[n][0]), warmup) for n in names}
 
 
 # ----------------------------------------------------------------------------- metadata

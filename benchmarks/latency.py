@@ -65,6 +65,14 @@ MODELS = {
     "dmmgan": {"model": "dmmgan", "config": "dmmgan_small.yaml", "full_config": "dmmgan.yaml", "n_samples": 10},
     "hiponly": {"model": "hiponly", "config": "dmmgan_small.yaml", "full_config": "dmmgan.yaml", "n_samples": None},
 }
+#: Why the paper-size STPOTR is not the 48.9 M parameters issue 14 quotes (printed under the table).
+PARAM_NOTE = (
+    "STPOTR at paper size (stpotr.yaml) is the architecture of thesis §2.3.2.3 (D_Pose 512, D_Traj 64, FFN 2048, "
+    "4 encoder and 4 decoder layers per stream, 8 heads) laid out as reference/prediction-notes.md describes the "
+    "published code (GCN embedding 3 -> 512 -> D shared by the encoder input and the decoder query, one residual "
+    "GCN block, shared attention pose -> trajectory, one end-attention module per stream, linear heads). That "
+    "counts about 38.7 M parameters; the 48.9 M of the issue appears in neither the thesis (which gives no count) "
+    "nor the notes, so the config keeps the specified sizes. The plain transformer of the same sizes has about 37.3 M.")
 GROUPS = tuple(MODELS) + ("planner", "ekf", "control", "train")
 COLUMNS = (
     ("case", "name", ""), ("model", "model", ""), ("config", "config", ""), ("B", "batch", "d"), ("status", "status", ""),
@@ -187,6 +195,8 @@ def report(results, limits, summary: dict) -> str:
     counts = summary.get("param_counts", {})
     if counts:
         parts += ["Parameters: " + ", ".join(f"{k} {v / 1e6:.2f} M" for k, v in counts.items()), ""]
+        if "stpotr" in counts:
+            parts += [PARAM_NOTE, ""]
     return "\n".join(parts)
 
 

@@ -14,7 +14,8 @@ Cases:
 
 * :func:`model_rows` — a motion model from ``jaxfollow.load_predictor(config=...,
   random_init=True, seed=0)``: ``<model>.predict`` (``Predictor.predict``:
-  numpy world history ``(B, 5, 17, 3)`` m in, ``Prediction`` out) and
+  numpy world history ``(B, 5, 17, 3)`` m in, ``Prediction`` out),
+  ``<model>.joints`` (``Predictor.joints_fn`` jitted: the same map on device arrays) and
   ``<model>.core`` (the Task's ``infer`` jitted alone on normalised
   model-frame inputs, ``n_samples`` samples); with ``plain.forward`` of the
   same size (:mod:`benchmarks.plain_flax`).  A model the registry
@@ -28,7 +29,9 @@ Cases:
   ``follow.world.command`` (trajectory optimiser with the EKF prediction as
   ``person_pred``), jitted as one function.  ``control.<model>``:
   ``Predictor.predict`` on the person's joint history, its hip trajectory at
-  the planner's ``ref_dt`` as ``person_pred``, then the same jitted step.
+  the planner's ``ref_dt`` as ``person_pred``, then the same jitted step (two
+  calls, a host round trip between); ``control.<model>.fused``: the same in
+  one compiled call (:func:`fused_control`, ``Predictor.joints_fn`` inside the jit).
 * :func:`train_rows` — STPOTR through ``jaxfollow.training.train`` (samples/s
   of the loop, from its ``metrics.csv`` after the first, compiling, log
   interval and from ``TrainResult.samples_per_s``) and the plain Flax/optax
@@ -147,7 +150,12 @@ def history(batch: int, past: int, seed: int = 0) -> np.ndarray:
 
 
 def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) -> tuple[list[harness.Result], Any]:
-    """Rows ``<label>.predict``, ``<label>.core`` and ``plain.forward`` per batch, or one ``<label>.core`` ``missing`` row.
+    """Rows ``<label>.core``, ``<label>.joints``, ``<label>.predict`` and ``plain.forward`` per batch, or one
+    ``<label>.core`` ``missing`` row.
+
+    ``joints``: :meth:`jaxfollow.predictor.Predictor.joints_fn` jitted (world
+    history -> world joints, device arrays; what a jitted control step runs);
+    ``predict``: ``Predictor.predict`` (numpy in and out, the history checked).
 
     Returns the rows and the predictor (``None`` when missing), for :func:`control_rows`.
     """
@@ -170,7 +178,11 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
         t, _, flops = measure(core, variables, traj, pose, effort=effort)
         info = {"params_count": n_params, "weight_bytes": w_bytes, "flops": flops}  # predict runs the same model
         rows.append(harness.Result(f"{label}.core", dict(common), dict(info), t))
-        t, _, _ = measure(pred.predict, history(b, pred.past_len), effort=effort)
+        h = history(b, pred.past_len)
+        joints = jax.jit(lambda v, h, k, pred=pred: pred.joints_fn(v, h, k, base["n_samples"]))
+        t, _, _ = measure(joints, pred.variables, jnp.asarray(h), jax.random.PRNGKey(0), effort=effort)
+        rows.append(harness.Result(f"{label}.joints", dict(common), dict(info), t))
+        t, _, _ = measure(pred.predict, h, effort=effort)
         rows.append(harness.Result(f"{label}.predict", dict(common), dict(info), t))
         if plain_fwd is not None:
             t, _, flops = measure(plain_fwd, plain_params, traj, pose, effort=effort)
@@ -273,7 +285,24 @@ def control_rows(batches, effort: Effort, predictors: dict | None = None) -> lis
 
         t, _, _ = measure(full, h, effort=effort)
         rows.append(harness.Result(f"control.{label}", {"group": "control", "model": label, "status": "ok", "batch": 1}, {}, t))
+        fused = jax.jit(lambda v, h, ws, ps, key, pred=pred: fused_control(pred, step, stride, v, h, ws, ps, key))
+        t, _, _ = measure(fused, pred.variables, jnp.asarray(h), ws1, ps1, key, effort=effort)
+        rows.append(harness.Result(f"control.{label}.fused", {"group": "control", "model": label, "status": "ok", "batch": 1},
+                                   {}, t))
     return rows
+
+
+def fused_control(pred, step: Callable, stride: int, variables, history, ws, ps, key):
+    """One follow-ahead control step in one traceable function (thesis §2.3.2.6: observation -> command).
+
+    ``history (1, P, 17, 3)`` world m -> :meth:`jaxfollow.predictor.Predictor.joints_fn`
+    -> the hip path every ``stride`` frames (``(F / stride, 2)`` m, the
+    planner's ``ref_dt``) as ``person_pred`` -> ``step(ws, ps, key, person_pred)``
+    (policy goal, trajectory optimiser, command).  Jit it with the weights as an argument.
+    """
+    joints = pred.joints_fn(variables, history, key, 1)  # (1, 1, F, 17, 3)
+    person_pred = joints[0, 0, stride - 1::stride, 0, :2]  # the hip (joint 0), 0.1 s * stride apart
+    return step(ws, ps, key, person_pred)
 
 
 # ----------------------------------------------------------------------------- training
@@ -320,4 +349,4 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
 
 
 __all__ = ["Effort", "measure", "tree_bytes", "tree_size", "model_config", "load", "core_fn", "history", "model_rows",
-           "planner_rows", "ekf_rows", "control_rows", "train_rows", "PRED_HZ"]
+           "planner_rows", "ekf_rows", "control_rows", "fused_control", "train_rows", "PRED_HZ"]

@@ -173,20 +173,16 @@ def init(cfg: PlainConfig, key: jax.Array) -> Any:
     """Parameters of :class:`PlainTransformer` (f32): kernels N(0, 0.02²) (GPT-2 style), zero biases, unit LayerNorm scales.
 
     Shapes come from ``jax.eval_shape`` of the Flax init and the values from
-    numpy, seeded by ``key``: nothing is compiled (XLA takes seconds to compile
-    a transformer's init on a small CPU).
+    numpy (:func:`jaxfollow.predictor.random_variables`, the scheme of every
+    ``random_init`` predictor), seeded by ``key``: nothing is compiled (XLA
+    takes seconds to compile a transformer's init on a small CPU).
     """
+    from jaxfollow.predictor import random_variables
+
     traj, pose = example_inputs(cfg, 1)
     shapes = jax.eval_shape(lambda k: PlainTransformer(cfg).init(k, traj, pose)["params"], key)
-    rng = np.random.default_rng(np.asarray(jax.random.key_data(key)).ravel().tolist())
-
-    def value(path, leaf):
-        name = getattr(path[-1], "key", "")
-        if name == "kernel":
-            return jnp.asarray(rng.normal(0.0, 0.02, leaf.shape).astype(np.float32))
-        return jnp.full(leaf.shape, 1.0 if name == "scale" else 0.0, jnp.float32)
-
-    return jax.tree_util.tree_map_with_path(value, shapes)
+    seed = np.random.SeedSequence(np.asarray(jax.random.key_data(key)).ravel().tolist())
+    return random_variables(shapes, int(seed.generate_state(1)[0]))
 
 
 def param_count(params: Any) -> int:

@@ -182,3 +182,29 @@ def test_markdown_table_is_written_by_eval_tables(monkeypatch):
     assert seen["headers"] == {"name": "case", "steps_per_s": "env-steps/s"}
     with pytest.raises(ValueError, match="more than one column"):
         harness.markdown_table(rows, [("a", "episodes", ""), ("b", "episodes", ".1f")])
+
+
+def test_interleaved_rotates_the_order_and_times_each_case():
+    calls = []
+    ticks = iter(range(10_000))
+
+    def clock():
+        return float(next(ticks))
+
+    cases = {name: (lambda n=name: calls.append(n), ()) for name in ("a", "b", "c")}
+    t = harness.interleaved(cases, rounds=3, warmup=1, clock=clock, cpu_clock=lambda: 0.0)
+    assert calls[:3] == ["a", "b", "c"]  # the warm-up round
+    assert calls[3:] == ["a", "b", "c", "b", "c", "a", "c", "a", "b"]  # rotated by one each round
+    assert set(t) == {"a", "b", "c"} and all(x.repeats == 3 and x.warmup == 1 and x.compile_s is None for x in t.values())
+    assert all(x.p50_s == 1.0 and x.first_call_s == 1.0 for x in t.values())  # one tick per call on the fake clock
+    with pytest.raises(ValueError, match="at least one case"):
+        harness.interleaved({})
+    with pytest.raises(ValueError, match="rounds >= 1"):
+        harness.interleaved(cases, rounds=0)
+
+
+def test_interleaved_budget_stops_early():
+    ticks = iter(range(10_000))
+    t = harness.interleaved({"a": (lambda: None, ())}, rounds=100, warmup=0, budget_s=5.0,
+                            clock=lambda: float(next(ticks)), cpu_clock=lambda: 0.0)
+    assert 3 <= t["a"].repeats < 100

@@ -34,7 +34,7 @@ def test_quick_run_rows_and_outputs(quick_run):
     out, doc, results, pyplot_before = quick_run
     assert doc["benchmark"] == "latency" and doc["settings"]["quick"] is True
     batches = latency.settings(True)["batches"]
-    for name in ("stpotr_small.core", "stpotr_small.predict", "plain.forward"):
+    for name in ("stpotr_small.core", "stpotr_small.joints", "stpotr_small.predict", "plain.forward"):
         rows = _rows(results, name)
         assert sorted(rows) == batches, name
         for r in rows.values():
@@ -149,3 +149,30 @@ def test_rows_name_their_config(quick_run):
     assert {r.params["config"] for r in results if r.name.startswith("stpotr_small.")} == {"stpotr_small.yaml"}
     assert [r.params["config"] for r in results if r.params.get("model") == "dmmgan"] == ["dmmgan_small.yaml"]
     assert doc["settings"]["full"] is False and doc["settings"]["configs"]["dmmgan"] == "dmmgan_small.yaml"
+
+
+def test_report_states_why_the_paper_size_count_differs():
+    md = latency.report([], [], {"param_counts": {"stpotr": 38_745_655}})
+    assert "stpotr 38.75 M" in md and "48.9 M" in md and "§2.3.2.3" in md
+
+
+def test_fused_control_step_is_the_two_call_step_in_one_jit():
+    """control.<model>.fused (Predictor.joints_fn inside the jit) commands what predict + the jitted step command."""
+    import numpy as np
+
+    from jaxfollow import load_predictor
+    from jaxfollow.configs import config_path
+    from jaxfollow.training.config import load_config
+
+    cfg = load_config(config_path("stpotr_small.yaml"), ["model.d_pose=16", "model.d_traj=8", "model.ffn=16",
+                                                         "model.layers=1", "model.heads=2", "model.gcn_hidden=16"])
+    pred = load_predictor(config=cfg, random_init=True, seed=0)
+    wcfg, ws, ps, step = latency_cases._control_setup(1)
+    ws1, ps1 = jax.tree_util.tree_map(lambda a: a[0], ws), jax.tree_util.tree_map(lambda a: a[0], ps)
+    stride = max(1, int(round(wcfg.planner_params().ref_dt * latency_cases.PRED_HZ)))
+    h, key = latency_cases.history(1, pred.past_len), jax.random.PRNGKey(2)
+    person_pred = jnp.asarray(pred.predict(h).trajectory[0][stride - 1::stride, :2])
+    cmd_two, _, _ = jax.jit(step)(ws1, ps1, key, person_pred)
+    fused = jax.jit(lambda v, h, ws, ps, k: latency_cases.fused_control(pred, step, stride, v, h, ws, ps, k))
+    cmd_one, _, _ = fused(pred.variables, jnp.asarray(h), ws1, ps1, key)
+    np.testing.assert_allclose(np.asarray(cmd_one), np.asarray(cmd_two), atol=1e-4)
