@@ -30,7 +30,7 @@ def _ctx(out: Path, **dmmgan) -> demo.Context:
 def test_settings_and_variant_configs(tmp_path):
     ctx = _ctx(tmp_path, steps_per_variant={"dlow": 10}, variant_set={"mmgan": ["model.critic_steps=1"]})
     s = ds.settings(ctx)
-    assert s["variants"] == ["dmmgan", "mmgan", "hiponly", "dlow"] and s["configs"]["dlow"] == "dlow_small.yaml"
+    assert s["variants"] == ["dmmgan", "dlow", "mmgan", "hiponly"] and s["configs"]["dlow"] == "dlow_small.yaml"
     m = ds.variant_config(ctx, "mmgan")
     assert m["model"]["name"] == "mmgan" and m["model"]["critic_steps"] == 1 and m["train"]["steps"] == 2
     assert m["data"] == ctx.model_config()["data"]  # STPOTR's splits and frame

@@ -1,7 +1,7 @@
 """The main job's diverse-prediction stages (thesis §2.2): train DMMGAN and its rivals, Tables 2.1/2.2.
 
 * :func:`stage_dmmgan` trains the variants of ``dmmgan.variants`` in order
-  (default DMMGAN, MMGAN, HipOnly, adapted DLow) on the demo's training
+  (default DMMGAN, adapted DLow, MMGAN, HipOnly) on the demo's training
   clips (``ctx.splits()``) into ``ctx.out/<variant>`` through
   :func:`jaxfollow.models.diverse.train_diverse` (checkpoints, resume: a
   rerun continues each run from its latest checkpoint, a finished run is
@@ -42,7 +42,7 @@ import numpy as np
 
 #: The ``dmmgan:`` section of the demo config (any key left out takes this value).
 DEFAULTS = {
-    "variants": ["dmmgan", "mmgan", "hiponly", "dlow"],  # trained in this order
+    "variants": ["dmmgan", "dlow", "mmgan", "hiponly"],  # trained in this order (DLow is the cheapest)
     "configs": {"dmmgan": "dmmgan_small.yaml", "dlow": "dlow_small.yaml"},  # per family
     "steps": 600,
     "steps_per_variant": {},  # {variant: steps}

@@ -177,7 +177,15 @@ def plot_end_poses(pasts: Sequence[np.ndarray], futures: Sequence[np.ndarray], s
             rel = rel + np.array([k * spacing, 0.0, 0.0])
             draw_skeleton(ax, rel, color)
             pts.append(rel)
-        _equal_axes(ax, np.stack(pts))
+        pts = np.stack(pts)
+        lo, hi = pts.reshape(-1, 3).min(0), pts.reshape(-1, 3).max(0)
+        ax.set_xlim(lo[0] - 0.2, hi[0] + 0.2)
+        ax.set_ylim(-1.0, 1.0)
+        ax.set_zlim(min(0.0, lo[2]), max(2.0, hi[2]))
+        ax.set_box_aspect((hi[0] - lo[0] + 0.4, 2.0, max(2.0, hi[2]) - min(0.0, lo[2])))  # metres on every axis
+        ax.set_xlabel("x (m)")
+        ax.set_zlabel("z (m)")
+        ax.set_yticks([])
         ax.view_init(elev=10, azim=-90)
         ax.set_title((titles[i] + ": " if titles else "") + "observed last, true end, then the N predicted end poses",
                      fontsize=9)
