@@ -36,13 +36,14 @@ train:
   keep: 3
   input_noise_std: 0.0
   seed: 0
+  ema: 0.995              # Polyak average of the weights for validation and inference (0 = off)
   augment: {yaw: true, mirror: true}
 data:
   past: 5
   future: 20
   stride: 2
   reference: last
-  canonical: velocity      # model-frame heading: none (world axes, paper) | facing | velocity (each window turned so the observed hips move along +x)
+  canonical: facing        # model-frame heading: none (world axes, paper) | facing (each window turned so the hip line's normal at the reference frame is +x; defined at rest) | velocity (observed hip motion along +x)
   val_fraction: 0.1
   test_fraction: 0.2
   # recorded sources (cmu = the carried real corpus, bvh:DIR) are split by subject: these never train;
