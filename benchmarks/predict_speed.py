@@ -270,11 +270,17 @@ def child_flags(config: str, rounds: int) -> dict:
     return {k: 1e3 * v.p50_s for k, v in t.items()} | {"compile_joints_s": info["compile_joints_s"]}
 
 
-def flag_sweep(config: str, rounds: int, passes: int) -> dict:
-    """Each :data:`FLAG_SETTINGS` entry in a child process, the settings alternating over ``passes`` passes."""
-    out: dict[str, list] = {k: [] for k in FLAG_SETTINGS}
+def flag_sweep(config: str, rounds: int, passes: int, settings=tuple(FLAG_SETTINGS)) -> dict:
+    """Each of ``settings`` (:data:`FLAG_SETTINGS` names; ``default`` first) in a child process, the settings
+    alternating over ``passes`` passes; ``predict_x_default``: each pass's predict p50 over the default's."""
+    unknown = sorted(set(settings) - set(FLAG_SETTINGS))
+    if unknown:
+        raise ValueError(f"unknown flag setting(s) {unknown}; known: {list(FLAG_SETTINGS)}")
+    settings = ("default",) + tuple(s for s in settings if s != "default")
+    out: dict[str, list] = {k: [] for k in settings}
     for _ in range(passes):
-        for name, (flags, cpus) in FLAG_SETTINGS.items():
+        for name in settings:
+            flags, cpus = FLAG_SETTINGS[name]
             env = {"XLA_FLAGS": (os.environ.get("XLA_FLAGS", "") + " " + flags).strip()}
             out[name].append(_child(["--child-flags", "--config", config, "--rounds", str(rounds)], env, cpus))
     summary = {}
@@ -294,6 +300,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--flags-only", action="store_true", help="only the XLA flag sweep")
     ap.add_argument("--flag-rounds", type=int, default=15)
     ap.add_argument("--flag-passes", type=int, default=1)
+    ap.add_argument("--flag-settings", default=",".join(FLAG_SETTINGS), help="comma-separated FLAG_SETTINGS names")
     ap.add_argument("--no-cache", action="store_true", help="skip the persistent-cache children")
     ap.add_argument("--no-extras", action="store_true", help="the interleaved A/B only (no accuracy, first-call, cache)")
     ap.add_argument("--cases", default=",".join(ALL_CASES), help="comma-separated cases of the A/B")
@@ -314,7 +321,7 @@ def main(argv=None) -> dict:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.flags_only:
-        doc["flags"] = flag_sweep(a.config, a.flag_rounds, a.flag_passes)
+        doc["flags"] = flag_sweep(a.config, a.flag_rounds, a.flag_passes, tuple(a.flag_settings.split(",")))
         doc["load_after"] = os.getloadavg()
         (out / "predict_flags.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")
         print(json.dumps(doc, indent=1, default=float))
@@ -340,7 +347,7 @@ def main(argv=None) -> dict:
     if not a.no_cache and not a.no_extras:
         doc["persistent_cache"] = cache_effect(a.config)
     if a.flags:
-        doc["flags"] = flag_sweep(a.config, a.flag_rounds, a.flag_passes)
+        doc["flags"] = flag_sweep(a.config, a.flag_rounds, a.flag_passes, tuple(a.flag_settings.split(",")))
     doc["load_after"] = os.getloadavg()
     doc["wall_s"] = time.perf_counter() - t_start
     (out / "predict_speed.json").write_text(json.dumps(doc, indent=1, default=float) + "\n")

@@ -13,8 +13,19 @@ The history is world-frame joints in metres (z-up, the 17-joint order of
 relative to the last observed hip, turned to the person's heading when the
 config's ``data.canonical`` says so; ``predict`` undoes that and the
 normalisation with the run's :class:`~jaxfollow.models.preprocess.Preprocessor`,
-the one its training pipeline used).  Each input shape is compiled once and cached on the
-predictor.
+the one its training pipeline used).  Each input shape is compiled once, ahead of time, and
+cached on the predictor.
+
+Inside your own jitted code (e.g. a control step: observation -> prediction
+-> goal -> optimiser -> command in one compiled call) use the traceable map,
+with the weights passed as an argument:
+
+>>> step = jax.jit(lambda v, h: planner(predictor.joints_fn(v, h)[:, 0, :, 0, :2]))
+>>> step(predictor.variables, history)          # history (B, 5, 17, 3) jax array
+
+Options (config section ``predictor`` or ``load_predictor(options=...)``,
+:data:`PREDICTOR_DEFAULTS`): ``weights_dtype`` (bf16 weight storage) and
+``compile_cache_dir`` (JAX's persistent compilation cache).
 """
 
 from __future__ import annotations
