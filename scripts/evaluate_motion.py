@@ -105,7 +105,7 @@ def main(argv=None) -> int:
             return 2
         evaluate_diverse_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out, split=args.split,
                                      stride=args.stride, max_windows=args.diverse_windows, batch=min(args.batch, 64),
-                                     n_samples=args.n_samples, figures=not args.no_figures)
+                                     n_samples=args.n_samples, figures=not args.no_figures, progress=True)
         print((Path(args.out) / "diverse_tables.md").read_text())
     return 0
 
