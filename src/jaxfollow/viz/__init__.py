@@ -12,12 +12,14 @@ from jaxfollow.viz.motion import (
     COLORS,
     draw_skeleton,
     plot_clips,
+    plot_end_poses,
     plot_hip_paths,
     plot_horizon_curves,
     plot_horizon_pair,
     plot_motion,
+    plot_sample_paths,
     plot_windows,
 )
 
-__all__ = ["COLORS", "draw_skeleton", "follow", "motion", "plot_clips", "plot_hip_paths", "plot_horizon_curves",
-           "plot_horizon_pair", "plot_motion", "plot_windows"]
+__all__ = ["COLORS", "draw_skeleton", "follow", "motion", "plot_clips", "plot_end_poses", "plot_hip_paths",
+           "plot_horizon_curves", "plot_horizon_pair", "plot_motion", "plot_sample_paths", "plot_windows"]
