@@ -433,3 +433,11 @@ def test_ema_weights_are_what_validation_and_inference_use():
     assert with_ema != raw_loss
     with pytest.raises(ValueError, match="train.ema"):
         build_task({**cfg, "train": {"ema": 1.0}})
+
+
+def test_predict_last_layer_only_equals_last_of_all_layers(task, state, apply_eval, predict):
+    batch = random_batch(jax.random.PRNGKey(3))
+    traj_all, pose_all = apply_eval(state.params, state.batch_stats, batch.traj_past, batch.pose_past)
+    traj, pose = predict(state.params, state.batch_stats, batch.traj_past, batch.pose_past)
+    np.testing.assert_allclose(traj, traj_all[:, -1], atol=1e-5)
+    np.testing.assert_allclose(pose, pose_all[:, -1], atol=1e-5)

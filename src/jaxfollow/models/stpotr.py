@@ -176,16 +176,18 @@ def _end_attention(module: nn.Module, memory: jax.Array, decoded: jax.Array, tra
 class STPOTR(nn.Module):
     """The STPOTR network (see the module docstring).
 
-    ``__call__(traj_past (B, P, 3), pose_past (B, P, 16, 3), train)`` ->
-    ``(traj (B, L, F, 3), pose (B, L, F, 16, 3))``: predictions from every
+    ``__call__(traj_past (B, P, 3), pose_past (B, P, 16, 3), train, last_only)``
+    -> ``(traj (B, L, F, 3), pose (B, L, F, 16, 3))``: predictions from every
     decoder layer ``L = cfg.layers`` (the last is the model's output),
-    normalised model-frame units.
+    normalised model-frame units.  ``last_only=True`` (inference) applies the
+    end attention and the heads to the last layer alone: ``L = 1``, the same
+    values as the last of the full output.
     """
 
     cfg: STPOTRConfig
 
     @nn.compact
-    def __call__(self, traj_past: jax.Array, pose_past: jax.Array, train: bool = False):
+    def __call__(self, traj_past: jax.Array, pose_past: jax.Array, train: bool = False, last_only: bool = False):
         c = self.cfg
         check_inputs(traj_past, pose_past)
         b, f = traj_past.shape[0], c.future
@@ -233,6 +235,8 @@ class STPOTR(nn.Module):
         dec_t = L.Decoder(
             c.layers, c.heads, c.ffn_traj or c.ffn, c.dropout, c.decoder_norm, c.decoder_ffn_residual, name="traj_decoder"
         )(emb_t[:, p:], mem_t, train)  # (L, B, F, Dt)
+        if last_only:
+            dec_p, dec_t = dec_p[-1:], dec_t[-1:]
 
         if c.end_attention:
             # The same module on every layer's output: fold layers into batch.
@@ -425,7 +429,8 @@ class STPOTRTask:
         """Normalised ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)`` ->
         normalised ``traj_future (B, F, 3)``, ``pose_future (B, F, 16, 3)``
         from the last decoder layer; deterministic."""
-        traj, pose = self.apply(params, batch_stats, traj_past, pose_past)
+        variables = {"params": params, "batch_stats": batch_stats}
+        traj, pose = self.model.apply(variables, traj_past, pose_past, train=False, last_only=True)
         return traj[:, -1], pose[:, -1]
 
     # -- helpers ------------------------------------------------------------
