@@ -28,3 +28,11 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   n_samples: 10
   eval_windows: 300
   stpotr: stpotr
+lbgp:                                # jaxfollow.rl.demo_stage: a small LBGP (D4PG goal policy) -> lbgp/
+  config: lbgp.yaml
+  set: []
+  iterations: 400                    # a rerun continues towards it
+  max_minutes: 4.0                   # wall-clock cap of one call (checkpointed; a rerun resumes)
+  seeds: 1
+  e2e_minutes: 0.0                   # > 0: also train E2E -> e2e/ (then add e2e to follow.policies)
+  mismatch: false
