@@ -68,9 +68,6 @@ def main(argv=None):
         print(f"wrote {args.out}/mismatch.json, mismatch.md")
         return 0
     run = follow.run(pols, suites, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg, out_dir=args.out)
-    if len(pols) > 1:
-        run.markdown += "".join(f"\n### All policies — {s}\n\n{follow.comparison_table(run.results, s)}\n" for s in suites)
-        follow.write(run, args.out)
     print(run.markdown[run.markdown.find("### All policies"):] if len(pols) > 1 else "")
     print(f"wrote {args.out}/results.json, results.md and figures")
     return 0

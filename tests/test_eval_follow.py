@@ -43,6 +43,8 @@ def test_run_writes_results_tables_and_figures(tmp_path, monkeypatch):
     assert md == run.markdown and md.startswith("# Follow-ahead evaluation\n\n### hc — table3_1 (2 episodes a setting, ")
     assert "| s1 | 1.50 ± 0.10 | 3.0 ± 1.0 | 0.90 | 0.80 | 0.00 | 0.00 | 1.10 | 0.20 |" in md
     assert md.count("![") == 4 and "![heuristic mine](heuristic_mine.png)" in md
+    # two policies: side by side per suite after the per-policy tables
+    assert md.count("### All policies") == 2 and md.index("### All policies — table3_1") > md.index("### heuristic — mine")
     assert sorted(Path(f).name for f in run.figures) == ["hc_mine.png", "hc_table3_1.png", "heuristic_mine.png",
                                                          "heuristic_table3_1.png"]
     assert all(Path(f).read_bytes()[:4] == b"\x89PNG" for f in run.figures)

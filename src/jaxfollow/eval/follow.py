@@ -124,6 +124,9 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
         base_dir: str | os.PathLike | None = None) -> FollowRun:
     """Evaluate every policy on every suite; write results and figures into ``out_dir`` when given.
 
+    The markdown has a table per policy and suite and, with several policies,
+    an "All policies" table per suite (:func:`comparison_table`).
+
     Args:
       policies: policy names (``follow.policies.get_policy``), learned-policy folders (``label=folder``
         or a folder; a bare name below ``base_dir``; :func:`policy_label`) or policy objects.
@@ -160,6 +163,8 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
                 md.append(f"![{name} {sname}]({os.path.basename(fig)})\n")
             if log is not None:
                 log(f"{name} {sname}: {len(res)} settings in {dt:.1f} s")
+    if len(results) > 1:  # the policies side by side (Table 3.1 form), one table per suite
+        md += [f"\n### All policies — {s}\n\n{comparison_table(results, s)}" for s in suites]
     out = FollowRun(results=results, markdown="\n".join(md), seconds=seconds, figures=figures)
     if out_dir is not None:
         write(out, out_dir)
