@@ -17,8 +17,6 @@ Cases (random weights, ``jaxfollow.load_predictor(config=..., random_init=True)`
   history -> joints map (:meth:`~jaxfollow.predictor.Predictor.joints_fn`) compiled ahead of time,
   a device array in and out;
 * ``predict``: ``Predictor.predict`` (numpy in, history checked, numpy ``Prediction`` out);
-* ``predict_bf16``: the same with ``weights_dtype: bfloat16`` (weights stored
-  bf16, widened to f32 inside the compiled call);
 * ``core_end_last`` (STPOTR only, a what-if of a change to ``models/stpotr.py``):
   the end attention and heads applied to the last decoder layer only, which
   is all inference uses (the model applies them to every layer for the deep
@@ -27,13 +25,6 @@ Cases (random weights, ``jaxfollow.load_predictor(config=..., random_init=True)`
   the encoder and decoder layer stacks (``nn.scan``, an XLA while loop that
   slices each layer's weights out of the stacked arrays) traced with
   ``unroll`` = the number of layers; ``core_unrolled_end_last``: both.
-
-Accuracy of bf16 storage: on synthetic test windows (``jaxfollow.data.synthetic``),
-the ADE/FDE (``jaxfollow.eval.motion.evaluate_set``) of the f32 and the bf16
-predictor, and the largest joint difference between the two predictions (m).
-With random weights the ADEs are meaningless as accuracy, the difference is not;
-``diff_over_offset`` relates it to the model's own part of the prediction (its
-offset from holding the last observed frame).
 
 First call: a fresh ``jax.jit`` (trace + compile + run on the first call)
 against ahead-of-time ``lower().compile()`` then the first call; and, in a
@@ -70,10 +61,10 @@ FLAG_SETTINGS = {
 }
 
 
-def _load(cfg, **options):
+def _load(cfg):
     import jaxfollow
 
-    return jaxfollow.load_predictor(config=cfg, random_init=True, seed=0, options=options or None)
+    return jaxfollow.load_predictor(config=cfg, random_init=True, seed=0)
 
 
 def _config(name: str) -> dict:
@@ -83,8 +74,7 @@ def _config(name: str) -> dict:
     return load_config(config_path(name))
 
 
-ALL_CASES = ("core", "plain", "core_end_last", "core_unrolled", "core_unrolled_end_last", "joints", "predict",
-             "predict_bf16")
+ALL_CASES = ("core", "plain", "core_end_last", "core_unrolled", "core_unrolled_end_last", "joints", "predict")
 
 
 class _Patched:
@@ -132,19 +122,18 @@ def what_if_core(pred, end_last: bool, unroll: bool) -> _Patched:
 
 
 def ab_cases(cfg: dict, batch: int = 1, which=ALL_CASES):
-    """The interleaved cases (module docstring) among ``which``: ``(name -> (fn, args), info, (f32, bf16 predictors))``;
-    everything compiled ahead of time (``bf16`` is ``None`` without ``predict_bf16``)."""
+    """The interleaved cases (module docstring) among ``which``: ``(name -> (fn, args), info)``;
+    everything compiled ahead of time."""
     import jax
 
     from benchmarks import latency_cases as lc, plain_flax as pf
 
     t0 = time.perf_counter()
-    f32 = _load(cfg)
-    bf16 = _load(cfg, weights_dtype="bfloat16") if "predict_bf16" in which else None
+    pred = _load(cfg)
     info = {"load_s": time.perf_counter() - t0}
-    h = lc.history(batch, f32.past_len)
-    core, var = lc.core_fn(f32, 1)
-    pc = pf.PlainConfig(past=f32.past_len)
+    h = lc.history(batch, pred.past_len)
+    core, var = lc.core_fn(pred, 1)
+    pc = pf.PlainConfig(past=pred.past_len)
     traj, pose = pf.example_inputs(pc, batch)
     cases = {}
     t0 = time.perf_counter()
@@ -159,22 +148,18 @@ def ab_cases(cfg: dict, batch: int = 1, which=ALL_CASES):
         for name, end_last, unroll in (("core_end_last", True, False), ("core_unrolled", False, True),
                                        ("core_unrolled_end_last", True, True)):
             if name in which:
-                cases[name] = (what_if_core(f32, end_last, unroll).lower(var, traj, pose).compile(), (var, traj, pose))
+                cases[name] = (what_if_core(pred, end_last, unroll).lower(var, traj, pose).compile(), (var, traj, pose))
     t0 = time.perf_counter()
-    joints = f32.compiled(h.shape, 1)
+    joints = pred.compiled(h.shape, 1)
     info["compile_joints_s"] = time.perf_counter() - t0
     hj = jax.device_put(h)
     if "joints" in which:
-        cases["joints"] = (joints, (f32.variables, hj, jax.random.PRNGKey(0)))
+        cases["joints"] = (joints, (pred.variables, hj, jax.random.PRNGKey(0)))
     if "predict" in which:
-        cases["predict"] = (f32.predict, (h,))
-    info["weight_bytes_f32"] = lc.tree_bytes(f32.variables)
-    if bf16 is not None:
-        bf16.compiled(h.shape, 1)
-        cases["predict_bf16"] = (bf16.predict, (h,))
-        info["weight_bytes_bf16"] = lc.tree_bytes(bf16.variables)
-    info["params_count"] = lc.tree_size(f32.params)
-    return cases, info, (f32, bf16)
+        cases["predict"] = (pred.predict, (h,))
+    info["weight_bytes"] = lc.tree_bytes(pred.variables)
+    info["params_count"] = lc.tree_size(pred.params)
+    return cases, info
 
 
 def ratios(timings: dict, base: str) -> dict:
@@ -182,28 +167,6 @@ def ratios(timings: dict, base: str) -> dict:
     b = timings[base].p50_s
     return {n: {"p50_ms": 1e3 * t.p50_s, "p90_ms": 1e3 * t.p90_s, "p99_ms": 1e3 * t.p99_s, f"x_{base}": t.p50_s / b}
             for n, t in timings.items()}
-
-
-def bf16_accuracy(f32, bf16, n_windows: int = 256, seed: int = 0) -> dict:
-    """ADE/FDE of both predictors on synthetic windows and the largest |bf16 - f32| joint difference (m)."""
-    import numpy as np
-
-    from jaxfollow import data
-    from jaxfollow.data.windows import windows
-    from jaxfollow.eval.motion import evaluate_set, methods_for
-
-    clips = data.synthetic(n_clips=8, seconds=20.0, seed=seed)
-    past, future = windows(clips, f32.past_len, f32.future_len, stride=5)
-    past, future = past[:n_windows], future[:n_windows]
-    methods = methods_for({"f32": f32, "bf16": bf16}, f32.future_len)
-    entry, preds = evaluate_set(methods, past, future, main="f32", batch=min(64, len(past)), repeats=3)
-    diff = np.abs(preds["bf16"] - preds["f32"])
-    # the model's own part of the prediction: its offset from holding the last frame (random weights: small)
-    offset = np.abs(preds["f32"] - preds["zero-velocity"])
-    keep = ("ade_pose", "fde_pose", "ade_traj", "fde_traj")
-    return {"windows": int(len(past)), "max_abs_diff_m": float(diff.max()), "mean_abs_diff_m": float(diff.mean()),
-            "mean_offset_m": float(offset.mean()), "diff_over_offset": float(diff.mean() / max(offset.mean(), 1e-12)),
-            "rows": {m: {k: entry["table"][m][k] for k in keep} for m in entry["table"]}}
 
 
 def first_call(cfg: dict, batch: int = 1) -> dict:
@@ -265,7 +228,7 @@ def child_flags(config: str, rounds: int) -> dict:
     """(child) ``plain`` and ``predict`` interleaved, p50 ms each, under this process's XLA settings."""
     from benchmarks import harness
 
-    cases, info, _ = ab_cases(_config(config), which=("plain", "predict"))
+    cases, info = ab_cases(_config(config), which=("plain", "predict"))
     t = harness.interleaved(cases, rounds=rounds, warmup=2)
     return {k: 1e3 * v.p50_s for k, v in t.items()} | {"compile_joints_s": info["compile_joints_s"]}
 
@@ -302,7 +265,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--flag-passes", type=int, default=1)
     ap.add_argument("--flag-settings", default=",".join(FLAG_SETTINGS), help="comma-separated FLAG_SETTINGS names")
     ap.add_argument("--no-cache", action="store_true", help="skip the persistent-cache children")
-    ap.add_argument("--no-extras", action="store_true", help="the interleaved A/B only (no accuracy, first-call, cache)")
+    ap.add_argument("--no-extras", action="store_true", help="the interleaved A/B only (no first-call, cache)")
     ap.add_argument("--cases", default=",".join(ALL_CASES), help="comma-separated cases of the A/B")
     ap.add_argument("--out", default="runs/predict_speed")
     ap.add_argument("--child-compile", action="store_true", help=argparse.SUPPRESS)
@@ -327,21 +290,17 @@ def main(argv=None) -> dict:
         print(json.dumps(doc, indent=1, default=float))
         return doc
     cfg = _config(a.config)
-    cases, info, (f32, bf16) = ab_cases(cfg, a.batch, tuple(a.cases.split(",")))
+    cases, info = ab_cases(cfg, a.batch, tuple(a.cases.split(",")))
     doc["info"] = info
     print(f"[{time.perf_counter() - t_start:6.1f} s] built {sorted(cases)}: {info}", flush=True)
     t = harness.interleaved(cases, rounds=a.rounds, warmup=2, budget_s=a.budget)
     base = "plain" if "plain" in t else "core"
     doc["ab"] = ratios(t, base)
     doc["ab_rounds"] = t[base].repeats
-    if "predict_bf16" in t and "predict" in t:
-        doc["predict_bf16_x_predict"] = t["predict_bf16"].p50_s / t["predict"].p50_s
     for name in ("core_end_last", "core_unrolled", "core_unrolled_end_last"):
         if name in t:
             doc[f"{name}_x_core"] = t[name].p50_s / t["core"].p50_s
     print(f"[{time.perf_counter() - t_start:6.1f} s] interleaved {doc['ab_rounds']} rounds", flush=True)
-    if bf16 is not None and not a.no_extras:
-        doc["bf16_accuracy"] = bf16_accuracy(f32, bf16)
     if not a.no_extras:
         doc["first_call"] = first_call(cfg, a.batch)
     if not a.no_cache and not a.no_extras:

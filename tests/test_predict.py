@@ -372,29 +372,34 @@ def test_joints_fn_is_traceable_inside_a_callers_jit(run):
                                p.predict(past[:3]).joints, atol=1e-6)
 
 
-def test_predictor_options_and_bf16_weight_storage():
-    from jaxfollow.predictor import predictor_options, widen
+def test_predictor_options_and_compile_cache_dir(tmp_path):
+    from jaxfollow.predictor import PREDICTOR_DEFAULTS, predictor_options, use_compile_cache
 
-    assert predictor_options({}) == {"weights_dtype": "float32", "compile_cache_dir": None}
-    assert predictor_options({"predictor": {"weights_dtype": "bfloat16"}})["weights_dtype"] == "bfloat16"
-    assert predictor_options({"predictor": {"weights_dtype": "bfloat16"}}, {"weights_dtype": "float32"})["weights_dtype"] == "float32"
-    with pytest.raises(ValueError, match="weights_dtype must be one of"):
-        predictor_options({"predictor": {"weights_dtype": "float16"}})
+    assert predictor_options({}) == PREDICTOR_DEFAULTS == {"compile_cache_dir": None}
+    folder = str(tmp_path / "xla_cache")
+    assert predictor_options({"predictor": {"compile_cache_dir": folder}})["compile_cache_dir"] == folder
+    assert predictor_options({"predictor": {"compile_cache_dir": folder}}, {"compile_cache_dir": None})["compile_cache_dir"] is None
+    with pytest.raises(ValueError, match="compile_cache_dir must be a folder path or null"):
+        predictor_options({"predictor": {"compile_cache_dir": 3}})
     with pytest.raises(ValueError, match="unknown predictor option"):
-        predictor_options({}, {"weight_dtype": "bfloat16"})
+        predictor_options({}, {"compile_cache": folder})
+    with pytest.raises(ValueError, match="must be a mapping"):
+        predictor_options({"predictor": ["compile_cache_dir"]})
+    # the option points JAX's (process-wide) persistent cache at the folder, created; restored before any compile
+    before = jax.config.jax_compilation_cache_dir
+    try:
+        use_compile_cache(None)
+        assert jax.config.jax_compilation_cache_dir == before
+        use_compile_cache(folder)
+        assert jax.config.jax_compilation_cache_dir == folder and (tmp_path / "xla_cache").is_dir()
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
     cfg = _stpotr_tiny()
-    f32 = load_predictor(config=cfg, random_init=True, seed=0)
-    bf = load_predictor(config={**cfg, "predictor": {"weights_dtype": "bfloat16"}}, random_init=True, seed=0)
-    assert f32.weights_dtype == "float32" and bf.weights_dtype == "bfloat16"
-    dts = {(np.ndim(x) >= 2, str(x.dtype)) for x in jax.tree.leaves(bf.variables)}
-    assert dts == {(True, "bfloat16"), (False, "float32")}  # matrices halved, vectors kept f32
-    assert all(x.dtype == jnp.float32 for x in jax.tree.leaves(widen(bf.variables)))
-    # the same weights rounded to bf16: the predictions agree to the rounding
-    clips = make_clips(1, 30)
-    past, _ = windows(clips, 5, 20, stride=10)
-    a, b = f32.predict(past).joints, bf.predict(past).joints
-    off = np.abs(a - past[:, -1:]).mean()  # the model's own part of the prediction
-    assert 0 < np.abs(a - b).max() and np.abs(a - b).mean() < 0.05 * off
+    with pytest.raises(ValueError, match="unknown predictor option"):  # load_predictor validates the section
+        load_predictor(config={**cfg, "predictor": {"compile_cache": folder}}, random_init=True, seed=0)
+    p = load_predictor(config=cfg, random_init=True, seed=0)
+    assert p.options == PREDICTOR_DEFAULTS
+    assert {str(x.dtype) for x in jax.tree.leaves(p.variables)} == {"float32"}
 
 
 def test_random_init_is_cheap_and_follows_its_scheme():

@@ -24,8 +24,7 @@ with the weights passed as an argument:
 >>> step(predictor.variables, history)          # history (B, 5, 17, 3) jax array
 
 Options (config section ``predictor`` or ``load_predictor(options=...)``,
-:data:`PREDICTOR_DEFAULTS`): ``weights_dtype`` (bf16 weight storage) and
-``compile_cache_dir`` (JAX's persistent compilation cache).
+:data:`PREDICTOR_DEFAULTS`): ``compile_cache_dir`` (JAX's persistent compilation cache).
 """
 
 from __future__ import annotations
@@ -47,23 +46,19 @@ _MAX_MEDIAN_BONE_M = 3.0
 
 
 #: Inference options: the config's ``predictor`` section (``load_predictor(options=...)`` overrides it).
-#: ``weights_dtype``: how the weights are *stored* on the predictor — ``float32`` (default) or
-#: ``bfloat16`` (half the bytes read per call; widened to float32 inside the compiled call, so the
-#: model computes and accumulates in f32).  The default is what measured fastest at equal accuracy
-#: on this project's CPU (``benchmarks/predict_speed.py``; docs/experiments.md).
 #: ``compile_cache_dir``: a folder for JAX's persistent compilation cache (``None``: off).  Set, the
 #: ahead-of-time compile of :meth:`Predictor.compiled` is read back from disk in a later process
 #: (paper-size STPOTR here: about 16 s cold, 2 s warm).  It sets the *process-wide* option
 #: ``jax_compilation_cache_dir``, so every later compile of the process uses that cache too.
-PREDICTOR_DEFAULTS: dict[str, Any] = {"weights_dtype": "float32", "compile_cache_dir": None}
-WEIGHT_DTYPES = ("float32", "bfloat16")
+PREDICTOR_DEFAULTS: dict[str, Any] = {"compile_cache_dir": None}
 
 
 def predictor_options(config: Mapping | None = None, overrides: Mapping | None = None) -> dict:
     """:data:`PREDICTOR_DEFAULTS` updated by ``config["predictor"]`` and then ``overrides`` (validated).
 
     Raises:
-      ValueError: an unknown option, or a ``weights_dtype`` not in :data:`WEIGHT_DTYPES`.
+      ValueError: a ``predictor`` section that is not a mapping, an unknown option, or a
+        ``compile_cache_dir`` that is neither a folder path nor ``None``.
     """
     section = (config or {}).get("predictor") or {}
     if not isinstance(section, Mapping):
@@ -72,8 +67,6 @@ def predictor_options(config: Mapping | None = None, overrides: Mapping | None =
     unknown = sorted(set(opts) - set(PREDICTOR_DEFAULTS))
     if unknown:
         raise ValueError(f"unknown predictor option(s) {unknown}; known: {sorted(PREDICTOR_DEFAULTS)}")
-    if opts["weights_dtype"] not in WEIGHT_DTYPES:
-        raise ValueError(f"predictor.weights_dtype must be one of {WEIGHT_DTYPES}, got {opts['weights_dtype']!r}")
     if opts["compile_cache_dir"] is not None and not isinstance(opts["compile_cache_dir"], (str, Path)):
         raise ValueError(f"predictor.compile_cache_dir must be a folder path or null, got {opts['compile_cache_dir']!r}")
     return opts
@@ -86,28 +79,6 @@ def use_compile_cache(folder: str | Path | None) -> None:
     folder = Path(folder).expanduser()
     folder.mkdir(parents=True, exist_ok=True)
     jax.config.update("jax_compilation_cache_dir", str(folder))
-
-
-def store_weights(variables: Any, dtype: str) -> Any:
-    """``variables`` with every float32 array of rank >= 2 (kernels, adjacency matrices) cast to ``dtype``.
-
-    Biases, norm scales and batch statistics (rank <= 1, a tiny part of the
-    bytes) stay float32.  ``dtype="float32"`` returns ``variables`` unchanged.
-    """
-    if dtype == "float32":
-        return variables
-    dt = jnp.dtype(dtype)
-
-    def cast(x):
-        return x.astype(dt) if getattr(x, "dtype", None) == jnp.float32 and np.ndim(x) >= 2 else x
-
-    return jax.tree_util.tree_map(cast, variables)
-
-
-def widen(variables: Any) -> Any:
-    """``variables`` with every bfloat16 array cast to float32 (traceable; a no-op for f32 weights)."""
-    return jax.tree_util.tree_map(lambda x: x.astype(jnp.float32) if getattr(x, "dtype", None) == jnp.bfloat16 else x,
-                                  variables)
 
 
 def random_variables(abstract: Any, seed: int = 0, kernel_std: float = 0.02) -> Any:
@@ -124,8 +95,7 @@ def random_variables(abstract: Any, seed: int = 0, kernel_std: float = 0.02) -> 
 
     def value(path, leaf):
         name = str(getattr(path[-1], "key", getattr(path[-1], "name", ""))) if path else ""
-        dt = np.dtype(leaf.dtype)
-        if not np.issubdtype(dt, np.floating) and dt != jnp.bfloat16:
+        if not jnp.issubdtype(leaf.dtype, jnp.floating):  # jnp's test: also the ml_dtypes floats
             return jnp.zeros(leaf.shape, leaf.dtype)
         if name in ("bias", "mean"):
             return jnp.zeros(leaf.shape, leaf.dtype)
@@ -192,8 +162,7 @@ class Predictor:
     the model was trained with), ``config``, ``path`` (the checkpoint
     directory, ``None`` when randomly initialised), ``step`` (training step of
     the weights), ``which`` (``"best"``, ``"latest"`` or ``"random"``),
-    ``options`` (:func:`predictor_options`; ``variables`` are stored in its
-    ``weights_dtype``).
+    ``options`` (:func:`predictor_options`).
     """
 
     task: Any
@@ -223,11 +192,6 @@ class Predictor:
         return self.preprocess.norm
 
     @property
-    def weights_dtype(self) -> str:
-        """How the weights are stored: ``"float32"`` or ``"bfloat16"`` (computation is f32 either way)."""
-        return str(self.options.get("weights_dtype", "float32"))
-
-    @property
     def past_len(self) -> int:
         return int(self.preprocess.past)
 
@@ -251,11 +215,8 @@ class Predictor:
         and planning in one compiled call) with ``variables=predictor.variables``
         passed as an *argument*: closed over, the weights would become
         constants of the compiled program (slow to compile, held twice).
-        Weights stored in bfloat16 (``predictor.weights_dtype``) are widened
-        to float32 here, inside the compiled call: the model computes in f32.
         """
         key = jax.random.PRNGKey(0) if key is None else key
-        variables = widen(variables)
         b = self.preprocess.to_model(history)
         traj_n, pose_n = self.task.infer(variables, b.traj_past, b.pose_past, key, n_samples)
         return self.preprocess.to_world(traj_n, pose_n, b)
@@ -347,7 +308,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
         present, else latest.
       task: a Task to use instead of ``models.build_task(config)``.
       options: inference options over the config's ``predictor`` section
-        (:func:`predictor_options`, e.g. ``{"weights_dtype": "bfloat16"}``).
+        (:func:`predictor_options`, e.g. ``{"compile_cache_dir": "~/.cache/jaxfollow"}``).
     Raises:
       ValueError: missing directory, not a checkpoint directory, missing or
         corrupt config / preprocessor / checkpoint, a preprocessor that
@@ -371,7 +332,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
         opts = predictor_options(cfg, options)
         use_compile_cache(opts["compile_cache_dir"])
         abstract = jax.eval_shape(lambda k: task.inference_params(task.init(k, _example_batch(cfg))), jax.random.PRNGKey(seed))
-        variables = store_weights(random_variables(abstract, seed), opts["weights_dtype"])
+        variables = random_variables(abstract, seed)
         from jaxfollow.models.preprocess import Preprocessor
 
         return Predictor(task, variables, Preprocessor.identity(cfg), cfg, None, 0, "random", opts)
@@ -414,7 +375,6 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
             variables = task.inference_params(state)
     finally:
         ckpts.close()
-    variables = store_weights(variables, opts["weights_dtype"])
     return Predictor(task, variables, pre, cfg, path, int(meta.get("step", step)), which, opts)
 
 
