@@ -93,10 +93,8 @@ def main(argv=None) -> int:
     if not res["sets"]:
         return 1
     diverse = args.diverse
-    if diverse is None:
-        import jaxfollow
-
-        diverse = any(jaxfollow.load_predictor(parse_checkpoint(c)[0]).max_samples != 1 for c in args.checkpoint)
+    if diverse is None:  # a checkpoint that draws several samples
+        diverse = any(c.get("max_samples", 1) != 1 for c in res.get("checkpoints", {}).values())
     if diverse:
         from jaxfollow.eval.diverse import evaluate_diverse_checkpoints
 

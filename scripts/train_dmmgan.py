@@ -20,7 +20,6 @@ DMMGAN task the training statistics (its joint loss is in metres).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 #: variant -> (family, the family's thesis-size config)
@@ -73,7 +72,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     from jaxfollow.models.diverse import train_diverse
-    from jaxfollow.training import NonFiniteLossError, load_config, load_data
+    from jaxfollow.training import load_config, load_data, run_training
 
     try:
         cfg = load_config(config, overrides)
@@ -82,24 +81,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(splits.describe(), file=sys.stderr)
-    try:
-        res = train_diverse(cfg, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress)
-    except NonFiniteLossError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(json.dumps(summary(res)))
-    return 0
-
-
-def summary(res) -> dict:
-    """The one-line JSON summary of a ``TrainResult`` (the keys ``train_stpotr.py`` prints)."""
-    return {"out": str(res.out_dir), "step": res.step, "resumed_from": res.start_step,
-            "final_loss": float(res.losses[-1]) if len(res.losses) else None,
-            "best_step": res.best_step, "best_val": res.best_metric,
-            "samples_per_s": res.samples_per_s, "stopped_early": res.stopped_early}
+    return run_training(lambda: train_diverse(cfg, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress))
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -16,7 +16,6 @@ h36m:PATH | bvh:DIR, combined with commas or by repeating --data.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 
 
@@ -31,7 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
-    from jaxfollow.training import NonFiniteLossError, load_config, load_data, train
+    from jaxfollow.training import load_config, load_data, run_training, train
 
     try:
         config = load_config(args.config, args.overrides)
@@ -40,19 +39,7 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(splits.describe(), file=sys.stderr)
-    try:
-        res = train(config, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress)
-    except NonFiniteLossError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(json.dumps({"out": str(res.out_dir), "step": res.step, "resumed_from": res.start_step,
-                      "final_loss": float(res.losses[-1]) if len(res.losses) else None,
-                      "best_step": res.best_step, "best_val": res.best_metric,
-                      "samples_per_s": res.samples_per_s, "stopped_early": res.stopped_early}))
-    return 0
+    return run_training(lambda: train(config, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress))
 
 
 if __name__ == "__main__":

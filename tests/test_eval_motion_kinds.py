@@ -163,7 +163,7 @@ def test_evaluate_checkpoints_adds_kinds_to_recorded_sources_only(tmp_path, monk
     clips = _clips()
     synth = [MotionClip(walking_joints(22, speed=0.5), name="syn", subject="synthetic_0000")]
     oracle = Oracle(clips + synth)
-    pred = SimpleNamespace(path=tmp_path / "run", step=7, which="best", config={}, past_len=P, future_len=F,
+    pred = SimpleNamespace(path=tmp_path / "run", step=7, which="best", config={}, past_len=P, future_len=F, max_samples=1,
                            predict=oracle.predict)
     monkeypatch.setattr(jaxfollow, "load_predictor", lambda path: pred)
     monkeypatch.setattr(jaxfollow.training, "load_data", lambda specs, config: SimpleNamespace(

@@ -232,21 +232,10 @@ def evaluate_diverse_checkpoints(checkpoints: Sequence[tuple[str, str]], data_sp
     """
     from pathlib import Path
 
-    import jaxfollow
-    from jaxfollow.eval.motion import window_sets
-    from jaxfollow.training import load_data
+    from jaxfollow.eval.motion import load_checkpoint_sets
 
-    if not checkpoints:
-        raise ValueError("give at least one --checkpoint")
-    if split not in ("train", "val", "test"):
-        raise ValueError(f"split must be 'train', 'val' or 'test', got {split!r}")
-    predictors = {label: jaxfollow.load_predictor(path) for path, label in checkpoints}
+    predictors, _, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows)
     ref = next(iter(predictors.values()))
-    idx = {"train": 0, "val": 1, "test": 2}[split]
-    clips = {name: parts[idx] for name, parts in load_data(list(data_specs), ref.config).sources.items()}
-    if len(clips) > 1:
-        clips["all"] = [c for cs in clips.values() for c in cs]
-    sets = window_sets(clips, ref.past_len, ref.future_len, stride=stride, max_windows=max_windows)
     shown = next((k for k, p in predictors.items() if p.max_samples != 1), next(iter(predictors)))
     fig_files = {}
 

@@ -408,6 +408,34 @@ def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.n
 # --------------------------------------------------------------------------- the whole job
 
 
+def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], split: str = "test",
+                         stride: int = 5, max_windows: int = 2000) -> tuple[dict, dict, dict]:
+    """``(predictors, clips, sets)`` of an evaluation over checkpoints.
+
+    ``predictors``: ``{label: jaxfollow.Predictor}`` of ``checkpoints``
+    (``(path, label)`` pairs); ``clips``: ``{source: clips}`` of ``split``
+    as the first checkpoint's config assigns them (plus ``"all"`` with two
+    or more sources); ``sets``: their :func:`window_sets`.
+
+    Raises:
+      ValueError: no checkpoints, or an unknown split.
+    """
+    import jaxfollow
+    from jaxfollow.training import load_data
+
+    if not checkpoints:
+        raise ValueError("give at least one --checkpoint")
+    if split not in ("train", "val", "test"):
+        raise ValueError(f"split must be 'train', 'val' or 'test', got {split!r}")
+    predictors = {label: jaxfollow.load_predictor(path) for path, label in checkpoints}
+    ref = next(iter(predictors.values()))
+    idx = {"train": 0, "val": 1, "test": 2}[split]
+    clips = {name: parts[idx] for name, parts in load_data(list(data_specs), ref.config).sources.items()}
+    if len(clips) > 1:
+        clips["all"] = [c for cs in clips.values() for c in cs]
+    return predictors, clips, window_sets(clips, ref.past_len, ref.future_len, stride=stride, max_windows=max_windows)
+
+
 def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], out_dir: str | Path,
                          split: str = "test", stride: int = 5, max_windows: int = 2000, batch: int = 256,
                          repeats: int = 30, figures: bool = True, n_figure: int = 3,
@@ -430,23 +458,10 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     Raises:
       ValueError: no checkpoints, or an unknown split.
     """
-    import jaxfollow
-    from jaxfollow.training import load_data
-
-    if not checkpoints:
-        raise ValueError("give at least one --checkpoint")
-    if split not in ("train", "val", "test"):
-        raise ValueError(f"split must be 'train', 'val' or 'test', got {split!r}")
+    predictors, clips, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows)
+    ref = next(iter(predictors.values()))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    predictors = {label: jaxfollow.load_predictor(path) for path, label in checkpoints}
-    ref = next(iter(predictors.values()))
-    splits = load_data(list(data_specs), ref.config)
-    idx = {"train": 0, "val": 1, "test": 2}[split]
-    clips = {name: parts[idx] for name, parts in splits.sources.items()}
-    if len(clips) > 1:
-        clips["all"] = [c for cs in clips.values() for c in cs]
-    sets = window_sets(clips, ref.past_len, ref.future_len, stride=stride, max_windows=max_windows)
     main = next(iter(predictors))
 
     def on_set(name, past, future, preds, entry):
@@ -456,7 +471,8 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 
     methods, timing = methods_for(predictors, ref.future_len), {}
     result = {"split": split, "stride": stride, "units": UNITS,
-              "checkpoints": {label: {"path": str(p.path), "step": p.step, "which": p.which} for label, p in predictors.items()},
+              "checkpoints": {label: {"path": str(p.path), "step": p.step, "which": p.which, "max_samples": p.max_samples}
+                              for label, p in predictors.items()},
               "sets": evaluate(methods, sets, main, batch=batch, repeats=repeats, on_set=on_set, timing=timing,
                                per_frame=kind_fn is not None)}
     if kind_fn is not None:
@@ -473,6 +489,6 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 
 
 __all__ = ["BASELINES", "COLUMNS", "HEADERS", "SYNTHETIC_SOURCES", "ablation", "evaluate", "evaluate_by_kind",
-           "evaluate_checkpoints", "evaluate_set", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
+           "evaluate_checkpoints", "evaluate_set", "load_checkpoint_sets", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
            "kind_table_markdown", "methods_for", "motion_markdown", "per_frame_errors", "run_batched", "slug",
            "subjects_of", "table_markdown", "time_ms", "window_sets", "write_figures", "write_tables"]

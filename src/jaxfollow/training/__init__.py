@@ -9,7 +9,7 @@ logging (``logging``) and the ``--data`` sources (``datasets``).
 
 from jaxfollow.training.config import DEFAULTS, apply_overrides, load_config, save_config, with_defaults
 from jaxfollow.training.optim import make_optimizer, make_schedule
-from jaxfollow.training.loop import NonFiniteLossError, Pipeline, Task, TrainResult, fit, train
+from jaxfollow.training.loop import NonFiniteLossError, Pipeline, Task, TrainResult, fit, run_training, train
 from jaxfollow.training.datasets import DataSplits, MotionPipeline, load_data, parse_data_specs
 from jaxfollow.training.checkpoint import RunCheckpoints
 
@@ -23,6 +23,7 @@ __all__ = [
     "make_schedule",
     "train",
     "fit",
+    "run_training",
     "Task",
     "Pipeline",
     "TrainResult",

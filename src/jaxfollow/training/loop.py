@@ -23,7 +23,7 @@ import dataclasses
 import math
 import time
 from pathlib import Path
-from typing import Any, Mapping, Protocol, Sequence
+from typing import Any, Callable, Mapping, Protocol, Sequence
 
 import jax
 import numpy as np
@@ -78,6 +78,13 @@ class TrainResult:
     samples_per_s: float
     stopped_early: bool
     out_dir: Path
+
+    def summary(self) -> dict:
+        """The run in one JSON-able dict (what the training scripts print)."""
+        return {"out": str(self.out_dir), "step": self.step, "resumed_from": self.start_step,
+                "final_loss": float(self.losses[-1]) if len(self.losses) else None,
+                "best_step": self.best_step, "best_val": self.best_metric,
+                "samples_per_s": self.samples_per_s, "stopped_early": self.stopped_early}
 
 
 @dataclasses.dataclass
@@ -389,3 +396,24 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
         task = models.build_task(task_config)
     pipeline = MotionPipeline(config, clips_train, clips_val, preprocess=pre)
     return fit(task, pipeline, config, out, steps=steps, progress=progress, resume=resume)
+
+
+def run_training(call: Callable[[], TrainResult]) -> int:
+    """A training script's exit status: run ``call``, print its :meth:`TrainResult.summary` as one JSON line.
+
+    Exit 0 on success; 1 when the loss became NaN/inf (:class:`NonFiniteLossError`: the last good
+    checkpoint is kept); 2 on bad input (``ValueError``); the error goes to stderr.
+    """
+    import json
+    import sys
+
+    try:
+        res = call()
+    except NonFiniteLossError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(res.summary()))
+    return 0
