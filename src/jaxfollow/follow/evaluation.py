@@ -18,7 +18,9 @@ episode ended; angles in degrees, distances in m):
 * ``min_distance`` — mean over episodes of the smallest distance;
 * ``jerk`` (linear, m/s³) and ``angular_jerk`` (rad/s³) — mean absolute second
   difference of the robot's velocities over dt²;
-* ``path_length`` (robot, m), ``steps`` (mean episode length).
+* ``path_length`` (robot, m), ``steps`` (mean episode length);
+* ``spin`` — turning on the spot: the robot's heading change while it moves
+  slower than 0.1 m/s, summed over the episode (mean over episodes), rad.
 """
 
 from __future__ import annotations
@@ -41,7 +43,9 @@ from jaxfollow.follow.scenarios import Scenario
 METRICS = (
     "distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "discounted_reward", "in_band",
     "collisions", "lost", "timeout", "min_distance", "jerk", "angular_jerk", "path_length", "steps",
+    "spin",
 )
+SPIN_SPEED = 0.1  # m/s: below it a heading change counts as turning on the spot (``spin``)
 
 
 def resolve_policy(policy, share_prediction: bool = False):
@@ -232,12 +236,14 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
     ended_coll = res["collision"].max(1) > 0
     ended_lost = res["lost"].max(1) > 0
     band = reward_lib.in_band(d, a, config)
-    jl, ja, pl, md = [], [], [], []
+    jl, ja, pl, md, sp = [], [], [], [], []
     for i in range(n_ep):
         n = int(steps[i])
         r = res["robot"][i, : n + 1]
         pl.append(float(np.linalg.norm(np.diff(r[:, :2], axis=0), axis=1).sum()))
         md.append(float(res["distance"][i, :n].min()) if n else np.nan)
+        slow = np.abs(0.5 * (r[1:, 3] + r[:-1, 3])) < SPIN_SPEED
+        sp.append(float((np.abs(np.angle(np.exp(1j * np.diff(r[:, 2])))) * slow).sum()))
         if n >= 3:
             jl.append(np.abs(np.diff(r[:, 3], 2)).mean() / dt**2)
             ja.append(np.abs(np.diff(r[:, 4], 2)).mean() / dt**2)
@@ -257,6 +263,7 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
         "angular_jerk": float(np.mean(ja)) if ja else float("nan"),
         "path_length": float(np.mean(pl)),
         "steps": float(steps.mean()),
+        "spin": float(np.mean(sp)),
     }
 
 
