@@ -29,7 +29,7 @@ from jaxfollow.follow.actions import action_to_world_goal, velocity_action_to_cm
 from jaxfollow.follow.fastmath import arctan2, sincos
 from jaxfollow.follow.geometry import wrap_angle
 
-__all__ = ["pursuit_command", "uses_planner", "init_plan", "command"]
+__all__ = ["bearing_goal", "pursuit_command", "uses_planner", "init_plan", "command"]
 
 
 def pursuit_command(robot_pose, goal, robot, k_v: float = 1.0, k_w: float = 2.0):
@@ -45,6 +45,20 @@ def pursuit_command(robot_pose, goal, robot, k_v: float = 1.0, k_w: float = 2.0)
     v = jnp.clip(k_v * dist * sincos(err)[1], robot.min_v, robot.max_v)
     w = jnp.clip(k_w * err, -robot.max_w, robot.max_w)
     return jnp.stack([v, w])
+
+
+def bearing_goal(goal, person_xy, person_heading, min_dist: float = 0.3):
+    """``goal`` ``(3,)`` with its heading replaced by the bearing from ``person_xy`` ``(2,)`` to it, rad.
+
+    A follow-ahead goal ahead of the person then faces the way the person is
+    (smoothly) estimated to walk, not the observed heading that flips while
+    a person stands (``PlannerParams.goal_heading="bearing"``, issue 15); a
+    goal within ``min_dist`` m of the person keeps ``person_heading``.
+    """
+    dx, dy = goal[0] - person_xy[0], goal[1] - person_xy[1]
+    far = dx * dx + dy * dy > min_dist * min_dist
+    h = jnp.where(far, arctan2(dy, dx), person_heading)
+    return jnp.stack([goal[0], goal[1], h])
 
 
 def uses_planner(config) -> bool:
@@ -83,9 +97,12 @@ def command(plan, obs, person_speed, action: jax.Array, config, person_pred=None
         return pursuit_command(obs.robot_pose, goal, config.robot), plan
     from jaxfollow.follow import planner as planner_lib
 
+    params = config.planner_params()
+    if params.goal_heading == "bearing":
+        goal = bearing_goal(goal, obs.person_xy, obs.person_heading)
     ps, pc = sincos(obs.person_heading)
     person_vel = person_speed * jnp.stack([pc, ps])
     return planner_lib.plan_step(
-        plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, config.planner_params(),
+        plan, obs.robot_pose, obs.robot_vel, goal, obs.person_xy, person_vel, params,
         person_pred=person_pred,
     )

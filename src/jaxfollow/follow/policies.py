@@ -24,6 +24,17 @@ optimiser to the goal.
   (``k = 1..pred_steps``), the ``person_pred`` format of
   :func:`jaxfollow.follow.planner.plan_step`; with ``share_prediction=True``
   its actions are ``GoalAction`` s carrying it to the optimiser.
+
+  Calm mode (``hc_policy(calm=True)``, off by default = the thesis HC;
+  issue 15): the goal's direction comes from the *last confident* heading.
+  The EKF heading counts as confident with hysteresis: it becomes confident
+  when the estimated speed exceeds ``calm_speed_hi`` and the heading std is
+  below ``calm_heading_std``, and stops being confident when the speed drops
+  below ``calm_speed_lo`` (or the std grows above the threshold).  While not
+  confident the goal holds: its direction stays at the reference heading and
+  its position follows the (shuffling) person only with gain
+  ``calm_goal_gain`` per step, so a standing person's flipping heading
+  (follow-notes.md) no longer swings the goal around them.
 """
 
 from __future__ import annotations
@@ -88,12 +99,41 @@ class HCState:
       pred: ``(pred_steps, 2)`` predicted person positions at ``k * pred_dt``
         s ahead (``k = 1..pred_steps``), world, m.
       goal: ``(2,)`` the last world goal, m.
+      heading_ref: ``()`` the last confident heading (calm mode; else the EKF heading), rad.
+      confident: ``()`` bool, whether the heading is confident now (calm mode's hysteresis).
     """
 
     ekf: ekf_lib.EKFState
     t_prev: jax.Array
     pred: jax.Array
     goal: jax.Array
+    heading_ref: jax.Array = None
+    confident: jax.Array = None
+
+
+@dataclasses.dataclass(frozen=True)
+class CalmSettings:
+    """Calm mode of :func:`hc_policy` (module docstring; issue 15).
+
+    Attributes:
+      speed_lo, speed_hi: hysteresis on the EKF speed, m/s (confident above
+        ``speed_hi``, not confident below ``speed_lo``).
+      heading_std: above this EKF heading std the heading is not confident, rad.
+      goal_gain: per-step gain of the held goal towards the new goal while not confident (0 holds it, 1 follows).
+    """
+
+    speed_lo: float = 0.25
+    speed_hi: float = 0.5
+    heading_std: float = 0.35
+    goal_gain: float = 0.3
+
+    def __post_init__(self):
+        if not 0 <= self.speed_lo <= self.speed_hi:
+            raise ValueError(f"hc_policy calm: need 0 <= calm_speed_lo <= calm_speed_hi, got {self.speed_lo}, {self.speed_hi}")
+        if not self.heading_std > 0:
+            raise ValueError(f"hc_policy calm: calm_heading_std must be > 0 rad, got {self.heading_std}")
+        if not 0 <= self.goal_gain <= 1:
+            raise ValueError(f"hc_policy calm: calm_goal_gain must be in [0, 1], got {self.goal_gain}")
 
 
 def hc_policy(
@@ -104,6 +144,11 @@ def hc_policy(
     pred_dt: float = 0.3,
     default_dt: float = 0.2,
     share_prediction: bool = False,
+    calm: bool = False,
+    calm_speed_lo: float = 0.25,
+    calm_speed_hi: float = 0.5,
+    calm_heading_std: float = 0.35,
+    calm_goal_gain: float = 0.3,
 ) -> Policy:
     """The HC baseline (§3.2.3): EKF person tracker, goal ahead of the predicted pose.
 
@@ -119,6 +164,10 @@ def hc_policy(
         s whose ``person_pred`` is the state's ``pred``, so the optimiser
         plans against the EKF's prediction (False: plain actions; the
         optimiser predicts the person at constant velocity).
+      calm: hold the goal while the person's heading is uncertain (module
+        docstring; False: the thesis HC, goal ahead of the EKF heading at every step).
+      calm_speed_lo, calm_speed_hi, calm_heading_std, calm_goal_gain: the
+        calm mode's settings (:class:`CalmSettings`; m/s, m/s, rad, per step).
 
     The EKF is updated with ``obs.person_xy`` (and ``obs.person_heading``)
     at each call with ``dt = obs.t - t_prev``.  The goal's heading is the
@@ -132,8 +181,10 @@ def hc_policy(
         raise ValueError(f"hc_policy: need pred_steps >= 1 and pred_dt > 0, got {pred_steps}, {pred_dt}")
     ep = ekf_params if ekf_params is not None else ekf_lib.EKFParams()
 
+    cs = CalmSettings(float(calm_speed_lo), float(calm_speed_hi), float(calm_heading_std),
+                      float(calm_goal_gain)) if calm else None
     act = _HCAct(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt), float(default_dt),
-                 bool(share_prediction))
+                 bool(share_prediction), cs)
     init_state = _HCInit(float(distance), float(horizon), ep, int(pred_steps), float(pred_dt))
 
     return Policy(act=act, init_state=init_state, params=None, action_type="goal", name="hc")
@@ -180,7 +231,8 @@ class _HCInit:
         del key
         e = ekf_lib.ekf_init(obs.person_xy, obs.person_heading, self.ep)
         pred = ekf_lib.predict_ahead(e, self.pred_steps, self.pred_dt)[:, :2]
-        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred, goal=_hc_goal(e, self.distance, self.horizon))
+        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred, goal=_hc_goal(e, self.distance, self.horizon),
+                       heading_ref=e.mean[2], confident=jnp.asarray(False))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -192,6 +244,7 @@ class _HCAct:
     pred_dt: float
     default_dt: float
     share_prediction: bool = False
+    calm: CalmSettings | None = None
 
     def __call__(self, params, state, obs, key):
         del params, key
@@ -199,12 +252,28 @@ class _HCAct:
         dt = t - state.t_prev
         dt = jnp.where(dt > 1e-6, dt, self.default_dt)
         e = ekf_lib.ekf_step(state.ekf, obs.person_xy, dt, self.ep, obs.person_heading)
-        g = _hc_goal(e, self.distance, self.horizon)
+        if self.calm is None:
+            g = _hc_goal(e, self.distance, self.horizon)
+            ref, confident = e.mean[2], jnp.asarray(True)
+        else:
+            g, ref, confident = _calm_goal(e, state, self.distance, self.horizon, self.calm)
         pred = ekf_lib.predict_ahead(e, self.pred_steps, self.pred_dt)[:, :2]
         action = world_goal_to_action(g, obs)
         if self.share_prediction:
             action = GoalAction(action=action, person_pred=pred)
-        return action, HCState(ekf=e, t_prev=t, pred=pred, goal=g)
+        return action, HCState(ekf=e, t_prev=t, pred=pred, goal=g, heading_ref=ref, confident=confident)
+
+
+def _calm_goal(e, state, distance, horizon, cs: CalmSettings):
+    """Calm mode's goal ``(2,)`` m, reference heading ``()`` rad and confidence flag (module docstring)."""
+    v, std = e.mean[3], jnp.sqrt(jnp.maximum(e.cov[2, 2], 0.0))
+    sure = std < cs.heading_std
+    confident = jnp.where(state.confident, (v >= cs.speed_lo) & sure, (v > cs.speed_hi) & sure)
+    ref = jnp.where(confident, e.mean[2], state.heading_ref)
+    xy = ekf_lib.predict_ahead(e, 1, horizon)[0, :2] if horizon > 0 else e.mean[:2]
+    g_conf = _hc_goal(e, distance, horizon)  # confident: HC's goal
+    g_held = state.goal + cs.goal_gain * (_ahead(xy, ref, distance) - state.goal)
+    return jnp.where(confident, g_conf, g_held), ref, confident
 
 
 def get_policy(name_or_policy, **kwargs) -> Policy:

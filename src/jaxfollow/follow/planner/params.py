@@ -14,6 +14,7 @@ import jax
 from flax import struct
 
 NORMAL_EQUATIONS = ("auto", "dense", "structured")
+GOAL_HEADINGS = ("observed", "bearing")
 
 
 @struct.dataclass
@@ -80,6 +81,17 @@ class PlannerParams:
         ``cmd_dt`` seconds (the control period, 0.2 s at 5 Hz); when the
         first interval is longer it equals TEB's first-segment velocity, and a
         band collapsed near the goal does not give an overshooting command, s.
+      cmd_smoothing: first-order filter on the linear command towards the band's
+        velocity, ``v = v_now + cmd_smoothing * (v_band - v_now)``
+        (1: off, the thesis/TEB command; smaller: smoother, less jerk, more
+        lag); applied before the safety filter, so braking is not delayed
+        (issue 15).  In (0, 1].
+      cmd_smoothing_w: the same filter on the angular command, in (0, 1].
+      goal_heading: the goal heading the optimiser steers to (static):
+        ``"observed"`` (the world's goal-action convention, the observed
+        person heading, which flips when a person stands) or ``"bearing"``
+        (the direction from the observed person to the goal; a goal within
+        0.3 m of the person keeps the observed heading) (issue 15).
       safety_filter: cap the command so that the robot can still brake (at
         ``max_acc``) before coming within ``safety_dist`` of the person, given
         the person's current velocity (speed-and-separation monitoring on top
@@ -127,6 +139,9 @@ class PlannerParams:
     lm_lambda: float = 0.1
     normal_equations: str = struct.field(pytree_node=False, default="auto")
     cmd_dt: float = 0.2
+    cmd_smoothing: float = 1.0
+    cmd_smoothing_w: float = 1.0
+    goal_heading: str = struct.field(pytree_node=False, default="observed")
     safety_filter: bool = struct.field(pytree_node=False, default=True)
     safety_dist: float = 0.65
     safety_horizon: float = 2.0
@@ -159,10 +174,12 @@ class PlannerParams:
         for k in flags:
             if k in d:
                 d[k] = bool(d[k])
-        if "normal_equations" in d:
-            d["normal_equations"] = str(d["normal_equations"])
+        strings = ("normal_equations", "goal_heading")
+        for k in strings:
+            if k in d:
+                d[k] = str(d[k])
         for k, v in d.items():
-            if k not in ("n_poses", "iterations", "line_search", "normal_equations") + flags:
+            if k not in ("n_poses", "iterations", "line_search") + strings + flags:
                 d[k] = float(v)
         p = cls(**d)
         p.validate()
@@ -193,8 +210,12 @@ class PlannerParams:
             raise ValueError(
                 f"PlannerParams: normal_equations must be one of {NORMAL_EQUATIONS}, got {self.normal_equations!r}"
             )
+        if self.goal_heading not in GOAL_HEADINGS:
+            raise ValueError(f"PlannerParams: goal_heading must be one of {GOAL_HEADINGS}, got {self.goal_heading!r}")
         try:
             checks = [
+                (0 < float(self.cmd_smoothing) <= 1 and 0 < float(self.cmd_smoothing_w) <= 1,
+                 "cmd_smoothing and cmd_smoothing_w must be in (0, 1]"),
                 (float(self.max_v) > 0, "max_v must be > 0"),
                 (float(self.min_v) <= 0, "min_v must be <= 0"),
                 (float(self.max_w) > 0, "max_w must be > 0"),

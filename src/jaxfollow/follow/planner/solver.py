@@ -122,6 +122,10 @@ def _plan_step_lanes(band, robot, c: _Ctx, params: PlannerParams):
     v, w = _command(*new, params)
     v = jnp.clip(v, params.min_v, params.max_v)
     w = jnp.clip(w, -params.max_w, params.max_w)
+    # command filter (PlannerParams.cmd_smoothing / cmd_smoothing_w; 1 leaves
+    # the command exactly as is)
+    v = jnp.where(params.cmd_smoothing < 1.0, c.v0 + params.cmd_smoothing * (v - c.v0), v)
+    w = jnp.where(params.cmd_smoothing_w < 1.0, c.w0 + params.cmd_smoothing_w * (w - c.w0), w)
     if params.safety_filter:
         v = _safety_filter(v, w, rx, ry, rth, c.v0, c, params)
     ok = jnp.isfinite(v) & jnp.isfinite(w) & jnp.all(jnp.isfinite(xv), axis=0)
