@@ -156,6 +156,7 @@ def test_report_states_why_the_paper_size_count_differs():
     assert "stpotr 38.75 M" in md and "48.9 M" in md and "§2.3.2.3" in md
 
 
+@pytest.mark.slow  # compiles the paper-size control step twice (~70 s): out of CI
 def test_fused_control_step_is_the_two_call_step_in_one_jit():
     """control.<model>.fused (Predictor.joints_fn inside the jit) commands what predict + the jitted step command."""
     import numpy as np
