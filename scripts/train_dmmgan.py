@@ -72,16 +72,10 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 2
     from jaxfollow.models.diverse import train_diverse
-    from jaxfollow.training import load_config, load_data, run_training
+    from jaxfollow.training import run_training
 
-    try:
-        cfg = load_config(config, overrides)
-        splits = load_data(args.data or ["synthetic"], cfg)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(splits.describe(), file=sys.stderr)
-    return run_training(lambda: train_diverse(cfg, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress))
+    return run_training(train_diverse, config, overrides, args.data or ["synthetic"], args.out, steps=args.steps,
+                        progress=not args.no_progress)
 
 if __name__ == "__main__":
     sys.exit(main())

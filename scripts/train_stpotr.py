@@ -30,16 +30,10 @@ def main(argv=None) -> int:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
-    from jaxfollow.training import load_config, load_data, run_training, train
+    from jaxfollow.training import run_training, train
 
-    try:
-        config = load_config(args.config, args.overrides)
-        splits = load_data(args.data or ["synthetic"], config)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    print(splits.describe(), file=sys.stderr)
-    return run_training(lambda: train(config, splits.train, splits.val, args.out, steps=args.steps, progress=not args.no_progress))
+    return run_training(train, args.config, args.overrides, args.data or ["synthetic"], args.out, steps=args.steps,
+                        progress=not args.no_progress)
 
 
 if __name__ == "__main__":

@@ -402,16 +402,13 @@ def test_predictor_options_and_compile_cache_dir(tmp_path):
     assert {str(x.dtype) for x in jax.tree.leaves(p.variables)} == {"float32"}
 
 
-def test_random_init_is_cheap_and_follows_its_scheme():
-    """random_init draws values with numpy on eval_shape's shapes: no XLA compile of the model's init."""
-    import time
-
+def test_random_init_follows_its_scheme():
+    """random_init draws values with numpy on eval_shape's shapes (its build speed is measured by
+    benchmarks/predict_speed.py, not here)."""
     from jaxfollow.predictor import random_variables
 
     cfg = _stpotr_tiny()
-    t0 = time.perf_counter()
     p = load_predictor(config=cfg, random_init=True, seed=3)
-    built = time.perf_counter() - t0
     leaves = jax.tree_util.tree_leaves_with_path(p.variables)
     names = {str(path[-1].key): leaf for path, leaf in leaves}
     assert float(jnp.abs(names["bias"]).max()) == 0.0 and float(names["scale"].min()) == 1.0
@@ -421,4 +418,3 @@ def test_random_init_is_cheap_and_follows_its_scheme():
     np.testing.assert_array_equal(_flat(same.variables), _flat(p.variables))
     abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), p.variables)
     np.testing.assert_array_equal(_flat(random_variables(abstract, 3)), _flat(p.variables))
-    assert built < 60.0  # loose (a shared CPU); the jitted init took 15 s at paper size

@@ -398,21 +398,30 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
     return fit(task, pipeline, config, out, steps=steps, progress=progress, resume=resume)
 
 
-def run_training(call: Callable[[], TrainResult]) -> int:
-    """A training script's exit status: run ``call``, print its :meth:`TrainResult.summary` as one JSON line.
+def run_training(train_fn: Callable[..., TrainResult], config: Any, overrides: Sequence[str], data: Sequence[str],
+                 out: str, steps: int | None = None, progress: bool = True) -> int:
+    """A training script's exit status: load ``config`` (a YAML path, with ``overrides``) and the
+    ``data`` sources, print the splits, run ``train_fn(config, train, val, out, steps=, progress=)``
+    and print its :meth:`TrainResult.summary` as one JSON line.
 
     Exit 0 on success; 1 when the loss became NaN/inf (:class:`NonFiniteLossError`: the last good
-    checkpoint is kept); 2 on bad input (``ValueError``); the error goes to stderr.
+    checkpoint is kept); 2 on bad input (``ValueError`` or a missing file); the error goes to stderr.
     """
     import json
     import sys
 
+    from jaxfollow.training.config import load_config
+    from jaxfollow.training.datasets import load_data
+
     try:
-        res = call()
+        cfg = load_config(config, list(overrides))
+        splits = load_data(list(data), cfg)
+        print(splits.describe(), file=sys.stderr)
+        res = train_fn(cfg, splits.train, splits.val, out, steps=steps, progress=progress)
     except NonFiniteLossError as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    except ValueError as e:
+    except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     print(json.dumps(res.summary()))
