@@ -166,17 +166,18 @@ def rotate_yaw(points: Any, angle: Any, center: Any | None = None) -> Any:
     return out
 
 
-def facing_yaw(joints: Any) -> Any:
+def facing_yaw(joints: Any, shoulders: bool = True) -> Any:
     """Heading of the body (radians, about z) from the hip and shoulder lines.
 
     The body faces the horizontal direction perpendicular to the left->right
-    line of hips and shoulders, rotated so that a person whose right side is
-    at -y faces +x.  ``(..., 17, 3) -> (...)``.
+    line of hips and shoulders (hips only with ``shoulders=False``, thesis
+    §3.3.1), rotated so that a person whose right side is at -y faces +x.
+    ``(..., 17, 3) -> (...)``.
     """
     xp = _namespace(joints)
-    across = (joints[..., LEFT_HIP, :] - joints[..., RIGHT_HIP, :]) + (
-        joints[..., LEFT_SHOULDER, :] - joints[..., RIGHT_SHOULDER, :]
-    )
+    across = joints[..., LEFT_HIP, :] - joints[..., RIGHT_HIP, :]
+    if shoulders:
+        across = across + (joints[..., LEFT_SHOULDER, :] - joints[..., RIGHT_SHOULDER, :])
     # forward = across rotated by -90 degrees about z: (x, y) -> (y, -x)
     return xp.arctan2(-across[..., 0], across[..., 1])
 

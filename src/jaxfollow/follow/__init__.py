@@ -8,10 +8,12 @@ conventions, ``GoalAction``), ``controller`` (the goal-mode layer: action
 (reward and the in-band rule), ``world`` (pure reset/step), ``env`` (the
 brax Env; ``evaluate`` runs through it), ``scenarios``, ``evaluation``;
 the optimiser, EKF and policies are ``planner``, ``ekf`` and ``policies``;
-``learned`` wraps trained actors (``jaxfollow.rl``) as policies (``load_policy``).
+``learned`` wraps trained actors (``jaxfollow.rl``) as policies (``load_policy``);
+``bodies`` gives every person a full body (Table 3.5, sit-to-stand) and
+``predictive`` is the prediction-driven policy of §3.3.1.
 """
 
-from jaxfollow.follow import actions, controller, geometry, humans, obs, reward, robot, scenarios, world
+from jaxfollow.follow import actions, bodies, controller, geometry, humans, obs, reward, robot, scenarios, world
 from jaxfollow.follow.env import FollowAheadEnv
 from jaxfollow.follow.evaluation import evaluate
 from jaxfollow.follow.learned import load_policy
@@ -19,7 +21,7 @@ from jaxfollow.follow.world import EnvConfig
 
 __all__ = [
     "FollowAheadEnv", "EnvConfig", "evaluate", "load_policy", "scenarios",
-    "actions", "controller", "geometry", "humans", "obs", "reward", "robot", "world", "env", "evaluation",
+    "actions", "bodies", "controller", "geometry", "humans", "obs", "reward", "robot", "world", "env", "evaluation",
 ]
 
 from jaxfollow.follow import env, evaluation  # noqa: E402

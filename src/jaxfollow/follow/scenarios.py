@@ -442,11 +442,24 @@ def table3_2_4(dt: float = DT, steps: int = 80, speed: float = 0.6) -> dict[str,
     return out
 
 
-SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4}
+def _table3_5(**kw) -> dict[str, Scenario]:
+    from jaxfollow.follow import bodies  # imports this module
+
+    return bodies.table3_5(**kw)
+
+
+def _sit_stand(**kw) -> dict[str, Scenario]:
+    from jaxfollow.follow import bodies
+
+    return bodies.sit_stand_scenarios(**kw)
+
+
+SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4, "table3_5": _table3_5, "sit_stand": _sit_stand}
 
 
 def get_suite(name: str, **kw) -> dict[str, Scenario]:
-    """A suite by name (``"table3_1"`` or ``"table3_2_4"``)."""
+    """A suite by name: ``"table3_1"``, ``"table3_2_4"`` (bodiless paths), ``"table3_5"``, ``"sit_stand"``
+    (full-body clips, :mod:`jaxfollow.follow.bodies`)."""
     if name not in SUITES:
         raise ValueError(f"unknown suite {name!r}; known: {sorted(SUITES)}")
     return SUITES[name](**kw)

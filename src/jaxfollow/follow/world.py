@@ -73,6 +73,10 @@ class EnvConfig:
         also the goal of the first plan.
       noise_pos, noise_heading, noise_vel: observation noise std (m, rad, m/s & rad/s), follow-notes.md.
       noise_on_robot: add the noise to the robot's odometry too.
+      noise_joints: std of per-joint, per-axis Gaussian jitter on the observed body joints, m
+        (a pose estimator's noise, thesis §3.3.1; only scenarios with a body).
+      drop_joints: probability per step that the body observation is dropped (the previous
+        observed frame is repeated, as a tracker holds its last detection).
       robot: :class:`RobotParams` of the simulated robot.
       planner: planner settings (a dict of :class:`~jaxfollow.follow.planner.PlannerParams`
         fields or a ``PlannerParams``); velocity/acceleration limits default to ``robot``'s.
@@ -95,6 +99,8 @@ class EnvConfig:
     noise_heading: float = 0.2
     noise_vel: float = 0.1
     noise_on_robot: bool = False
+    noise_joints: float = 0.0
+    drop_joints: float = 0.0
     robot: RobotParams = dataclasses.field(default_factory=RobotParams)
     planner: Any = None
     motion: Any = "mixture"
@@ -112,6 +118,9 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.reward_variant must be 'thesis' or 'code', got {self.reward_variant!r}")
         if not self.dt > 0 or int(self.episode_steps) < 1:
             raise ValueError(f"EnvConfig: need dt > 0 and episode_steps >= 1, got {self.dt}, {self.episode_steps}")
+        if not (self.noise_joints >= 0 and 0 <= self.drop_joints < 1):
+            raise ValueError(f"EnvConfig: need noise_joints >= 0 m and 0 <= drop_joints < 1, got "
+                             f"{self.noise_joints}, {self.drop_joints}")
         if isinstance(self.motion, str) and self.motion not in MOTIONS:
             raise ValueError(f"EnvConfig.motion: unknown {self.motion!r}; known: {sorted(MOTIONS)} or 4 probabilities")
         if not isinstance(self.motion, str) and len(tuple(self.motion)) != 4:
@@ -146,6 +155,10 @@ class EnvConfig:
     @property
     def noisy_obs(self) -> bool:
         return not (self.noise_pos == 0.0 and self.noise_heading == 0.0 and self.noise_vel == 0.0)
+
+    @property
+    def noisy_body(self) -> bool:
+        return not (self.noise_joints == 0.0 and self.drop_joints == 0.0)
 
     @property
     def noisy_robot(self) -> bool:
@@ -238,11 +251,18 @@ def _metrics(robot_pose, person, config: EnvConfig, t, length, cmd):
     )
 
 
-def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConfig, prev: Observation | None = None) -> Observation:
+def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConfig, prev: Observation | None = None,
+                 key: jax.Array | None = None) -> Observation:
     if scenario.joints.shape[0] == 1:  # no body: static zeros, handed on unchanged (no per-step copy in a scan)
         joints = scenario.joints[0] if prev is None else prev.person_joints
     else:
         joints = scenario.joints[jnp.minimum(t, scenario.joints.shape[0] - 1)]
+        if key is not None:  # config.noisy_body: the pose estimator's jitter and dropped frames
+            k_n, k_d = jax.random.split(key)
+            if config.noise_joints > 0:
+                joints = joints + config.noise_joints * jax.random.normal(k_n, joints.shape, joints.dtype)
+            if config.drop_joints > 0 and prev is not None:
+                joints = jnp.where(jax.random.uniform(k_d, ()) < config.drop_joints, prev.person_joints, joints)
     return Observation(
         vector=history_vector(hist),
         robot_pose=hist[0, 0:3],
@@ -266,13 +286,16 @@ def _measure(key, robot: RobotState, person, config: EnvConfig):
 def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     """Start an episode of ``scenario`` (single, unbatched); the robot at its relative start pose."""
     key, k_obs = jax.random.split(key)
+    k_body = None
+    if config.noisy_body:
+        key, k_body = jax.random.split(key)
     person0 = scenario.person[0]
     pose = from_relative(scenario.robot_start, person0[:3])
     robot = robot_init(pose, config.robot)
     row = _measure(k_obs, robot, person0, config)
     hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
     t = jnp.zeros((), jnp.int32)
-    obs = _observation(hist, robot, scenario, t, config)
+    obs = _observation(hist, robot, scenario, t, config, key=k_body)
     plan = controller.init_plan(obs, config)
     metrics = _metrics(robot.pose, person0, config, t, scenario.length, jnp.zeros(2, jnp.float32))
     return WorldState(
@@ -313,6 +336,9 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
             (key, k_obs), k_robot = split_key(state.key, 3, (0, 2)), None
     else:
         key = k_robot = k_obs = state.key
+    k_body = None
+    if config.noisy_body:
+        key, k_body = jax.random.split(key)
     robot = robot_step(state.robot, cmd, config.dt, config.robot, k_robot if config.noisy_robot else None)
     t = state.t + 1
     T = state.scenario.person.shape[0] - 1
@@ -322,7 +348,7 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
     r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist, config)
     done = term | (m.truncated > 0)
     hist = push_history(state.hist, row)
-    obs = _observation(hist, robot, state.scenario, t, config, prev=state.obs)
+    obs = _observation(hist, robot, state.scenario, t, config, prev=state.obs, key=k_body)
     return WorldState(
         robot=robot, plan=plan, scenario=state.scenario, t=t, hist=hist, key=key, obs=obs,
         reward=r, done=done.astype(jnp.float32), metrics=m,

@@ -1,0 +1,224 @@
+"""Prediction-driven following (thesis §3.3.1): a goal from a motion predictor's future body.
+
+:func:`prediction_policy` wraps a :class:`~jaxfollow.predictor.Predictor`
+(STPOTR, or a diverse model such as DMMGAN with ``n_samples``) as a policy of
+the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policies`):
+
+1. the policy state keeps the person's last observed body frames
+   ``obs.person_joints`` ``(17, 3)`` at the world's rate (5 Hz; the world adds
+   the pose estimator's jitter and dropped frames, ``EnvConfig.noise_joints`` /
+   ``drop_joints``);
+2. they are resampled linearly in time to the model's history, ``past`` frames
+   at the model's 10 Hz ending now (5 frames = 0.4 s, §3.3.1 "the last 0.5 s");
+3. the predictor runs inside the jitted step (``predictor.joints_fn`` with the
+   weights as the policy's ``params``), giving ``future`` frames (20 = 2 s);
+4. the future heading is the normal of the left/right hip line
+   (``skeleton.facing_yaw(..., shoulders=False)``) on the frame
+   ``goal_horizon`` s ahead (the 20th, 2 s, in the thesis), and the goal is
+   ``distance`` m from the predicted hip in that direction (``mode="ahead"``),
+   to the person's side (``"beside"``; ``side`` +1 left, -1 right) or ahead at
+   a distance growing with the predicted walking speed (``"variable"``:
+   ``clip(distance + speed_gain * v, min_distance, max_distance)``, ``v`` the
+   predicted hip speed over the horizon);
+5. the action is a :class:`~jaxfollow.follow.actions.GoalAction` whose
+   ``person_pred`` (the predicted hip at ``k * pred_dt`` s, ``k = 1..pred_steps``,
+   held after the model's horizon) replaces the optimiser's constant-velocity
+   obstacle prediction.
+
+With ``n_samples > 1`` (a diverse predictor) the goal is that of the sample
+mean of the N futures (``aggregate="mean"``) — the uncertainty-aware choice
+among candidates is not here yet (issue 16).
+
+The goal's *orientation* is the world's goal-action convention (the observed
+person heading), not the predicted one: the goal action is a position
+(``follow.actions``).  A scenario without a body (zeros) gives the model a
+meaningless history: give paths a body first (``follow.bodies``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxfollow import skeleton
+from jaxfollow.data.clip import TARGET_FPS
+from jaxfollow.follow.actions import GoalAction, world_goal_to_action
+from jaxfollow.follow.policies import Policy
+
+__all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "MODES"]
+
+MODES = ("ahead", "beside", "variable")
+
+
+@struct.dataclass
+class PredictiveState:
+    """Policy state of :func:`prediction_policy`.
+
+    Attributes:
+      frames: ``(K, 17, 3)`` the last ``K`` observed body frames, oldest first, world, m.
+      future: ``(F, 17, 3)`` the last prediction (the first sample's, or the mean), world, m.
+      goal: ``(2,)`` the last world goal, m.
+      heading: ``()`` the predicted heading the goal was set from, rad.
+    """
+
+    frames: jax.Array
+    future: jax.Array
+    goal: jax.Array
+    heading: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class PredictiveSettings:
+    """The static settings of :func:`prediction_policy` (its arguments)."""
+
+    mode: str = "ahead"
+    distance: float = 1.5
+    side: float = 1.0
+    speed_gain: float = 1.0
+    min_distance: float = 1.0
+    max_distance: float = 2.5
+    goal_horizon: float = 2.0
+    world_dt: float = 0.2
+    model_dt: float = 1.0 / TARGET_FPS
+    pred_dt: float = 0.3
+    pred_steps: int = 6
+    n_samples: int = 1
+
+    def __post_init__(self):
+        if self.mode not in MODES:
+            raise ValueError(f"prediction_policy: mode must be one of {MODES}, got {self.mode!r}")
+        if not (self.distance > 0 and 0 < self.min_distance <= self.max_distance):
+            raise ValueError(f"prediction_policy: need distance > 0 and 0 < min_distance <= max_distance, got "
+                             f"{self.distance}, {self.min_distance}, {self.max_distance}")
+        if self.side not in (-1.0, 1.0):
+            raise ValueError(f"prediction_policy: side must be +1 (left) or -1 (right), got {self.side}")
+        if not (self.world_dt > 0 and self.model_dt > 0 and self.pred_dt > 0 and self.goal_horizon > 0):
+            raise ValueError("prediction_policy: world_dt, model_dt, pred_dt and goal_horizon must be > 0 s")
+        if self.pred_steps < 1 or self.n_samples < 1:
+            raise ValueError(f"prediction_policy: need pred_steps >= 1 and n_samples >= 1, got "
+                             f"{self.pred_steps}, {self.n_samples}")
+
+
+def _interp_matrix(t_out: np.ndarray, t_in: np.ndarray) -> np.ndarray:
+    """``(len(t_out), len(t_in))`` weights of linear interpolation (held outside ``t_in``)."""
+    eye = np.eye(len(t_in))
+    return np.stack([np.interp(t_out, t_in, eye[:, j]) for j in range(len(t_in))], axis=1).astype(np.float32)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _Geometry:
+    """Static resampling matrices of one predictor and one settings (numpy, built once)."""
+
+    n_frames: int        # K world frames kept
+    past_w: np.ndarray   # (P, K): model history from the kept frames
+    pred_w: np.ndarray   # (pred_steps, F): the planner's person_pred from the predicted frames
+    goal_frame: int      # index of the predicted frame the goal uses
+
+
+def _geometry(past: int, future: int, s: PredictiveSettings) -> _Geometry:
+    span = (past - 1) * s.model_dt
+    k = int(np.ceil(span / s.world_dt - 1e-9)) + 1
+    t_kept = (np.arange(k) - (k - 1)) * s.world_dt          # ..., -0.2, 0 s
+    t_past = (np.arange(past) - (past - 1)) * s.model_dt     # -0.4, ..., 0 s
+    t_fut = (np.arange(future) + 1) * s.model_dt             # 0.1 .. 2.0 s
+    t_pred = (np.arange(s.pred_steps) + 1) * s.pred_dt
+    goal_frame = int(np.clip(round(s.goal_horizon / s.model_dt) - 1, 0, future - 1))
+    return _Geometry(k, _interp_matrix(t_past, t_kept), _interp_matrix(t_pred, t_fut), goal_frame)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _PredInit:
+    geo: _Geometry
+    future: int
+
+    def __call__(self, key, obs):
+        del key
+        j = jnp.asarray(obs.person_joints, jnp.float32)
+        frames = jnp.broadcast_to(j, (self.geo.n_frames,) + j.shape)
+        return PredictiveState(frames=frames, future=jnp.broadcast_to(j, (self.future,) + j.shape),
+                               goal=j[skeleton.ROOT, :2], heading=jnp.asarray(obs.person_heading, jnp.float32))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class _PredAct:
+    predictor: Any
+    s: PredictiveSettings
+    geo: _Geometry
+
+    def __call__(self, params, state: PredictiveState, obs, key):
+        frames = jnp.concatenate([state.frames[1:], jnp.asarray(obs.person_joints, jnp.float32)[None]], 0)
+        hist = jnp.einsum("pk,kjd->pjd", jnp.asarray(self.geo.past_w), frames)
+        fut = self.predictor.joints_fn(params, hist[None], key, self.s.n_samples)[0]  # (N, F, 17, 3)
+        fut = jnp.mean(fut, axis=0)                                                 # (F, 17, 3)
+        goal, heading = goal_from_future(fut, self.geo.goal_frame, self.s)
+        hip = fut[:, skeleton.ROOT, :2]
+        pred = jnp.einsum("hf,fd->hd", jnp.asarray(self.geo.pred_w), hip)
+        action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred)
+        return action, PredictiveState(frames=frames, future=fut, goal=goal, heading=heading)
+
+
+def goal_from_future(future: jax.Array, goal_frame: int, s: PredictiveSettings):
+    """World goal ``(2,)`` m and heading ``()`` rad from a predicted body sequence ``(F, 17, 3)`` (§3.3.1).
+
+    The heading is the hip line's normal on frame ``goal_frame``; the goal is
+    ``s.distance`` from that frame's hip along it (``ahead``), at ``s.side`` x 90°
+    from it (``beside``), or at the speed-dependent distance (``variable``; the
+    speed is the hip's mean speed from the first predicted frame to ``goal_frame``).
+    """
+    f = future[goal_frame]
+    heading = skeleton.facing_yaw(f, shoulders=False)
+    hip = f[skeleton.ROOT, :2]
+    d = jnp.asarray(s.distance, jnp.float32)
+    direction = heading
+    if s.mode == "beside":
+        direction = heading + s.side * (jnp.pi / 2)
+    elif s.mode == "variable":
+        n = max(goal_frame, 1)
+        speed = jnp.linalg.norm(f[skeleton.ROOT, :2] - future[0, skeleton.ROOT, :2]) / (n * s.model_dt)
+        d = jnp.clip(s.distance + s.speed_gain * speed, s.min_distance, s.max_distance)
+    goal = hip + d * jnp.stack([jnp.cos(direction), jnp.sin(direction)])
+    return goal, heading
+
+
+def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, side: float = 1.0,
+                      speed_gain: float = 1.0, min_distance: float = 1.0, max_distance: float = 2.5,
+                      goal_horizon: float = 2.0, world_dt: float = 0.2, pred_dt: float = 0.3, pred_steps: int = 6,
+                      n_samples: int = 1, name: str | None = None) -> Policy:
+    """The prediction-driven follow policy (module docstring; thesis §3.3.1).
+
+    Args:
+      predictor: a :class:`~jaxfollow.predictor.Predictor` or what
+        ``jaxfollow.load_predictor`` takes (a checkpoint folder such as ``runs/demo/stpotr``).
+      mode: ``"ahead"`` (the thesis), ``"beside"`` or ``"variable"``.
+      distance: goal distance from the predicted hip, m (``variable``: at zero speed).
+      side: ``beside``: +1 the person's left, -1 the right.
+      speed_gain, min_distance, max_distance: ``variable``: s, m, m.
+      goal_horizon: which predicted frame sets the goal, s ahead (2.0: the 20th, §3.3.1).
+      world_dt: the world's control step, s (``EnvConfig.dt``).
+      pred_dt, pred_steps: the optimiser's ``person_pred`` times (``pred_dt`` = the planner's ``ref_dt``).
+      n_samples: futures drawn per step (>1 for a diverse predictor; the goal uses their mean).
+      name: table label (default ``"<model>-<mode>"``).
+
+    Returns:
+      a goal-mode :class:`~jaxfollow.follow.policies.Policy` whose ``params`` are the predictor's variables.
+    """
+    if not hasattr(predictor, "joints_fn"):
+        from jaxfollow.predictor import load_predictor
+
+        predictor = load_predictor(predictor)
+    max_n = predictor.max_samples
+    if max_n is not None and n_samples > max_n:
+        raise ValueError(f"prediction_policy: n_samples={n_samples} but the model draws at most {max_n}")
+    s = PredictiveSettings(mode=mode, distance=float(distance), side=float(side), speed_gain=float(speed_gain),
+                           min_distance=float(min_distance), max_distance=float(max_distance),
+                           goal_horizon=float(goal_horizon), world_dt=float(world_dt), pred_dt=float(pred_dt),
+                           pred_steps=int(pred_steps), n_samples=int(n_samples))
+    geo = _geometry(predictor.past_len, predictor.future_len, s)
+    model = str(predictor.config.get("model", {}).get("name", "model")) if isinstance(predictor.config, dict) else "model"
+    return Policy(act=_PredAct(predictor, s, geo), init_state=_PredInit(geo, predictor.future_len),
+                  params=predictor.variables, action_type="goal", name=name or f"{model}-{mode}")

@@ -1,0 +1,133 @@
+"""Prediction-driven following (thesis §3.3.1, issue 16): goal geometry, history resampling, the policy
+in the world with a predictor whose future is known, and the world's pose-estimator noise."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxfollow import follow, skeleton
+from jaxfollow.data.clip import MotionClip
+from jaxfollow.follow import predictive, scenarios, world
+from jaxfollow.follow.actions import GoalAction
+from jaxfollow.predictor import load_predictor
+
+from conftest import standing_pose, walking_joints
+from test_predict import AheadTask
+from test_training import tiny_config
+
+FAST = dict(goal_controller="pursuit", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+
+
+def _future(frames=20, speed=1.0, dt=0.1):
+    """The standing pose (facing +x) moving along +x: hip x = speed * dt * k, k = 1..frames."""
+    f = np.repeat(standing_pose()[None], frames, 0)
+    f[..., 0] += speed * dt * np.arange(1, frames + 1)[:, None]
+    return jnp.asarray(f)
+
+
+@pytest.mark.parametrize("mode,side,expect", [
+    ("ahead", 1.0, (3.5, 0.0)), ("beside", 1.0, (2.0, 1.5)), ("beside", -1.0, (2.0, -1.5)),
+    ("variable", 1.0, (4.5, 0.0)),  # speed 1 m/s: 1.5 + 1.0 * 1 = 2.5 m (max_distance)
+])
+def test_goal_from_the_predicted_hip_line(mode, side, expect):
+    s = predictive.PredictiveSettings(mode=mode, side=side)
+    goal, heading = predictive.goal_from_future(_future(), 19, s)
+    np.testing.assert_allclose(np.asarray(goal), expect, atol=1e-5)
+    assert abs(float(heading)) < 1e-6
+    # a person turned by 90 degrees: the goal turns with the hip line
+    turned = skeleton.rotate_yaw(np.asarray(_future()), np.full((20, 1), np.pi / 2))
+    goal_t, heading_t = predictive.goal_from_future(jnp.asarray(turned), 19, s)
+    np.testing.assert_allclose(np.asarray(goal_t), (-expect[1], expect[0]), atol=1e-5)
+    assert abs(float(heading_t) - np.pi / 2) < 1e-5
+
+
+def test_history_and_prediction_resampling():
+    geo = predictive._geometry(5, 20, predictive.PredictiveSettings())
+    assert geo.n_frames == 3 and geo.goal_frame == 19  # 0.4 s of history at 5 Hz; 2 s ahead = frame 20
+    np.testing.assert_allclose(geo.past_w.sum(1), 1.0, atol=1e-6)
+    np.testing.assert_allclose(geo.past_w[1], [0.5, 0.5, 0.0], atol=1e-6)  # -0.3 s between -0.4 and -0.2
+    np.testing.assert_allclose(geo.past_w[-1], [0.0, 0.0, 1.0], atol=1e-6)
+    assert geo.pred_w.shape == (6, 20)
+    np.testing.assert_allclose(geo.pred_w[0, 2], 1.0)  # 0.3 s ahead = the third predicted frame
+    assert predictive._geometry(5, 20, predictive.PredictiveSettings(goal_horizon=1.0)).goal_frame == 9
+
+
+def _ahead_predictor():
+    cfg = tiny_config(**{"data.canonical": "facing"})
+    return load_predictor(config=cfg, random_init=True, task=AheadTask(cfg))
+
+
+def _walker(steps=30, speed=1.0, robot_start=(1.5, 0.0)):
+    clip = MotionClip(joints=walking_joints(int(steps * 2 + 20), speed=speed), fps=10.0, name="walk")
+    return scenarios.from_clip(clip, robot_start=robot_start, max_steps=steps)
+
+
+def test_policy_goal_and_person_pred_follow_the_prediction():
+    """AheadTask predicts the hip moving on at 1 m/s along the facing direction: the policy's goal is
+    2 s + 1.5 m ahead of the hip and its person_pred is the hip at 0.3 s steps."""
+    pol = predictive.prediction_policy(_ahead_predictor())
+    cfg = world.EnvConfig(**FAST)
+    sc = _walker()
+    st = world.reset(jax.random.PRNGKey(0), sc, cfg)
+    ps = pol.init_state(jax.random.PRNGKey(1), st.obs)
+    for _ in range(4):  # fill the history with the walk
+        st = world.step(st, jnp.zeros(2), cfg)
+        action, ps = pol.act(pol.params, ps, st.obs, jax.random.PRNGKey(2))
+    assert isinstance(action, GoalAction) and action.person_pred.shape == (6, 2)
+    hip = np.asarray(st.obs.person_joints[skeleton.ROOT, :2])
+    np.testing.assert_allclose(np.asarray(ps.goal), hip + [2.0 + 1.5, 0.0], atol=0.05)
+    np.testing.assert_allclose(np.asarray(action.person_pred), hip + np.outer(0.3 * np.arange(1, 7), [1.0, 0.0]),
+                               atol=0.05)
+    goal_world = follow.actions.action_to_world_goal(action.action, st.obs)
+    np.testing.assert_allclose(np.asarray(goal_world)[:2], np.asarray(ps.goal), atol=1e-4)
+
+
+def test_policy_runs_jitted_in_evaluate_and_keeps_ahead():
+    pol = predictive.prediction_policy(_ahead_predictor(), goal_horizon=0.5)
+    res = follow.evaluate(pol, {"walk": _walker(steps=25)}, n_episodes=2, env_config=FAST)
+    m = res["walk"]
+    assert np.isfinite(m["reward"]) and m["collisions"] == 0.0
+    assert 0.5 < m["distance_mean"] < 3.0 and abs(m["angle_mean"]) < 45.0  # the robot ends up in front
+
+
+def test_world_body_noise_and_dropped_frames():
+    sc = _walker(steps=10)
+    true = np.asarray(sc.joints)
+    clean = world.EnvConfig(**FAST)
+    st = world.reset(jax.random.PRNGKey(0), sc, clean)
+    st = world.step(st, jnp.zeros(2), clean)
+    np.testing.assert_array_equal(np.asarray(st.obs.person_joints), true[1])
+
+    noisy = clean.replace(noise_joints=0.05)
+    st = world.reset(jax.random.PRNGKey(0), sc, noisy)
+    errs = []
+    for t in range(1, 6):
+        st = world.step(st, jnp.zeros(2), noisy)
+        errs.append(np.asarray(st.obs.person_joints) - true[t])
+    assert 0.04 < float(np.std(errs)) < 0.06 and abs(float(np.mean(errs))) < 0.01
+    np.testing.assert_allclose(np.asarray(st.scenario.joints), true)  # the true body is untouched
+
+    drop = clean.replace(drop_joints=0.999)
+    st = world.reset(jax.random.PRNGKey(0), sc, drop)
+    for _ in range(3):
+        st = world.step(st, jnp.zeros(2), drop)
+    np.testing.assert_array_equal(np.asarray(st.obs.person_joints), true[0])  # held at the first frame
+
+    bodiless = scenarios.make(np.asarray(sc.person), (1.5, 0.0))
+    st = world.reset(jax.random.PRNGKey(0), bodiless, noisy)
+    st = world.step(st, jnp.zeros(2), noisy)
+    assert not np.any(np.asarray(st.obs.person_joints))  # no body: nothing to jitter
+
+
+def test_bad_settings():
+    with pytest.raises(ValueError, match="mode"):
+        predictive.PredictiveSettings(mode="sideways")
+    with pytest.raises(ValueError, match="side"):
+        predictive.PredictiveSettings(side=0.5)
+    with pytest.raises(ValueError, match="at most 1"):
+        predictive.prediction_policy(_ahead_predictor(), n_samples=4)
+    with pytest.raises(ValueError, match="drop_joints"):
+        world.EnvConfig(drop_joints=1.0)
