@@ -50,6 +50,7 @@ def test_evaluate_keys_and_values():
     assert res["ahead"]["reward"] > res["side"]["reward"]
     md = evaluation.to_markdown(res, "t")
     assert "| ahead |" in md and "| side |" in md
+    assert "ang. jerk (rad/s³)" in md and "spin (rad)" in md and f"{res['ahead']['path_length']:.2f}" in md
 
 
 def test_evaluate_counts_collisions_and_stops_episodes():

@@ -331,7 +331,9 @@ def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
         {"setting": k, "distance (m)": plus_minus(m["distance_mean"], m["distance_std"]),
          "angle (deg)": plus_minus(m["angle_mean"], m["angle_std"], ".1f"), "reward": m["reward"],
          "in band": m["in_band"], "collisions": m["collisions"], "lost": m["lost"],
-         "min dist (m)": m["min_distance"], "jerk (m/s³)": m["jerk"]}
+         "min dist (m)": m["min_distance"], "jerk (m/s³)": m["jerk"],
+         "ang. jerk (rad/s³)": m.get("angular_jerk", float("nan")), "path (m)": m.get("path_length", float("nan")),
+         "spin (rad)": m.get("spin", float("nan"))}
         for k, m in results.items()
     ]
     table = markdown_table(rows, _MD_COLUMNS, formats={c: ".2f" for c in _MD_COLUMNS[3:]})
@@ -339,4 +341,4 @@ def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
 
 
 _MD_COLUMNS = ["setting", "distance (m)", "angle (deg)", "reward", "in band", "collisions", "lost", "min dist (m)",
-               "jerk (m/s³)"]
+               "jerk (m/s³)", "ang. jerk (rad/s³)", "path (m)", "spin (rad)"]
