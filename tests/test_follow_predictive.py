@@ -131,3 +131,20 @@ def test_bad_settings():
         predictive.prediction_policy(_ahead_predictor(), n_samples=4)
     with pytest.raises(ValueError, match="drop_joints"):
         world.EnvConfig(drop_joints=1.0)
+
+
+def test_policy_names_of_motion_models(tmp_path):
+    from jaxfollow.eval.follow import policy_label
+
+    assert predictive.parse_spec("stpotr:runs/demo/stpotr") == ("stpotr", "ahead", "runs/demo/stpotr")
+    assert predictive.parse_spec("dmmgan-beside:x") == ("dmmgan", "beside", "x")
+    assert predictive.parse_spec("hc") is None and predictive.parse_spec("lbgp=runs/demo/lbgp") is None
+    with pytest.raises(ValueError, match="unknown mode"):
+        predictive.parse_spec("stpotr-sideways:x")
+    (tmp_path / "stpotr").mkdir()
+    assert policy_label("stpotr:stpotr", base_dir=tmp_path) == ("stpotr", f"stpotr:{tmp_path / 'stpotr'}")
+    assert policy_label("mine=stpotr-variable:stpotr", base_dir=tmp_path)[0] == "mine"
+    with pytest.raises(ValueError, match="no checkpoint folder"):
+        policy_label("stpotr:missing", base_dir=tmp_path)
+    with pytest.raises(ValueError, match="not a checkpoint|config"):
+        follow.evaluation.resolve_policy(f"stpotr:{tmp_path / 'stpotr'}")  # an empty folder

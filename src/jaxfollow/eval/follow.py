@@ -96,7 +96,9 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
     """``(label, policy)``: the name results are filed under and what ``evaluation.resolve_policy`` takes.
 
     ``policy``: a built-in name (``"hc"``), ``"label=folder"``, a learned policy's folder (label: the
-    folder's name), a bare name of a folder below ``base_dir``, or a policy object (its ``name``).
+    folder's name), a bare name of a folder below ``base_dir``, a prediction-driven policy
+    ``"stpotr[-mode]:folder"`` (label: ``stpotr[-mode]``; the folder also looked up below ``base_dir``),
+    or a policy object (its ``name``).
 
     Raises:
       ValueError: a string that is none of these (names the folders tried).
@@ -109,6 +111,18 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
     label, sep, path = text.partition("=")
     if not sep:
         label, path = Path(text).name, text
+    from jaxfollow.follow.predictive import parse_spec
+
+    spec = parse_spec(path)
+    if spec is not None:  # "stpotr[-mode]:folder": a prediction-driven policy (§3.3.1)
+        prefix = path.partition(":")[0]
+        label = label if sep else prefix
+        tried = [Path(spec[2])] + ([Path(base_dir) / spec[2]] if base_dir is not None and not Path(spec[2]).is_absolute() else [])
+        for cand in tried:
+            if cand.is_dir():
+                return label, f"{prefix}:{cand}"
+        raise ValueError(f"policy {text!r}: no checkpoint folder at {', '.join(str(t) for t in tried)} "
+                         f"(train one with scripts/train_stpotr.py or scripts/train_dmmgan.py)")
     tried = [Path(path)]
     if base_dir is not None and not Path(path).is_absolute():
         tried.append(Path(base_dir) / path)

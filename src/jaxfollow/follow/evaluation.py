@@ -50,11 +50,20 @@ SPIN_SPEED = 0.1  # m/s: below it a heading change counts as turning on the spot
 
 def resolve_policy(policy, share_prediction: bool = False):
     """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``,
-    or from the folder of a learned policy (``follow.load_policy``, e.g. ``runs/demo/lbgp``).
+    from the folder of a learned policy (``follow.load_policy``, e.g. ``runs/demo/lbgp``), or from a
+    motion model's checkpoint as ``"<model>[-<mode>]:<folder>"`` (``follow.predictive.from_spec``,
+    e.g. ``"stpotr:runs/demo/stpotr"``).
 
     ``share_prediction``: build a named policy that hands its person
     prediction to the optimiser (``ValueError`` for one that has none).
     """
+    if isinstance(policy, str):
+        from jaxfollow.follow import predictive
+
+        if predictive.parse_spec(policy) is not None:  # "stpotr:runs/demo/stpotr" (§3.3.1)
+            if share_prediction:
+                raise ValueError(f"policy {policy!r} hands its prediction to the optimiser already")
+            return predictive.from_spec(policy)
     if isinstance(policy, (str, os.PathLike)) and os.path.isdir(policy):
         from jaxfollow.follow.learned import load_policy
 

@@ -50,7 +50,7 @@ from jaxfollow.data.clip import TARGET_FPS
 from jaxfollow.follow.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.policies import Policy
 
-__all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "MODES"]
+__all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_spec", "from_spec", "MODES"]
 
 MODES = ("ahead", "beside", "variable")
 
@@ -222,3 +222,44 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
     model = str(predictor.config.get("model", {}).get("name", "model")) if isinstance(predictor.config, dict) else "model"
     return Policy(act=_PredAct(predictor, s, geo), init_state=_PredInit(geo, predictor.future_len),
                   params=predictor.variables, action_type="goal", name=name or f"{model}-{mode}")
+
+
+def parse_spec(text: str):
+    """``(model, mode, folder)`` of a policy name ``"<model>[-<mode>]:<folder>"`` (``None`` if it is not one).
+
+    ``model`` is a motion-model family (``jaxfollow.models.TASKS``: ``stpotr``,
+    ``dmmgan``, ...), ``mode`` one of :data:`MODES` (default ``ahead``):
+    ``"stpotr:runs/demo/stpotr"``, ``"dmmgan-beside:runs/demo/dmmgan"``.
+    """
+    head, sep, folder = str(text).partition(":")
+    if not sep or not folder:
+        return None
+    model, _, mode = head.partition("-")
+    from jaxfollow.models import TASKS
+
+    if model not in TASKS:
+        return None
+    mode = mode or "ahead"
+    if mode not in MODES:
+        raise ValueError(f"policy {text!r}: unknown mode {mode!r}; use one of {MODES}")
+    return model, mode, folder
+
+
+def from_spec(text: str, **kwargs) -> Policy:
+    """The :func:`prediction_policy` a ``"<model>[-<mode>]:<folder>"`` name (:func:`parse_spec`) stands for.
+
+    Raises:
+      ValueError: not such a name, or the folder's model is another family than the name says.
+    """
+    spec = parse_spec(text)
+    if spec is None:
+        raise ValueError(f"policy {text!r}: expected '<model>[-<mode>]:<checkpoint folder>', e.g. 'stpotr:runs/demo/stpotr'")
+    model, mode, folder = spec
+    from jaxfollow.predictor import load_predictor
+
+    pr = load_predictor(folder)
+    family = str(pr.config.get("model", {}).get("name", model))
+    if family != model and not (model in ("dmmgan", "mmgan", "hiponly") and family in ("dmmgan", "mmgan", "hiponly")):
+        raise ValueError(f"policy {text!r}: {folder} holds a {family!r} model, not {model!r}")
+    n = 1 if pr.max_samples == 1 else int(kwargs.pop("n_samples", min(pr.max_samples or 10, 10)))
+    return prediction_policy(pr, mode=mode, n_samples=n, name=kwargs.pop("name", f"{model}-{mode}"), **kwargs)
