@@ -46,13 +46,13 @@ def test_goal_from_the_predicted_hip_line(mode, side, expect):
 
 def test_history_and_prediction_resampling():
     geo = predictive._geometry(5, 20, predictive.PredictiveSettings())
-    assert geo.n_frames == 3 and geo.goal_frame == 19  # 0.4 s of history at 5 Hz; 2 s ahead = frame 20
+    assert geo.n_frames == 3 and geo.goal_frame == 4  # 0.4 s of history at 5 Hz; 0.5 s ahead = frame 5
     np.testing.assert_allclose(geo.past_w.sum(1), 1.0, atol=1e-6)
     np.testing.assert_allclose(geo.past_w[1], [0.5, 0.5, 0.0], atol=1e-6)  # -0.3 s between -0.4 and -0.2
     np.testing.assert_allclose(geo.past_w[-1], [0.0, 0.0, 1.0], atol=1e-6)
     assert geo.pred_w.shape == (6, 20)
     np.testing.assert_allclose(geo.pred_w[0, 2], 1.0)  # 0.3 s ahead = the third predicted frame
-    assert predictive._geometry(5, 20, predictive.PredictiveSettings(goal_horizon=1.0)).goal_frame == 9
+    assert predictive._geometry(5, 20, predictive.PredictiveSettings(goal_horizon=2.0)).goal_frame == 19
 
 
 def _ahead_predictor():
@@ -68,7 +68,7 @@ def _walker(steps=30, speed=1.0, robot_start=(1.5, 0.0)):
 def test_policy_goal_and_person_pred_follow_the_prediction():
     """AheadTask predicts the hip moving on at 1 m/s along the facing direction: the policy's goal is
     2 s + 1.5 m ahead of the hip and its person_pred is the hip at 0.3 s steps."""
-    pol = predictive.prediction_policy(_ahead_predictor())
+    pol = predictive.prediction_policy(_ahead_predictor(), goal_horizon=2.0)
     cfg = world.EnvConfig(**FAST)
     sc = _walker()
     st = world.reset(jax.random.PRNGKey(0), sc, cfg)
@@ -148,3 +148,12 @@ def test_policy_names_of_motion_models(tmp_path):
         policy_label("stpotr:missing", base_dir=tmp_path)
     with pytest.raises(ValueError, match="not a checkpoint|config"):
         follow.evaluation.resolve_policy(f"stpotr:{tmp_path / 'stpotr'}")  # an empty folder
+
+
+def test_suites_with_bodies_give_every_person_a_body():
+    from jaxfollow.eval.follow import suites_with_paths
+
+    sets = suites_with_paths(["table3_1"], bodies=True)
+    assert set(sets["table3_1"]) == set(scenarios.table3_1())
+    assert all(sc.has_body for sc in sets["table3_1"].values())
+    assert suites_with_paths(["table3_1"]) == {"table3_1": "table3_1"}  # bodiless by default

@@ -81,14 +81,26 @@ def load_env_config(path: str | os.PathLike | None) -> dict | None:
 
 
 def suites_with_paths(suites: Sequence[str], paths: Sequence[str | os.PathLike] = (), paths_per_file: int = 2,
-                      min_seconds: float = 12.0, max_path_steps: int = 100) -> dict:
-    """``{suite name: suite}``: each named suite, then ``real_paths`` from ``paths`` when any are given."""
+                      min_seconds: float = 12.0, max_path_steps: int = 100, bodies: bool = False,
+                      body_seed: int = 0) -> dict:
+    """``{suite name: suite}``: each named suite, then ``real_paths`` from ``paths`` when any are given.
+
+    ``bodies``: every person without a body gets the procedural body walking its path
+    (``follow.bodies.with_bodies``, seed ``body_seed``), so prediction-driven policies see joints
+    everywhere (§3.3); bodied suites (``table3_5``) are unchanged.
+    """
     sets: dict = {s: s for s in suites}
     if paths:
         from jaxfollow.follow.scenarios import real_path_scenarios
 
         sets[REAL_PATHS] = real_path_scenarios(list(paths), n_per_file=paths_per_file, min_seconds=min_seconds,
                                                max_steps=max_path_steps)
+    if bodies:
+        from jaxfollow.follow import bodies as bodies_lib
+        from jaxfollow.follow.scenarios import get_suite
+
+        sets = {k: bodies_lib.with_bodies(get_suite(v) if isinstance(v, str) else v, body_seed)
+                for k, v in sets.items()}
     return sets
 
 

@@ -14,7 +14,8 @@ the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policie
    weights as the policy's ``params``), giving ``future`` frames (20 = 2 s);
 4. the future heading is the normal of the left/right hip line
    (``skeleton.facing_yaw(..., shoulders=False)``) on the frame
-   ``goal_horizon`` s ahead (the 20th, 2 s, in the thesis), and the goal is
+   ``goal_horizon`` s ahead (0.5 s by default; the thesis takes the 20th, 2 s, which
+   leaves the robot far ahead in this world: docs/experiments.md), and the goal is
    ``distance`` m from the predicted hip in that direction (``mode="ahead"``),
    to the person's side (``"beside"``; ``side`` +1 left, -1 right) or ahead at
    a distance growing with the predicted walking speed (``"variable"``:
@@ -82,7 +83,7 @@ class PredictiveSettings:
     speed_gain: float = 1.0
     min_distance: float = 1.0
     max_distance: float = 2.5
-    goal_horizon: float = 2.0
+    goal_horizon: float = 0.5
     world_dt: float = 0.2
     model_dt: float = 1.0 / TARGET_FPS
     pred_dt: float = 0.3
@@ -187,7 +188,7 @@ def goal_from_future(future: jax.Array, goal_frame: int, s: PredictiveSettings):
 
 def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, side: float = 1.0,
                       speed_gain: float = 1.0, min_distance: float = 1.0, max_distance: float = 2.5,
-                      goal_horizon: float = 2.0, world_dt: float = 0.2, pred_dt: float = 0.3, pred_steps: int = 6,
+                      goal_horizon: float = 0.5, world_dt: float = 0.2, pred_dt: float = 0.3, pred_steps: int = 6,
                       n_samples: int = 1, name: str | None = None) -> Policy:
     """The prediction-driven follow policy (module docstring; thesis §3.3.1).
 
@@ -198,7 +199,8 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
       distance: goal distance from the predicted hip, m (``variable``: at zero speed).
       side: ``beside``: +1 the person's left, -1 the right.
       speed_gain, min_distance, max_distance: ``variable``: s, m, m.
-      goal_horizon: which predicted frame sets the goal, s ahead (2.0: the 20th, §3.3.1).
+      goal_horizon: which predicted frame sets the goal, s ahead (2.0: the 20th, §3.3.1; 0.5 chosen on
+        the drawn-path Table 3.5 bodies, docs/experiments.md).
       world_dt: the world's control step, s (``EnvConfig.dt``).
       pred_dt, pred_steps: the optimiser's ``person_pred`` times (``pred_dt`` = the planner's ``ref_dt``).
       n_samples: futures drawn per step (>1 for a diverse predictor; the goal uses their mean).
