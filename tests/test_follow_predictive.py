@@ -77,6 +77,7 @@ def test_policy_goal_and_person_pred_follow_the_prediction():
         st = world.step(st, jnp.zeros(2), cfg)
         action, ps = pol.act(pol.params, ps, st.obs, jax.random.PRNGKey(2))
     assert isinstance(action, GoalAction) and action.person_pred.shape == (6, 2)
+    assert abs(float(action.heading)) < 0.05  # the goal pose faces the predicted walking direction (+x)
     hip = np.asarray(st.obs.person_joints[skeleton.ROOT, :2])
     np.testing.assert_allclose(np.asarray(ps.goal), hip + [2.0 + 1.5, 0.0], atol=0.05)
     np.testing.assert_allclose(np.asarray(action.person_pred), hip + np.outer(0.3 * np.arange(1, 7), [1.0, 0.0]),
@@ -157,3 +158,16 @@ def test_suites_with_bodies_give_every_person_a_body():
     assert set(sets["table3_1"]) == set(scenarios.table3_1())
     assert all(sc.has_body for sc in sets["table3_1"].values())
     assert suites_with_paths(["table3_1"]) == {"table3_1": "table3_1"}  # bodiless by default
+
+
+def test_goal_action_heading_reaches_the_controller():
+    """A GoalAction's heading replaces the observed person heading as the goal pose's heading."""
+    cfg = world.EnvConfig(**FAST)
+    sc = _walker(steps=5, speed=0.0, robot_start=(1.5, 0.0, 0.0))
+    st = world.reset(jax.random.PRNGKey(0), sc, cfg)
+    a = follow.actions.world_goal_to_action(st.robot.pose[:2], st.obs)  # the goal where the robot stands
+    cmd_obs, _ = world.command(st, a, cfg)
+    cmd_turn, _ = world.command(st, a, cfg, goal_heading=jnp.asarray(1.0))
+    assert abs(float(cmd_obs[1])) < 0.05 and float(cmd_turn[1]) > 0.5  # turns left to the given heading
+    nxt = world.step(st, GoalAction(action=a, person_pred=jnp.zeros((6, 2)), heading=jnp.asarray(1.0)), cfg)
+    np.testing.assert_allclose(np.asarray(nxt.metrics.cmd), np.asarray(cmd_turn), atol=1e-5)

@@ -7,9 +7,9 @@
 * velocity mode: ``action`` ``(2,)`` in [-1, 1] scaled to ``(max_v, max_w)``
   (E2E, §3.2.3).
 * :class:`GoalAction`: a goal-mode action together with the person path the
-  trajectory optimiser plans against (a policy's prediction: HC's EKF, later
-  a motion predictor); the world's step accepts it wherever it accepts an
-  action, and :func:`split_action` takes it apart.
+  trajectory optimiser plans against (a policy's prediction: HC's EKF or a
+  motion predictor) and optionally the goal's heading; the world's step
+  accepts it wherever it accepts an action, and :func:`split_action` takes it apart.
 """
 
 from __future__ import annotations
@@ -34,10 +34,14 @@ class GoalAction:
         ``k * ref_dt`` s ahead (``k = 1..H``; ``ref_dt`` of the
         :class:`~jaxfollow.follow.planner.PlannerParams`, 0.3 s), the
         ``person_pred`` of :func:`jaxfollow.follow.planner.plan_step`.
+      heading: optional ``()`` goal heading, world, rad, in place of the
+        observed person heading (a prediction-driven policy's predicted
+        heading, thesis §3.3.1); ``None`` keeps the convention above.
     """
 
     action: jax.Array
     person_pred: jax.Array
+    heading: jax.Array | None = None
 
 
 def split_action(action, person_pred=None):

@@ -76,7 +76,7 @@ def init_plan(obs, config):
     return planner_lib.plan_init(obs.robot_pose, goal, config.planner_params(), person_xy=obs.person_xy)
 
 
-def command(plan, obs, person_speed, action: jax.Array, config, person_pred=None):
+def command(plan, obs, person_speed, action: jax.Array, config, person_pred=None, goal_heading=None):
     """The velocity command ``(2,)`` (v m/s, w rad/s) for ``action`` ``(2,)`` and the new plan.
 
     Args:
@@ -89,16 +89,20 @@ def command(plan, obs, person_speed, action: jax.Array, config, person_pred=None
       person_pred: optional ``(H, 2)`` predicted person positions (world, m)
         at ``k * ref_dt`` s ahead, ``k = 1..H``, used by the optimiser instead
         of constant velocity; ignored outside goal/planner mode.
+      goal_heading: optional ``()`` goal heading, world, rad (a ``GoalAction``'s
+        ``heading``), in place of the observed person heading.
     """
     if config.action == "velocity":
         return velocity_action_to_cmd(action, config.robot.max_v, config.robot.max_w), plan
     goal = action_to_world_goal(action, obs, config.goal_scale)
+    if goal_heading is not None:
+        goal = jnp.stack([goal[0], goal[1], jnp.asarray(goal_heading, goal.dtype)])
     if config.goal_controller == "pursuit":
         return pursuit_command(obs.robot_pose, goal, config.robot), plan
     from jaxfollow.follow import planner as planner_lib
 
     params = config.planner_params()
-    if params.goal_heading == "bearing":
+    if params.goal_heading == "bearing" and goal_heading is None:
         goal = bearing_goal(goal, obs.person_xy, obs.person_heading)
     ps, pc = sincos(obs.person_heading)
     person_vel = person_speed * jnp.stack([pc, ps])

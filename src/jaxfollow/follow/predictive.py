@@ -24,15 +24,15 @@ the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policie
 5. the action is a :class:`~jaxfollow.follow.actions.GoalAction` whose
    ``person_pred`` (the predicted hip at ``k * pred_dt`` s, ``k = 1..pred_steps``,
    held after the model's horizon) replaces the optimiser's constant-velocity
-   obstacle prediction.
+   obstacle prediction, and whose ``heading`` is the predicted heading (the goal
+   pose is "oriented in the same direction", §3.3.1; the observed heading
+   instead measured no difference, docs/experiments.md).
 
 With ``n_samples > 1`` (a diverse predictor) the goal is that of the sample
 mean of the N futures (``aggregate="mean"``) — the uncertainty-aware choice
 among candidates is not here yet (issue 16).
 
-The goal's *orientation* is the world's goal-action convention (the observed
-person heading), not the predicted one: the goal action is a position
-(``follow.actions``).  A scenario without a body (zeros) gives the model a
+A scenario without a body (zeros) gives the model a
 meaningless history: give paths a body first (``follow.bodies``).
 """
 
@@ -159,7 +159,7 @@ class _PredAct:
         goal, heading = goal_from_future(fut, self.geo.goal_frame, self.s)
         hip = fut[:, skeleton.ROOT, :2]
         pred = jnp.einsum("hf,fd->hd", jnp.asarray(self.geo.pred_w), hip)
-        action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred)
+        action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred, heading=heading)
         return action, PredictiveState(frames=frames, future=fut, goal=goal, heading=heading)
 
 

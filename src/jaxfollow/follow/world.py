@@ -304,14 +304,15 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     )
 
 
-def command(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None):
+def command(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None, goal_heading=None):
     """The velocity command ``(2,)`` for ``action`` ``(2,)`` and the new plan: :func:`jaxfollow.follow.controller.command`.
 
     ``person_pred``: optional ``(H, 2)`` predicted person positions (world, m)
     at ``k * ref_dt`` s ahead, ``k = 1..H``, for the trajectory optimiser
     instead of its constant-velocity prediction; ignored outside goal/planner mode.
+    ``goal_heading``: optional ``()`` goal heading, world, rad (else the observed person heading).
     """
-    return controller.command(state.plan, state.obs, state.hist[0, 8], action, config, person_pred)
+    return controller.command(state.plan, state.obs, state.hist[0, 8], action, config, person_pred, goal_heading)
 
 
 def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> WorldState:
@@ -321,13 +322,14 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
       state: the current :class:`WorldState`.
       action: ``(2,)`` in [-1, 1] (goal or velocity, ``config.action``), or a
         :class:`~jaxfollow.follow.actions.GoalAction` whose ``person_pred``
-        the optimiser uses (the policy protocol, ``follow.policies``).
+        (and ``heading``, when set) the optimiser uses (the policy protocol, ``follow.policies``).
       config: the :class:`EnvConfig`.
       person_pred: optional ``(H, 2)`` person prediction for the optimiser
         (:func:`command`); not together with a ``GoalAction`` that has one.
     """
+    goal_heading = action.heading if isinstance(action, GoalAction) else None
     action, person_pred = split_action(action, person_pred)
-    cmd, plan = command(state, action, config, person_pred)
+    cmd, plan = command(state, action, config, person_pred, goal_heading)
     if config.noisy_obs or config.noisy_robot:
         # = jax.random.split(state.key, 3), computing only the keys that are used (obs.split_key)
         if config.noisy_robot:
