@@ -137,8 +137,9 @@ def test_bad_settings():
 def test_policy_names_of_motion_models(tmp_path):
     from jaxfollow.eval.follow import policy_label
 
-    assert predictive.parse_spec("stpotr:runs/demo/stpotr") == ("stpotr", "ahead", "runs/demo/stpotr")
-    assert predictive.parse_spec("dmmgan-beside:x") == ("dmmgan", "beside", "x")
+    assert predictive.parse_spec("stpotr:runs/demo/stpotr") == ("stpotr", "ahead", "mean", "runs/demo/stpotr")
+    assert predictive.parse_spec("dmmgan-beside:x") == ("dmmgan", "beside", "mean", "x")
+    assert predictive.parse_spec("dmmgan-worst:x") == ("dmmgan", "ahead", "worst", "x")
     assert predictive.parse_spec("hc") is None and predictive.parse_spec("lbgp=runs/demo/lbgp") is None
     with pytest.raises(ValueError, match="unknown mode"):
         predictive.parse_spec("stpotr-sideways:x")
@@ -171,3 +172,20 @@ def test_goal_action_heading_reaches_the_controller():
     assert abs(float(cmd_obs[1])) < 0.05 and float(cmd_turn[1]) > 0.5  # turns left to the given heading
     nxt = world.step(st, GoalAction(action=a, person_pred=jnp.zeros((6, 2)), heading=jnp.asarray(1.0)), cfg)
     np.testing.assert_allclose(np.asarray(nxt.metrics.cmd), np.asarray(cmd_turn), atol=1e-5)
+
+
+def test_robust_goal_takes_the_best_worst_case():
+    """Two futures: the person goes on along +x, or turns to +y. Each sample's own goal is bad for the
+    other; the chosen goal has the best worst-case reward of the candidates, and is not a sample's."""
+    straight = np.asarray(_future())
+    turned = skeleton.rotate_yaw(straight, np.full((20, 1), np.pi / 2), center=straight[0, 0])
+    futs = jnp.asarray(np.stack([straight, straight, turned]))
+    s = predictive.PredictiveSettings(n_samples=3)
+    goal, heading, worst = predictive.robust_goal(futs, 4, s)
+    assert worst.shape == (4,) and float(jnp.max(worst)) == float(worst[jnp.argmax(worst)])
+    own = [predictive.goal_from_future(f, 4, s)[0] for f in futs]
+    best = int(jnp.argmax(worst))
+    np.testing.assert_allclose(np.asarray(goal), np.asarray(jnp.concatenate([jnp.stack(own), predictive.goal_from_future(jnp.mean(futs, 0), 4, s)[0][None]])[best]))
+    assert best == 3  # the mean's goal hedges between the two futures
+    with pytest.raises(ValueError, match="follow-ahead reward"):
+        predictive.PredictiveSettings(mode="beside", choice="worst")

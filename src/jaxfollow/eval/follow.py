@@ -129,7 +129,8 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
     if spec is not None:  # "stpotr[-mode]:folder": a prediction-driven policy (§3.3.1)
         prefix = path.partition(":")[0]
         label = label if sep else prefix
-        tried = [Path(spec[2])] + ([Path(base_dir) / spec[2]] if base_dir is not None and not Path(spec[2]).is_absolute() else [])
+        folder = spec[-1]
+        tried = [Path(folder)] + ([Path(base_dir) / folder] if base_dir is not None and not Path(folder).is_absolute() else [])
         for cand in tried:
             if cand.is_dir():
                 return label, f"{prefix}:{cand}"

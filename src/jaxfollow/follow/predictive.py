@@ -28,9 +28,14 @@ the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policie
    pose is "oriented in the same direction", §3.3.1; the observed heading
    instead measured no difference, docs/experiments.md).
 
-With ``n_samples > 1`` (a diverse predictor) the goal is that of the sample
-mean of the N futures (``aggregate="mean"``) — the uncertainty-aware choice
-among candidates is not here yet (issue 16).
+With ``n_samples > 1`` (a diverse predictor such as DMMGAN) ``choice`` says
+how the N futures make one goal: ``"mean"`` takes the goal of their mean, and
+``"worst"`` (beyond the thesis; issue 16) is uncertainty-aware: the
+candidates are the N per-sample goals and the mean's, each scored by its
+*worst* thesis reward (§3.2.2.2, ``R_d + R_o``) over the N predicted person
+poses on the goal frame, and the best worst case wins; the optimiser's
+obstacle path is then, at each of its times, the sample nearest that goal
+(the planner takes one path).
 
 A scenario without a body (zeros) gives the model a
 meaningless history: give paths a body first (``follow.bodies``).
@@ -49,11 +54,15 @@ from flax import struct
 from jaxfollow import skeleton
 from jaxfollow.data.clip import TARGET_FPS
 from jaxfollow.follow.actions import GoalAction, world_goal_to_action
+from jaxfollow.follow.geometry import person_robot_angle
 from jaxfollow.follow.policies import Policy
+from jaxfollow.follow.reward import angle_reward, distance_reward
 
-__all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_spec", "from_spec", "MODES"]
+__all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_spec", "from_spec", "MODES",
+           "robust_goal"]
 
 MODES = ("ahead", "beside", "variable")
+CHOICES = ("mean", "worst")
 
 
 @struct.dataclass
@@ -89,8 +98,14 @@ class PredictiveSettings:
     pred_dt: float = 0.3
     pred_steps: int = 6
     n_samples: int = 1
+    choice: str = "mean"
 
     def __post_init__(self):
+        if self.choice not in CHOICES:
+            raise ValueError(f"prediction_policy: choice must be one of {CHOICES}, got {self.choice!r}")
+        if self.choice == "worst" and self.mode == "beside":
+            raise ValueError("prediction_policy: choice='worst' scores goals by the follow-ahead reward; "
+                             "use mode 'ahead' or 'variable'")
         if self.mode not in MODES:
             raise ValueError(f"prediction_policy: mode must be one of {MODES}, got {self.mode!r}")
         if not (self.distance > 0 and 0 < self.min_distance <= self.max_distance):
@@ -154,11 +169,17 @@ class _PredAct:
     def __call__(self, params, state: PredictiveState, obs, key):
         frames = jnp.concatenate([state.frames[1:], jnp.asarray(obs.person_joints, jnp.float32)[None]], 0)
         hist = jnp.einsum("pk,kjd->pjd", jnp.asarray(self.geo.past_w), frames)
-        fut = self.predictor.joints_fn(params, hist[None], key, self.s.n_samples)[0]  # (N, F, 17, 3)
-        fut = jnp.mean(fut, axis=0)                                                 # (F, 17, 3)
-        goal, heading = goal_from_future(fut, self.geo.goal_frame, self.s)
-        hip = fut[:, skeleton.ROOT, :2]
-        pred = jnp.einsum("hf,fd->hd", jnp.asarray(self.geo.pred_w), hip)
+        futs = self.predictor.joints_fn(params, hist[None], key, self.s.n_samples)[0]  # (N, F, 17, 3)
+        fut = jnp.mean(futs, axis=0)                                                 # (F, 17, 3)
+        w = jnp.asarray(self.geo.pred_w)
+        if self.s.choice == "worst" and self.s.n_samples > 1:
+            goal, heading, _ = robust_goal(futs, self.geo.goal_frame, self.s)
+            preds = jnp.einsum("hf,nfd->nhd", w, futs[:, :, skeleton.ROOT, :2])        # (N, H, 2)
+            nearest = jnp.argmin(jnp.sum((preds - goal) ** 2, -1), axis=0)            # (H,)
+            pred = jnp.take_along_axis(preds, nearest[None, :, None], axis=0)[0]
+        else:
+            goal, heading = goal_from_future(fut, self.geo.goal_frame, self.s)
+            pred = jnp.einsum("hf,fd->hd", w, fut[:, skeleton.ROOT, :2])
         action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred, heading=heading)
         return action, PredictiveState(frames=frames, future=fut, goal=goal, heading=heading)
 
@@ -186,10 +207,29 @@ def goal_from_future(future: jax.Array, goal_frame: int, s: PredictiveSettings):
     return goal, heading
 
 
+def robust_goal(futures: jax.Array, goal_frame: int, s: PredictiveSettings):
+    """The uncertainty-aware goal (module docstring, ``choice="worst"``) from N futures ``(N, F, 17, 3)``.
+
+    Returns ``(goal (2,) m, heading () rad, worst (C,))``: the chosen goal, the heading of the
+    sample whose goal it is (the mean's for the last candidate) and every candidate's worst reward.
+    """
+    goals, headings = jax.vmap(lambda f: goal_from_future(f, goal_frame, s))(futures)     # (N, 2), (N,)
+    g_mean, h_mean = goal_from_future(jnp.mean(futures, 0), goal_frame, s)
+    cands = jnp.concatenate([goals, g_mean[None]], 0)                                     # (C, 2)
+    cand_h = jnp.concatenate([headings, h_mean[None]], 0)
+    hips = futures[:, goal_frame, skeleton.ROOT, :2]                                      # (N, 2)
+    poses = jnp.concatenate([hips, headings[:, None]], -1)                                # (N, 3)
+    d = jnp.linalg.norm(cands[:, None] - hips[None], axis=-1)                             # (C, N)
+    alpha = jnp.rad2deg(person_robot_angle(jnp.broadcast_to(cands[:, None], d.shape + (2,)), poses[None]))
+    worst = jnp.min(distance_reward(d) + angle_reward(alpha), axis=1)
+    best = jnp.argmax(worst)
+    return cands[best], cand_h[best], worst
+
+
 def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, side: float = 1.0,
                       speed_gain: float = 1.0, min_distance: float = 1.0, max_distance: float = 2.5,
                       goal_horizon: float = 0.5, world_dt: float = 0.2, pred_dt: float = 0.3, pred_steps: int = 6,
-                      n_samples: int = 1, name: str | None = None) -> Policy:
+                      n_samples: int = 1, choice: str = "mean", name: str | None = None) -> Policy:
     """The prediction-driven follow policy (module docstring; thesis §3.3.1).
 
     Args:
@@ -203,7 +243,8 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
         the drawn-path Table 3.5 bodies, docs/experiments.md).
       world_dt: the world's control step, s (``EnvConfig.dt``).
       pred_dt, pred_steps: the optimiser's ``person_pred`` times (``pred_dt`` = the planner's ``ref_dt``).
-      n_samples: futures drawn per step (>1 for a diverse predictor; the goal uses their mean).
+      n_samples: futures drawn per step (>1 for a diverse predictor).
+      choice: how N futures give one goal: ``"mean"`` or ``"worst"`` (the best worst-case reward; module docstring).
       name: table label (default ``"<model>-<mode>"``).
 
     Returns:
@@ -219,7 +260,7 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
     s = PredictiveSettings(mode=mode, distance=float(distance), side=float(side), speed_gain=float(speed_gain),
                            min_distance=float(min_distance), max_distance=float(max_distance),
                            goal_horizon=float(goal_horizon), world_dt=float(world_dt), pred_dt=float(pred_dt),
-                           pred_steps=int(pred_steps), n_samples=int(n_samples))
+                           pred_steps=int(pred_steps), n_samples=int(n_samples), choice=str(choice))
     geo = _geometry(predictor.past_len, predictor.future_len, s)
     model = str(predictor.config.get("model", {}).get("name", "model")) if isinstance(predictor.config, dict) else "model"
     return Policy(act=_PredAct(predictor, s, geo), init_state=_PredInit(geo, predictor.future_len),
@@ -227,28 +268,36 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
 
 
 def parse_spec(text: str):
-    """``(model, mode, folder)`` of a policy name ``"<model>[-<mode>]:<folder>"`` (``None`` if it is not one).
+    """``(model, mode, choice, folder)`` of a policy name ``"<model>[-<mode>][-<choice>]:<folder>"``
+    (``None`` if it is not one).
 
     ``model`` is a motion-model family (``jaxfollow.models.TASKS``: ``stpotr``,
-    ``dmmgan``, ...), ``mode`` one of :data:`MODES` (default ``ahead``):
-    ``"stpotr:runs/demo/stpotr"``, ``"dmmgan-beside:runs/demo/dmmgan"``.
+    ``dmmgan``, ...), ``mode`` one of :data:`MODES` (default ``ahead``), ``choice``
+    one of :data:`CHOICES` (default ``mean``): ``"stpotr:runs/demo/stpotr"``,
+    ``"dmmgan-beside:runs/demo/dmmgan"``, ``"dmmgan-worst:runs/demo/dmmgan"``.
     """
     head, sep, folder = str(text).partition(":")
     if not sep or not folder:
         return None
-    model, _, mode = head.partition("-")
+    model, *words = head.split("-")
     from jaxfollow.models import TASKS
 
     if model not in TASKS:
         return None
-    mode = mode or "ahead"
-    if mode not in MODES:
-        raise ValueError(f"policy {text!r}: unknown mode {mode!r}; use one of {MODES}")
-    return model, mode, folder
+    mode, choice = "ahead", "mean"
+    for w in words:
+        if w in MODES:
+            mode = w
+        elif w in CHOICES:
+            choice = w
+        else:
+            raise ValueError(f"policy {text!r}: unknown mode {w!r}; use one of {MODES} and/or {CHOICES}")
+    return model, mode, choice, folder
 
 
 def from_spec(text: str, **kwargs) -> Policy:
-    """The :func:`prediction_policy` a ``"<model>[-<mode>]:<folder>"`` name (:func:`parse_spec`) stands for.
+    """The :func:`prediction_policy` a ``"<model>[-<mode>][-<choice>]:<folder>"`` name (:func:`parse_spec`)
+    stands for; a diverse model draws ``min(its N, 10)`` futures.
 
     Raises:
       ValueError: not such a name, or the folder's model is another family than the name says.
@@ -256,7 +305,7 @@ def from_spec(text: str, **kwargs) -> Policy:
     spec = parse_spec(text)
     if spec is None:
         raise ValueError(f"policy {text!r}: expected '<model>[-<mode>]:<checkpoint folder>', e.g. 'stpotr:runs/demo/stpotr'")
-    model, mode, folder = spec
+    model, mode, choice, folder = spec
     from jaxfollow.predictor import load_predictor
 
     pr = load_predictor(folder)
@@ -264,4 +313,5 @@ def from_spec(text: str, **kwargs) -> Policy:
     if family != model and not (model in ("dmmgan", "mmgan", "hiponly") and family in ("dmmgan", "mmgan", "hiponly")):
         raise ValueError(f"policy {text!r}: {folder} holds a {family!r} model, not {model!r}")
     n = 1 if pr.max_samples == 1 else int(kwargs.pop("n_samples", min(pr.max_samples or 10, 10)))
-    return prediction_policy(pr, mode=mode, n_samples=n, name=kwargs.pop("name", f"{model}-{mode}"), **kwargs)
+    label = "-".join([model, mode] + ([choice] if choice != "mean" else []))
+    return prediction_policy(pr, mode=mode, n_samples=n, choice=choice, name=kwargs.pop("name", label), **kwargs)
