@@ -19,7 +19,9 @@ one to each kind of scenario:
   that the gait's own sway stays.
 * :func:`table3_5` — the §3.3 comparison (Table 3.5): straight, S-shaped and
   U-shaped walks, each with the robot starting left, right, in front of and
-  behind the person, the person a full-body clip.
+  behind the person, the person a full-body clip (generated, a drawn path
+  walked by the generated body, or real motion capture:
+  :mod:`jaxfollow.follow.mocap_scenes`).
 * :func:`sit_stand_scenarios` — the person sits down or stands up in place
   (Fig. 3.12), robot in front.
 
@@ -247,19 +249,25 @@ def heading_turns(heading: np.ndarray, threshold_deg: float = 15.0) -> np.ndarra
     return np.asarray(turns, np.float64)
 
 
-def walk_heading(sc: Scenario, smooth_s: float = 0.5, dt: float = DT, stop_speed: float = 0.2) -> np.ndarray:
-    """Heading ``(length + 1,)`` rad, unwrapped, of the person's path, from its positions smoothed over ``smooth_s`` s.
-
-    Uses only ``person[:, :2]`` (not the table's heading column), so a body's
-    sway is smoothed out; where the smoothed speed is under ``stop_speed``
-    m/s the last heading is held (the first moving one before).  For
-    measuring a walk's shape (S, U), not for control.
-    """
+def walk_velocity(sc: Scenario, smooth_s: float = 0.5, dt: float = DT) -> np.ndarray:
+    """Velocity ``(length + 1, 2)`` m/s of the person's path (``person[:, :2]``) smoothed over ``smooth_s`` s."""
     n = int(sc.length)
     xy = np.asarray(sc.person, np.float64)[: n + 1, :2]
     if smooth_s > 0:
         xy = gaussian_filter1d(xy, smooth_s / dt, axis=0, mode="nearest")
-    v = np.gradient(xy, dt, axis=0)
+    return np.gradient(xy, dt, axis=0)
+
+
+def walk_heading(sc: Scenario, smooth_s: float = 0.5, dt: float = DT, stop_speed: float = 0.2) -> np.ndarray:
+    """Heading ``(length + 1,)`` rad, unwrapped, of the person's path, from its positions smoothed over ``smooth_s`` s.
+
+    Uses only ``person[:, :2]`` (:func:`walk_velocity`, not the table's
+    heading column), so a body's sway is smoothed out; where the smoothed
+    speed is under ``stop_speed`` m/s the last heading is held (the first
+    moving one before).  For measuring a walk's shape (S, U), not for control.
+    """
+    n = int(sc.length)
+    v = walk_velocity(sc, smooth_s, dt)
     raw = np.unwrap(np.arctan2(v[:, 1], v[:, 0]))
     moving = np.hypot(v[:, 0], v[:, 1]) >= stop_speed
     if not moving.any():
@@ -267,6 +275,21 @@ def walk_heading(sc: Scenario, smooth_s: float = 0.5, dt: float = DT, stop_speed
     idx = np.maximum.accumulate(np.where(moving, np.arange(n + 1), -1))
     idx[idx < 0] = int(np.argmax(moving))
     return np.unwrap(raw[idx])
+
+
+def longest_stop(sc: Scenario, smooth_s: float = 0.5, dt: float = DT, stop_speed: float = 0.2) -> float:
+    """Longest time (s) the person stands (smoothed speed under ``stop_speed`` m/s) between walking, ends excluded.
+
+    The stretches before the first and after the last moving step (a real
+    clip starts and ends standing) do not count; 0.0 for a walk without stops.
+    """
+    v = walk_velocity(sc, smooth_s, dt)
+    moving = np.hypot(v[:, 0], v[:, 1]) >= stop_speed
+    if not moving.any():
+        return float("inf")
+    idx = np.flatnonzero(moving)
+    gaps = np.diff(idx) - 1
+    return float(gaps.max() * dt) if gaps.size else 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -288,6 +311,20 @@ class Table35Config:
         ``"right"`` or ``"any"``.
       candidates: how many draws of the seed to try per kind.
       threshold_deg: the wiggle :func:`heading_turns` ignores.
+      s_max_turn_deg: S: no turn larger than this, degrees (None: no limit);
+        two opposite turns of 400° are loops walked back and forth, not an S.
+      u_max_back_deg: U: no turn against the U's direction larger than this,
+        degrees (None: no limit), so the U is one turn, not a net of several.
+      body_facing: also judge the body's facing (hips and shoulders,
+        :func:`jaxfollow.skeleton.facing_yaw`, smoothed 0.5 s) by the same
+        rules.  Needed for real people: one who turns on the spot leaves the
+        path heading held (:func:`walk_heading`) while the body turns.
+        The facing must turn the same way as the path (U: the net's sign;
+        S: the first turn of the opposite pair).
+      max_stop_s: the person may stand at most this long between walking, s
+        (:func:`longest_stop`; None: no limit): a real walker who stops and
+        turns on the spot makes a turn-around, not a walked U or S.
+        The synthetic defaults (None, None, False, None) keep the generator's draws.
     """
 
     speed: tuple = (0.5, 1.0)
@@ -297,6 +334,10 @@ class Table35Config:
     u_direction: str = "left"
     candidates: int = 64
     threshold_deg: float = 15.0
+    s_max_turn_deg: float | None = None
+    u_max_back_deg: float | None = None
+    body_facing: bool = False
+    max_stop_s: float | None = None
 
 
 #: Table 3.5's robot starts: (distance m, person-robot angle deg), §3.2.1 frame (x forward, y left).
@@ -306,27 +347,73 @@ TABLE3_5_STARTS = {"left": (1.5, 90.0), "right": (1.5, -90.0), "front": (1.5, 0.
 TABLE3_5_WALKS = {"straight": "straight", "s": "s_curve", "u": "u_turn"}
 
 
+def _shape(heading: np.ndarray, walk: str, cfg: Table35Config) -> tuple[bool, int]:
+    """(:func:`heading_shape_ok`, the shape's turning sign: U its net, S the first turn of its pair, straight 0)."""
+    if walk not in TABLE3_5_WALKS:
+        raise ValueError(f"unknown walk {walk!r}; known: {sorted(TABLE3_5_WALKS)}")
+    h = np.asarray(heading, np.float64)
+    if walk == "straight":
+        return bool(np.degrees(np.abs(h - h[0])).max() <= cfg.straight_max_deg), 0
+    turns = heading_turns(h, cfg.threshold_deg)
+    if walk == "s":
+        big = np.abs(turns) >= cfg.s_min_turn_deg
+        pair = np.flatnonzero(big[1:] & big[:-1])
+        if cfg.s_max_turn_deg is not None and np.any(np.abs(turns) > cfg.s_max_turn_deg):
+            return False, 0
+        return bool(pair.size), int(np.sign(turns[pair[0]])) if pair.size else 0
+    net = float(np.degrees(h[-1] - h[0]))
+    if cfg.u_direction not in ("left", "right", "any"):
+        raise ValueError(f"u_direction must be 'left', 'right' or 'any', got {cfg.u_direction!r}")
+    if (cfg.u_direction == "left" and net < 0) or (cfg.u_direction == "right" and net > 0):
+        return False, 0
+    if cfg.u_max_back_deg is not None and np.any(turns * np.sign(net) < -cfg.u_max_back_deg):
+        return False, 0
+    return bool(cfg.u_net_deg[0] <= abs(net) <= cfg.u_net_deg[1]), int(np.sign(net))
+
+
+def heading_shape_ok(heading: np.ndarray, walk: str, cfg: Table35Config = Table35Config()) -> bool:
+    """Whether a heading profile ``(T,)`` rad (unwrapped) is a clear ``walk`` by :class:`Table35Config` (no speed check).
+
+    straight: within ``straight_max_deg`` of its start; S: two consecutive
+    opposite :func:`heading_turns` of at least ``s_min_turn_deg`` (none over
+    ``s_max_turn_deg``); U: net change within ``u_net_deg`` in the
+    ``u_direction``, no turn back over ``u_max_back_deg``.
+    """
+    return _shape(heading, walk, cfg)[0]
+
+
+def walk_facing(sc: Scenario, smooth_s: float = 0.5, dt: float = DT) -> np.ndarray:
+    """The body's facing ``(length + 1,)`` rad, unwrapped, smoothed over ``smooth_s`` s (hips and shoulders).
+
+    Raises ValueError for a bodiless scenario.
+    """
+    if not sc.has_body:
+        raise ValueError(f"walk_facing: scenario {sc.name!r} has no body")
+    return _unwrap_facing(np.asarray(sc.joints)[: int(sc.length) + 1], 1.0 / dt, smooth_s)
+
+
 def walk_shape_ok(sc: Scenario, walk: str, cfg: Table35Config = Table35Config(), dt: float = DT) -> bool:
-    """Whether the scenario's path is a clear ``walk`` (``"straight"``, ``"s"`` or ``"u"``) by :class:`Table35Config`."""
+    """Whether the scenario's path is a clear ``walk`` (``"straight"``, ``"s"`` or ``"u"``) by :class:`Table35Config`.
+
+    Mean speed (table column ``v`` over ``length`` steps) within ``cfg.speed``,
+    no stop over ``cfg.max_stop_s`` (:func:`longest_stop`), the path heading
+    (:func:`walk_heading`) passing :func:`heading_shape_ok` and, with
+    ``cfg.body_facing``, the body's facing (:func:`walk_facing`) too, turning
+    the same way.
+    """
     if walk not in TABLE3_5_WALKS:
         raise ValueError(f"unknown walk {walk!r}; known: {sorted(TABLE3_5_WALKS)}")
     n = int(sc.length)
     speed = float(np.mean(np.asarray(sc.person)[:n, 3]))
     if not cfg.speed[0] <= speed <= cfg.speed[1]:
         return False
-    h = walk_heading(sc, dt=dt)
-    if walk == "straight":
-        return bool(np.degrees(np.abs(h - h[0])).max() <= cfg.straight_max_deg)
-    turns = heading_turns(h, cfg.threshold_deg)
-    if walk == "s":
-        big = np.abs(turns) >= cfg.s_min_turn_deg
-        return bool(np.any(big[1:] & big[:-1]))
-    net = float(np.degrees(h[-1] - h[0]))
-    if cfg.u_direction not in ("left", "right", "any"):
-        raise ValueError(f"u_direction must be 'left', 'right' or 'any', got {cfg.u_direction!r}")
-    if (cfg.u_direction == "left" and net < 0) or (cfg.u_direction == "right" and net > 0):
+    if cfg.max_stop_s is not None and longest_stop(sc, dt=dt) > cfg.max_stop_s:
         return False
-    return bool(cfg.u_net_deg[0] <= abs(net) <= cfg.u_net_deg[1])
+    ok, sign = _shape(walk_heading(sc, dt=dt), walk, cfg)
+    if not ok or not cfg.body_facing:
+        return ok
+    ok_f, sign_f = _shape(walk_facing(sc, dt=dt), walk, cfg)
+    return ok_f and sign_f == sign
 
 
 # ----------------------------------------------------------------------------- suites
@@ -385,7 +472,7 @@ def table3_5_clips(dt: float = DT, steps: int = 80, seed: int = 0, cfg: Table35C
     return out
 
 
-def table3_5(dt: float = DT, steps: int = 80, source: str = "synthetic", seed: int = 0, cfg: Table35Config = Table35Config()) -> dict[str, Scenario]:
+def table3_5(dt: float = DT, steps: int = 80, source: str = "synthetic", seed: int = 0, cfg=None) -> dict[str, Scenario]:
     """The §3.3 comparison suite (Table 3.5): straight, S-shaped and U-shaped walks, four robot starts each.
 
     Names ``{walk}_{start}``: walk ``straight``, ``s``, ``u``; start
@@ -402,13 +489,28 @@ def table3_5(dt: float = DT, steps: int = 80, source: str = "synthetic", seed: i
         through :func:`~jaxfollow.follow.scenarios.from_clip`; ``"drawn"``:
         the drawn paths of §3.2.4 (:func:`~jaxfollow.follow.scenarios.table3_2_4`:
         7 m straight, a 7 m sine S, a 1 m radius left U-turn, 0.6 m/s) walked
-        by the procedural body (:func:`with_body`).
-      seed: the generator's seed (body, gait and, for ``"synthetic"``, the draws).
-      cfg: the shape checks of ``"synthetic"``.
+        by the procedural body (:func:`with_body`); ``"mocap"``: windows of
+        the real CMU clips played back with their real pose
+        (:func:`jaxfollow.follow.mocap_scenes.mocap_table3_5`: the windows,
+        their subjects and shapes are in its docstring; episodes there are
+        shorter than ``steps``, their ``length`` set, tables padded to ``steps``).
+      seed: the generator's seed (body, gait and, for ``"synthetic"``, the
+        draws); ``"mocap"`` has no randomness and ignores it.
+      cfg: the shape checks: a :class:`Table35Config` for ``"synthetic"``
+        (None: the defaults; unused by ``"drawn"``), a
+        :class:`~jaxfollow.follow.mocap_scenes.MocapTable35Config` for
+        ``"mocap"`` (None: its defaults).
     Raises:
       ValueError: unknown source or bad arguments.
     """
     _check_suite_args("table3_5", dt, steps, seed)
+    if source == "mocap":
+        from jaxfollow.follow import mocap_scenes  # imports this module
+
+        return mocap_scenes.mocap_table3_5(dt=dt, steps=steps, cfg=cfg)
+    cfg = Table35Config() if cfg is None else cfg
+    if not isinstance(cfg, Table35Config):
+        raise ValueError(f"table3_5: source {source!r} takes a Table35Config, got {type(cfg).__name__}")
     if source == "synthetic":
         people = {w: scn.from_clip(c, dt=dt, max_steps=steps) for w, (c, _) in table3_5_clips(dt, steps, seed, cfg).items()}
     elif source == "drawn":
@@ -416,7 +518,12 @@ def table3_5(dt: float = DT, steps: int = 80, source: str = "synthetic", seed: i
         keys = {"straight": "straight_ahead", "s": "s_shape_ahead", "u": "u_turn_ahead"}
         people = {w: with_body(drawn[k], seed, dt=dt) for w, k in keys.items()}
     else:
-        raise ValueError(f"table3_5: unknown source {source!r}; known: 'synthetic', 'drawn'")
+        raise ValueError(f"table3_5: unknown source {source!r}; known: 'synthetic', 'drawn', 'mocap'")
+    return with_starts(people)
+
+
+def with_starts(people: Mapping[str, Scenario]) -> dict[str, Scenario]:
+    """``{walk: person}`` -> ``{f"{walk}_{start}": scenario}``, the four robot starts of :data:`TABLE3_5_STARTS` each."""
     out = {}
     for walk, person in people.items():
         for start, (dist, alpha) in TABLE3_5_STARTS.items():
