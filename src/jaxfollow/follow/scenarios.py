@@ -448,18 +448,25 @@ def _table3_5(**kw) -> dict[str, Scenario]:
     return bodies.table3_5(**kw)
 
 
+def _table3_5_mocap(**kw) -> dict[str, Scenario]:
+    from jaxfollow.follow import bodies
+
+    return bodies.table3_5(source="mocap", **kw)
+
+
 def _sit_stand(**kw) -> dict[str, Scenario]:
     from jaxfollow.follow import bodies
 
     return bodies.sit_stand_scenarios(**kw)
 
 
-SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4, "table3_5": _table3_5, "sit_stand": _sit_stand}
+SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4, "table3_5": _table3_5, "table3_5_mocap": _table3_5_mocap,
+          "sit_stand": _sit_stand}
 
 
 def get_suite(name: str, **kw) -> dict[str, Scenario]:
-    """A suite by name: ``"table3_1"``, ``"table3_2_4"`` (bodiless paths), ``"table3_5"``, ``"sit_stand"``
-    (full-body clips, :mod:`jaxfollow.follow.bodies`)."""
+    """A suite by name: ``"table3_1"``, ``"table3_2_4"`` (bodiless paths), ``"table3_5"`` (procedural
+    clips), ``"table3_5_mocap"`` (real CMU walks), ``"sit_stand"`` (full-body clips, :mod:`jaxfollow.follow.bodies`)."""
     if name not in SUITES:
         raise ValueError(f"unknown suite {name!r}; known: {sorted(SUITES)}")
     return SUITES[name](**kw)
