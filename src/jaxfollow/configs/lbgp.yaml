@@ -6,7 +6,7 @@ env:                    # follow.world.EnvConfig fields (action follows the vari
   episode_steps: 80
 num_envs: 64            # parallel episodes (the code: 1 exploiting + 3 exploring actors)
 unroll: 8               # steps of every episode per iteration
-iterations: 1500        # about 13 min on the 2-core CPU at load 6-11; 930 took 27 min at load 9-12 (--max-minutes caps it)
+iterations: 1500        # 10.6 min on a quiet 2-core CPU (13.9 min at load ~2; 930 took 27 min at load 9-12); --max-minutes caps it
 chunk: 10               # iterations per jitted call; a checkpoint after each
 updates_per_iter: 16
 batch_size: 256         # code: 1024
@@ -36,7 +36,7 @@ curriculum:
     - [0, 0, 1, 0, 0]
     - [0.1667, 0.1667, 0.1667, 0.5, 0]
   real_level: true      # a last level with recorded ETH/UCY tracks (real_weight of it); false: the thesis's levels
-  real_weight: 0.5     # 930 iterations: real paths 27.7 vs HC 27.4 (0.25 at 1430: 26.4); tentative
+  real_weight: 0.5      # real paths vs HC 27.4: 26.2 at 1500 it (27.7 at 930); 0.25: 26.4; 1.0: 23.4 (docs/experiments.md)
 real_paths: []          # ETH/UCY files/folders for the real source (empty: jaxfollow/assets/paths)
 eval_paths_per_file: 2  # the tracks follow.evaluate uses for real paths are not trained on
 apg:
