@@ -16,7 +16,7 @@ demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded da
 	$(VENV)/bin/python -m jaxfollow.demo $(ARGS)
 
 test: $(STAMP)   ## the test suite (what CI runs)
-	$(VENV)/bin/python -m pytest -q -n 2 $(ARGS)
+	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile $(ARGS)
 
 bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
 	$(VENV)/bin/pip install --quiet -e '.[dev,bench]'
