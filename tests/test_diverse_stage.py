@@ -51,7 +51,6 @@ def staged(tmp_path_factory):
     return ctx, first
 
 
-@pytest.mark.slow  # trains four small diverse models (~2 CPU-minutes): out of CI
 def test_stage_trains_within_budget_and_resumes(staged):
     ctx, first = staged
     assert list(first["runs"]) == ["dmmgan"] and first["skipped"] == ["hiponly"]
@@ -62,7 +61,6 @@ def test_stage_trains_within_budget_and_resumes(staged):
     assert again["runs"]["dmmgan"]["resumed_from"] == 2 and again["runs"]["dmmgan"]["step"] == 2
 
 
-@pytest.mark.slow  # trains four small diverse models (~2 CPU-minutes): out of CI
 def test_eval_stage_tables_figures_and_report(staged):
     ctx, _ = staged
     res = ds.stage_diverse_eval(ctx)
@@ -87,7 +85,6 @@ def test_eval_without_a_trained_model_is_a_clear_error(tmp_path):
         ds.stage_diverse_eval(_ctx(tmp_path))
 
 
-@pytest.mark.slow  # trains four small diverse models (~2 CPU-minutes): out of CI
 def test_evaluate_motion_script_writes_the_diverse_tables(staged, tmp_path, capsys):
     import importlib.util
 

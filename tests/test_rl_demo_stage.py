@@ -12,7 +12,6 @@ from jaxfollow.rl import demo_stage
 TINY = {"config": "lbgp_tiny.yaml", "set": ["chunk=4"], "iterations": 4, "max_minutes": 5.0}
 
 
-@pytest.mark.slow  # trains lbgp_tiny through the stage (~1.5 CPU-minutes, mostly compiling): out of CI
 def test_stage_trains_exports_reports_and_reuses_a_finished_run(tmp_path):
     from jaxfollow.follow import load_policy
 

@@ -42,7 +42,6 @@ def test_train_vmaps_over_seeds(tiny, two_seeds):
     np.testing.assert_array_equal(m["level"][0][1:], np.minimum((ep[:-1, None] >= sched).sum(1), 3))
 
 
-@pytest.mark.slow  # ~75 s CPU of compiles (two chunked runs); run with -m slow
 def test_resume_gives_the_run_of_an_uninterrupted_one(tiny, tmp_path, monkeypatch):
     from jaxfollow.follow import load_policy
     from jaxfollow.rl.run import curve_from_csv, train_run
@@ -122,7 +121,6 @@ def test_config_errors():
     assert TrainConfig(curriculum={"real_level": True}).levels[-1][-1] == pytest.approx(0.25)
 
 
-@pytest.mark.slow  # ~50 s CPU compiling the gradient through world and optimiser; run with -m slow
 def test_apg_differentiates_the_return_through_the_world(tiny):
     t = make_train(tiny.replace(variant="apg", iterations=3))
     rs, m = jax.jit(t.train)(jax.random.PRNGKey(0))
