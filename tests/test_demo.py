@@ -14,7 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_stages_in_run_order_and_listed(capsys):
-    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "dmmgan", "diverse_eval", "lbgp", "follow", "report"]
+    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "dmmgan", "diverse_eval", "lbgp", "follow", "predictive",
+                                 "report"]
     assert demo.main(["--list"]) == 0
     listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
     assert listed == list(demo.STAGES)
@@ -108,6 +109,32 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     (tmp_path / "lbgp").mkdir()
     demo.stage_follow(ctx)
     assert calls["follow"][0] == ["hc", "heuristic", "lbgp"]
+
+
+def test_predictive_stage_gives_bodies_and_waits_for_the_trained_models(tmp_path, monkeypatch):
+    from jaxfollow.eval import follow
+
+    ctx = demo.Context(out=tmp_path, config=demo.load_demo_config())
+    calls = {}
+
+    def run(policies, suites, n_episodes, out_dir, base_dir):
+        calls["run"] = (policies, out_dir)
+        return follow.FollowRun(results={p: {} for p in policies}, markdown="", seconds={}, figures=[])
+
+    def suites_with_paths(suites, paths, paths_per_file, bodies=False):
+        calls["suites"] = (suites, bodies)
+        return {s: s for s in suites}
+
+    monkeypatch.setattr(follow, "run", run)
+    monkeypatch.setattr(follow, "suites_with_paths", suites_with_paths)
+    demo.stage_predictive(ctx)
+    assert calls["suites"] == (["table3_5", "sit_stand"], True)  # every person gets a body
+    assert calls["run"] == (["hc"], tmp_path / "predictive")     # no lbgp/ or stpotr/ trained yet
+    (tmp_path / "stpotr").mkdir()
+    (tmp_path / "lbgp").mkdir()
+    demo.stage_predictive(ctx)
+    assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr"]
+    assert ctx.load_json("predictive.json") == {"hc": {}, "lbgp": {}, "stpotr:stpotr": {}}
 
 
 def _fake_results(out: Path) -> None:

@@ -222,22 +222,41 @@ def stage_motion_eval(ctx: Context) -> dict:
     return result
 
 
-def stage_follow(ctx: Context) -> dict:
-    """HC and the heuristic on the Table 3.1 and §3.2.4 suites and on real ETH/UCY paths -> ``follow/``."""
+def _policy_folder(policy) -> str:
+    """The folder a configured policy name needs below the output folder (``lbgp``, ``x=lbgp``, ``stpotr:stpotr``)."""
+    name = str(policy).split("=")[-1]
+    return name.split(":", 1)[1] if ":" in name else name
+
+
+def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict:
+    """The configured policies on the configured suites and the carried ETH/UCY paths -> ``<out>/<section>/``."""
     import importlib.resources
 
     from jaxfollow.eval import follow
 
-    cfg = ctx.config["follow"]
+    cfg = ctx.config[section]
+    extra = {"bodies": True} if bodies else {}
     with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as paths:
-        suites = follow.suites_with_paths(list(cfg["suites"]), [paths], paths_per_file=int(cfg["paths_per_file"]))
-    policies = [p for p in cfg["policies"] if p in follow.BUILTIN or (ctx.out / str(p).split("=")[-1]).is_dir()]
+        suites = follow.suites_with_paths(list(cfg["suites"]), [paths], paths_per_file=int(cfg["paths_per_file"]),
+                                          **extra)
+    policies = [p for p in cfg["policies"] if p in follow.BUILTIN or (ctx.out / _policy_folder(p)).is_dir()]
     missing = [p for p in cfg["policies"] if p not in policies]
     if missing:
-        _log(f"follow: no trained {missing} under {ctx.out} (run their stages first); evaluating {policies}")
-    run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / "follow", base_dir=ctx.out)
-    ctx.save_json("follow.json", run.results)
+        _log(f"{section}: no trained {missing} under {ctx.out} (run their stages first); evaluating {policies}")
+    run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / section, base_dir=ctx.out)
+    ctx.save_json(f"{section}.json", run.results)
     return run.results
+
+
+def stage_follow(ctx: Context) -> dict:
+    """HC and the heuristic on the Table 3.1 and §3.2.4 suites and on real ETH/UCY paths -> ``follow/``."""
+    return _evaluate_policies(ctx, "follow")
+
+
+def stage_predictive(ctx: Context) -> dict:
+    """Prediction-driven following (§3.3.1, ``stpotr:stpotr``) against HC and LBGP on people with a body
+    (Table 3.5, sit-to-stand, the ETH/UCY paths walked by the procedural body) -> ``predictive/``."""
+    return _evaluate_policies(ctx, "predictive", bodies=True)
 
 
 def stage_dmmgan(ctx: Context) -> dict:
@@ -297,10 +316,11 @@ def stage_report(ctx: Context) -> dict:
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
     if ctx.load_json("lbgp.json"):
         lines += _section("jaxfollow.rl.demo_stage", ctx)
-    follow_md = ctx.out / "follow" / "results.md"
-    if ctx.load_json("follow.json") and follow_md.exists():
-        text = demote_headings(follow_md.read_text()).replace("](", "](follow/")
-        lines += [f"## Following ahead: {', '.join(ctx.load_json('follow.json'))}", "", text, ""]
+    for section, title in (("follow", "Following ahead"), ("predictive", "Prediction-driven following (§3.3)")):
+        md = ctx.out / section / "results.md"
+        if ctx.load_json(f"{section}.json") and md.exists():
+            text = demote_headings(md.read_text()).replace("](", f"]({section}/")
+            lines += [f"## {title}: {', '.join(ctx.load_json(f'{section}.json'))}", "", text, ""]
     stages_done = [p.stem for p in sorted((ctx.out / "results").glob("*.json"))]
     lines += ["---", f"Stages with results: {', '.join(stages_done)}."]
     ctx.path("report.md").write_text("\n".join(lines) + "\n")
@@ -317,6 +337,8 @@ STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "diverse_eval": (stage_diverse_eval, "Tables 2.1/2.2: diverse predictors vs STPOTR and baselines -> diverse_eval/"),
     "lbgp": (stage_lbgp, "train a small LBGP (D4PG goal policy) -> lbgp/"),
     "follow": (stage_follow, "HC, heuristic and the trained LBGP on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
+    "predictive": (stage_predictive, "STPOTR-driven following vs HC and LBGP on Table 3.5, sit-stand, ETH/UCY paths "
+                   "with bodies -> predictive/"),
     "report": (stage_report, "everything above -> report.md"),
 }
 

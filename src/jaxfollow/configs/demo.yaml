@@ -17,6 +17,11 @@ follow:
   suites: [table3_1, table3_2_4]
   paths_per_file: 2                  # longest tracks of each carried ETH/UCY file
   n_episodes: 4
+predictive:                          # §3.3.1 prediction-driven following (jaxfollow.follow.predictive), people with a body
+  policies: [hc, lbgp, "stpotr:stpotr"]   # stpotr:stpotr = the stpotr stage's model driving the goal
+  suites: [table3_5, sit_stand]      # + the carried ETH/UCY paths, walked by the procedural body
+  paths_per_file: 2
+  n_episodes: 4
 dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (jaxfollow.eval.diverse_stage; defaults: its DEFAULTS)
   variants: [dmmgan, dlow, mmgan, hiponly]   # trained in this order into <out>/<variant>
   steps: 250
