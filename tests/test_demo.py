@@ -94,8 +94,9 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
         calls["follow"] = (policies, suites, n_episodes, out_dir, base_dir)
         return follow.FollowRun(results={"hc": {"table3_1": {"s": {"reward": 1.0}}}}, markdown="", seconds={}, figures=[])
 
-    def suites_with_paths(suites, paths, paths_per_file):
+    def suites_with_paths(suites, paths, paths_per_file, bodies=False):
         calls["suites"] = (suites, [Path(p).name for p in paths], paths_per_file)
+        assert not bodies  # the follow stage's suites are the bodiless ones
         return {s: s for s in suites}
 
     monkeypatch.setattr(follow, "run", run)

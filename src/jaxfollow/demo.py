@@ -235,10 +235,9 @@ def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict
     from jaxfollow.eval import follow
 
     cfg = ctx.config[section]
-    extra = {"bodies": True} if bodies else {}
     with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as paths:
         suites = follow.suites_with_paths(list(cfg["suites"]), [paths], paths_per_file=int(cfg["paths_per_file"]),
-                                          **extra)
+                                          bodies=bodies)
     policies = [p for p in cfg["policies"] if p in follow.BUILTIN or (ctx.out / _policy_folder(p)).is_dir()]
     missing = [p for p in cfg["policies"] if p not in policies]
     if missing:

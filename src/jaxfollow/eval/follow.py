@@ -125,25 +125,22 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
         label, path = Path(text).name, text
     from jaxfollow.follow.predictive import parse_spec
 
-    spec = parse_spec(path)
-    if spec is not None:  # "stpotr[-mode]:folder": a prediction-driven policy (§3.3.1)
-        prefix = path.partition(":")[0]
-        label = label if sep else prefix
-        folder = spec[-1]
-        tried = [Path(folder)] + ([Path(base_dir) / folder] if base_dir is not None and not Path(folder).is_absolute() else [])
-        for cand in tried:
-            if cand.is_dir():
-                return label, f"{prefix}:{cand}"
-        raise ValueError(f"policy {text!r}: no checkpoint folder at {', '.join(str(t) for t in tried)} "
-                         f"(train one with scripts/train_stpotr.py or scripts/train_dmmgan.py)")
-    tried = [Path(path)]
-    if base_dir is not None and not Path(path).is_absolute():
-        tried.append(Path(base_dir) / path)
+    spec = parse_spec(path)  # "stpotr[-mode]:folder": a prediction-driven policy (§3.3.1)
+    prefix, folder = (path.partition(":")[0], spec[-1]) if spec is not None else (None, path)
+    if spec is not None and not sep:
+        label = prefix
+    tried = [Path(folder)]
+    if base_dir is not None and not Path(folder).is_absolute():
+        tried.append(Path(base_dir) / folder)
     for cand in tried:
         if cand.is_dir():
-            return label, str(cand)
+            return label, (str(cand) if spec is None else f"{prefix}:{cand}")
+    where = ", ".join(str(t) for t in tried)
+    if spec is not None:
+        raise ValueError(f"policy {text!r}: no checkpoint folder at {where} "
+                         f"(train one with scripts/train_stpotr.py or scripts/train_dmmgan.py)")
     raise ValueError(f"policy {text!r}: not one of {BUILTIN} and no learned-policy folder at "
-                     f"{', '.join(str(t) for t in tried)} (train one with scripts/train_lbgp.py --out FOLDER)")
+                     f"{where} (train one with scripts/train_lbgp.py --out FOLDER)")
 
 
 def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0, env_config: dict | None = None,

@@ -309,8 +309,10 @@ def from_spec(text: str, **kwargs) -> Policy:
     from jaxfollow.predictor import load_predictor
 
     pr = load_predictor(folder)
+    from jaxfollow.models import TASKS
+
     family = str(pr.config.get("model", {}).get("name", model))
-    if family != model and not (model in ("dmmgan", "mmgan", "hiponly") and family in ("dmmgan", "mmgan", "hiponly")):
+    if TASKS.get(family) is not TASKS[model]:  # one Task family (dmmgan / mmgan / hiponly share one)
         raise ValueError(f"policy {text!r}: {folder} holds a {family!r} model, not {model!r}")
     n = 1 if pr.max_samples == 1 else int(kwargs.pop("n_samples", min(pr.max_samples or 10, 10)))
     label = "-".join([model, mode] + ([choice] if choice != "mean" else []))

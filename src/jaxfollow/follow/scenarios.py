@@ -442,26 +442,19 @@ def table3_2_4(dt: float = DT, steps: int = 80, speed: float = 0.6) -> dict[str,
     return out
 
 
-def _table3_5(**kw) -> dict[str, Scenario]:
-    from jaxfollow.follow import bodies  # imports this module
+def _bodied_suite(function: str, **fixed):
+    """A suite of :mod:`jaxfollow.follow.bodies` (imported when called: it imports this module)."""
 
-    return bodies.table3_5(**kw)
+    def suite(**kw) -> dict[str, Scenario]:
+        from jaxfollow.follow import bodies
 
+        return getattr(bodies, function)(**fixed, **kw)
 
-def _table3_5_mocap(**kw) -> dict[str, Scenario]:
-    from jaxfollow.follow import bodies
-
-    return bodies.table3_5(source="mocap", **kw)
-
-
-def _sit_stand(**kw) -> dict[str, Scenario]:
-    from jaxfollow.follow import bodies
-
-    return bodies.sit_stand_scenarios(**kw)
+    return suite
 
 
-SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4, "table3_5": _table3_5, "table3_5_mocap": _table3_5_mocap,
-          "sit_stand": _sit_stand}
+SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4, "table3_5": _bodied_suite("table3_5"),
+          "table3_5_mocap": _bodied_suite("table3_5", source="mocap"), "sit_stand": _bodied_suite("sit_stand_scenarios")}
 
 
 def get_suite(name: str, **kw) -> dict[str, Scenario]:
