@@ -68,6 +68,20 @@ def test_from_path_heading_holds_when_stopped():
     assert np.asarray(sc.person[-5:, 3]).max() < 0.2
 
 
+def test_from_path_heading_ignores_tracker_jitter_while_standing():
+    # a standing person whose tracked position jitters 4 cm (speeds up to ~0.3 m/s, above stop_speed) after a walk east
+    fps = 2.5
+    walk = np.stack([np.arange(0, 4, 0.4), np.zeros(10)], -1)  # 1 m/s for 4 s
+    rng = np.random.default_rng(1)
+    stand = walk[-1] + rng.normal(0, 0.04, (50, 2))  # 20 s standing
+    xy = np.concatenate([walk, stand])
+    held = np.asarray(scenarios.from_path(xy, fps=fps).person[:, 2])
+    speed_only = np.asarray(scenarios.from_path(xy, fps=fps, hold_radius=0.0).person[:, 2])
+    turn = lambda h: np.abs(np.diff(np.unwrap(h))).sum()
+    assert turn(speed_only) > 3.0  # the speed rule alone turns with the jitter
+    assert turn(held) < 0.5 and np.abs(held).max() < 0.3  # keeps facing the way it walked
+
+
 def test_from_path_rejects_bad_input():
     with pytest.raises(ValueError, match="shape"):
         scenarios.from_path(np.zeros((10, 3)), fps=2.5)

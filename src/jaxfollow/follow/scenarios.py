@@ -183,18 +183,32 @@ def resample_path(xy: np.ndarray, fps: float, dt: float = DT) -> np.ndarray:
 
 
 def person_table_from_path(
-    xy: np.ndarray, dt: float = DT, stop_speed: float = 0.15, heading_smooth_s: float = 0.6
+    xy: np.ndarray, dt: float = DT, stop_speed: float = 0.15, heading_smooth_s: float = 0.6,
+    hold_radius: float = 0.3,
 ) -> np.ndarray:
     """Person table ``(M, 5)`` from a path sampled every ``dt`` s ``(M, 2)``.
 
-    Heading follows the path velocity; while the speed is below ``stop_speed``
-    m/s the last heading is held (the first moving heading before any motion),
-    then the unwrapped heading is box-smoothed over ``heading_smooth_s``.
+    Heading follows the path velocity while the person walks; it is held (the
+    first walking heading before any walk) while the speed is below
+    ``stop_speed`` m/s or the person stays inside a disc of ``hold_radius`` m
+    around a point trailing them (a leash: the point is dragged along at most
+    ``hold_radius`` m behind; and the same backwards in time, so the first steps
+    of a walk count as walking).  A standing person whose recorded position
+    jitters (ETH/UCY trackers, up to ~0.2 m/s) so keeps facing one way instead
+    of turning with the jitter (the longest biwi_hotel tracks turned 2 full
+    circles in 20 s of standing; docs/experiments.md); while walking the leash is taut and the
+    heading is the velocity's.  Then the unwrapped heading is box-smoothed
+    over ``heading_smooth_s``.  ``hold_radius=0``: the speed rule alone.
     """
+    xy = np.asarray(xy, np.float64)
     vel = np.gradient(xy, dt, axis=0)
     speed = np.linalg.norm(vel, axis=1)
     raw = np.arctan2(vel[:, 1], vel[:, 0])
     moving = speed > stop_speed
+    if hold_radius > 0:
+        # dragged behind (forward in time) or ahead (backward): a walk's first and last steps are pulled too
+        c = min(dt / 1.0, 1.0)  # the trailing point closes the gap in about 1 s
+        moving &= _leash_taut(xy, hold_radius, c) | _leash_taut(xy[::-1], hold_radius, c)[::-1]
     heading = np.zeros_like(raw)
     if moving.any():
         first = int(np.argmax(moving))
@@ -210,6 +224,26 @@ def person_table_from_path(
     return np.stack([xy[:, 0], xy[:, 1], wrapped, speed, w], axis=-1).astype(np.float32)
 
 
+def _leash_taut(xy: np.ndarray, radius: float, catch_up: float = 0.2) -> np.ndarray:
+    """``(M,)`` bool: whether a point trailing the path ``(M, 2)`` on a leash of ``radius`` m is pulled at each sample.
+
+    The point is dragged along when the person is more than ``radius`` away
+    and otherwise closes ``catch_up`` of the gap a sample, so a person who
+    stops soon has it underneath them and jitter inside ``radius`` leaves it slack.
+    """
+    anchor = xy[0].copy()
+    taut = np.zeros(len(xy), bool)
+    for i in range(len(xy)):
+        d = xy[i] - anchor
+        n = float(np.hypot(d[0], d[1]))
+        if n > radius:
+            anchor = xy[i] - d * (radius / n)
+            taut[i] = True
+        else:
+            anchor = anchor + catch_up * d
+    return taut
+
+
 def from_path(
     xy,
     fps: float,
@@ -218,6 +252,7 @@ def from_path(
     dt: float = DT,
     max_steps: int | None = None,
     stop_speed: float = 0.15,
+    hold_radius: float = 0.3,
 ) -> Scenario:
     """A recorded walking path ``(T, 2)`` (metres, ``fps`` samples a second) as a :class:`Scenario`.
 
@@ -229,6 +264,8 @@ def from_path(
       dt: control step of the world, s.
       max_steps: cut the scenario to at most this many steps.
       stop_speed: below this speed (m/s) the heading is held.
+      hold_radius: the heading is held until the person leaves a disc of this radius (m) around a
+        point trailing them (:func:`person_table_from_path`; 0: the speed rule alone).
     """
     xy = np.asarray(xy, np.float64)
     if xy.ndim != 2 or xy.shape[1] != 2 or xy.shape[0] < 2:
@@ -243,7 +280,7 @@ def from_path(
     res = resample_path(xy, fps, dt)
     if res.shape[0] < 2:
         raise ValueError(f"from_path {name!r}: path of {(xy.shape[0] - 1) / fps:.2f} s is shorter than one step")
-    table = person_table_from_path(res, dt, stop_speed)
+    table = person_table_from_path(res, dt, stop_speed, hold_radius=hold_radius)
     if max_steps is not None:
         table = table[: int(max_steps) + 1]
     return make(table, robot_start, name=name)
