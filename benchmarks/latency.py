@@ -210,7 +210,7 @@ def run(groups=GROUPS, quick: bool = False, progress=print, full: bool = False) 
     progress(f"machine limits (bandwidth {s['bandwidth_mb']} MB, matmul rows {s['matmul_rows']})")
     limits = machine_limits.bandwidth(s["bandwidth_mb"], repeats=s["limit_repeats"]) + \
         machine_limits.matmul_flops(rows=s["matmul_rows"], repeats=s["limit_repeats"])
-    results, predictors, counts = [], {}, {}
+    results, predictors, policy_predictors, counts = [], {}, {}, {}
     for label in MODELS:
         if label in groups:
             spec = model_spec(label, full)
@@ -220,6 +220,8 @@ def run(groups=GROUPS, quick: bool = False, progress=print, full: bool = False) 
             if pred is not None:
                 if spec["model"] == "stpotr":
                     predictors[label] = pred
+                if spec["model"] in ("stpotr", "dmmgan"):
+                    policy_predictors[label] = pred
                 counts[label] = next(r.metrics["params_count"] for r in rows if r.name == f"{label}.core")
                 counts.update({r.params["model"]: r.metrics["params_count"] for r in rows if r.name == "plain.forward"})
     if "planner" in groups:
@@ -231,6 +233,7 @@ def run(groups=GROUPS, quick: bool = False, progress=print, full: bool = False) 
     if "control" in groups:
         progress(f"control step (hc; with {sorted(predictors)})")
         results += cases.control_rows(batches, eff, predictors)
+        results += cases.policy_rows(policy_predictors, eff)
     add_ratios(results, limits)
     if "train" in groups:
         label = s["train_model"]

@@ -31,7 +31,10 @@ Cases:
   ``Predictor.predict`` on the person's joint history, its hip trajectory at
   the planner's ``ref_dt`` as ``person_pred``, then the same jitted step (two
   calls, a host round trip between); ``control.<model>.fused``: the same in
-  one compiled call (:func:`fused_control`, ``Predictor.joints_fn`` inside the jit).
+  one compiled call (:func:`fused_control`, ``Predictor.joints_fn`` inside the jit);
+  ``control.<model>.policy`` (:func:`policy_rows`): the prediction-driven
+  policy itself (``follow.predictive``; DMMGAN with N = 10 and the
+  uncertainty-aware goal) and the same command, one compiled call.
 * :func:`train_rows` — STPOTR through ``jaxfollow.training.train`` (samples/s
   of the loop, from its ``metrics.csv`` after the first, compiling, log
   interval and from ``TrainResult.samples_per_s``) and the plain Flax/optax
@@ -289,6 +292,43 @@ def control_rows(batches, effort: Effort, predictors: dict | None = None) -> lis
         t, _, _ = measure(fused, pred.variables, jnp.asarray(h), ws1, ps1, key, effort=effort)
         rows.append(harness.Result(f"control.{label}.fused", {"group": "control", "model": label, "status": "ok", "batch": 1},
                                    {}, t))
+    return rows
+
+
+def policy_rows(predictors: dict, effort: Effort) -> list[harness.Result]:
+    """``control.<label>.policy`` at batch 1: the prediction-driven policy's whole control step (thesis §3.3.1).
+
+    ``follow.predictive.prediction_policy`` of each predictor (a diverse model
+    draws ``min(N, 10)`` futures and takes the uncertainty-aware ``choice="worst"``
+    goal; issue 16) — its ``act`` (body history -> prediction -> goal) and the
+    world's goal-mode ``follow.world.command`` (trajectory optimiser with the
+    predicted hips) — as one jitted call with the weights as an argument.
+    """
+    from jaxfollow.follow import world
+    from jaxfollow.follow.actions import split_action
+    from jaxfollow.follow.predictive import prediction_policy
+
+    cfg = world.EnvConfig(action="goal", goal_controller="planner")
+    k1, k2, key = jax.random.split(jax.random.PRNGKey(3), 3)
+    ws = world.reset(k1, world.sample_scenario(k2, cfg), cfg)
+    joints = jnp.asarray(history(1, 1)[0, 0]) + jnp.concatenate([ws.obs.person_xy, jnp.zeros(1)]) - 1.0
+    ws = ws.replace(obs=ws.obs.replace(person_joints=joints))  # a body where the person stands
+    rows = []
+    for label, pred in predictors.items():
+        n = 1 if pred.max_samples == 1 else min(int(pred.max_samples or 10), 10)
+        policy = prediction_policy(pred, n_samples=n, choice="worst" if n > 1 else "mean")
+        ps = policy.init_state(key, ws.obs)
+
+        def step(params, ws, ps, key, policy=policy):
+            action, ps = policy.act(params, ps, ws.obs, key)
+            heading = action.heading
+            a, person_pred = split_action(action, None)
+            cmd, plan = world.command(ws, a, cfg, person_pred, heading)
+            return cmd, plan, ps
+
+        t, _, _ = measure(jax.jit(step), policy.params, ws, ps, key, effort=effort)
+        rows.append(harness.Result(f"control.{label}.policy", {"group": "control", "model": label, "status": "ok",
+                                                               "batch": 1, "n_samples": n}, {}, t))
     return rows
 
 

@@ -177,3 +177,15 @@ def test_fused_control_step_is_the_two_call_step_in_one_jit():
     fused = jax.jit(lambda v, h, ws, ps, k: latency_cases.fused_control(pred, step, stride, v, h, ws, ps, k))
     cmd_one, _, _ = fused(pred.variables, jnp.asarray(h), ws1, ps1, key)
     np.testing.assert_allclose(np.asarray(cmd_one), np.asarray(cmd_two), atol=1e-4)
+
+
+def test_policy_rows_time_the_uncertainty_aware_step():
+    """control.<model>.policy: the prediction-driven policy (DMMGAN, N = 10, worst-case goal) and the command, one jit."""
+    cfg, why = latency_cases.model_config(latency.model_spec("dmmgan", False))
+    assert why is None
+    pred = latency_cases.load(cfg)
+    eff = latency_cases.Effort(budget_s=0.05, warmup=1, min_repeats=2, max_repeats=3)
+    (row,) = latency_cases.policy_rows({"dmmgan": pred}, eff)
+    assert row.name == "control.dmmgan.policy" and row.params["n_samples"] == min(pred.max_samples, 10) > 1
+    t = row.timing
+    assert t.compile_s > 0 and 0 < t.p50_s <= t.p99_s
