@@ -350,3 +350,22 @@ def test_batch_matches_single_episodes(with_pred):
         np.testing.assert_allclose(np.asarray(new.poses[b]), np.asarray(n1.poses), atol=1e-3)
     with pytest.raises(ValueError, match="robot_vel"):
         plan_step_batch(plans, pose, vel[:3], goal, person, pvel, p)
+
+
+def test_goal_tolerance_holds_still_only_near_the_goal_of_a_standing_person():
+    robot = (jnp.array([0.0, 0.0, 0.0]), jnp.array([0.0, 0.0]))
+    person = jnp.array([1.5, 0.0])
+    goal_near = jnp.array([0.1, 0.15, 1.0])  # 0.18 m away, turned 1 rad: the plain optimiser moves
+    p_tol = PlannerParams(goal_tolerance=0.25)
+    runs = {}
+    for label, params, goal, pvel in (("plain", PlannerParams(), goal_near, jnp.zeros(2)),
+                                      ("hold", p_tol, goal_near, jnp.zeros(2)),
+                                      ("far", p_tol, jnp.array([1.0, 1.0, 1.0]), jnp.zeros(2)),
+                                      ("walking", p_tol, goal_near, jnp.array([0.0, 0.6]))):
+        plan = plan_init(robot[0], goal, params, person, pvel)
+        cmd, _ = plan_step(plan, *robot, goal, person, pvel, params)
+        runs[label] = np.abs(np.asarray(cmd)).max()
+    assert runs["plain"] > 0.05 and runs["far"] > 0.05 and runs["walking"] > 0.05
+    assert runs["hold"] == 0.0
+    with pytest.raises(ValueError, match="goal_tolerance"):
+        PlannerParams.from_dict({"goal_tolerance": -0.1})

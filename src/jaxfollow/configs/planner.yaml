@@ -45,6 +45,9 @@ planner:
   normal_equations: auto  # J^T J per LM iteration: dense (form J), structured (sums over shared rows) or
                           # auto (dense for one episode: plan_step, vmapped; structured for plan_step_batch)
   # command and safety filter
+  goal_tolerance: 0.0   # m; > 0: hold still this near the goal of a standing person (0.35: sit-stand spin
+                        # 3.5/8.4 -> 0.0/2.4 rad for STPOTR-driven following, reward -3/-11 %; docs/experiments.md)
+  hold_speed: 0.3       # m/s, the person speed under which goal_tolerance holds
   cmd_dt: 0.2           # s, control period
   safety_filter: true
   safety_dist: 0.65     # m

@@ -87,6 +87,12 @@ class PlannerParams:
         lag); applied before the safety filter, so braking is not delayed
         (issue 15).  In (0, 1].
       cmd_smoothing_w: the same filter on the angular command, in (0, 1].
+      goal_tolerance: hold still (command 0, 0) while the robot is within this
+        distance of the goal and the person's measured speed is under
+        ``hold_speed`` (move_base's xy goal tolerance, for a person who stands:
+        a nonholonomic robot chasing a goal that jitters with the observation
+        noise turns on the spot), m; 0: off.  Applied before the command filter.
+      hold_speed: see ``goal_tolerance``, m/s.
       goal_heading: the goal heading the optimiser steers to (static):
         ``"observed"`` (the world's goal-action convention, the observed
         person heading, which flips when a person stands) or ``"bearing"``
@@ -141,6 +147,8 @@ class PlannerParams:
     cmd_dt: float = 0.2
     cmd_smoothing: float = 1.0
     cmd_smoothing_w: float = 1.0
+    goal_tolerance: float = 0.0
+    hold_speed: float = 0.3
     goal_heading: str = struct.field(pytree_node=False, default="observed")
     safety_filter: bool = struct.field(pytree_node=False, default=True)
     safety_dist: float = 0.65
@@ -216,6 +224,8 @@ class PlannerParams:
             checks = [
                 (0 < float(self.cmd_smoothing) <= 1 and 0 < float(self.cmd_smoothing_w) <= 1,
                  "cmd_smoothing and cmd_smoothing_w must be in (0, 1]"),
+                (float(self.goal_tolerance) >= 0 and float(self.hold_speed) >= 0,
+                 "goal_tolerance and hold_speed must be >= 0"),
                 (float(self.max_v) > 0, "max_v must be > 0"),
                 (float(self.min_v) <= 0, "min_v must be <= 0"),
                 (float(self.max_w) > 0, "max_w must be > 0"),

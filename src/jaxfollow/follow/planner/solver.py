@@ -122,6 +122,10 @@ def _plan_step_lanes(band, robot, c: _Ctx, params: PlannerParams):
     v, w = _command(*new, params)
     v = jnp.clip(v, params.min_v, params.max_v)
     w = jnp.clip(w, -params.max_w, params.max_w)
+    # goal tolerance (PlannerParams.goal_tolerance; 0 leaves the command as is)
+    hold = (jnp.sqrt((rx - c.gx) ** 2 + (ry - c.gy) ** 2) < params.goal_tolerance) & (
+        c.pvx * c.pvx + c.pvy * c.pvy < params.hold_speed * params.hold_speed)
+    v, w = jnp.where(hold, 0.0, v), jnp.where(hold, 0.0, w)
     # command filter (PlannerParams.cmd_smoothing / cmd_smoothing_w; 1 leaves
     # the command exactly as is)
     v = jnp.where(params.cmd_smoothing < 1.0, c.v0 + params.cmd_smoothing * (v - c.v0), v)
