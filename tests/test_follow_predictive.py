@@ -86,12 +86,21 @@ def test_policy_goal_and_person_pred_follow_the_prediction():
     np.testing.assert_allclose(np.asarray(goal_world)[:2], np.asarray(ps.goal), atol=1e-4)
 
 
-def test_policy_runs_jitted_in_evaluate_and_keeps_ahead():
+def test_policy_runs_jitted_in_evaluate_and_keeps_ahead(tmp_path):
     pol = predictive.prediction_policy(_ahead_predictor(), goal_horizon=0.5)
-    res = follow.evaluate(pol, {"walk": _walker(steps=25)}, n_episodes=2, env_config=FAST)
+    res, rolls = follow.evaluate(pol, {"walk": _walker(steps=25)}, n_episodes=2, env_config=FAST, return_rollouts=True)
     m = res["walk"]
     assert np.isfinite(m["reward"]) and m["collisions"] == 0.0
     assert 0.5 < m["distance_mean"] < 3.0 and abs(m["angle_mean"]) < 45.0  # the robot ends up in front
+    # the predicted hips are recorded (Fig. 3.11-3.13): AheadTask's hip runs on along +x from the person
+    pred, person = rolls["walk"]["pred"], rolls["walk"]["person"]
+    assert pred.shape == (2, 25, 6, 2)
+    lead = pred[:, 5:, -1, 0] - person[:, 5:-1, 0]  # the last predicted hip (1.8 s ahead) against the person then
+    assert np.all(lead > 1.0) and np.abs(pred[:, 5:, -1, 1] - person[:, 5:-1, 1]).max() < 0.3
+    from jaxfollow.viz.follow import plot_rollouts
+
+    out = plot_rollouts(rolls, str(tmp_path / "walk.png"), suptitle="stpotr")
+    assert open(out, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 
 
 def test_world_body_noise_and_dropped_frames():

@@ -142,7 +142,10 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
       ``person`` ``(B, steps + 1, 5)``, ``distance``, ``angle``, ``reward``,
       ``valid`` ``(B, steps)`` (1 where the step happened before the episode
-      ended), ``collision``, ``lost`` ``(B, steps)``, ``action`` ``(B, steps, 2)``.
+      ended), ``collision``, ``lost`` ``(B, steps)``, ``action`` ``(B, steps, 2)``; and ``pred``
+      ``(B, steps, H, 2)`` (world, m) when the policy hands a person prediction
+      over (a :class:`~jaxfollow.follow.actions.GoalAction` with ``person_pred``:
+      STPOTR's predicted hips, HC's EKF path with ``share_prediction``).
 
     The compiled rollout is cached by jax per (policy functions, config,
     shapes), so evaluating several suites of the same padded size compiles once.
@@ -208,6 +211,8 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
             collision=m.collision * alive, lost=m.lost * alive,
             action=acts.action if isinstance(acts, GoalAction) else acts,
         )
+        if isinstance(acts, GoalAction) and acts.person_pred is not None:
+            out["pred"] = acts.person_pred  # (B, H, 2): the person path the policy predicted at this step
         return (nst, ps), out
 
     (_, _), out = jax.lax.scan(body, (st, ps), jax.random.split(k_run, steps))
