@@ -4,9 +4,11 @@
 variant: lbgp
 env:                    # follow.world.EnvConfig fields (action follows the variant)
   episode_steps: 80
+  straight_speed: [0.0, 1.0]  # m/s; the world's 0.2-1.0 has no standing people: real paths 29.2 vs HC 36.5
+                              # (carried) and 30.1 vs 29.1 (unseen); with them 39.9 and 36.4 (docs/experiments.md)
 num_envs: 64            # parallel episodes (the code: 1 exploiting + 3 exploring actors)
 unroll: 8               # steps of every episode per iteration
-iterations: 1500        # 10.6 min on a quiet 2-core CPU (13.9 min at load ~2; 930 took 27 min at load 9-12); --max-minutes caps it
+iterations: 1500        # 8.7 min on a quiet 2-core CPU (13.9 min at load ~2); --max-minutes caps it
 chunk: 10               # iterations per jitted call; a checkpoint after each
 updates_per_iter: 16
 batch_size: 256         # code: 1024
