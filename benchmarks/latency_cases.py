@@ -305,7 +305,6 @@ def policy_rows(predictors: dict, effort: Effort) -> list[harness.Result]:
     predicted hips) — as one jitted call with the weights as an argument.
     """
     from jaxfollow.follow import world
-    from jaxfollow.follow.actions import split_action
     from jaxfollow.follow.predictive import prediction_policy
 
     cfg = world.EnvConfig(action="goal", goal_controller="planner")
@@ -321,9 +320,7 @@ def policy_rows(predictors: dict, effort: Effort) -> list[harness.Result]:
 
         def step(params, ws, ps, key, policy=policy):
             action, ps = policy.act(params, ps, ws.obs, key)
-            heading = action.heading
-            a, person_pred = split_action(action, None)
-            cmd, plan = world.command(ws, a, cfg, person_pred, heading)
+            cmd, plan = world.command(ws, action, cfg)
             return cmd, plan, ps
 
         t, _, _ = measure(jax.jit(step), policy.params, ws, ps, key, effort=effort)

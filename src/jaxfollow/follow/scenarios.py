@@ -207,7 +207,7 @@ def person_table_from_path(
     moving = speed > stop_speed
     if hold_radius > 0:
         # dragged behind (forward in time) or ahead (backward): a walk's first and last steps are pulled too
-        c = min(dt / 1.0, 1.0)  # the trailing point closes the gap in about 1 s
+        c = min(dt, 1.0)  # per sample: the trailing point closes the gap in about 1 s
         moving &= _leash_taut(xy, hold_radius, c) | _leash_taut(xy[::-1], hold_radius, c)[::-1]
     heading = np.zeros_like(raw)
     if moving.any():

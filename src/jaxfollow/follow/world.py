@@ -304,14 +304,21 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     )
 
 
-def command(state: WorldState, action: jax.Array, config: EnvConfig, person_pred=None, goal_heading=None):
-    """The velocity command ``(2,)`` for ``action`` ``(2,)`` and the new plan: :func:`jaxfollow.follow.controller.command`.
+def command(state: WorldState, action, config: EnvConfig, person_pred=None, goal_heading=None):
+    """The velocity command ``(2,)`` for ``action`` and the new plan: :func:`jaxfollow.follow.controller.command`.
 
+    ``action``: ``(2,)`` or a :class:`~jaxfollow.follow.actions.GoalAction`
+    (its ``person_pred`` and ``heading`` are used, as :func:`step` does).
     ``person_pred``: optional ``(H, 2)`` predicted person positions (world, m)
     at ``k * ref_dt`` s ahead, ``k = 1..H``, for the trajectory optimiser
-    instead of its constant-velocity prediction; ignored outside goal/planner mode.
-    ``goal_heading``: optional ``()`` goal heading, world, rad (else the observed person heading).
+    instead of its constant-velocity prediction; ignored outside goal/planner mode;
+    not together with a ``GoalAction`` that has one.
+    ``goal_heading``: optional ``()`` goal heading, world, rad (else the ``GoalAction``'s, else the
+    observed person heading).
     """
+    if isinstance(action, GoalAction) and goal_heading is None:
+        goal_heading = action.heading
+    action, person_pred = split_action(action, person_pred)
     return controller.command(state.plan, state.obs, state.hist[0, 8], action, config, person_pred, goal_heading)
 
 
@@ -327,9 +334,7 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
       person_pred: optional ``(H, 2)`` person prediction for the optimiser
         (:func:`command`); not together with a ``GoalAction`` that has one.
     """
-    goal_heading = action.heading if isinstance(action, GoalAction) else None
-    action, person_pred = split_action(action, person_pred)
-    cmd, plan = command(state, action, config, person_pred, goal_heading)
+    cmd, plan = command(state, action, config, person_pred)
     if config.noisy_obs or config.noisy_robot:
         # = jax.random.split(state.key, 3), computing only the keys that are used (obs.split_key)
         if config.noisy_robot:
