@@ -167,6 +167,37 @@ def test_safety_head_on(mode):
     assert d.min() > 0.5
 
 
+def test_safety_yield_steps_aside():
+    # a person walks straight through the spot where the robot holds a fixed goal: braking
+    # alone leaves the robot standing in their way; the yield step moves it aside and back
+    T = T_SIM
+    xy, vel = track(T, (0.0, -3.0), (0.0, 1.2))
+    _, _, d_brake, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED, goal=(0.0, 0.0, 0.0))
+    poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED.replace(safety_yield=True), goal=(0.0, 0.0, 0.0))
+    print("walk-through min distance: brake only", d_brake.min(), "yield", d.min())
+    assert d_brake.min() < 0.5  # the case needs more than braking
+    assert d.min() > 0.5
+    assert np.linalg.norm(poses[-1, :2]) < 0.2  # back at its goal once the person has passed
+
+
+def test_clearance_hand_made():
+    from jaxfollow.follow.planner.band import _Ctx
+    from jaxfollow.follow.planner.safety import _clearance
+
+    p = PlannerParams(yield_horizon=1.0, yield_steps=5)
+    one = jnp.ones(1)
+    # robot at rest at the origin; person 2 m ahead walking at it at 1 m/s: 1 m left after 1 s
+    c = _Ctx(v0=0 * one, w0=0 * one, gx=0 * one, gy=0 * one, gth=0 * one, px=2 * one, py=0 * one,
+             pvx=-one, pvy=0 * one, pred=None)
+    cmds = jnp.array([[0.0], [-0.5]])  # hold still; reverse: v -0.4 in the first 0.2 s step, then -0.5
+    clear = np.asarray(_clearance(cmds, jnp.zeros((2, 1)), 0 * one, 0 * one, 0 * one, c, p))
+    np.testing.assert_allclose(clear[:, 0], [1.0, 1.0 + 0.08 + 4 * 0.1], atol=1e-5)
+    # a prediction that turns away: the constant-velocity hypothesis still counts
+    pred = jnp.stack([jnp.stack([2 * one, 0.3 * k * one]) for k in range(1, 5)])  # (4, 2, 1)
+    clear_p = np.asarray(_clearance(cmds[:1], jnp.zeros((1, 1)), 0 * one, 0 * one, 0 * one, c._replace(pred=pred), p))
+    np.testing.assert_allclose(clear_p[0, 0], 1.0, atol=1e-5)
+
+
 def test_steady_follow_is_smooth():
     # straight walk at 1.2 m/s, robot starting ahead; after settling the
     # commands are steady (small jerk) and the robot stays ahead

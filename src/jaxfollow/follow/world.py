@@ -109,7 +109,8 @@ class EnvConfig:
 
     def __post_init__(self):
         if isinstance(self.planner, dict):  # hashable, so the config can be a static jit argument
-            object.__setattr__(self, "planner", tuple(sorted(self.planner.items())))
+            object.__setattr__(self, "planner", tuple(sorted(
+                (k, tuple(v) if isinstance(v, list) else v) for k, v in self.planner.items())))
         if self.action not in ("goal", "velocity"):
             raise ValueError(f"EnvConfig.action must be 'goal' or 'velocity', got {self.action!r}")
         if self.goal_controller not in ("planner", "pursuit"):

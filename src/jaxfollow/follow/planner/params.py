@@ -106,6 +106,15 @@ class PlannerParams:
       safety_horizon: the filter acts only if, at the commanded velocity and
         the person's velocity, the closest approach within this horizon is
         inside ``safety_dist`` (passing beside the person is not slowed), s.
+      safety_yield: after the brake cap, check the command's clearance over
+        ``yield_horizon`` against the person's prediction and their constant
+        velocity and, if it falls under ``safety_dist``, take the nearest
+        command of a grid that keeps it, or the one with the most clearance:
+        the robot steps aside or lets a faster walker pass (issue 15) (static).
+      yield_grid: ``(n_v, n_w)`` candidate commands of the yield step, evenly
+        over ``[min_v, max_v] x [-max_w, max_w]`` (static).
+      yield_horizon: how far ahead the yield step checks the clearance, s (static).
+      yield_steps: integration steps over ``yield_horizon`` (static).
       reset_start_dist: warm-start sanity threshold: if the old band's second
         pose is further than this from the current robot pose, or the old
         band's end is further than ``reset_goal_dist`` from the new goal, the
@@ -153,6 +162,10 @@ class PlannerParams:
     safety_filter: bool = struct.field(pytree_node=False, default=True)
     safety_dist: float = 0.65
     safety_horizon: float = 2.0
+    safety_yield: bool = struct.field(pytree_node=False, default=False)
+    yield_grid: tuple = struct.field(pytree_node=False, default=(6, 5))
+    yield_horizon: float = struct.field(pytree_node=False, default=1.0)
+    yield_steps: int = struct.field(pytree_node=False, default=5)
     reset_start_dist: float = 1.0
     reset_goal_dist: float = 1.5
 
@@ -175,10 +188,12 @@ class PlannerParams:
         unknown = set(d) - names
         if unknown:
             raise ValueError(f"PlannerParams: unknown keys {sorted(unknown)}; known: {sorted(names)}")
-        for k in ("n_poses", "iterations", "line_search"):
+        for k in ("n_poses", "iterations", "line_search", "yield_steps"):
             if k in d:
                 d[k] = int(d[k])
-        flags = ("free_goal_vel", "goal_follows_person", "safety_filter")
+        flags = ("free_goal_vel", "goal_follows_person", "safety_filter", "safety_yield")
+        if "yield_grid" in d:
+            d["yield_grid"] = tuple(int(n) for n in d["yield_grid"])
         for k in flags:
             if k in d:
                 d[k] = bool(d[k])
@@ -187,7 +202,7 @@ class PlannerParams:
             if k in d:
                 d[k] = str(d[k])
         for k, v in d.items():
-            if k not in ("n_poses", "iterations", "line_search") + strings + flags:
+            if k not in ("n_poses", "iterations", "line_search", "yield_steps", "yield_grid") + strings + flags:
                 d[k] = float(v)
         p = cls(**d)
         p.validate()
@@ -218,6 +233,11 @@ class PlannerParams:
             raise ValueError(
                 f"PlannerParams: normal_equations must be one of {NORMAL_EQUATIONS}, got {self.normal_equations!r}"
             )
+        if self.yield_steps < 1 or not self.yield_horizon > 0:
+            raise ValueError(f"PlannerParams: need yield_steps >= 1 and yield_horizon > 0, got "
+                             f"{self.yield_steps}, {self.yield_horizon}")
+        if len(self.yield_grid) != 2 or min(int(n) for n in self.yield_grid) < 2:
+            raise ValueError(f"PlannerParams: yield_grid must be two counts >= 2 (n_v, n_w), got {self.yield_grid!r}")
         if self.goal_heading not in GOAL_HEADINGS:
             raise ValueError(f"PlannerParams: goal_heading must be one of {GOAL_HEADINGS}, got {self.goal_heading!r}")
         try:

@@ -131,7 +131,7 @@ def _plan_step_lanes(band, robot, c: _Ctx, params: PlannerParams):
     v = jnp.where(params.cmd_smoothing < 1.0, c.v0 + params.cmd_smoothing * (v - c.v0), v)
     w = jnp.where(params.cmd_smoothing_w < 1.0, c.w0 + params.cmd_smoothing_w * (w - c.w0), w)
     if params.safety_filter:
-        v = _safety_filter(v, w, rx, ry, rth, c.v0, c, params)
+        v, w = _safety_filter(v, w, rx, ry, rth, c.v0, c, params)
     ok = jnp.isfinite(v) & jnp.isfinite(w) & jnp.all(jnp.isfinite(xv), axis=0)
     v, w = jnp.where(ok, v, 0.0), jnp.where(ok, w, 0.0)
     new = tuple(jnp.where(ok, a, b) for a, b in zip(new, fresh))
