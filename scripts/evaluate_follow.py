@@ -31,6 +31,8 @@ def main(argv=None):
     ap.add_argument("--paths-per-file", type=int, default=2)
     ap.add_argument("--min-seconds", type=float, default=12.0)
     ap.add_argument("--max-path-steps", type=int, default=100)
+    ap.add_argument("--path-speed", type=float, nargs="+", default=[1.0],
+                    help="play the --paths tracks at these speed factors (suites real_paths, real_paths_x1.3, ...)")
     ap.add_argument("--bodies", action="store_true",
                     help="give every person without a body the procedural body walking its path (for "
                          "prediction-driven policies such as stpotr:runs/demo/stpotr)")
@@ -50,7 +52,7 @@ def main(argv=None):
     try:
         cfg = follow.load_env_config(args.env_config)
         suites = follow.suites_with_paths(args.suite, args.paths, args.paths_per_file, args.min_seconds,
-                                          args.max_path_steps, bodies=args.bodies)
+                                          args.max_path_steps, bodies=args.bodies, path_speeds=args.path_speed)
         labelled = [follow.policy_label(p) for p in args.policy]  # fail early on a missing folder
         mm = dict(follow.DEFAULT_MISMATCH)
         for item in args.mismatch_set:

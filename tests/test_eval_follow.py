@@ -66,6 +66,16 @@ def test_suites_with_paths_and_env_config(tmp_path):
     sets = follow.suites_with_paths(["table3_1"], [paths], paths_per_file=1)
     assert list(sets) == ["table3_1", "real_paths"]
     assert sorted(sets["real_paths"]) == ["biwi_hotel_0", "crowds_zara01_0"]
+    fast = follow.suites_with_paths([], [paths], paths_per_file=1, max_path_steps=1000, path_speeds=(1.0, 1.5))
+    assert list(fast) == ["real_paths", "real_paths_x1.5"]
+    for name, sc in fast["real_paths"].items():  # the same path walked 1.5 times faster, in 1/1.5 the steps
+        quick = fast["real_paths_x1.5"][name]
+        assert abs(quick.num_steps - sc.num_steps / 1.5) <= 1
+        np.testing.assert_allclose(np.asarray(quick.person)[-1, :2], np.asarray(sc.person)[-1, :2], atol=0.15)  # within a step
+        ratio = np.asarray(quick.person)[: quick.num_steps, 3].mean() / np.asarray(sc.person)[: sc.num_steps, 3].mean()
+        assert 1.4 < ratio < 1.6
+    with pytest.raises(ValueError, match="speed"):
+        follow.suites_with_paths([], [paths], path_speeds=(0.0,))
     (tmp_path / "e.yaml").write_text("dt: 0.1\n")
     (tmp_path / "e.json").write_text('{"dt": 0.3}')
     (tmp_path / "bad.yaml").write_text("- 1\n")

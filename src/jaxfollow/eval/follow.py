@@ -82,8 +82,11 @@ def load_env_config(path: str | os.PathLike | None) -> dict | None:
 
 def suites_with_paths(suites: Sequence[str], paths: Sequence[str | os.PathLike] = (), paths_per_file: int = 2,
                       min_seconds: float = 12.0, max_path_steps: int = 100, bodies: bool = False,
-                      body_seed: int = 0) -> dict:
+                      body_seed: int = 0, path_speeds: Sequence[float] = (1.0,)) -> dict:
     """``{suite name: suite}``: each named suite, then ``real_paths`` from ``paths`` when any are given.
+
+    ``path_speeds``: the tracks played at each of these speed factors, as ``real_paths`` (1.0) and
+    ``real_paths_x<speed>`` (e.g. ``real_paths_x1.3``: the same paths walked 1.3 times faster).
 
     ``bodies``: every person without a body gets the procedural body walking its path
     (``follow.bodies.with_bodies``, seed ``body_seed``), so prediction-driven policies see joints
@@ -93,8 +96,10 @@ def suites_with_paths(suites: Sequence[str], paths: Sequence[str | os.PathLike] 
     if paths:
         from jaxfollow.follow.scenarios import real_path_scenarios
 
-        sets[REAL_PATHS] = real_path_scenarios(list(paths), n_per_file=paths_per_file, min_seconds=min_seconds,
-                                               max_steps=max_path_steps)
+        for sp in path_speeds:
+            name = REAL_PATHS if float(sp) == 1.0 else f"{REAL_PATHS}_x{float(sp):g}"
+            sets[name] = real_path_scenarios(list(paths), n_per_file=paths_per_file, min_seconds=min_seconds,
+                                             max_steps=max_path_steps, speed=float(sp))
     if bodies:
         from jaxfollow.follow import bodies as bodies_lib
         from jaxfollow.follow.scenarios import get_suite

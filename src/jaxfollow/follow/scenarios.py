@@ -371,6 +371,7 @@ def real_path_scenarios(
     min_seconds: float = 12.0,
     max_steps: int = 100,
     robot_start=(1.5, 0.0),
+    speed: float = 1.0,
 ) -> dict[str, Scenario]:
     """``{name: Scenario}`` from ETH/UCY files or directories: the longest ``n_per_file`` tracks per file.
 
@@ -380,6 +381,8 @@ def real_path_scenarios(
       min_seconds: keep tracks lasting at least this long (s), as :func:`load_eth_ucy`.
       max_steps: cut each scenario to at most this many control steps.
       robot_start: ``(distance m, alpha deg)`` or a relative pose ``(x, y, theta)``.
+      speed: play each track this many times faster (the same path walked at
+        ``speed`` times the recorded velocity: the fast-walker tests of issue 15).
 
     Returns:
       ``{f"{file stem}_{i}": Scenario}``, files in the given order (a
@@ -389,6 +392,8 @@ def real_path_scenarios(
       ValueError: a source that is neither a file nor a directory (named).
     """
     files = path_files(sources, "real_path_scenarios")
+    if not speed > 0:
+        raise ValueError(f"real_path_scenarios: speed must be positive, got {speed}")
     out = {}
     for f in files:
         tracks = load_eth_ucy(f, min_seconds=min_seconds)
@@ -396,7 +401,7 @@ def real_path_scenarios(
         stem = os.path.splitext(os.path.basename(f))[0]
         for i, xy in enumerate(tracks):
             name = f"{stem}_{i}"
-            out[name] = from_path(xy, fps=2.5, name=name, robot_start=robot_start, max_steps=max_steps)
+            out[name] = from_path(xy, fps=2.5 * speed, name=name, robot_start=robot_start, max_steps=max_steps)
     return out
 
 
