@@ -172,8 +172,9 @@ def test_safety_yield_steps_aside():
     # alone leaves the robot standing in their way; the yield step moves it aside and back
     T = T_SIM
     xy, vel = track(T, (0.0, -3.0), (0.0, 1.2))
-    _, _, d_brake, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED, goal=(0.0, 0.0, 0.0))
-    poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED.replace(safety_yield=True), goal=(0.0, 0.0, 0.0))
+    assert FIXED.safety_yield  # on by default
+    _, _, d_brake, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED.replace(safety_yield=False), goal=(0.0, 0.0, 0.0))
+    poses, _, d, _ = rollout(xy, vel, (0.0, 0.0, 0.0), FIXED, goal=(0.0, 0.0, 0.0))
     print("walk-through min distance: brake only", d_brake.min(), "yield", d.min())
     assert d_brake.min() < 0.5  # the case needs more than braking
     assert d.min() > 0.5

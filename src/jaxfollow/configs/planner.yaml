@@ -52,7 +52,7 @@ planner:
   safety_filter: true
   safety_dist: 0.65     # m
   safety_horizon: 2.0   # s
-  safety_yield: false   # after braking, step aside when the command's predicted clearance < safety_dist
+  safety_yield: true    # after braking, step aside when the command's predicted clearance < safety_dist
   yield_grid: [6, 5]    # candidate commands (n_v, n_w) over the limits
   yield_horizon: 1.0    # s, clearance checked this far ahead (person as predicted and at constant velocity)
   yield_steps: 5

@@ -162,7 +162,7 @@ class PlannerParams:
     safety_filter: bool = struct.field(pytree_node=False, default=True)
     safety_dist: float = 0.65
     safety_horizon: float = 2.0
-    safety_yield: bool = struct.field(pytree_node=False, default=False)
+    safety_yield: bool = struct.field(pytree_node=False, default=True)
     yield_grid: tuple = struct.field(pytree_node=False, default=(6, 5))
     yield_horizon: float = struct.field(pytree_node=False, default=1.0)
     yield_steps: int = struct.field(pytree_node=False, default=5)
