@@ -96,6 +96,10 @@ def test_bad_inputs_raise():
         plan_step(plan, jnp.zeros(3), jnp.zeros(2), jnp.ones(3), jnp.zeros(2), jnp.zeros(2), p, person_pred=jnp.zeros((4, 3)))
     with pytest.raises(ValueError, match="unknown keys"):
         PlannerParams.from_dict({"max_speed": 1.0})
+    with pytest.raises(ValueError, match="yield_margin"):
+        PlannerParams.from_dict({"yield_margin": -0.1})
+    with pytest.raises(ValueError, match="yield_grid"):
+        PlannerParams.from_dict({"yield_grid": [1, 5]})
     with pytest.raises(ValueError, match="min_dt"):
         PlannerParams.from_dict({"min_dt": 0.5})
 

@@ -56,6 +56,8 @@ planner:
   yield_grid: [6, 5]    # candidate commands (n_v, n_w) over the limits
   yield_horizon: 1.0    # s, clearance checked this far ahead (person as predicted and at constant velocity)
   yield_steps: 5
+  yield_margin: 0.3     # m, a replacement command keeps safety_dist + this (real CMU walks: 0 collisions of 192
+                        # for HC / LBGP / STPOTR-driven against 1 / 2 / 0 at 0; docs/experiments.md)
   # warm-start sanity reset
   reset_start_dist: 1.0 # m
   reset_goal_dist: 1.5  # m

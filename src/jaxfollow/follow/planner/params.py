@@ -115,6 +115,7 @@ class PlannerParams:
         over ``[min_v, max_v] x [-max_w, max_w]`` (static).
       yield_horizon: how far ahead the yield step checks the clearance, s (static).
       yield_steps: integration steps over ``yield_horizon`` (static).
+      yield_margin: a replacement command must keep ``safety_dist + yield_margin``, m.
       reset_start_dist: warm-start sanity threshold: if the old band's second
         pose is further than this from the current robot pose, or the old
         band's end is further than ``reset_goal_dist`` from the new goal, the
@@ -166,6 +167,7 @@ class PlannerParams:
     yield_grid: tuple = struct.field(pytree_node=False, default=(6, 5))
     yield_horizon: float = struct.field(pytree_node=False, default=1.0)
     yield_steps: int = struct.field(pytree_node=False, default=5)
+    yield_margin: float = 0.3
     reset_start_dist: float = 1.0
     reset_goal_dist: float = 1.5
 
@@ -246,6 +248,7 @@ class PlannerParams:
                  "cmd_smoothing and cmd_smoothing_w must be in (0, 1]"),
                 (float(self.goal_tolerance) >= 0 and float(self.hold_speed) >= 0,
                  "goal_tolerance and hold_speed must be >= 0"),
+                (float(self.yield_margin) >= 0, "yield_margin must be >= 0 (m)"),
                 (float(self.max_v) > 0, "max_v must be > 0"),
                 (float(self.min_v) <= 0, "min_v must be <= 0"),
                 (float(self.max_w) > 0, "max_w must be > 0"),

@@ -69,9 +69,10 @@ def _yield(v, w, rx, ry, rth, c: _Ctx, params: PlannerParams):
 
     Candidates: the command itself and a ``yield_grid`` grid of ``(v, w)``
     over the robot's limits.  A command that keeps ``safety_dist`` over the
-    horizon (:func:`_clearance`) stays; otherwise the safe candidate nearest to
-    it (velocity differences scaled by the limits' ranges), or, when none is
-    safe, the candidate with the largest clearance: the robot steps out of the
+    horizon (:func:`_clearance`) stays; otherwise the nearest candidate (velocity
+    differences scaled by the limits' ranges) that keeps ``safety_dist +
+    yield_margin`` (a replacement chosen at the bare limit is lost to the
+    next prediction error), or, when none does, the one with the largest clearance: the robot steps out of the
     person's predicted path or lets them pass instead of holding its course
     (a walker faster than the robot, a person turning into it; issue 15).
     """
@@ -81,7 +82,8 @@ def _yield(v, w, rx, ry, rth, c: _Ctx, params: PlannerParams):
     cv = jnp.concatenate([v[None], jnp.repeat(gv, nw)[:, None] * jnp.ones_like(v)[None]])  # (1 + nv nw, N)
     cw = jnp.concatenate([w[None], jnp.tile(gw, nv)[:, None] * jnp.ones_like(w)[None]])
     clear = _clearance(cv, cw, rx, ry, rth, c, params)
-    safe = clear >= params.safety_dist
+    need = params.safety_dist + jnp.where(jnp.arange(cv.shape[0]) == 0, 0.0, params.yield_margin)[:, None]
+    safe = clear >= need
     dev = ((cv - v[None]) / (params.max_v - params.min_v)) ** 2 + ((cw - w[None]) / (2.0 * params.max_w)) ** 2
     score = jnp.where(safe, -dev, clear - 10.0)  # any safe candidate beats every unsafe one
     best = jnp.argmax(score, axis=0)
