@@ -18,8 +18,10 @@ vector units: what compiled code reaches here.
 
 By default jax sees one CPU device (XLA still splits some loops over two
 threads); ``--host-devices N`` sets ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
-before jax starts, and the episodes are then sharded over the N devices
-(``world.shard``), one thread each.  Timing is :func:`benchmarks.harness.time_fn`'s:
+and ``NPROC`` (XLA:CPU's thread-pool size, at least cores + N:
+``world.host_device_env``, without which the sharded goal-mode step
+deadlocks) before jax starts, and the episodes are then sharded over the N
+devices (``world.shard``).  Timing is :func:`benchmarks.harness.time_fn`'s:
 env-steps/s is B · steps over the fastest of ``--repeats`` runs, and each row
 also records the process CPU time per env-step (fastest run), which is less
 disturbed by other work on a shared machine; ``--out`` writes the harness's
@@ -44,13 +46,16 @@ def _host_devices(argv) -> int:
     return 0
 
 
-if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 0:
-    os.environ["XLA_FLAGS"] = (
-        os.environ.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={_host_devices(sys.argv[1:])}"
-    ).strip()
-
 if not __package__:  # run as a file (python benchmarks/world_throughput.py): the package lives one folder up
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 0:
+    # XLA_FLAGS and a large enough XLA:CPU thread pool (NPROC; without it the sharded goal-mode step
+    # deadlocks in the optimiser's batched Cholesky, world.host_device_env), before jax's CPU backend starts
+    # (importing jaxfollow imports jax but starts no backend)
+    from jaxfollow.follow.world import host_device_env
+
+    os.environ.update(host_device_env(_host_devices(sys.argv[1:])))
 
 import jax  # noqa: E402  (after XLA_FLAGS)
 import jax.numpy as jnp  # noqa: E402

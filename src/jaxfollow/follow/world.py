@@ -408,11 +408,91 @@ def batch_sharding():
     return NamedSharding(mesh, PartitionSpec("batch"))
 
 
+def _cpu_cores() -> int:
+    """CPU cores this process may run on (what XLA:CPU sizes its thread pool by when ``NPROC`` is unset)."""
+    import os
+
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
+def host_device_env(n: int, env: dict | None = None) -> dict:
+    """Environment variables for a process that runs ``n`` fake CPU devices; set them before jax starts.
+
+    ``XLA_FLAGS`` gets ``--xla_force_host_platform_device_count=n`` and
+    ``NPROC`` (read by XLA:CPU when it creates its intra-op thread pool, else
+    the core count) becomes at least ``max(cores, n) + n``.  Why: jaxlib
+    0.10's batched LAPACK kernels (the Cholesky of the goal-mode optimiser's
+    Levenberg-Marquardt step, ``lapack_spotrf_ffi``) split a large enough
+    batch of matrices into chunks on that same pool and block their thread
+    until the chunks are done.  With one pool thread per core and
+    ``n >= cores`` devices, every device's program can sit in such a wait at
+    once and nothing is left to run the chunks: the sharded goal-mode step
+    deadlocks (0 % CPU, seen with 2 devices on 2 cores from 32 episodes per
+    device).  ``n`` extra threads keep one free per device.
+
+    Args:
+      n: number of CPU devices (>= 1).
+      env: the environment to extend (default: a copy of ``os.environ``); not modified.
+
+    Returns:
+      a new ``dict`` (the environment for ``subprocess`` or to ``os.environ.update`` before ``import jax``).
+    """
+    import os
+
+    n = int(n)
+    if n < 1:
+        raise ValueError(f"host_device_env: need n >= 1 devices, got {n}")
+    out = dict(os.environ if env is None else env)
+    out["XLA_FLAGS"] = (out.get("XLA_FLAGS", "") + f" --xla_force_host_platform_device_count={n}").strip()
+    want = max(_cpu_cores(), n) + n
+    try:
+        have = int(out.get("NPROC", "0"))
+    except ValueError:
+        have = 0
+    out["NPROC"] = str(max(have, want))
+    return out
+
+
+def cpu_pool_too_small(n_devices: int | None = None) -> bool:
+    """Whether ``n_devices`` CPU devices (default: jax's) can deadlock in batched LAPACK calls (:func:`host_device_env`).
+
+    True for several CPU devices and an XLA:CPU pool (``NPROC``, else the core
+    count) of no more threads than devices.  Reads the environment as it is
+    now; XLA read it when jax's CPU backend started.
+    """
+    import os
+
+    devs = jax.devices()
+    n = len(devs) if n_devices is None else int(n_devices)
+    if n < 2 or devs[0].platform != "cpu":
+        return False
+    try:
+        pool = int(os.environ["NPROC"])
+    except (KeyError, ValueError):
+        pool = _cpu_cores()
+    return pool <= n
+
+
 def shard(tree):
-    """Place a batched pytree (leading axis divisible by the device count) over all devices."""
+    """Place a batched pytree (leading axis divisible by the device count) over all devices.
+
+    Warns when the devices are CPU devices with too small a thread pool for
+    the goal-mode optimiser (:func:`cpu_pool_too_small`): its batched Cholesky
+    can then deadlock; start the process with :func:`host_device_env`.
+    """
     n = len(jax.devices())
     leaves = jax.tree_util.tree_leaves(tree)
     for x in leaves:
         if getattr(x, "ndim", 0) == 0 or x.shape[0] % n:
             raise ValueError(f"shard: every leaf needs a leading batch axis divisible by {n} devices, got {getattr(x, 'shape', None)}")
+    if cpu_pool_too_small(n):
+        import warnings
+
+        warnings.warn(
+            f"shard: {n} CPU devices on an XLA:CPU pool of <= {n} threads: a goal-mode step (the optimiser's "
+            "batched LAPACK Cholesky) can deadlock; start the process with world.host_device_env(n) "
+            "(NPROC >= cores + devices)", RuntimeWarning, stacklevel=2)
     return jax.device_put(tree, batch_sharding())
