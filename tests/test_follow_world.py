@@ -279,25 +279,6 @@ def test_brax_wrappers():
     assert "distance" in s.metrics and s.info["episode_metrics"]["sum_reward"].shape == (2,)
 
 
-def test_shard_over_two_host_devices():
-    import subprocess
-    import sys
-
-    code = (
-        "import jax, jax.numpy as jnp\n"
-        "from jaxfollow.follow import world, scenarios\n"
-        "cfg = world.EnvConfig(action='velocity')\n"
-        "sc = scenarios.stack(list(scenarios.table3_1(steps=5).values())[:4])\n"
-        "s = world.shard(world.reset_batch(jax.random.split(jax.random.PRNGKey(0), 4), sc, cfg))\n"
-        "s = jax.jit(lambda s, a: world.step_batch(s, a, cfg))(s, jnp.zeros((4, 2)))\n"
-        "assert len(jax.devices()) == 2 and len(s.obs.vector.sharding.device_set) == 2\n"
-        "print('ok')\n"
-    )
-    env = dict(__import__("os").environ, XLA_FLAGS="--xla_force_host_platform_device_count=2")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0 and "ok" in out.stdout, out.stderr[-2000:]
-
-
 def test_person_pred_reaches_the_planner():
     """world.step(..., person_pred) and a GoalAction hand the prediction to plan_step (a prediction into the band changes it)."""
     cfg = world.EnvConfig(action="goal", planner={"n_poses": 4, "iterations": 1}, **NOISELESS)

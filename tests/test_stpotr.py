@@ -331,6 +331,7 @@ def test_train_step_lowers_loss_and_updates_batch_stats(task, train_step, eval_s
     assert eval_after < 0.6 * eval_before, (eval_before, eval_after)
 
 
+@pytest.mark.slow  # compiles the thesis-size (38.7 M) train step, ~55 s: out of CI (run with -m slow)
 def test_paper_config_trains_two_steps():
     cfg = yaml.safe_load((CONFIGS / "stpotr.yaml").read_text())
     task = build_task(cfg)

@@ -61,6 +61,10 @@ assert np.isfinite(np.asarray(cmd2)).all() and float(np.abs(np.asarray(cmd2)).ma
 np.testing.assert_allclose(np.asarray(cmd2), np.asarray(cmd1), rtol=1e-4, atol=1e-5)
 np.testing.assert_allclose(np.asarray(s2.robot.pose), np.asarray(s1.robot.pose), rtol=1e-4, atol=1e-5)
 np.testing.assert_allclose(np.asarray(s2.plan.poses), np.asarray(s1.plan.poses), rtol=1e-4, atol=1e-4)
+# velocity mode (no optimiser) sharded the same way
+vcfg = cfg.replace(action="velocity")
+sv = jax.jit(lambda s, a: world.step_batch(s, a, vcfg))(world.shard(s0), actions)
+assert len(sv.obs.vector.sharding.device_set) == 2
 print("ok", time.time() - t0)
 """
 
