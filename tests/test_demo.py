@@ -136,6 +136,9 @@ def test_predictive_stage_gives_bodies_and_waits_for_the_trained_models(tmp_path
     demo.stage_predictive(ctx)
     assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr"]
     assert ctx.load_json("predictive.json") == {"hc": {}, "lbgp": {}, "stpotr:stpotr": {}}
+    (tmp_path / "dmmgan").mkdir()
+    demo.stage_predictive(ctx)
+    assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr", "dmmgan:dmmgan"]
 
 
 def _fake_results(out: Path) -> None:

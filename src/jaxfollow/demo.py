@@ -253,7 +253,7 @@ def stage_follow(ctx: Context) -> dict:
 
 
 def stage_predictive(ctx: Context) -> dict:
-    """Prediction-driven following (§3.3.1, ``stpotr:stpotr``) against HC and LBGP on people with a body
+    """Prediction-driven following (§3.3.1, ``stpotr:stpotr``, ``dmmgan:dmmgan``) against HC and LBGP on people with a body
     (Table 3.5, sit-to-stand, the ETH/UCY paths walked by the procedural body) -> ``predictive/``."""
     return _evaluate_policies(ctx, "predictive", bodies=True)
 
@@ -336,7 +336,7 @@ STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "diverse_eval": (stage_diverse_eval, "Tables 2.1/2.2: diverse predictors vs STPOTR and baselines -> diverse_eval/"),
     "lbgp": (stage_lbgp, "train a small LBGP (D4PG goal policy) -> lbgp/"),
     "follow": (stage_follow, "HC, heuristic and the trained LBGP on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
-    "predictive": (stage_predictive, "STPOTR-driven following vs HC and LBGP on Table 3.5, sit-stand, ETH/UCY paths "
+    "predictive": (stage_predictive, "STPOTR- and DMMGAN-driven following vs HC and LBGP on Table 3.5, sit-stand, ETH/UCY paths "
                    "with bodies -> predictive/"),
     "report": (stage_report, "everything above -> report.md"),
 }

@@ -18,7 +18,7 @@ follow:
   paths_per_file: 2                  # longest tracks of each carried ETH/UCY file
   n_episodes: 4
 predictive:                          # §3.3.1 prediction-driven following (jaxfollow.follow.predictive), people with a body
-  policies: [hc, lbgp, "stpotr:stpotr"]   # stpotr:stpotr = the stpotr stage's model driving the goal
+  policies: [hc, lbgp, "stpotr:stpotr", "dmmgan:dmmgan"]   # <model>:<folder> = that stage's model driving the goal
   suites: [table3_5, sit_stand]      # + the carried ETH/UCY paths, walked by the procedural body
   paths_per_file: 2
   n_episodes: 4
