@@ -26,6 +26,7 @@ import pytest
 
 from jaxfollow import skeleton
 from jaxfollow.data.clip import MotionClip
+from jaxfollow.follow import world
 from jaxfollow.models.preprocess import Preprocessor
 from jaxfollow.training import (
     MotionPipeline,
@@ -191,8 +192,7 @@ def _worker(out, steps, overrides):
 
 
 def _run_worker(out, steps, overrides=(), devices=1, wait=True, extra_env=None):
-    env = dict(os.environ)
-    env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={devices}"
+    env = world.host_device_env(devices)
     env["JAX_PLATFORMS"] = "cpu"
     env.update(extra_env or {})
     cmd = [sys.executable, str(HERE), "worker", str(out), str(steps), *overrides]

@@ -25,19 +25,11 @@ import jax, jax.numpy as jnp, numpy as np
 from jaxfollow.follow import scenarios, world
 
 assert len(jax.devices()) == 2, jax.devices()
-import time; t0 = time.time()
 assert not world.cpu_pool_too_small()
 B, steps = 64, 2
 cfg = world.EnvConfig(action="goal", planner=dict(n_poses=8, iterations=2, line_search=2),
                       noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
-def walk(turn, start):  # a person table (steps + 1, 5) [x, y, heading, v, w]: 0.6 m/s, turning at `turn` rad/s
-    th = turn * 0.2 * np.arange(steps + 1)
-    tab = np.zeros((steps + 1, 5), np.float32)
-    tab[:, 0], tab[:, 1], tab[:, 2] = np.cumsum(0.12 * np.cos(th)), np.cumsum(0.12 * np.sin(th)), th  # 0.2 s steps
-    tab[:, 3], tab[:, 4] = 0.6, turn
-    return scenarios.make(tab, start)
-
-st = scenarios.stack([walk(t, r) for t in (0.0, 0.5) for r in ((1.5, 0.0), (1.2, 40.0))])
+st = scenarios.stack(list(scenarios.table3_1(steps=steps).values())[:4])
 st = jax.tree_util.tree_map(lambda x: x[jnp.arange(B) % x.shape[0]], st)
 s0 = jax.jit(lambda k, s: world.reset_batch(k, s, cfg))(jax.random.split(jax.random.PRNGKey(0), B), st)
 actions = jnp.tile(jnp.array([[0.6, 0.0], [0.4, 0.3]], jnp.float32), (B // 2, 1))
@@ -65,7 +57,7 @@ np.testing.assert_allclose(np.asarray(s2.plan.poses), np.asarray(s1.plan.poses),
 vcfg = cfg.replace(action="velocity")
 sv = jax.jit(lambda s, a: world.step_batch(s, a, vcfg))(world.shard(s0), actions)
 assert len(sv.obs.vector.sharding.device_set) == 2
-print("ok", time.time() - t0)
+print("ok")
 """
 
 

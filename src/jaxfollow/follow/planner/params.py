@@ -190,7 +190,8 @@ class PlannerParams:
         unknown = set(d) - names
         if unknown:
             raise ValueError(f"PlannerParams: unknown keys {sorted(unknown)}; known: {sorted(names)}")
-        for k in ("n_poses", "iterations", "line_search", "yield_steps"):
+        ints = ("n_poses", "iterations", "line_search", "yield_steps")
+        for k in ints:
             if k in d:
                 d[k] = int(d[k])
         flags = ("free_goal_vel", "goal_follows_person", "safety_filter", "safety_yield")
@@ -204,7 +205,7 @@ class PlannerParams:
             if k in d:
                 d[k] = str(d[k])
         for k, v in d.items():
-            if k not in ("n_poses", "iterations", "line_search", "yield_steps", "yield_grid") + strings + flags:
+            if k not in ints + ("yield_grid",) + strings + flags:
                 d[k] = float(v)
         p = cls(**d)
         p.validate()
