@@ -118,6 +118,69 @@ def test_variants(model):
         task.infer(task.inference_params(state), batch.traj_past[..., :2], batch.pose_past, None, 1)
 
 
+def test_hip_velocity_residual_extrapolates_the_observed_velocity():
+    """``hip_residual: mixed_velocity``: with the hip GRU's output layer at zero the hips are the
+    last observed hip plus k times the equal-weight mix of the observed ground velocities (height held)."""
+    cfg = tiny_config("model.hip_residual=mixed_velocity")
+    task = DMMGANTask(cfg)
+    batch = _batch(b=2, seed=4)
+    params = _random_like(jax.eval_shape(task.init, jax.random.PRNGKey(0), batch).gen)
+    out = params["hip"]["rollout"]["step"]["out"]
+    params["hip"]["rollout"]["step"]["out"] = jax.tree.map(jnp.zeros_like, out)
+    params["hip"]["velocity_mix"] = jnp.zeros_like(params["hip"]["velocity_mix"])
+    traj, _ = _infer(task)({"gen": params}, batch.traj_past, batch.pose_past, None, N)
+    tp = np.asarray(batch.traj_past)
+    vel = np.mean([(tp[:, -1] - tp[:, -1 - k]) / k for k in range(1, tp.shape[1])], axis=0) * [1, 1, 0]
+    want = tp[:, None, -1] + np.arange(1, 21)[None, :, None] * vel[:, None]  # (B, F, 3)
+    np.testing.assert_allclose(np.asarray(traj), np.broadcast_to(want[:, None], traj.shape), rtol=1e-5, atol=1e-5)
+    # the default (last) holds the last hip under the same zero output layer
+    task0 = DMMGANTask(tiny_config())
+    params0 = _random_like(jax.eval_shape(task0.init, jax.random.PRNGKey(0), batch).gen)
+    params0["hip"]["rollout"]["step"]["out"] = jax.tree.map(jnp.zeros_like, params0["hip"]["rollout"]["step"]["out"])
+    traj0, _ = _infer(task0)({"gen": params0}, batch.traj_past, batch.pose_past, None, N)
+    np.testing.assert_allclose(np.asarray(traj0), np.broadcast_to(tp[:, None, None, -1], traj0.shape), atol=1e-6)
+    with pytest.raises(ValueError, match="hip_residual"):
+        DMMGANConfig.from_config(tiny_config("model.hip_residual=spline"))
+
+
+def test_init_has_no_lapack_call_and_orthogonal_recurrent_kernels():
+    """The GRU banks' recurrent kernels are orthogonal without a LAPACK QR (batched QRs in one
+    jitted init deadlock XLA:CPU's 2-thread pool, see ``layers.orthogonal``)."""
+    task = DMMGANTask(tiny_config("model.gru_hidden=16"))
+    batch = _batch(b=2, seed=6)
+    text = jax.jit(task.init).lower(jax.random.PRNGKey(0), batch).as_text()
+    assert "lapack" not in text and "geqrf" not in text
+    state = jax.jit(task.init)(jax.random.PRNGKey(0), batch)
+    gru = state.gen["pose"]["generators"]["rollout"]["step"]["gru"]
+    for gate in ("hr", "hz", "hn"):
+        w = np.asarray(gru[gate]["kernel"])  # (N, 16, 16): one per generator
+        assert w.shape == (N, 16, 16)
+        for q in w:
+            np.testing.assert_allclose(q.T @ q, np.eye(16), atol=1e-4)
+        assert np.abs(w[0] - w[1]).max() > 0.1  # the generators start apart
+    with pytest.raises(ValueError, match="2-D"):
+        from jaxfollow.models import layers
+
+        layers.orthogonal()(jax.random.PRNGKey(0), (2, 3, 4))
+
+
+def test_generator_weight_average():
+    """``train.ema``: the state carries a Polyak average of the generator that inference reads."""
+    task = DMMGANTask(tiny_config("train.ema=0.9", "model.joint_weight=0"))
+    batch = _batch(b=2, seed=5)
+    state = task.init(jax.random.PRNGKey(0), batch)
+    assert DMMGANTask(tiny_config()).init(jax.random.PRNGKey(0), batch).gen_ema is None  # off by default
+    init = state.gen
+    new, _ = jax.jit(task.train_step)(state, batch, jax.random.PRNGKey(1))
+    d = min(0.9, 2.0 / 11.0)  # the warm-up decay after one update
+    want = jax.tree.map(lambda e, p: d * e + (1 - d) * p, init, new.gen)
+    np.testing.assert_allclose(_flat(new.gen_ema), _flat(want), rtol=1e-5, atol=1e-7)
+    assert np.abs(_flat(new.gen_ema) - _flat(new.gen)).max() > 0
+    np.testing.assert_array_equal(_flat(task.inference_params(new)["gen"]), _flat(new.gen_ema))
+    with pytest.raises(ValueError, match="train.ema"):
+        DMMGANTask(tiny_config("train.ema=1.5"))
+
+
 # ----------------------------------------------------------------------------- losses
 
 

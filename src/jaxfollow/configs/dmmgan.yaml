@@ -19,6 +19,7 @@ model:
   hip_ffn: 256
   hip_gru_hidden: 128
   hip_detach_pose: true  # hip losses do not reach the pose module through its samples
+  hip_residual: last     # hip GRU outputs offsets from: last (the previous hip) | mixed_velocity (+ a learned mix of the observed ground velocities)
   critic_d: 128
   critic_layers: 2
   critic_heads: 4

@@ -18,6 +18,7 @@ model:
   hip_ffn: 16
   hip_gru_hidden: 32
   hip_detach_pose: true  # hip losses do not reach the pose module through its samples
+  hip_residual: last     # hip GRU outputs offsets from: last (the previous hip) | mixed_velocity (+ a learned mix of the observed ground velocities)
   critic_d: 16
   critic_layers: 1
   critic_heads: 2

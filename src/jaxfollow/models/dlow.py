@@ -96,7 +96,7 @@ class _GRUEncoder(nn.Module):
 
     @nn.compact
     def __call__(self, x):
-        carry, _ = nn.RNN(nn.GRUCell(self.hidden), return_carry=True, name="rnn")(x)
+        carry, _ = nn.RNN(L.gru_cell(self.hidden), return_carry=True, name="rnn")(x)
         return carry
 
 

@@ -16,7 +16,10 @@ are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`
   over the observed hips gives ``l_H`` (``P·σ`` values), another over a
   predicted pose sequence gives ``l_{P,i}`` per future frame; a GRU takes
   ``[l_{P,i}, l_H, previous hip]`` and outputs the hip at frame ``i``
-  (residual on the previous hip).  Run on each of the N pose samples.
+  (residual on the previous hip; with ``hip_residual: mixed_velocity`` on
+  the previous hip plus a constant ground-plane velocity, a learned mix of
+  the observed ones, as STPOTR's ``traj_residual``).  Run on each of the N
+  pose samples.
   HipOnly (Table 2.2): without the pose encoder (input ``[l_H, previous hip]``),
   so its N trajectories coincide.
 * **Critic** (§2.2.2.1.3): a transformer encoder over the whole motion,
@@ -54,9 +57,10 @@ from jaxfollow.data.windows import FUTURE, PAST, NormStats, WindowBatch
 from jaxfollow.models import diverse
 from jaxfollow.models import layers as L
 from jaxfollow.models.stpotr import check_inputs
-from jaxfollow.models.task import check_n_samples
+from jaxfollow.models.task import check_n_samples, ema_average
 
 VARIANTS = ("dmmgan", "mmgan", "hiponly")
+HIP_RESIDUAL = ("last", "mixed_velocity")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,6 +87,7 @@ class DMMGANConfig:
     hip_ffn: int = 256
     hip_gru_hidden: int = 128
     hip_detach_pose: bool = True  # the hip losses do not train the pose module through its samples
+    hip_residual: str = "last"  # hip GRU outputs offsets from: last (the previous hip) | mixed_velocity (+ constant velocity)
     critic_d: int = 128
     critic_layers: int = 2
     critic_heads: int = 4
@@ -128,6 +133,8 @@ class DMMGANConfig:
             raise ValueError("model.critic_optim must be a mapping of optimiser settings (like the optim section)")
         if self.norm not in L.NORMS:
             raise ValueError(f"model.norm must be one of {L.NORMS}, got {self.norm!r}")
+        if self.hip_residual not in HIP_RESIDUAL:
+            raise ValueError(f"model.hip_residual must be one of {HIP_RESIDUAL}, got {self.hip_residual!r}")
 
     @property
     def use_similarity(self) -> bool:
@@ -143,10 +150,11 @@ class DMMGANConfig:
 
 
 class _Step(nn.Module):
-    """One autoregressive GRU step; carry ``(h, prev)``, inputs ``(cond, gt_prev, tf)``.
+    """One autoregressive GRU step; carry ``(h, prev)``, inputs ``(cond, gt_prev, tf, drift)``.
 
     The fed-back frame is ``gt_prev`` where ``tf`` (teacher forcing) else the
-    previous output; output ``frame = fed + Dense(GRU(h, [cond, fed]))``.
+    previous output; output ``frame = fed + drift + Dense(GRU(h, [cond, fed]))``
+    (``cond`` and ``drift`` may be ``None``).
     """
 
     hidden: int
@@ -155,11 +163,13 @@ class _Step(nn.Module):
     @nn.compact
     def __call__(self, carry, xs):
         h, prev = carry
-        cond, gt_prev, tf = xs
+        cond, gt_prev, tf, drift = xs
         fed = jnp.where(tf[:, None], gt_prev, prev)
         inp = fed if cond is None else jnp.concatenate([cond, fed], axis=-1)
-        h, _ = nn.GRUCell(self.hidden, name="gru")(h, inp)
+        h, _ = L.gru_cell(self.hidden, name="gru")(h, inp)
         y = fed + L.dense(self.out, name="out")(h)
+        if drift is not None:
+            y = y + drift
         return (h, y), y
 
 
@@ -168,17 +178,20 @@ class Rollout(nn.Module):
 
     ``h0 (B, H)``, ``first (B, D)`` (the last observed frame), ``cond (B, F, C)``
     or ``None``, ``gt_prev (B, F, D)`` (the ground-truth frame before each
-    step), ``tf (B, F)`` bool -> ``(B, F, D)``.
+    step), ``tf (B, F)`` bool, ``drift (B, D)`` or ``None`` (added at every
+    step: a constant velocity the outputs are offsets from) -> ``(B, F, D)``.
     """
 
     hidden: int
     out: int
 
     @nn.compact
-    def __call__(self, h0, first, cond, gt_prev, tf):
+    def __call__(self, h0, first, cond, gt_prev, tf, drift=None):
         scan = nn.scan(_Step, variable_broadcast="params", split_rngs={"params": False},
                        in_axes=1, out_axes=1)
-        _, ys = scan(self.hidden, self.out, name="step")((h0, first), (cond, gt_prev, tf))
+        if drift is not None:
+            drift = jnp.broadcast_to(drift[:, None], gt_prev.shape)
+        _, ys = scan(self.hidden, self.out, name="step")((h0, first), (cond, gt_prev, tf, drift))
         return ys
 
 
@@ -271,7 +284,11 @@ class HipModule(nn.Module):
         tf = jnp.zeros((b, f), bool) if tf is None else tf
         tf = jnp.broadcast_to(tf[:, None], (b, n, f)).reshape(b * n, f)
         h0 = jnp.tanh(L.dense(c.hip_gru_hidden, name="init")(l_h))
-        out = Rollout(c.hip_gru_hidden, 3, name="rollout")(h0, last, cond, _gt_prev(last, fut, f), tf)
+        drift = None
+        if c.hip_residual == "mixed_velocity":
+            vel = L.mixed_ground_velocity(self, traj_past, "velocity_mix")  # (B, 3)
+            drift = jnp.broadcast_to(vel[:, None], (b, n, 3)).reshape(b * n, 3)
+        out = Rollout(c.hip_gru_hidden, 3, name="rollout")(h0, last, cond, _gt_prev(last, fut, f), tf, drift)
         return out.reshape(b, n, f, 3)
 
 
@@ -321,7 +338,9 @@ class Critic(nn.Module):
 class GANState(struct.PyTreeNode):
     """Generator and critic with their optimisers (one pytree; ``gen_tx``/``critic_tx`` static).
 
-    ``step``: generator updates done; ``critic_updates``: critic updates done.
+    ``step``: generator updates done; ``critic_updates``: critic updates done;
+    ``gen_ema``: the Polyak average of ``gen`` when ``train.ema > 0`` (what
+    validation and inference read), else ``None``.
     """
 
     step: jax.Array
@@ -332,6 +351,7 @@ class GANState(struct.PyTreeNode):
     critic_opt: Any
     gen_tx: optax.GradientTransformation = struct.field(pytree_node=False)
     critic_tx: optax.GradientTransformation = struct.field(pytree_node=False)
+    gen_ema: Any = None
 
 
 def _motion(traj_past, pose_past, traj, pose):
@@ -375,6 +395,9 @@ class DMMGANTask:
         self.norm = norm
         self.generator = DMMGANGenerator(c)
         self.critic = Critic(c)
+        self.ema = float((config.get("train") or {}).get("ema") or 0.0)
+        if not 0.0 <= self.ema < 1.0:
+            raise ValueError(f"train.ema must be a decay in [0, 1), got {self.ema}")
 
     def _optimizers(self):
         from jaxfollow.training.optim import make_optimizer
@@ -392,7 +415,8 @@ class DMMGANTask:
                                                example.pose_future))["params"]
         gtx, ctx = self._optimizers()
         zero = jnp.zeros((), jnp.int32)
-        return GANState(zero, zero, gen, critic, gtx.init(gen), ctx.init(critic), gtx, ctx)
+        return GANState(zero, zero, gen, critic, gtx.init(gen), ctx.init(critic), gtx, ctx,
+                        gen_ema=gen if self.ema else None)
 
     def joint_loss(self, pose: jax.Array, pose_true: jax.Array) -> jax.Array:
         """Eqs. 2.12–2.14 on normalised model outputs, in metres² (:func:`diverse.joint_loss` of the denormalised poses).
@@ -478,19 +502,27 @@ class DMMGANTask:
 
         (critic, copt), (closs, gps) = jax.lax.scan(critic_update, (state.critic, state.critic_opt),
                                                     jax.random.split(k_gp, c.critic_steps))
+        gen = optax.apply_updates(state.gen, upd)
         new = state.replace(step=state.step + 1, critic_updates=state.critic_updates + c.critic_steps,
-                            gen=optax.apply_updates(state.gen, upd), critic=critic, gen_opt=gopt, critic_opt=copt)
+                            gen=gen, critic=critic, gen_opt=gopt, critic_opt=copt)
+        if self.ema:
+            new = new.replace(gen_ema=ema_average(state.gen_ema, gen, new.step, self.ema))
         metrics.update(critic_loss=closs[-1], gradient_penalty=gps[-1], gen_grad_norm=optax.tree.norm(g))
         return new, metrics
 
     def eval_step(self, state: GANState, batch: WindowBatch, key: jax.Array | None = None) -> dict:
         """Best-of-N metrics of :func:`~jaxfollow.models.diverse.sample_metrics` (normalised units)."""
-        out = self.generator.apply({"params": state.gen}, batch.traj_past, batch.pose_past, False)
+        out = self.generator.apply({"params": self._eval_params(state)}, batch.traj_past, batch.pose_past, False)
         return diverse.sample_metrics(out["traj"], out["pose"], batch.traj_future, batch.pose_future)
 
     def inference_params(self, state: GANState) -> dict:
-        """``{"gen": params}``: the generator alone (no critic, no optimiser state)."""
-        return {"gen": state.gen}
+        """``{"gen": params}``: the generator alone (no critic, no optimiser state; the
+        weight average when ``train.ema`` is on)."""
+        return {"gen": self._eval_params(state)}
+
+    def _eval_params(self, state: GANState) -> Any:
+        """The generator weights validation and inference use: ``gen_ema`` when ``train.ema > 0``."""
+        return state.gen_ema if self.ema else state.gen
 
     def infer(self, variables: dict, traj_past: jax.Array, pose_past: jax.Array, key: jax.Array | None = None,
               n_samples: int | None = None) -> tuple[jax.Array, jax.Array]:

@@ -63,6 +63,62 @@ def dense(features: int, name: str | None = None, use_bias: bool = True) -> nn.D
     return nn.Dense(features, kernel_init=xavier_uniform, bias_init=zeros, use_bias=use_bias, name=name)
 
 
+def orthogonal(scale: float = 1.0, iterations: int = 40):
+    """A (semi-)orthogonal initializer built from matrix products only, for 2-D kernels.
+
+    ``W = scale · polar(G)``, ``G`` standard normal: the orthogonal polar
+    factor (Haar-distributed, as the QR-based ``nn.initializers.orthogonal``),
+    found by ``iterations`` Newton–Schulz steps ``X ← 1.5 X − 0.5 X XᵀX`` from
+    ``G / ‖G‖_F`` (max ``|WᵀW − I|`` ~1e-6 up to 512 × 512 with 40 steps).
+    Why not QR: inside a jitted ``init`` of a vmapped bank of GRU cells the
+    three recurrent kernels become three batched LAPACK QRs that XLA:CPU runs
+    at once; jaxlib 0.10's batched kernels split their batch into chunks on
+    the same intra-op pool and block until the chunks are done, so with one
+    pool thread per core (2 here) every thread can end up waiting and the
+    init never returns (0 % CPU; seen in DMMGAN's training and at thesis size).
+    """
+
+    def init(key, shape, dtype=jnp.float32):
+        if len(shape) != 2:
+            raise ValueError(f"layers.orthogonal: expected a 2-D kernel shape, got {shape}")
+        wide = shape[0] < shape[1]
+        g = jax.random.normal(key, shape[::-1] if wide else shape, jnp.float32)
+        x = g / jnp.linalg.norm(g)
+
+        def step(x, _):
+            return 1.5 * x - 0.5 * x @ (x.T @ x), None
+
+        x, _ = jax.lax.scan(step, x, None, length=iterations)
+        return (scale * (x.T if wide else x)).astype(dtype)
+
+    return init
+
+
+def gru_cell(features: int, name: str | None = None) -> nn.GRUCell:
+    """``nn.GRUCell`` with :func:`orthogonal` recurrent kernels (no LAPACK call in ``init``)."""
+    return nn.GRUCell(features, recurrent_kernel_init=orthogonal(), name=name)
+
+
+def mixed_ground_velocity(module: nn.Module, traj_past: jax.Array, name: str) -> jax.Array:
+    """A learned convex mix of the observed hip's ground-plane velocities, per frame: ``(B, 3)``.
+
+    ``traj_past (B, P, 3)`` (normalised or metres: the normalisation is one
+    affine map per axis for every frame, so a velocity in normalised space is
+    the same velocity in metres); the mix is over the differences across the
+    last ``k = 1..P-1`` frames, divided by ``k`` (the last difference follows
+    speed changes, the longer ones average out the gait's sway).  The height
+    component is 0 (held).  The mixing logits are ``module``'s parameter
+    ``name`` ``(max(P-1, 1),)``, zero-initialised (equal weights); call from
+    a compact ``module``'s ``__call__``.
+    """
+    p = traj_past.shape[1]
+    logits = module.param(name, zeros, (max(p - 1, 1),), jnp.float32)
+    w = jax.nn.softmax(logits, axis=-1).astype(traj_past.dtype)
+    lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
+    mix = jnp.einsum("k,kbd->bd", w, jnp.stack(lags))
+    return mix * jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)
+
+
 def attention(num_heads: int, dropout: float, train: bool, name: str | None = None, out_features: int | None = None):
     """Multi-head dot-product attention with per-element attention dropout."""
     return nn.MultiHeadDotProductAttention(

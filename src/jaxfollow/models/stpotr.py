@@ -266,14 +266,8 @@ class STPOTR(nn.Module):
         elif c.traj_residual == "mixed_velocity":
             # Offsets from constant velocity at a learned convex mix of the
             # ground-plane velocities over the last k = 1..P-1 frames (height
-            # held): the last difference follows speed changes, the longer
-            # ones average out the gait's sway; training picks the balance.
-            p = traj_past.shape[1]
-            logits = self.param("traj_velocity_mix", nn.initializers.zeros, (max(p - 1, 1),), jnp.float32)
-            w = jax.nn.softmax(logits, axis=-1).astype(traj_past.dtype)
-            lags = [(traj_past[:, -1] - traj_past[:, -1 - k]) / k for k in range(1, p)] or [jnp.zeros_like(traj_past[:, -1])]
-            mix = jnp.einsum("k,kbd->bd", w, jnp.stack(lags))
-            vel = mix * ground
+            # held); training picks the balance.
+            vel = L.mixed_ground_velocity(self, traj_past, "traj_velocity_mix")
             traj_ref = traj_ref + steps * vel[:, None]
         traj = L.dense(3, name="traj_head")(dec_t) + traj_ref[None]  # (L, B, F, 3)
         return jnp.moveaxis(traj, 0, 1), jnp.moveaxis(pose, 0, 1)

@@ -69,9 +69,14 @@ def ema_update(state: EMATrainState, decay: float) -> EMATrainState:
     ``d = min(decay, (1 + step) / (10 + step))`` (early averages are not
     dominated by the random initialisation); ``step`` is the count after
     the optimiser step."""
-    d = jax.numpy.minimum(decay, (1.0 + state.step) / (10.0 + state.step))
-    ema = jax.tree_util.tree_map(lambda e, p: d * e + (1.0 - d) * p, state.ema_params, state.params)
-    return state.replace(ema_params=ema)
+    return state.replace(ema_params=ema_average(state.ema_params, state.params, state.step, decay))
+
+
+def ema_average(ema: Any, params: Any, step: jax.Array, decay: float) -> Any:
+    """One Polyak step of a parameter tree: ``d ema + (1 - d) params`` with
+    ``d = min(decay, (1 + step) / (10 + step))`` (``step``: updates done)."""
+    d = jax.numpy.minimum(decay, (1.0 + step) / (10.0 + step))
+    return jax.tree_util.tree_map(lambda e, p: d * e + (1.0 - d) * p, ema, params)
 
 
 @runtime_checkable
