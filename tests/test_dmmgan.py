@@ -212,6 +212,13 @@ def test_best_of_n_picks_the_closest_pose_sample():
     assert float(out["pose"]) == pytest.approx((0.1**2 + 0.05**2) / 2, rel=1e-5)
     assert float(out["traj"]) == pytest.approx((81.0 + 4.0) / 2, rel=1e-5)
     assert float(out["loss"]) == pytest.approx(float(out["pose"]) + 0.5 * float(out["traj"]), rel=1e-6)
+    # relaxed: (1 - e) of the winner's loss plus e of the mean over every sample
+    relaxed = diverse.best_of_n_mse(pose, traj, pose_true, traj_true, traj_weight=0.5, relax=0.2)
+    every = float(np.mean(np.asarray(offs) ** 2)) + 0.5 * np.mean(np.asarray([0.0, 81.0, 0.0, 1.0, 1.0, 4.0]))
+    assert float(relaxed["loss"]) == pytest.approx(0.8 * float(out["loss"]) + 0.2 * every, rel=1e-5)
+    assert float(relaxed["pose"]) == pytest.approx(float(out["pose"]), rel=1e-6)  # the winner's MSEs, as reported
+    with pytest.raises(ValueError, match="best_relax"):
+        DMMGANConfig.from_config(tiny_config("model.best_relax=1.0"))
 
 
 def test_similarity_loss_formula():

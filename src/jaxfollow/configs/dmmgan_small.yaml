@@ -29,6 +29,7 @@ model:
   adv_weight: 0.1        # generator adversarial loss (eq. 2.4)
   gp_weight: 10.0        # lambda of eq. 2.3
   best_weight: 1.0       # eq. 2.5
+  best_relax: 0.0        # relaxed best loss: (1 - e) eq. 2.5 + e the mean over all N samples (0: as written)
   tf_weight: 1.0
   sim_weight: 0.01       # eqs. 2.8-2.11
   sim_steps: 1000

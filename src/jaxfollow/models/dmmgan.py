@@ -98,6 +98,7 @@ class DMMGANConfig:
     adv_weight: float = 0.1
     gp_weight: float = 10.0  # λ of eq. 2.3
     best_weight: float = 1.0
+    best_relax: float = 0.0  # ε of a relaxed best loss: (1-ε)·eq. 2.5 + ε·the mean over all N samples
     tf_weight: float = 1.0
     sim_weight: float = 0.01
     sim_steps: int = 20000  # M
@@ -121,6 +122,8 @@ class DMMGANConfig:
                 raise ValueError(f"model.{d}={getattr(self, d)} is not divisible by model.{h}={getattr(self, h)}")
         if not 0.0 <= float(self.dropout) < 1.0 or not 0.0 <= float(self.tf_prob) <= 1.0:
             raise ValueError("model.dropout must be in [0, 1) and model.tf_prob in [0, 1]")
+        if not 0.0 <= float(self.best_relax) < 1.0:
+            raise ValueError(f"model.best_relax must be in [0, 1), got {self.best_relax!r}")
         for name in ("adv_weight", "gp_weight", "best_weight", "tf_weight", "sim_weight", "joint_weight",
                      "traj_weight", "sim_threshold"):
             if float(getattr(self, name)) < 0:
@@ -457,7 +460,8 @@ class DMMGANTask:
         def gen_obj(params):
             out = self.generator.apply({"params": params}, tp, pp, True, batch.traj_future, batch.pose_future, tf,
                                        rngs={"dropout": k_drop})
-            best = diverse.best_of_n_mse(out["pose"], out["traj"], batch.pose_future, batch.traj_future, c.traj_weight)
+            best = diverse.best_of_n_mse(out["pose"], out["traj"], batch.pose_future, batch.traj_future, c.traj_weight,
+                                         relax=c.best_relax)
             m = {"best": best["loss"], "best_pose": best["pose"], "best_traj": best["traj"]}
             fake = _motion(rep(tp), rep(pp), _flat_samples(out["traj"]), _flat_samples(out["pose"]))
             m["adversarial"] = -jnp.mean(self.critic.apply({"params": state.critic}, *fake))  # eq. 2.4
