@@ -121,8 +121,7 @@ def test_variants(model):
 def test_hip_velocity_residual_extrapolates_the_observed_velocity():
     """``hip_residual: mixed_velocity``: with the hip GRU's output layer at zero the hips are the
     last observed hip plus k times the equal-weight mix of the observed ground velocities (height held)."""
-    cfg = tiny_config("model.hip_residual=mixed_velocity")
-    task = DMMGANTask(cfg)
+    task = DMMGANTask(tiny_config("model.hip_residual=mixed_velocity"))
     batch = _batch(b=2, seed=4)
     params = _random_like(jax.eval_shape(task.init, jax.random.PRNGKey(0), batch).gen)
     out = params["hip"]["rollout"]["step"]["out"]
@@ -133,8 +132,8 @@ def test_hip_velocity_residual_extrapolates_the_observed_velocity():
     vel = np.mean([(tp[:, -1] - tp[:, -1 - k]) / k for k in range(1, tp.shape[1])], axis=0) * [1, 1, 0]
     want = tp[:, None, -1] + np.arange(1, 21)[None, :, None] * vel[:, None]  # (B, F, 3)
     np.testing.assert_allclose(np.asarray(traj), np.broadcast_to(want[:, None], traj.shape), rtol=1e-5, atol=1e-5)
-    # the default (last) holds the last hip under the same zero output layer
-    task0 = DMMGANTask(tiny_config())
+    # last (the thesis's form) holds the last hip under the same zero output layer
+    task0 = DMMGANTask(tiny_config("model.hip_residual=last"))
     params0 = _random_like(jax.eval_shape(task0.init, jax.random.PRNGKey(0), batch).gen)
     params0["hip"]["rollout"]["step"]["out"] = jax.tree.map(jnp.zeros_like, params0["hip"]["rollout"]["step"]["out"])
     traj0, _ = _infer(task0)({"gen": params0}, batch.traj_past, batch.pose_past, None, N)
@@ -169,7 +168,7 @@ def test_generator_weight_average():
     task = DMMGANTask(tiny_config("train.ema=0.9", "model.joint_weight=0"))
     batch = _batch(b=2, seed=5)
     state = task.init(jax.random.PRNGKey(0), batch)
-    assert DMMGANTask(tiny_config()).init(jax.random.PRNGKey(0), batch).gen_ema is None  # off by default
+    assert DMMGANTask(tiny_config("train.ema=0")).init(jax.random.PRNGKey(0), batch).gen_ema is None  # off
     init = state.gen
     new, _ = jax.jit(task.train_step)(state, batch, jax.random.PRNGKey(1))
     d = min(0.9, 2.0 / 11.0)  # the warm-up decay after one update
@@ -291,7 +290,8 @@ def test_sample_metrics_on_hand_made_samples():
 # ----------------------------------------------------------------------------- training
 
 #: the run: L_sim for its steps 0 and 1 only (M = 2); ε = 0 counts every joint, so L_sim != 0
-RUN = ["model.sim_steps=2", "model.sim_threshold=0.0", "data.synthetic_seconds=4"]
+RUN = ["model.sim_steps=2", "model.sim_weight=0.01", "model.sim_threshold=0.0", "model.critic_steps=2",
+       "data.synthetic_seconds=4"]
 
 
 def _script():

@@ -27,9 +27,7 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   steps: 250
   steps_per_variant: {dlow: 400}     # DLow: the CVAE for dlow_cvae_fraction (0.5) of its steps, then the mapping
   budget_s: 150                      # variants not started after this many stage seconds are skipped (named in the report)
-  set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]
-  family_set:
-    dmmgan: [model.critic_steps=1, model.sim_weight=0.001, model.sim_steps=80]
+  set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]   # model settings: dmmgan_small.yaml / dlow_small.yaml
   n_samples: 10
   eval_windows: 300
   stpotr: stpotr

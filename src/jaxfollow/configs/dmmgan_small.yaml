@@ -18,21 +18,21 @@ model:
   hip_ffn: 16
   hip_gru_hidden: 32
   hip_detach_pose: true  # hip losses do not reach the pose module through its samples
-  hip_residual: last     # hip GRU outputs offsets from: last (the previous hip) | mixed_velocity (+ a learned mix of the observed ground velocities)
+  hip_residual: mixed_velocity  # hip GRU outputs offsets from: last (the previous hip; thesis) | mixed_velocity (+ a learned mix of the observed ground velocities)
   critic_d: 16
   critic_layers: 1
   critic_heads: 2
   critic_ffn: 32
-  critic_steps: 2
+  critic_steps: 1        # critic updates per generator update (the setting every measured small run used)
   critic_optim: {lr: 1.0e-3, b1: 0.5, b2: 0.9, weight_decay: 0.0, warmup_steps: 0, clip_norm: null, schedule: constant}
   tf_prob: 0.5           # teacher forcing: probability that a step feeds the ground truth
   adv_weight: 0.1        # generator adversarial loss (eq. 2.4)
   gp_weight: 10.0        # lambda of eq. 2.3
   best_weight: 1.0       # eq. 2.5
-  best_relax: 0.0        # relaxed best loss: (1 - e) eq. 2.5 + e the mean over all N samples (0: as written)
+  best_relax: 0.1        # relaxed best loss: (1 - e) eq. 2.5 + e the mean over all N samples (0: as written); docs/experiments.md
   tf_weight: 1.0
-  sim_weight: 0.01       # eqs. 2.8-2.11
-  sim_steps: 1000
+  sim_weight: 0.001      # eqs. 2.8-2.11; unbounded below as written: at 0.01 it ran to -84,000 by step 60
+  sim_steps: 80          # M: the similarity loss only for the first M steps
   sim_threshold: 0.5     # epsilon of eq. 2.11 (normalised units, summed over frames)
   joint_weight: 0.1      # eqs. 2.12-2.14
   traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
@@ -43,11 +43,13 @@ optim:
   b2: 0.999
   warmup_steps: 100
   clip_norm: 1.0
+  schedule: cosine       # decay to 0 at train.steps
 train:
   batch_size: 32
   steps: 2000
   eval_every: 250
   checkpoint_every: 500
+  ema: 0.995             # Polyak average of the generator for validation and inference (0 = off)
   keep: 3
   input_noise_std: 0.0
   seed: 0

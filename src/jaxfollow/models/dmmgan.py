@@ -36,6 +36,13 @@ are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`
   step feeds the ground truth with probability ``tf_prob`` (pose and hip
   GRUs); ``L_sim`` (eqs. 2.8–2.11) only for steps ``< sim_steps`` (M);
   MMGAN has no ``L_sim``.  Losses in :mod:`jaxfollow.models.diverse`.
+  Beyond the thesis, off in ``configs/dmmgan.yaml`` and on in
+  ``configs/dmmgan_small.yaml``, where they measured better
+  (``docs/experiments.md``): ``best_relax`` ε, a relaxed ``L_best``
+  ``(1-ε)·L_best + ε·`` the mean over all N samples (a generator that loses
+  every window would otherwise never learn), ``hip_residual:
+  mixed_velocity`` and ``train.ema`` (a Polyak average of the generator that
+  validation and inference read).
 
 The variant is ``model.name``: ``dmmgan``, ``mmgan`` (no similarity loss) or
 ``hiponly`` (hip module without the predicted-pose input).
