@@ -165,7 +165,7 @@ def test_init_has_no_lapack_call_and_orthogonal_recurrent_kernels():
 
 def test_generator_weight_average():
     """``train.ema``: the state carries a Polyak average of the generator that inference reads."""
-    task = DMMGANTask(tiny_config("train.ema=0.9", "model.joint_weight=0"))
+    task = DMMGANTask(tiny_config("train.ema=0.9", "model.joint_weight=0", "optim.schedule=constant"))  # lr > 0 at step 0
     batch = _batch(b=2, seed=5)
     state = task.init(jax.random.PRNGKey(0), batch)
     assert DMMGANTask(tiny_config("train.ema=0")).init(jax.random.PRNGKey(0), batch).gen_ema is None  # off
@@ -414,7 +414,9 @@ def test_trained_run_loads_and_predicts(trained):
     _, out, summary, full = trained
     p = jaxfollow.load_predictor(out)
     assert p.which == "best" and p.step == summary["best_step"] and p.max_samples == N
-    np.testing.assert_array_equal(_flat(p.variables["gen"]), _flat(full[p.step].gen))  # the best step's generator
+    # the best step's generator weight average (train.ema of dmmgan_small), not its raw weights
+    assert full[p.step].gen_ema is not None
+    np.testing.assert_array_equal(_flat(p.variables["gen"]), _flat(full[p.step].gen_ema))
     res = jaxfollow.predict(_history(), model=p, n_samples=N, key=jax.random.PRNGKey(0))
     assert res.joints.shape == (2, N, 20, 17, 3) and res.trajectory.shape == (2, N, 20, 3)
     assert np.isfinite(res.joints).all() and np.abs(res.joints[:, 0] - res.joints[:, 1]).max() > 1e-6
