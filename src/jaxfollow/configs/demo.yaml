@@ -29,7 +29,7 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   budget_s: 150                      # variants not started after this many stage seconds are skipped (named in the report)
   set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]   # model settings: dmmgan_small.yaml / dlow_small.yaml
   family_set:                        # 250 steps: dmmgan_small's settings (measured at 2000) do worse this short
-    dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant]   # (pose ADE .503/.680 against .421/.607)
+    dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant]   # (pose ADE .503/.680 against .428/.596 with these)
   n_samples: 10
   eval_windows: 300
   stpotr: stpotr

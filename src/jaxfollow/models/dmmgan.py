@@ -64,7 +64,7 @@ from jaxfollow.data.windows import FUTURE, PAST, NormStats, WindowBatch
 from jaxfollow.models import diverse
 from jaxfollow.models import layers as L
 from jaxfollow.models.stpotr import check_inputs
-from jaxfollow.models.task import check_n_samples, ema_average
+from jaxfollow.models.task import check_n_samples, ema_average, ema_decay
 
 VARIANTS = ("dmmgan", "mmgan", "hiponly")
 HIP_RESIDUAL = ("last", "mixed_velocity")
@@ -405,9 +405,7 @@ class DMMGANTask:
         self.norm = norm
         self.generator = DMMGANGenerator(c)
         self.critic = Critic(c)
-        self.ema = float((config.get("train") or {}).get("ema") or 0.0)
-        if not 0.0 <= self.ema < 1.0:
-            raise ValueError(f"train.ema must be a decay in [0, 1), got {self.ema}")
+        self.ema = ema_decay(config)
 
     def _optimizers(self):
         from jaxfollow.training.optim import make_optimizer

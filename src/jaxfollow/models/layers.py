@@ -75,7 +75,7 @@ def orthogonal(scale: float = 1.0, iterations: int = 40):
     at once; jaxlib 0.10's batched kernels split their batch into chunks on
     the same intra-op pool and block until the chunks are done, so with one
     pool thread per core (2 here) every thread can end up waiting and the
-    init never returns (0 % CPU; seen in DMMGAN's training and at thesis size).
+    init never returns (0 % CPU; seen in a small DMMGAN's training).
     """
 
     def init(key, shape, dtype=jnp.float32):

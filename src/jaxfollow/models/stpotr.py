@@ -61,7 +61,7 @@ import optax
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, PAST, WindowBatch
 from jaxfollow.models import layers as L
-from jaxfollow.models.task import EMATrainState, TrainState, ema_update
+from jaxfollow.models.task import EMATrainState, TrainState, ema_decay, ema_update
 
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
@@ -338,9 +338,7 @@ class STPOTRTask:
         self.model = STPOTR(self.model_config)
         train_cfg = config.get("train") or {}
         self.select_metric = str(train_cfg.get("select_metric") or "loss")
-        self.ema = float(train_cfg.get("ema") or 0.0)
-        if not 0.0 <= self.ema < 1.0:
-            raise ValueError(f"train.ema must be a decay in [0, 1), got {self.ema}")
+        self.ema = ema_decay(config)
         self._init = jax.jit(self.model.init, static_argnames="train")
 
     # -- seam ---------------------------------------------------------------

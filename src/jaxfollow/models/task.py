@@ -72,6 +72,18 @@ def ema_update(state: EMATrainState, decay: float) -> EMATrainState:
     return state.replace(ema_params=ema_average(state.ema_params, state.params, state.step, decay))
 
 
+def ema_decay(config: dict) -> float:
+    """``train.ema`` of a full config: the Polyak decay in ``[0, 1)`` (0 or absent: off).
+
+    Raises:
+      ValueError: a decay outside ``[0, 1)``.
+    """
+    decay = float((config.get("train") or {}).get("ema") or 0.0)
+    if not 0.0 <= decay < 1.0:
+        raise ValueError(f"train.ema must be a decay in [0, 1), got {decay}")
+    return decay
+
+
 def ema_average(ema: Any, params: Any, step: jax.Array, decay: float) -> Any:
     """One Polyak step of a parameter tree: ``d ema + (1 - d) params`` with
     ``d = min(decay, (1 + step) / (10 + step))`` (``step``: updates done)."""
