@@ -238,6 +238,23 @@ def test_similarity_loss_formula():
         diverse.similarity_loss(jnp.asarray(pose[:, :1]), 1.0)
 
 
+def test_similarity_loss_cap_bounds_it():
+    f, d = 20, 0.1
+    pose = np.zeros((1, 3, f, 16, 3), np.float32)
+    pose[0, 1, :, 3, 0] = d  # closest pair 0/1: joint 3 apart by f·d = 2.0, joint 7 by 0.4
+    pose[0, 1, :, 7, 2] = 0.2 * d
+    pose[0, 2] = 1.0
+    p = jnp.asarray(pose)
+    # a cap above every distance changes nothing; one between clips joint 3 only
+    assert float(diverse.similarity_loss(p, 0.1, cap=5.0)) == pytest.approx(float(diverse.similarity_loss(p, 0.1)))
+    assert float(diverse.similarity_loss(p, 0.1, cap=1.0)) == pytest.approx(-(1.0**2 + 0.4**2) / 16, rel=1e-4)
+    g = np.asarray(jax.grad(lambda q: diverse.similarity_loss(q, 0.1, cap=1.0))(p))
+    assert np.abs(g[0, :, :, 3]).max() == 0.0  # a joint past the cap gets no push
+    assert np.abs(g[0, :, :, 7]).max() > 0.0  # one under it still does
+    with pytest.raises(ValueError, match="sim_cap"):
+        DMMGANConfig.from_config(tiny_config("model.sim_cap=0.2"))  # not above sim_threshold 0.5
+
+
 def test_joint_loss_is_zero_for_correct_bones():
     j = standing_pose()
     frames = np.stack([skeleton.rotate_yaw(j, a, center=j[0]) for a in np.linspace(0, 1.5, 20)])  # (20, 17, 3)

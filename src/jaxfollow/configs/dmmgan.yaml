@@ -35,6 +35,7 @@ model:
   sim_weight: 0.01       # eqs. 2.8-2.11
   sim_steps: 20000       # M: similarity loss only for the first M steps
   sim_threshold: 0.5     # epsilon of eq. 2.11 (normalised units, summed over frames)
+  sim_cap: null          # clip distPenalize here (a bounded loss, not in the thesis; null: eq. 2.10 as written)
   joint_weight: 0.1      # eqs. 2.12-2.14
   traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
 optim:

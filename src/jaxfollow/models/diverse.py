@@ -103,7 +103,7 @@ def best_of_n_mse(pose: jax.Array, traj: jax.Array, pose_true: jax.Array, traj_t
     return {"loss": loss, "pose": mse_p, "traj": mse_t, "index": idx}
 
 
-def similarity_loss(pose: jax.Array, threshold: float) -> jax.Array:
+def similarity_loss(pose: jax.Array, threshold: float, cap: float | None = None) -> jax.Array:
     """Similarity loss, eqs. 2.8–2.11 (mean over the batch).
 
     Per window: the two distinct samples Γ1, Γ2 with the smallest ``D``
@@ -111,6 +111,10 @@ def similarity_loss(pose: jax.Array, threshold: float) -> jax.Array:
     ``distPenalize_j`` = 0 below ``threshold`` (ε), else ``distJoints_j``
     (eq. 2.11); loss ``-(1/16) Σ_j distPenalize_j²`` (eq. 2.10, the mean over
     the 16 pose joints).  Needs N >= 2.
+
+    ``cap`` (not in the thesis): ``distPenalize_j`` is clipped at ``cap``, so
+    the loss is bounded below by ``-cap²`` and a pair already ``cap`` apart
+    gets no more push; ``None`` is eq. 2.10 as written, unbounded below.
     """
     _check_samples(pose)
     n = pose.shape[1]
@@ -125,6 +129,8 @@ def similarity_loss(pose: jax.Array, threshold: float) -> jax.Array:
     diff = take_sample(pose, g1) - take_sample(pose, g2)
     joints = jnp.sum(jnp.sqrt(jnp.sum(diff**2, axis=-1) + 1e-12), axis=-2)  # (B, 16)
     penal = jnp.where(joints < threshold, 0.0, joints)  # eq. 2.11
+    if cap is not None:
+        penal = jnp.minimum(penal, cap)
     return jnp.mean(-jnp.mean(penal**2, axis=-1))  # eq. 2.10
 
 

@@ -110,6 +110,7 @@ class DMMGANConfig:
     sim_weight: float = 0.01
     sim_steps: int = 20000  # M
     sim_threshold: float = 0.5  # ε of eq. 2.11
+    sim_cap: float | None = None  # distPenalize clipped here (bounded loss); None: eq. 2.10 as written
     joint_weight: float = 0.1
     traj_weight: float = 1.0
     past: int = PAST
@@ -135,6 +136,9 @@ class DMMGANConfig:
                      "traj_weight", "sim_threshold"):
             if float(getattr(self, name)) < 0:
                 raise ValueError(f"model.{name} must be >= 0, got {getattr(self, name)!r}")
+        if self.sim_cap is not None and not float(self.sim_cap) > float(self.sim_threshold):
+            raise ValueError(f"model.sim_cap must be null or above model.sim_threshold={self.sim_threshold}, "
+                             f"got {self.sim_cap!r}")
         if isinstance(self.sim_steps, bool) or not isinstance(self.sim_steps, int) or self.sim_steps < 0:
             raise ValueError(f"model.sim_steps must be an integer >= 0, got {self.sim_steps!r}")
         if not isinstance(self.hip_detach_pose, bool):
@@ -479,7 +483,7 @@ class DMMGANTask:
                                                              batch.traj_future, c.traj_weight, best["index"])["loss"]
                 total = total + c.tf_weight * m["teacher_forcing"]
             if c.use_similarity:
-                m["similarity"] = diverse.similarity_loss(out["pose"], c.sim_threshold)
+                m["similarity"] = diverse.similarity_loss(out["pose"], c.sim_threshold, c.sim_cap)
                 total = total + sim_on * c.sim_weight * m["similarity"]
             m["loss"] = total
             return total, (m, fake)
