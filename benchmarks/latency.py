@@ -30,8 +30,12 @@ estimation and planning within 100 ms at the 10 Hz input rate);
 ``vs_thesis`` = p50 / the thesis's inference duration (Table 2.3: STPOTR
 25 ms, DMMGAN 100 ms, HipOnly 18 ms; laptop RTX 2080 Max-Q GPU);
 ``x_bound`` = p50 / max(weight bytes / read bandwidth, flops / matmul
-FLOP/s at ``20 B`` rows); ``x_plain`` = p50 / the plain transformer's p50
-at the same size and batch.
+FLOP/s at ``20 B`` rows), where flops are the call's matmul FLOPs counted
+on its jaxpr (:func:`benchmarks.latency_cases.count_matmul_flops`: a layer
+scan's body times its length); ``x_plain`` = p50 / the plain transformer's
+p50 at the same size and batch.  Training rows: samples/s through the loop
+and of the plain step, their ratio, and each step's matmul GFLOP and the
+GFLOP/s it reaches.
 
 Output in ``--out`` (default ``runs/latency/``): ``latency.json``
 (:mod:`benchmarks.harness` schema), ``latency.md`` (tables) and
@@ -83,7 +87,8 @@ COLUMNS = (
     ("p50/plain", "x_plain", ".2f"),
 )
 TRAIN_COLUMNS = (("case", "name", ""), ("model", "model", ""), ("B", "batch", "d"), ("samples/s", "samples_per_s", ".1f"),
-                 ("loop samples/s", "loop_samples_per_s", ".1f"), ("/plain", "x_plain", ".2f"))
+                 ("loop samples/s", "loop_samples_per_s", ".1f"), ("/plain", "x_plain", ".2f"),
+                 ("GFLOP/step", "gflop_per_step", ".1f"), ("GFLOP/s", "gflop_per_s", ".1f"))
 LIMIT_COLUMNS = (("what", "name", ""), ("lib", "lib", ""), ("op", "op", ""), ("MB", "mbytes", "d"), ("M", "m", "d"),
                  ("K", "k", "d"), ("N", "n", "d"), ("dtype", "dtype", ""), ("GB/s", "gb_per_s", ".1f"),
                  ("GFLOP/s", "gflop_per_s", ".1f"))

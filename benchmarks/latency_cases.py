@@ -49,6 +49,7 @@ import time
 from typing import Any, Callable
 
 import jax
+import jax.extend as jex
 import jax.numpy as jnp
 import numpy as np
 
@@ -74,23 +75,48 @@ class Effort:
             raise ValueError(f"Effort: need budget_s > 0, 1 <= min_repeats <= max_repeats, warmup >= 0; got {self}")
 
 
-def _flops(exe) -> float | None:
-    """XLA's flop count of a compiled executable (``None`` when it gives none)."""
+_JAXPR_TYPES = (jex.core.Jaxpr, jex.core.ClosedJaxpr)
+
+
+def _eqn_flops(eqn) -> float:
+    """Matmul FLOPs of one jaxpr equation, sub-jaxprs included."""
+    name = eqn.primitive.name
+    if name == "dot_general":
+        (lc, _), _ = eqn.params["dimension_numbers"]
+        lhs = eqn.invars[0].aval.shape
+        return 2.0 * float(np.prod(eqn.outvars[0].aval.shape)) * float(np.prod([lhs[i] for i in lc]))
+    subs = [v for v in eqn.params.values() if isinstance(v, (_JAXPR_TYPES))]
+    subs += [b for v in eqn.params.values() if isinstance(v, (tuple, list))
+             for b in v if isinstance(b, (_JAXPR_TYPES))]
+    counts = [jaxpr_matmul_flops(j) for j in subs]
+    if not counts:
+        return 0.0
+    if name == "cond":
+        return max(counts)  # one branch runs
+    return float(sum(counts)) * (float(eqn.params["length"]) if name == "scan" else 1.0)
+
+
+def jaxpr_matmul_flops(jaxpr) -> float:
+    """Matmul FLOPs (``2·M·K·N`` per ``dot_general``) of a (closed) jaxpr: scan bodies count ``length``
+    times, a ``cond`` its larger branch, a ``while`` body once (its trip count is not known)."""
+    jaxpr = getattr(jaxpr, "jaxpr", jaxpr)
+    return float(sum(_eqn_flops(e) for e in jaxpr.eqns))
+
+
+def count_matmul_flops(fn: Callable, *args) -> float | None:
+    """Matmul FLOPs of one call ``fn(*args)`` from its jaxpr (:func:`jaxpr_matmul_flops`), ``None`` if it does
+    not trace.  XLA's own ``cost_analysis`` counts a while loop's body once, so it undercounts the layer scans."""
     try:
-        ca = exe.cost_analysis()
-    except Exception:  # noqa: BLE001 - some backends do not implement it
+        return jaxpr_matmul_flops(jax.make_jaxpr(fn)(*args))
+    except Exception:  # noqa: BLE001 - a callable that does not trace (host code) has no jaxpr
         return None
-    if isinstance(ca, (list, tuple)):
-        ca = ca[0] if ca else {}
-    f = (ca or {}).get("flops")
-    return float(f) if f is not None and f >= 0 else None
 
 
 def measure(fn: Callable, *args, effort: Effort = Effort()) -> tuple[harness.Timing, Any, float | None]:
-    """Time ``fn(*args)`` (module docstring); returns ``(timing, executable, flops per call or None)``."""
+    """Time ``fn(*args)`` (module docstring); returns ``(timing, executable, matmul flops per call or None)``."""
     t, exe = harness.time_fn(fn, *args, warmup=effort.warmup, repeats=effort.min_repeats, budget_s=effort.budget_s,
                              max_repeats=effort.max_repeats, return_executable=True)
-    return t, exe, None if t.compile_s is None else _flops(exe)
+    return t, exe, None if t.compile_s is None else count_matmul_flops(fn, *args)
 
 
 def tree_bytes(tree: Any) -> int:
@@ -371,18 +397,44 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
         logged = [r for r in read_metrics_csv(f"{tmp}/{CSV_NAME}") if r["split"] == "train" and r["metric"] == "samples_per_s"]
     steady = [r["value"] for r in sorted(logged, key=lambda r: r["step"])[1:]]
     common = {"group": "train", "batch": int(batch), "status": "ok"}
+    sps = float(np.mean(steady)) if steady else None
+    flops = _train_step_flops(run_cfg, clips)
     rows = [harness.Result(f"train.{label}", {**common, "model": label, "steps": int(steps)},
-                           {"samples_per_s": float(np.mean(steady)) if steady else None,
-                            "loop_samples_per_s": res.samples_per_s, "run_wall_s": wall})]
+                           {"samples_per_s": sps, "loop_samples_per_s": res.samples_per_s, "run_wall_s": wall,
+                            **_flop_rate(flops, sps, batch)})]
     pcfg = plain_flax.PlainConfig.from_config(cfg)
     step, tx = plain_flax.train_step(pcfg)
     params = plain_flax.init(pcfg, jax.random.PRNGKey(0))
     opt = tx.init(params)
     traj, pose = plain_flax.example_inputs(pcfg, batch)
     ft, fp = jnp.repeat(traj[:, -1:], pcfg.future, 1), jnp.repeat(pose[:, -1:], pcfg.future, 1)
-    t, _, _ = measure(step, params, opt, traj, pose, ft, fp, effort=effort)
-    rows.append(harness.Result("train.plain", {**common, "model": f"plain({label})"}, {"samples_per_s": batch / t.p50_s}, t))
+    t, _, pflops = measure(step, params, opt, traj, pose, ft, fp, effort=effort)
+    rows.append(harness.Result("train.plain", {**common, "model": f"plain({label})"},
+                               {"samples_per_s": batch / t.p50_s, **_flop_rate(pflops, batch / t.p50_s, batch)}, t))
     return rows
+
+
+def _train_step_flops(cfg: dict, clips) -> float | None:
+    """Matmul FLOPs of one ``Task.train_step`` of ``cfg`` at its batch size (shapes only: nothing runs)."""
+    from jaxfollow import models
+    from jaxfollow.training.datasets import MotionPipeline
+
+    task = models.build_task(cfg)
+    pipe = MotionPipeline(cfg, clips, [])
+    batch = pipe.prepare_eval(pipe.example())
+    key = jax.random.PRNGKey(0)
+    state = jax.eval_shape(task.init, key, batch)
+    return count_matmul_flops(task.train_step, state, batch, key)
+
+
+def _flop_rate(flops: float | None, samples_per_s: float | None, batch: int) -> dict:
+    """``gflop_per_step`` and the achieved ``gflop_per_s`` (empty without a count or a rate)."""
+    if flops is None:
+        return {}
+    out = {"gflop_per_step": flops / 1e9}
+    if samples_per_s:
+        out["gflop_per_s"] = flops / 1e9 * samples_per_s / batch
+    return out
 
 
 __all__ = ["Effort", "measure", "tree_bytes", "tree_size", "model_config", "load", "core_fn", "history", "model_rows",

@@ -102,6 +102,22 @@ def test_bound_is_the_larger_limit():
     assert machine_limits.flops_at(mm, 16) == 20e9 and machine_limits.flops_at(mm, 5000) == 320e9
 
 
+def test_matmul_flops_count_scan_bodies_times_their_length():
+    a, w = jnp.ones((20, 64)), jnp.ones((64, 128))
+    one = 2 * 20 * 64 * 128
+    assert latency_cases.count_matmul_flops(lambda a, w: a @ w, a, w) == one
+
+    def layers(a, w):  # 5 layers as a scan: XLA's cost analysis counts the body once
+        return jax.lax.scan(lambda c, _: (jnp.tanh(c @ w) @ w.T, None), a, None, length=5)[0]
+
+    assert latency_cases.count_matmul_flops(jax.jit(layers), a, w) == 5 * 2 * one
+    # the gradient with respect to w: forward and two products per matmul backward
+    assert latency_cases.count_matmul_flops(jax.grad(lambda w: layers(a, w).sum()), w) == 3 * 5 * 2 * one
+    branch = lambda p, a, w: jax.lax.cond(p, lambda: (a @ w) @ w.T, lambda: a @ w[:, :64])
+    assert latency_cases.count_matmul_flops(branch, True, a, w) == 2 * one  # the larger branch
+    assert latency_cases.count_matmul_flops(lambda x: float(x[0, 0]), a) is None  # host code: no jaxpr
+
+
 def test_effort_rejects_bad_settings():
     with pytest.raises(ValueError, match="min_repeats"):
         latency_cases.Effort(min_repeats=5, max_repeats=2)
