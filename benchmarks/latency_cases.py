@@ -168,7 +168,7 @@ def core_fn(predictor, n_samples: int):
     """``(jitted (variables, traj_past, pose_past) -> (traj, pose), variables)``: the Task's inference alone."""
     task, key = predictor.task, jax.random.PRNGKey(0)
     if hasattr(task, "infer"):
-        return jax.jit(lambda v, t, p: task.infer(v, t, p, key, n_samples)), predictor.variables
+        return jax.jit(lambda v, t, p: task.infer(v, t, p, key, n_samples)), predictor.inference_variables
     variables = {"params": predictor.params, "batch_stats": predictor.batch_stats}
     return jax.jit(lambda v, t, p: task.predict(v["params"], v["batch_stats"], t, p)), variables
 
@@ -209,7 +209,7 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
         rows.append(harness.Result(f"{label}.core", dict(common), dict(info), t))
         h = history(b, pred.past_len)
         joints = jax.jit(lambda v, h, k, pred=pred: pred.joints_fn(v, h, k, base["n_samples"]))
-        t, _, _ = measure(joints, pred.variables, jnp.asarray(h), jax.random.PRNGKey(0), effort=effort)
+        t, _, _ = measure(joints, pred.inference_variables, jnp.asarray(h), jax.random.PRNGKey(0), effort=effort)
         rows.append(harness.Result(f"{label}.joints", dict(common), dict(info), t))
         t, _, _ = measure(pred.predict, h, effort=effort)
         rows.append(harness.Result(f"{label}.predict", dict(common), dict(info), t))
@@ -315,7 +315,7 @@ def control_rows(batches, effort: Effort, predictors: dict | None = None) -> lis
         t, _, _ = measure(full, h, effort=effort)
         rows.append(harness.Result(f"control.{label}", {"group": "control", "model": label, "status": "ok", "batch": 1}, {}, t))
         fused = jax.jit(lambda v, h, ws, ps, key, pred=pred: fused_control(pred, step, stride, v, h, ws, ps, key))
-        t, _, _ = measure(fused, pred.variables, jnp.asarray(h), ws1, ps1, key, effort=effort)
+        t, _, _ = measure(fused, pred.inference_variables, jnp.asarray(h), ws1, ps1, key, effort=effort)
         rows.append(harness.Result(f"control.{label}.fused", {"group": "control", "model": label, "status": "ok", "batch": 1},
                                    {}, t))
     return rows

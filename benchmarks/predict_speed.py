@@ -154,7 +154,7 @@ def ab_cases(cfg: dict, batch: int = 1, which=ALL_CASES):
     info["compile_joints_s"] = time.perf_counter() - t0
     hj = jax.device_put(h)
     if "joints" in which:
-        cases["joints"] = (joints, (pred.variables, hj, jax.random.PRNGKey(0)))
+        cases["joints"] = (joints, (pred.inference_variables, hj, jax.random.PRNGKey(0)))
     if "predict" in which:
         cases["predict"] = (pred.predict, (h,))
     info["weight_bytes"] = lc.tree_bytes(pred.variables)

@@ -91,6 +91,20 @@ def test_infer_shapes_and_samples_differ(model):
         task.infer(task.inference_params(state), batch.traj_past, batch.pose_past, None, 4)
 
 
+def test_per_layer_inference_layout_gives_the_same_samples(model):
+    from jaxfollow.models import layers as L
+
+    task, state, batch = model
+    stacked = task.inference_params(state)
+    split = task.inference_layout(stacked)
+    assert not L.is_per_layer(stacked) and L.is_per_layer(split)
+    assert "layers_0" in split["gen"]["pose"]["encoder"] and "layers_0" in split["gen"]["hip"]["hip_encoder"]
+    infer = _infer(task)
+    for a, b in zip(infer(stacked, batch.traj_past, batch.pose_past, None, N),
+                    infer(split, batch.traj_past, batch.pose_past, None, N)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
+
+
 def test_generators_have_separate_parameters(model):
     _, state, _ = model
     leaves = jax.tree.leaves(state.gen["pose"]["generators"])

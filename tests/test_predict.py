@@ -297,6 +297,28 @@ def test_random_init_real_stpotr_small():
     assert out.joints.shape == (past.shape[0], 20, 17, 3) and np.isfinite(out.joints).all()
 
 
+def test_per_layer_weights_give_the_same_predictions():
+    from jaxfollow.models import layers as L
+    from jaxfollow.training import load_config
+
+    cfg = load_config(_stpotr_small(), ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=2",
+                                        "model.heads=2", "model.gcn_hidden=16"])
+    fast = load_predictor(config=cfg, random_init=True, seed=0)
+    stacked = load_predictor(config=cfg, random_init=True, seed=0, options={"per_layer_weights": False})
+    assert not L.is_per_layer(fast.variables) and L.is_per_layer(fast.inference_variables)  # the checkpoint's tree stays
+    enc = fast.inference_variables["params"]["pose_encoder"]
+    assert {"layers_0", "layers_1"} <= set(enc) and "layers" not in enc
+    np.testing.assert_array_equal(  # layer 1 of the stack is layers_1
+        np.asarray(jax.tree.leaves(enc["layers_1"])[0]), np.asarray(jax.tree.leaves(fast.variables["params"]["pose_encoder"]["layers"])[0][1]))
+    assert stacked.inference_variables is stacked.variables
+    past, _ = windows(make_clips(1, 30), 5, 20, stride=10)
+    np.testing.assert_allclose(fast.predict(past).joints, stacked.predict(past).joints, rtol=1e-5, atol=1e-6)
+    # joints_fn takes either layout
+    h = jnp.asarray(past[:2])
+    np.testing.assert_allclose(np.asarray(fast.joints_fn(fast.variables, h)), np.asarray(fast.joints_fn(fast.inference_variables, h)),
+                               rtol=1e-5, atol=1e-6)
+
+
 TINY = ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
         "model.gcn_hidden=16", "train.batch_size=8", "train.eval_every=4", "train.checkpoint_every=4",
         "train.log_every=2", "data.stride=4"]
@@ -375,7 +397,9 @@ def test_joints_fn_is_traceable_inside_a_callers_jit(run):
 def test_predictor_options_and_compile_cache_dir(tmp_path):
     from jaxfollow.predictor import PREDICTOR_DEFAULTS, predictor_options, use_compile_cache
 
-    assert predictor_options({}) == PREDICTOR_DEFAULTS == {"compile_cache_dir": None}
+    assert predictor_options({}) == PREDICTOR_DEFAULTS == {"compile_cache_dir": None, "per_layer_weights": True}
+    with pytest.raises(ValueError, match="per_layer_weights must be true or false"):
+        predictor_options({}, {"per_layer_weights": "yes"})
     folder = str(tmp_path / "xla_cache")
     assert predictor_options({"predictor": {"compile_cache_dir": folder}})["compile_cache_dir"] == folder
     assert predictor_options({"predictor": {"compile_cache_dir": folder}}, {"compile_cache_dir": None})["compile_cache_dir"] is None

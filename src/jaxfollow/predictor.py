@@ -21,10 +21,11 @@ Inside your own jitted code (e.g. a control step: observation -> prediction
 with the weights passed as an argument:
 
 >>> step = jax.jit(lambda v, h: planner(predictor.joints_fn(v, h)[:, 0, :, 0, :2]))
->>> step(predictor.variables, history)          # history (B, 5, 17, 3) jax array
+>>> step(predictor.inference_variables, history)   # history (B, 5, 17, 3) jax array
 
 Options (config section ``predictor`` or ``load_predictor(options=...)``,
-:data:`PREDICTOR_DEFAULTS`): ``compile_cache_dir`` (JAX's persistent compilation cache).
+:data:`PREDICTOR_DEFAULTS`): ``compile_cache_dir`` (JAX's persistent compilation cache),
+``per_layer_weights`` (the layout of :attr:`Predictor.inference_variables`).
 """
 
 from __future__ import annotations
@@ -50,7 +51,11 @@ _MAX_MEDIAN_BONE_M = 3.0
 #: ahead-of-time compile of :meth:`Predictor.compiled` is read back from disk in a later process
 #: (paper-size STPOTR here: about 16 s cold, 2 s warm).  It sets the *process-wide* option
 #: ``jax_compilation_cache_dir``, so every later compile of the process uses that cache too.
-PREDICTOR_DEFAULTS: dict[str, Any] = {"compile_cache_dir": None}
+#: ``per_layer_weights``: :attr:`Predictor.inference_variables` (what :meth:`Predictor.predict` runs) hold
+#: the transformer layer stacks split per layer (``task.inference_layout``): the same numbers, no weight
+#: slice copied per layer and call (paper-size STPOTR at batch 1: docs/experiments.md); ``False``: the
+#: checkpoint's stacked layout.
+PREDICTOR_DEFAULTS: dict[str, Any] = {"compile_cache_dir": None, "per_layer_weights": True}
 
 
 def predictor_options(config: Mapping | None = None, overrides: Mapping | None = None) -> dict:
@@ -69,6 +74,8 @@ def predictor_options(config: Mapping | None = None, overrides: Mapping | None =
         raise ValueError(f"unknown predictor option(s) {unknown}; known: {sorted(PREDICTOR_DEFAULTS)}")
     if opts["compile_cache_dir"] is not None and not isinstance(opts["compile_cache_dir"], (str, Path)):
         raise ValueError(f"predictor.compile_cache_dir must be a folder path or null, got {opts['compile_cache_dir']!r}")
+    if not isinstance(opts["per_layer_weights"], bool):
+        raise ValueError(f"predictor.per_layer_weights must be true or false, got {opts['per_layer_weights']!r}")
     return opts
 
 
@@ -162,7 +169,8 @@ class Predictor:
     the model was trained with), ``config``, ``path`` (the checkpoint
     directory, ``None`` when randomly initialised), ``step`` (training step of
     the weights), ``which`` (``"best"``, ``"latest"`` or ``"random"``),
-    ``options`` (:func:`predictor_options`).
+    ``options`` (:func:`predictor_options`); :attr:`inference_variables`
+    (the same weights in the layout :meth:`predict` runs).
     """
 
     task: Any
@@ -175,6 +183,19 @@ class Predictor:
     options: dict = dataclasses.field(default_factory=lambda: dict(PREDICTOR_DEFAULTS))
     _compiled: dict = dataclasses.field(default_factory=dict, repr=False)
     _default_key: Any = dataclasses.field(default=None, repr=False)
+    _inference_variables: Any = dataclasses.field(default=None, repr=False)
+
+    @property
+    def inference_variables(self) -> Any:
+        """:attr:`variables` in the task's inference layout (``task.inference_layout``, e.g. the
+        transformer layer stacks split per layer) when ``options["per_layer_weights"]``, else
+        :attr:`variables` itself.  Either is valid for :meth:`joints_fn`; this one is the faster
+        (built once, on first use; a second copy of the weights)."""
+        if self._inference_variables is None:
+            layout = getattr(self.task, "inference_layout", None)
+            use = layout is not None and self.options.get("per_layer_weights", True)
+            self._inference_variables = layout(self.variables) if use else self.variables
+        return self._inference_variables
 
     @property
     def params(self) -> Any:
@@ -215,6 +236,8 @@ class Predictor:
         and planning in one compiled call) with ``variables=predictor.variables``
         passed as an *argument*: closed over, the weights would become
         constants of the compiled program (slow to compile, held twice).
+        ``predictor.inference_variables`` (the per-layer layout) runs faster at
+        small batch than ``predictor.variables``; both give the same numbers.
         """
         key = jax.random.PRNGKey(0) if key is None else key
         b = self.preprocess.to_model(history)
@@ -223,14 +246,15 @@ class Predictor:
 
     def compiled(self, shape: tuple[int, ...], n_samples: int = 1):
         """``(variables, history, key) -> joints (B, N, F, 17, 3)``, :meth:`joints_fn` compiled ahead of time
-        (``jax.jit(...).lower(...).compile()``) for one history shape and N; cached on this predictor."""
+        (``jax.jit(...).lower(...).compile()``) for one history shape and N, for :attr:`inference_variables`
+        (pass those); cached on this predictor."""
         shape = tuple(int(s) for s in shape)
         cache_key = (shape, int(n_samples))
         fn = self._compiled.get(cache_key)
         if fn is None:
             spec = jax.ShapeDtypeStruct(shape, jnp.float32)
             jitted = jax.jit(self.joints_fn, static_argnums=3)
-            fn = jitted.lower(self.variables, spec, jax.random.PRNGKey(0), int(n_samples)).compile()
+            fn = jitted.lower(self.inference_variables, spec, jax.random.PRNGKey(0), int(n_samples)).compile()
             self._compiled[cache_key] = fn
         return fn
 
@@ -257,7 +281,7 @@ class Predictor:
                 self._default_key = jax.random.PRNGKey(0)
             key = self._default_key
         fn = self.compiled(h.shape, n)
-        joints = np.asarray(fn(self.variables, h, key))
+        joints = np.asarray(fn(self.inference_variables, h, key))
         if n_samples is None:
             joints = joints[:, 0]
         return _prediction_cls().from_joints(joints)

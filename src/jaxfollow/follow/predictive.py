@@ -264,7 +264,7 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
     geo = _geometry(predictor.past_len, predictor.future_len, s)
     model = str(predictor.config.get("model", {}).get("name", "model")) if isinstance(predictor.config, dict) else "model"
     return Policy(act=_PredAct(predictor, s, geo), init_state=_PredInit(geo, predictor.future_len),
-                  params=predictor.variables, action_type="goal", name=name or f"{model}-{mode}")
+                  params=predictor.inference_variables, action_type="goal", name=name or f"{model}-{mode}")
 
 
 def parse_spec(text: str):

@@ -238,16 +238,18 @@ class PoseModule(nn.Module):
 
     With ``pose_future`` and ``tf (B, F)`` it also returns the teacher-forced
     roll-out (same encoder pass); else the second output is ``None``.
+    ``per_layer``: the encoder takes per-layer parameters (:func:`layers.per_layer_params`).
     """
 
     cfg: DMMGANConfig
+    per_layer: bool = False
 
     @nn.compact
     def __call__(self, pose_past, train: bool, pose_future=None, tf=None):
         c = self.cfg
         b, p = pose_past.shape[:2]
         x = pose_past.reshape(b, p, skeleton.POSE_DIM)
-        mem = L.Encoder(c.layers, c.heads, c.ffn, c.dropout, c.norm, name="encoder")(
+        mem = L.Encoder(c.layers, c.heads, c.ffn, c.dropout, c.norm, not self.per_layer, name="encoder")(
             L.dense(c.d_model, name="embed")(x), train)
         l_e = jnp.tanh(L.dense(c.latent, name="latent")(mem.reshape(b, p * c.d_model)))
         z = L.dense(c.n_samples * c.z_dim, name="priors")(l_e).reshape(b, c.n_samples, c.z_dim)  # z = f(l_E)
@@ -279,18 +281,20 @@ class HipModule(nn.Module):
 
     cfg: DMMGANConfig
     use_pose: bool = True
+    per_layer: bool = False  # the encoders take per-layer parameters
 
     @nn.compact
     def __call__(self, traj_past, pose, train: bool, traj_future=None, tf=None):
         c = self.cfg
         b, n, f = pose.shape[:3]
         p = traj_past.shape[1]
-        enc_h = L.Encoder(c.hip_layers, c.hip_heads, c.hip_ffn, c.dropout, c.norm, name="hip_encoder")
+        enc_h = L.Encoder(c.hip_layers, c.hip_heads, c.hip_ffn, c.dropout, c.norm, not self.per_layer, name="hip_encoder")
         l_h = enc_h(L.dense(c.hip_d, name="hip_embed")(traj_past), train).reshape(b, p * c.hip_d)  # (B, P·σ)
         l_h = jnp.broadcast_to(l_h[:, None], (b, n, p * c.hip_d)).reshape(b * n, -1)
         cond = jnp.broadcast_to(l_h[:, None], (b * n, f, l_h.shape[-1]))
         if self.use_pose:
-            enc_p = L.Encoder(c.hip_layers, c.hip_heads, c.hip_ffn, c.dropout, c.norm, name="pose_encoder")
+            enc_p = L.Encoder(c.hip_layers, c.hip_heads, c.hip_ffn, c.dropout, c.norm, not self.per_layer,
+                              name="pose_encoder")
             l_p = enc_p(L.dense(c.hip_d, name="pose_embed")(pose.reshape(b * n, f, skeleton.POSE_DIM)), train)
             cond = jnp.concatenate([l_p, cond], axis=-1)  # [l_{P,i}, l_H]
         last = jnp.broadcast_to(traj_past[:, None, -1], (b, n, 3)).reshape(b * n, 3)
@@ -309,16 +313,18 @@ class HipModule(nn.Module):
 class DMMGANGenerator(nn.Module):
     """Pose module then hip module: ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)`` ->
     ``{"traj": (B, N, F, 3), "pose": (B, N, F, 16, 3)}`` plus ``traj_tf``/``pose_tf``
-    (teacher-forced roll-out) when ``tf (B, F)`` and the futures are given."""
+    (teacher-forced roll-out) when ``tf (B, F)`` and the futures are given.  ``per_layer``: the
+    encoders take per-layer parameters (:func:`layers.per_layer_params`; the same numbers)."""
 
     cfg: DMMGANConfig
+    per_layer: bool = False
 
     @nn.compact
     def __call__(self, traj_past, pose_past, train: bool = False, traj_future=None, pose_future=None, tf=None):
         c = self.cfg
         check_inputs(traj_past, pose_past)
-        pose, pose_tf = PoseModule(c, name="pose")(pose_past, train, pose_future, tf)
-        hip = HipModule(c, use_pose=c.variant != "hiponly", name="hip")
+        pose, pose_tf = PoseModule(c, self.per_layer, name="pose")(pose_past, train, pose_future, tf)
+        hip = HipModule(c, use_pose=c.variant != "hiponly", per_layer=self.per_layer, name="hip")
         detach = jax.lax.stop_gradient if c.hip_detach_pose else (lambda x: x)
         if tf is None:
             return {"pose": pose, "traj": hip(traj_past, detach(pose), train)}
@@ -408,6 +414,7 @@ class DMMGANTask:
         self.max_samples = c.n_samples
         self.norm = norm
         self.generator = DMMGANGenerator(c)
+        self._per_layer_generator = DMMGANGenerator(c, per_layer=True)
         self.critic = Critic(c)
         self.ema = ema_decay(config)
 
@@ -542,8 +549,14 @@ class DMMGANTask:
         """Normalised past -> ``traj (B, n, F, 3)``, ``pose (B, n, F, 16, 3)``: the first ``n`` of the
         N generators (``n_samples`` default N; ``key`` unused: the priors are learned, not drawn)."""
         n = check_n_samples(self.max_samples if n_samples is None else n_samples, self.max_samples, "DMMGAN")
-        out = self.generator.apply({"params": variables["gen"]}, traj_past, pose_past, False)
+        gen = self._per_layer_generator if L.is_per_layer(variables["gen"]) else self.generator
+        out = gen.apply({"params": variables["gen"]}, traj_past, pose_past, False)
         return out["traj"][:, :n], out["pose"][:, :n]
+
+    def inference_layout(self, variables: dict) -> dict:
+        """``variables`` (:meth:`inference_params`) with the encoders' layer stacks split per layer
+        (:func:`layers.per_layer_params`): what :meth:`infer` runs fastest at small batch."""
+        return L.per_layer_params(variables)
 
 
 __all__ = ["DMMGANConfig", "DMMGANGenerator", "DMMGANTask", "Critic", "GANState", "Generator", "GeneratorBank",

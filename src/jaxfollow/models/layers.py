@@ -31,6 +31,9 @@ first: tokens ``(B, T, D)``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -272,9 +275,12 @@ class Encoder(nn.Module):
     """A stack of :class:`EncoderLayer` s; ``(B, T, D)`` -> memory ``(B, T, D)``.
 
     The layers are one ``nn.scan`` (parameters stacked on a leading layer
-    axis: one compiled body, fast XLA compilation).  With pre-norm the memory
-    gets a final LayerNorm (the standard pre-norm stack; post-norm layers
-    already end in one).
+    axis: one compiled body, fast XLA compilation).  ``stacked=False`` runs
+    the same layers as a Python loop over per-layer parameters
+    (``layers_0``, ``layers_1``, ... from :func:`per_layer_params`): the same
+    numbers, faster at small batch (no weight slices copied per layer).
+    With pre-norm the memory gets a final LayerNorm (the standard pre-norm
+    stack; post-norm layers already end in one).
     """
 
     layers: int
@@ -282,18 +288,23 @@ class Encoder(nn.Module):
     ffn: int
     dropout: float
     norm: str = "pre"
+    stacked: bool = True
 
     @nn.compact
     def __call__(self, x: jax.Array, train: bool) -> jax.Array:
         pe = sinusoid_encoding(x.shape[-2], x.shape[-1])
-        stack = nn.scan(
-            _EncoderBody,
-            variable_axes={"params": 0},
-            split_rngs={"params": True, "dropout": True},
-            in_axes=nn.broadcast,
-            length=self.layers,
-        )
-        x, _ = stack(self.heads, self.ffn, self.dropout, self.norm, train, name="layers")(x, pe)
+        if self.stacked:
+            stack = nn.scan(
+                _EncoderBody,
+                variable_axes={"params": 0},
+                split_rngs={"params": True, "dropout": True},
+                in_axes=nn.broadcast,
+                length=self.layers,
+            )
+            x, _ = stack(self.heads, self.ffn, self.dropout, self.norm, train, name="layers")(x, pe)
+        else:
+            for i in range(self.layers):
+                x, _ = _EncoderBody(self.heads, self.ffn, self.dropout, self.norm, train, name=f"layers_{i}")(x, pe)
         if self.norm == "pre":
             x = nn.LayerNorm(name="final_norm")(x)
         return x
@@ -368,7 +379,8 @@ class Decoder(nn.Module):
 
     ``query`` ``(B, T_out, D)``, ``memory`` ``(B, T_in, D)`` -> ``(L, B,
     T_out, D)`` (deep supervision runs the heads on each layer's output).
-    The layers are one ``nn.scan`` (parameters stacked on a leading axis).
+    The layers are one ``nn.scan`` (parameters stacked on a leading axis);
+    ``stacked=False`` as in :class:`Encoder`.
     """
 
     layers: int
@@ -377,12 +389,20 @@ class Decoder(nn.Module):
     dropout: float
     norm: str = "post"
     ffn_residual: bool = False
+    stacked: bool = True
 
     @nn.compact
     def __call__(self, query: jax.Array, memory: jax.Array, train: bool) -> jax.Array:
         d = query.shape[-1]
         pe_out = sinusoid_encoding(query.shape[-2], d)
         pe_in = sinusoid_encoding(memory.shape[-2], d)
+        if not self.stacked:
+            outs, x = [], query
+            for i in range(self.layers):
+                x, _ = _DecoderBody(self.heads, self.ffn, self.dropout, self.norm, self.ffn_residual, train,
+                                    name=f"layers_{i}")(x, memory, pe_out, pe_in)
+                outs.append(x)
+            return jnp.stack(outs)
         stack = nn.scan(
             _DecoderBody,
             variable_axes={"params": 0},
@@ -394,6 +414,32 @@ class Decoder(nn.Module):
             query, memory, pe_out, pe_in
         )
         return outs
+
+
+def per_layer_params(tree: Any) -> Any:
+    """A variables tree with every stacked layer group (the ``layers`` entry of an :class:`Encoder` or
+    :class:`Decoder`, leading axis L) split into ``layers_0`` ... ``layers_{L-1}``: the parameters of
+    ``stacked=False``.  Copies each slice once (call it outside ``jit``)."""
+    if not isinstance(tree, Mapping):
+        return tree
+    out = {}
+    for k, v in tree.items():
+        if k == "layers" and isinstance(v, Mapping):
+            n = {int(x.shape[0]) for x in jax.tree.leaves(v)}
+            if len(n) != 1:
+                raise ValueError(f"per_layer_params: the stacked layers' leading axes differ: {sorted(n)}")
+            for i in range(n.pop()):
+                out[f"layers_{i}"] = jax.tree.map(lambda x, i=i: x[i], v)
+        else:
+            out[k] = per_layer_params(v)
+    return out
+
+
+def is_per_layer(tree: Any) -> bool:
+    """Whether a variables tree holds per-layer parameters (:func:`per_layer_params`) rather than stacked ones."""
+    if not isinstance(tree, Mapping):
+        return False
+    return any(k == "layers_0" or is_per_layer(v) for k, v in tree.items())
 
 
 class CrossStreamAttention(nn.Module):
@@ -446,4 +492,6 @@ __all__: list[str] = [
     "Decoder",
     "CrossStreamAttention",
     "EndAttention",
+    "per_layer_params",
+    "is_per_layer",
 ]

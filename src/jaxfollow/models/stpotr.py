@@ -181,10 +181,14 @@ class STPOTR(nn.Module):
     decoder layer ``L = cfg.layers`` (the last is the model's output),
     normalised model-frame units.  ``last_only=True`` (inference) applies the
     end attention and the heads to the last layer alone: ``L = 1``, the same
-    values as the last of the full output.
+    values as the last of the full output.  ``per_layer=True``: the encoder
+    and decoder stacks take per-layer parameters
+    (:func:`~jaxfollow.models.layers.per_layer_params`; the same numbers,
+    faster at batch 1).
     """
 
     cfg: STPOTRConfig
+    per_layer: bool = False
 
     @nn.compact
     def __call__(self, traj_past: jax.Array, pose_past: jax.Array, train: bool = False, last_only: bool = False):
@@ -216,8 +220,9 @@ class STPOTR(nn.Module):
             emb_t = embed_t(hip, train)
             emb_p = jnp.concatenate([emb_p, _last_frame_query(emb_p, f)], axis=1)
             emb_t = jnp.concatenate([emb_t, _last_frame_query(emb_t, f)], axis=1)
-        mem_p = L.Encoder(c.layers, c.heads, c.ffn, c.dropout, c.norm, name="pose_encoder")(emb_p[:, :p], train)
-        mem_t = L.Encoder(c.layers, c.heads, c.ffn_traj or c.ffn, c.dropout, c.norm, name="traj_encoder")(
+        st = not self.per_layer
+        mem_p = L.Encoder(c.layers, c.heads, c.ffn, c.dropout, c.norm, st, name="pose_encoder")(emb_p[:, :p], train)
+        mem_t = L.Encoder(c.layers, c.heads, c.ffn_traj or c.ffn, c.dropout, c.norm, st, name="traj_encoder")(
             emb_t[:, :p], train
         )
 
@@ -230,10 +235,11 @@ class STPOTR(nn.Module):
         mem_p, mem_t = new_p, new_t
 
         dec_p = L.Decoder(
-            c.layers, c.heads, c.ffn, c.dropout, c.decoder_norm, c.decoder_ffn_residual, name="pose_decoder"
+            c.layers, c.heads, c.ffn, c.dropout, c.decoder_norm, c.decoder_ffn_residual, st, name="pose_decoder"
         )(emb_p[:, p:], mem_p, train)  # (L, B, F, Dp)
         dec_t = L.Decoder(
-            c.layers, c.heads, c.ffn_traj or c.ffn, c.dropout, c.decoder_norm, c.decoder_ffn_residual, name="traj_decoder"
+            c.layers, c.heads, c.ffn_traj or c.ffn, c.dropout, c.decoder_norm, c.decoder_ffn_residual, st,
+            name="traj_decoder"
         )(emb_t[:, p:], mem_t, train)  # (L, B, F, Dt)
         if last_only:
             dec_p, dec_t = dec_p[-1:], dec_t[-1:]
@@ -336,6 +342,7 @@ class STPOTRTask:
         self.config = config
         self.model_config = STPOTRConfig.from_config(config)
         self.model = STPOTR(self.model_config)
+        self._per_layer_model = STPOTR(self.model_config, per_layer=True)
         train_cfg = config.get("train") or {}
         self.select_metric = str(train_cfg.get("select_metric") or "loss")
         self.ema = ema_decay(config)
@@ -420,10 +427,17 @@ class STPOTRTask:
     def predict(self, params: Any, batch_stats: Any, traj_past: jax.Array, pose_past: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Normalised ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)`` ->
         normalised ``traj_future (B, F, 3)``, ``pose_future (B, F, 16, 3)``
-        from the last decoder layer; deterministic."""
+        from the last decoder layer; deterministic.  ``params`` stacked (as trained) or per layer
+        (:meth:`inference_layout`)."""
         variables = {"params": params, "batch_stats": batch_stats}
-        traj, pose = self.model.apply(variables, traj_past, pose_past, train=False, last_only=True)
+        model = self._per_layer_model if L.is_per_layer(params) else self.model
+        traj, pose = model.apply(variables, traj_past, pose_past, train=False, last_only=True)
         return traj[:, -1], pose[:, -1]
+
+    def inference_layout(self, variables: dict) -> dict:
+        """``variables`` (:meth:`inference_params`) with the layer stacks split per layer
+        (:func:`~jaxfollow.models.layers.per_layer_params`): what :meth:`infer` runs fastest at small batch."""
+        return L.per_layer_params(variables)
 
     # -- helpers ------------------------------------------------------------
     def apply(self, params: Any, batch_stats: Any, traj_past: jax.Array, pose_past: jax.Array, train: bool = False, key=None):
