@@ -271,6 +271,13 @@ class _EncoderBody(nn.Module):
         return EncoderLayer(self.heads, self.ffn, self.dropout, self.norm, name="layer")(x, pe, self.train), None
 
 
+def _layer_scan(body: type[nn.Module], layers: int):
+    """``body`` as one ``nn.scan`` over ``layers`` layers: parameters stacked on a leading axis, the
+    dropout key split per layer, the other inputs broadcast."""
+    return nn.scan(body, variable_axes={"params": 0}, split_rngs={"params": True, "dropout": True},
+                   in_axes=nn.broadcast, length=layers)
+
+
 class Encoder(nn.Module):
     """A stack of :class:`EncoderLayer` s; ``(B, T, D)`` -> memory ``(B, T, D)``.
 
@@ -294,13 +301,7 @@ class Encoder(nn.Module):
     def __call__(self, x: jax.Array, train: bool) -> jax.Array:
         pe = sinusoid_encoding(x.shape[-2], x.shape[-1])
         if self.stacked:
-            stack = nn.scan(
-                _EncoderBody,
-                variable_axes={"params": 0},
-                split_rngs={"params": True, "dropout": True},
-                in_axes=nn.broadcast,
-                length=self.layers,
-            )
+            stack = _layer_scan(_EncoderBody, self.layers)
             x, _ = stack(self.heads, self.ffn, self.dropout, self.norm, train, name="layers")(x, pe)
         else:
             for i in range(self.layers):
@@ -403,13 +404,7 @@ class Decoder(nn.Module):
                                     name=f"layers_{i}")(x, memory, pe_out, pe_in)
                 outs.append(x)
             return jnp.stack(outs)
-        stack = nn.scan(
-            _DecoderBody,
-            variable_axes={"params": 0},
-            split_rngs={"params": True, "dropout": True},
-            in_axes=nn.broadcast,
-            length=self.layers,
-        )
+        stack = _layer_scan(_DecoderBody, self.layers)
         _, outs = stack(self.heads, self.ffn, self.dropout, self.norm, self.ffn_residual, train, name="layers")(
             query, memory, pe_out, pe_in
         )
