@@ -85,9 +85,9 @@ def _eqn_flops(eqn) -> float:
         (lc, _), _ = eqn.params["dimension_numbers"]
         lhs = eqn.invars[0].aval.shape
         return 2.0 * float(np.prod(eqn.outvars[0].aval.shape)) * float(np.prod([lhs[i] for i in lc]))
-    subs = [v for v in eqn.params.values() if isinstance(v, (_JAXPR_TYPES))]
+    subs = [v for v in eqn.params.values() if isinstance(v, _JAXPR_TYPES)]
     subs += [b for v in eqn.params.values() if isinstance(v, (tuple, list))
-             for b in v if isinstance(b, (_JAXPR_TYPES))]
+             for b in v if isinstance(b, _JAXPR_TYPES)]
     counts = [jaxpr_matmul_flops(j) for j in subs]
     if not counts:
         return 0.0
@@ -112,11 +112,14 @@ def count_matmul_flops(fn: Callable, *args) -> float | None:
         return None
 
 
-def measure(fn: Callable, *args, effort: Effort = Effort()) -> tuple[harness.Timing, Any, float | None]:
-    """Time ``fn(*args)`` (module docstring); returns ``(timing, executable, matmul flops per call or None)``."""
+def measure(fn: Callable, *args, effort: Effort = Effort(), flops: bool = False) -> tuple[harness.Timing, Any, float | None]:
+    """Time ``fn(*args)`` (module docstring); returns ``(timing, executable, matmul flops per call)``.
+
+    The flops (:func:`count_matmul_flops`, one more trace of ``fn``) only with ``flops=True`` and for a
+    jitted ``fn``; else ``None``."""
     t, exe = harness.time_fn(fn, *args, warmup=effort.warmup, repeats=effort.min_repeats, budget_s=effort.budget_s,
                              max_repeats=effort.max_repeats, return_executable=True)
-    return t, exe, None if t.compile_s is None else count_matmul_flops(fn, *args)
+    return t, exe, count_matmul_flops(fn, *args) if flops and t.compile_s is not None else None
 
 
 def tree_bytes(tree: Any) -> int:
@@ -204,7 +207,7 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
     for b in batches:
         common = {**base, "batch": int(b), "status": "ok"}
         traj, pose = plain_flax.example_inputs(plain_flax.PlainConfig(past=pred.past_len), b)
-        t, _, flops = measure(core, variables, traj, pose, effort=effort)
+        t, _, flops = measure(core, variables, traj, pose, effort=effort, flops=True)
         info = {"params_count": n_params, "weight_bytes": w_bytes, "flops": flops}  # predict runs the same model
         rows.append(harness.Result(f"{label}.core", dict(common), dict(info), t))
         h = history(b, pred.past_len)
@@ -214,7 +217,7 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
         t, _, _ = measure(pred.predict, h, effort=effort)
         rows.append(harness.Result(f"{label}.predict", dict(common), dict(info), t))
         if plain_fwd is not None:
-            t, _, flops = measure(plain_fwd, plain_params, traj, pose, effort=effort)
+            t, _, flops = measure(plain_fwd, plain_params, traj, pose, effort=effort, flops=True)
             rows.append(harness.Result("plain.forward", {**common, "model": f"plain({label})"},
                                        {"params_count": plain_flax.param_count(plain_params),
                                         "weight_bytes": tree_bytes(plain_params), "flops": flops}, t))
@@ -408,7 +411,7 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     opt = tx.init(params)
     traj, pose = plain_flax.example_inputs(pcfg, batch)
     ft, fp = jnp.repeat(traj[:, -1:], pcfg.future, 1), jnp.repeat(pose[:, -1:], pcfg.future, 1)
-    t, _, pflops = measure(step, params, opt, traj, pose, ft, fp, effort=effort)
+    t, _, pflops = measure(step, params, opt, traj, pose, ft, fp, effort=effort, flops=True)
     rows.append(harness.Result("train.plain", {**common, "model": f"plain({label})"},
                                {"samples_per_s": batch / t.p50_s, **_flop_rate(pflops, batch / t.p50_s, batch)}, t))
     return rows
