@@ -104,7 +104,10 @@ def push_history(hist: jax.Array, row: jax.Array) -> jax.Array:
 # *same* numbers as ``jax.random.split`` / ``jax.random.normal`` (threefry-2x32,
 # the partitionable counter layout that jax uses by default) as plain unrolled
 # uint32 arithmetic, and only for the entries that are needed; with any other
-# key type or PRNG setting they fall back to ``jax.random``.
+# key type or PRNG setting they fall back to ``jax.random``.  Each entry is
+# drawn on per-episode scalars: under vmap every operation then runs along the
+# batch, where a small trailing axis of entries vectorises badly (the world's
+# noisy step 1.21x the noiseless one against 2.13x; docs/experiments.md).
 
 _THREEFRY_ROTATIONS = ((13, 15, 26, 6), (17, 29, 16, 24))
 
@@ -121,6 +124,12 @@ def _threefry2x32(k1, k2, x1, x2):
         x1 = x1 + ks[(i + 1) % 3]
         x2 = x2 + ks[(i + 2) % 3] + np.uint32(i + 1)
     return x1, x2
+
+
+def _uniform01(bits):
+    """Uniform float32 in [0, 1) from the top 23 of 32 random bits."""
+    one = np.array(1.0, np.float32)
+    return jax.lax.bitcast_convert_type((bits >> np.uint32(9)) | one.view(np.uint32), jnp.float32) - one
 
 
 def _fast_threefry(key) -> bool:
@@ -169,14 +178,16 @@ def normal_entries(key: jax.Array, num: int, which) -> jax.Array:
     if any(not 0 <= i < num for i in which):
         raise ValueError(f"normal_entries: indices {which} outside 0..{num - 1}")
     k1, k2, _ = _words(key)
-    b1, b2 = _threefry2x32(k1, k2, np.uint32(0), np.asarray(which, np.uint32))
-    bits = b1 ^ b2
-    # jax.random.uniform on [nextafter(-1, 0), 1), then sqrt(2) erfinv (jax.random.normal)
+    # jax.random.uniform on [nextafter(-1, 0), 1), then sqrt(2) erfinv (jax.random.normal),
+    # one entry at a time (module comment)
     lo = np.nextafter(np.float32(-1.0), np.float32(0.0), dtype=np.float32)
     one = np.array(1.0, np.float32)
-    u = jax.lax.bitcast_convert_type((bits >> np.uint32(9)) | one.view(np.uint32), jnp.float32) - one
-    u = jnp.maximum(lo, u * (one - lo) + lo)
-    return np.float32(np.sqrt(2)) * jax.lax.erf_inv(u)
+    out = []
+    for i in which:
+        b1, b2 = _threefry2x32(k1, k2, np.uint32(0), np.uint32(i))
+        u = jnp.maximum(lo, _uniform01(b1 ^ b2) * (one - lo) + lo)
+        out.append(np.float32(np.sqrt(2)) * jax.lax.erf_inv(u))
+    return jnp.stack(out)
 
 
 def measure(
