@@ -9,7 +9,11 @@ mode, checked against the JAX world first): a plain Python loop over
 episodes, numpy batched over episodes and — with numba installed (``pip
 install -e .[bench]``) — the same world compiled by numba over all cores,
 once as a plain loop per episode and once as a loop written for the CPU's
-vector units: what compiled code reaches here.
+vector units: what compiled code reaches here.  Then the issue-15 ratios,
+each size timed interleaved in one run (:func:`interleaved_ratios`: JAX
+against the numba lanes loop, and the observation noise's cost against the
+noiseless step), the goal-mode rate, and one robot's step and plan time
+(:func:`batch1_times`, the control-step case).
 
     .venv/bin/python -m benchmarks.world_throughput --out runs/bench/world.json
     .venv/bin/python -m benchmarks.world_throughput --quick      # small sizes only
@@ -145,6 +149,54 @@ def time_reference(kind: str, cfg, B: int, steps: int, repeats: int = 1):
     return _throughput(f"{kind}_B{B}", label, B, steps, harness.time_fn(fn, warmup=0, repeats=repeats))
 
 
+def interleaved_ratios(B: int, steps: int, rounds: int = 12) -> dict:
+    """The issue-15 ratios at B episodes, from one interleaved run (:func:`harness.interleaved`).
+
+    Cases: the JAX world in velocity mode noiseless and with the default
+    observation noise, and (with numba) the numba lanes loop on the same
+    episodes.  Returns ``{"B", "jax_noiseless", "jax_noisy", "numba_lanes"}``
+    (env-steps/s from each case's fastest round; ``numba_lanes`` None without
+    numba), ``"jax_vs_numba_lanes"`` (noiseless JAX / numba) and
+    ``"noise_cost"`` (noisy / noiseless time).
+    """
+    noiseless = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+    cases = {}
+    for name, cfg in (("jax_noiseless", noiseless), ("jax_noisy", world.EnvConfig(action="velocity"))):
+        run, state = make_runner(cfg, B, steps, shard=True)
+        cases[name] = (run, (state,))
+    if numba_world.available():
+        person, start = reference_inputs(B, steps)
+        cases["numba_lanes"] = (lambda: numba_world.run_lanes(person, start, steps, noiseless), ())
+    t = harness.interleaved(cases, rounds=rounds, warmup=2)
+    rate = {n: B * steps / tt.min_s for n, tt in t.items()}
+    out = {"B": B, **rate, "numba_lanes": rate.get("numba_lanes")}
+    out["jax_vs_numba_lanes"] = None if out["numba_lanes"] is None else rate["jax_noiseless"] / out["numba_lanes"]
+    out["noise_cost"] = t["jax_noisy"].min_s / t["jax_noiseless"].min_s
+    return out
+
+
+def batch1_times(repeats: int = 200) -> dict:
+    """One robot (the control-step case): the world's step in velocity and goal mode and one
+    ``plan_step``, each jitted alone; fastest and p50 call in ms."""
+    from jaxfollow.follow.planner import PlannerParams, plan_init, plan_step
+
+    out = {}
+    for name, cfg in (("world_step_velocity", world.EnvConfig(action="velocity")),
+                      ("world_step_goal", world.EnvConfig(action="goal"))):
+        sc = jax.tree_util.tree_map(lambda x: x[0], scenario_batch(1, 20))
+        state = world.reset(jax.random.PRNGKey(0), sc, cfg)
+        fn = jax.jit(lambda s, cfg=cfg: world.step(s, jnp.array([0.3, 0.05], jnp.float32), cfg))
+        tt = harness.time_fn(fn, state, warmup=3, repeats=repeats)
+        out[name] = {"best_ms": tt.min_s * 1e3, "p50_ms": tt.p50_s * 1e3}
+    p = PlannerParams()
+    pose, goal = jnp.array([0.0, 0.0, 0.3]), jnp.array([2.0, 1.0, 0.0])
+    plan = plan_init(pose, goal, p)
+    args = (plan, pose, jnp.array([0.5, 0.0]), goal, jnp.array([0.5, -1.0]), jnp.array([1.0, 0.0]))
+    tt = harness.time_fn(jax.jit(lambda *a: plan_step(*a, p)), *args, warmup=3, repeats=repeats)
+    out["plan_step"] = {"best_ms": tt.min_s * 1e3, "p50_ms": tt.p50_s * 1e3}
+    return out
+
+
 def check_numba_world(cfg, steps=20):
     """Largest difference of the numba worlds' reward sums from the numpy world's (4 episodes); None without numba."""
     if not numba_world.available():
@@ -220,6 +272,9 @@ def main(argv=None):
     ap.add_argument("--python-loop-episodes", type=int, default=16)
     ap.add_argument("--numpy-episodes", type=int, default=1024)
     ap.add_argument("--numba-sizes", type=int, nargs="*", default=[1024, 4096, 16384])
+    ap.add_argument("--ratio-sizes", type=int, nargs="*", default=[4096, 16384],
+                    help="sizes of the interleaved ratio runs (JAX vs numba lanes loop, noise cost)")
+    ap.add_argument("--ratio-rounds", type=int, default=12)
     ap.add_argument("--quick", action="store_true", help="sizes 1, 64, 1024 and 20 steps")
     ap.add_argument("--no-planner", action="store_true")
     ap.add_argument("--out", default=None, help="write JSON here (benchmarks.harness schema)")
@@ -237,7 +292,7 @@ def main(argv=None):
         print(f"{sum(ns for _, ns in rows):8.1f}  sum of these")
         return
     if args.quick:
-        args.sizes, args.steps = [1, 64, 1024], 20
+        args.sizes, args.steps, args.ratio_sizes = [1, 64, 1024], 20, [1024]
     psizes = args.planner_sizes if args.planner_sizes is not None else args.sizes
 
     noiseless = dict(noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
@@ -272,6 +327,10 @@ def main(argv=None):
         return max((r.metrics["steps_per_s"] for r in refs if r.name.startswith(kind + "_B")), default=None)
 
     py, nv, nb_scalar, nb_lanes = (best_ref(k) for k in REFERENCES)
+    ratios = [interleaved_ratios(B, args.steps, args.ratio_rounds) for B in args.ratio_sizes]
+    b1 = batch1_times()
+    goal_rows = [r for r in rows if r.params["mode"] == "goal + optimiser, obs noise"]
+    best_goal = max((r.metrics["steps_per_s"] for r in goal_rows), default=None)
     print()
     print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}")
     print(harness.markdown_table(rows + refs, TABLE))
@@ -282,6 +341,15 @@ def main(argv=None):
               f"(numba-vs-numpy reward-sum diff {nb_err:.1e})")
     else:
         print("numba not installed (pip install -e .[bench]): no compiled-loop reference")
+    print("\nratios, each size timed interleaved in one run (the figures to compare):")
+    for q in ratios:
+        nb = "numba not installed" if q["numba_lanes"] is None else (
+            f"JAX / numba lanes loop {q['jax_vs_numba_lanes']:.2f}x ({q['jax_noiseless']:,.0f} vs {q['numba_lanes']:,.0f})")
+        print(f"  B={q['B']:6d}  velocity mode: {nb}; observation noise costs {q['noise_cost']:.2f}x the noiseless step")
+    if best_goal is not None:
+        print(f"goal mode (optimiser in the step, default settings): {best_goal:,.0f} env-steps/s "
+              f"(best of B in {[r.params['episodes'] for r in goal_rows]})")
+    print("batch 1 (one robot): " + "; ".join(f"{k} {v['best_ms']:.3f} ms (p50 {v['p50_ms']:.3f})" for k, v in b1.items()))
     if args.out:
         harness.write_json(args.out, rows + refs, benchmark="world_throughput", settings=vars(args), summary={
             "best_jax_steps_per_s": best_jax, "ratio_vs_python_loop": best_jax / py,
@@ -289,6 +357,7 @@ def main(argv=None):
             "ratio_vs_numba_scalar_loop": None if nb_scalar is None else best_jax / nb_scalar,
             "ratio_vs_numba_lanes_loop": None if nb_lanes is None else best_jax / nb_lanes,
             "numba_numpy_max_reward_sum_diff": nb_err,
+            "interleaved_ratios": ratios, "goal_mode_steps_per_s": best_goal, "batch1": b1,
         })
         print(f"wrote {args.out}")
 

@@ -208,3 +208,22 @@ def test_interleaved_budget_stops_early():
     t = harness.interleaved({"a": (lambda: None, ())}, rounds=100, warmup=0, budget_s=5.0,
                             clock=lambda: float(next(ticks)), cpu_clock=lambda: 0.0)
     assert 3 <= t["a"].repeats < 100
+
+
+def test_world_throughput_ratios_and_batch1_on_a_tiny_run():
+    """The interleaved ratio run and the batch-1 timings that ``make bench`` prints (tiny sizes)."""
+    from benchmarks.reference_worlds import numba_world
+
+    wt = world_throughput
+    q = wt.interleaved_ratios(8, 3, rounds=2)
+    assert q["B"] == 8
+    assert q["jax_noiseless"] > 0 and q["jax_noisy"] > 0 and q["noise_cost"] > 0
+    if numba_world.available():
+        assert q["numba_lanes"] > 0
+        np.testing.assert_allclose(q["jax_vs_numba_lanes"], q["jax_noiseless"] / q["numba_lanes"])
+    else:
+        assert q["numba_lanes"] is None and q["jax_vs_numba_lanes"] is None
+    b1 = wt.batch1_times(repeats=3)
+    assert set(b1) == {"world_step_velocity", "world_step_goal", "plan_step"}
+    for v in b1.values():
+        assert 0 < v["best_ms"] <= v["p50_ms"] < 60_000
