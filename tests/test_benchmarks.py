@@ -210,6 +210,7 @@ def test_interleaved_budget_stops_early():
     assert 3 <= t["a"].repeats < 100
 
 
+@pytest.mark.slow  # numba's compile and the goal-mode step and plan compiles, ~50 s: out of CI (run with -m slow)
 def test_world_throughput_ratios_and_batch1_on_a_tiny_run():
     """The interleaved ratio run and the batch-1 timings that ``make bench`` prints (tiny sizes)."""
     from benchmarks.reference_worlds import numba_world
