@@ -175,19 +175,23 @@ def interleaved_ratios(B: int, steps: int, rounds: int = 12) -> dict:
     return out
 
 
-def batch1_times(repeats: int = 200) -> dict:
-    """One robot (the control-step case): the world's step in velocity and goal mode and one
-    ``plan_step``, each jitted alone; fastest and p50 call in ms."""
+def batch1_times(repeats: int = 200, planner: bool = True) -> dict:
+    """One robot (the control-step case): the world's step in velocity and (with ``planner``) goal
+    mode and one ``plan_step``, each jitted alone; fastest and p50 call in ms."""
     from jaxfollow.follow.planner import PlannerParams, plan_init, plan_step
 
     out = {}
-    for name, cfg in (("world_step_velocity", world.EnvConfig(action="velocity")),
-                      ("world_step_goal", world.EnvConfig(action="goal"))):
+    modes = [("world_step_velocity", world.EnvConfig(action="velocity"))]
+    if planner:
+        modes.append(("world_step_goal", world.EnvConfig(action="goal")))
+    for name, cfg in modes:
         sc = jax.tree_util.tree_map(lambda x: x[0], scenario_batch(1, 20))
         state = world.reset(jax.random.PRNGKey(0), sc, cfg)
         fn = jax.jit(lambda s, cfg=cfg: world.step(s, jnp.array([0.3, 0.05], jnp.float32), cfg))
         tt = harness.time_fn(fn, state, warmup=3, repeats=repeats)
         out[name] = {"best_ms": tt.min_s * 1e3, "p50_ms": tt.p50_s * 1e3}
+    if not planner:
+        return out
     p = PlannerParams()
     pose, goal = jnp.array([0.0, 0.0, 0.3]), jnp.array([2.0, 1.0, 0.0])
     plan = plan_init(pose, goal, p)
@@ -328,7 +332,7 @@ def main(argv=None):
 
     py, nv, nb_scalar, nb_lanes = (best_ref(k) for k in REFERENCES)
     ratios = [interleaved_ratios(B, args.steps, args.ratio_rounds) for B in args.ratio_sizes]
-    b1 = batch1_times()
+    b1 = batch1_times(planner=not args.no_planner)
     goal_rows = [r for r in rows if r.params["mode"] == "goal + optimiser, obs noise"]
     best_goal = max((r.metrics["steps_per_s"] for r in goal_rows), default=None)
     print()
