@@ -69,6 +69,9 @@ from benchmarks import harness  # noqa: E402
 from benchmarks.reference_worlds import numba_world, numpy_policy, numpy_world, python_loop_world  # noqa: E402
 from jaxfollow.follow import scenarios, world  # noqa: E402
 
+#: velocity mode without observation noise: the world the reference worlds implement
+NOISELESS = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+
 SCENARIOS = ("straight_ahead", "turning_inside", "turning_outside", "trajectory_one")  # cycled over the episodes
 
 
@@ -159,14 +162,13 @@ def interleaved_ratios(B: int, steps: int, rounds: int = 12) -> dict:
     numba), ``"jax_vs_numba_lanes"`` (noiseless JAX / numba) and
     ``"noise_cost"`` (noisy / noiseless time).
     """
-    noiseless = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
     cases = {}
-    for name, cfg in (("jax_noiseless", noiseless), ("jax_noisy", world.EnvConfig(action="velocity"))):
+    for name, cfg in (("jax_noiseless", NOISELESS), ("jax_noisy", world.EnvConfig(action="velocity"))):
         run, state = make_runner(cfg, B, steps, shard=True)
         cases[name] = (run, (state,))
     if numba_world.available():
         person, start = reference_inputs(B, steps)
-        cases["numba_lanes"] = (lambda: numba_world.run_lanes(person, start, steps, noiseless), ())
+        cases["numba_lanes"] = (lambda: numba_world.run_lanes(person, start, steps, NOISELESS), ())
     t = harness.interleaved(cases, rounds=rounds, warmup=2)
     rate = {n: B * steps / tt.min_s for n, tt in t.items()}
     out = {"B": B, **rate, "numba_lanes": rate.get("numba_lanes")}
@@ -288,8 +290,7 @@ def main(argv=None):
                     help="only print the per-kernel time of the velocity-mode step (noiseless) at B episodes")
     args = ap.parse_args(argv)
     if args.profile:
-        cfg = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
-        rows = profile_kernels(cfg, args.profile, args.steps)
+        rows = profile_kernels(NOISELESS, args.profile, args.steps)
         print(f"velocity mode, noiseless, B={args.profile}: kernels by wall time (ns per env-step)")
         for name, ns in rows:
             print(f"{ns:8.1f}  {name}")
@@ -299,9 +300,8 @@ def main(argv=None):
         args.sizes, args.steps, args.ratio_sizes = [1, 64, 1024], 20, [1024]
     psizes = args.planner_sizes if args.planner_sizes is not None else args.sizes
 
-    noiseless = dict(noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
     modes = {
-        "velocity (no optimiser), noiseless": world.EnvConfig(action="velocity", **noiseless),
+        "velocity (no optimiser), noiseless": NOISELESS,
         "velocity (no optimiser), obs noise": world.EnvConfig(action="velocity"),
     }
     if not args.no_planner:

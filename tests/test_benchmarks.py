@@ -11,9 +11,8 @@ import pytest
 
 from benchmarks import harness, world_throughput
 from benchmarks.reference_worlds import numpy_policy, numpy_world, python_loop_world
-from jaxfollow.follow import world
 
-NOISELESS = world.EnvConfig(action="velocity", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+NOISELESS = world_throughput.NOISELESS
 
 
 def test_numpy_reference_world_matches_jax():
