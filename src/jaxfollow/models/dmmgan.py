@@ -38,11 +38,14 @@ are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`
   MMGAN has no ``L_sim``.  Losses in :mod:`jaxfollow.models.diverse`.
   Beyond the thesis, off in ``configs/dmmgan.yaml`` and on in
   ``configs/dmmgan_small.yaml``, where they measured better
-  (``docs/experiments.md``): ``best_relax`` ε, a relaxed ``L_best``
-  ``(1-ε)·L_best + ε·`` the mean over all N samples (a generator that loses
-  every window would otherwise never learn), ``hip_residual:
+  (``docs/experiments.md``): ``sim_cap``, a bound on eq. 2.11's
+  ``distPenalize`` so that ``L_sim`` is bounded below and can stay on for
+  the whole run (``sim_steps`` = the run's steps; off after M steps the
+  samples fall back to MMGAN's diversity), ``hip_residual:
   mixed_velocity`` and ``train.ema`` (a Polyak average of the generator that
-  validation and inference read).
+  validation and inference read).  Also an option, off in both:
+  ``best_relax`` ε, a relaxed ``L_best`` ``(1-ε)·L_best + ε·`` the mean
+  over all N samples.
 
 The variant is ``model.name``: ``dmmgan``, ``mmgan`` (no similarity loss) or
 ``hiponly`` (hip module without the predicted-pose input).
