@@ -9,6 +9,7 @@ training, similarity-gate, resume and ``load_predictor`` tests read that run.
 from __future__ import annotations
 
 import contextlib
+import copy
 import importlib.util
 import io
 import json
@@ -415,6 +416,25 @@ def test_similarity_loss_only_for_the_first_m_steps(trained):
         assert abs(sim) > 1e-3 * abs(m["loss"])  # large enough to be seen in the total
         want = sim if done - 1 < c.sim_steps else 0.0  # L_sim counts before step M, not from M on
         assert m["loss"] - rest == pytest.approx(want, abs=1e-5 * abs(m["loss"])), done
+
+
+def test_similarity_loss_every_step_without_m(trained, model):
+    cfg, out, _, _ = trained
+    _, state, batch = model  # the run's step-2 state: past its M = 2
+    cfg = copy.deepcopy(cfg)
+    cfg["model"]["sim_steps"] = None
+    from jaxfollow.models.preprocess import Preprocessor
+
+    task = DMMGANTask(cfg, norm=Preprocessor.load(out, cfg).norm)
+    c = task.model_config
+    _, m = task.train_step(state, batch, jax.random.PRNGKey(0))
+    rest = (c.adv_weight * m["adversarial"] + c.best_weight * m["best"] + c.tf_weight * m["teacher_forcing"]
+            + c.joint_weight * m["joint"])
+    sim = c.sim_weight * m["similarity"]
+    assert abs(float(sim)) > 1e-3 * abs(float(m["loss"]))
+    assert float(m["loss"] - rest) == pytest.approx(float(sim), abs=1e-5 * abs(float(m["loss"])))
+    with pytest.raises(ValueError, match="sim_steps"):
+        DMMGANConfig.from_config(tiny_config("model.sim_steps=-1"))
 
 
 def test_resume_matches_uninterrupted(trained, tmp_path):

@@ -30,7 +30,7 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]   # model settings: dmmgan_small.yaml / dlow_small.yaml
   family_set:                        # 250 steps: dmmgan_small's settings (measured at 2000) do worse this short
     dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant,   # (pose ADE .503/.680 against .428/.596 with these)
-             model.hip_d=8, model.hip_heads=2, model.hip_ffn=16, model.hip_gru_hidden=32,   # a hip module a quarter as wide (faster)
+             model.hip_d=8, model.hip_heads=2, model.hip_ffn=16, model.hip_gru_hidden=32,   # a hip module a quarter as wide
              model.sim_weight=1.0e-3, model.sim_steps=80, model.sim_threshold=0.5, model.sim_cap=null]   # the thesis's M steps (APD ~2x MMGAN's at 250 steps)
   n_samples: 10
   eval_windows: 300

@@ -32,7 +32,7 @@ model:
   best_relax: 0.0        # relaxed best loss: (1 - e) eq. 2.5 + e the mean over all N samples (0: as written); 0.1 measured less diverse with sim_cap
   tf_weight: 1.0
   sim_weight: 0.0005     # eqs. 2.8-2.11; unbounded below as written (at 0.01 it ran to -84,000 by step 60), so sim_cap bounds it
-  sim_steps: 4000        # M: the similarity loss only for the first M steps (keep = train.steps: off after M, the diversity falls back to MMGAN's)
+  sim_steps: null        # M: the similarity loss only for the first M steps (null: the whole run; off after M, the diversity falls back to MMGAN's)
   sim_threshold: 20.0    # epsilon of eq. 2.11 (normalised units, summed over frames)
   sim_cap: 30.0          # clip distPenalize here (a bounded loss, not in the thesis; null: eq. 2.10 as written)
   joint_weight: 0.1      # eqs. 2.12-2.14

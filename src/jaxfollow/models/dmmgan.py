@@ -34,14 +34,14 @@ are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`
   needs the training statistics, see :class:`DMMGANTask`); ``L_best`` (eq. 2.5) and ``L_TF`` act on sample
   Γ (eq. 2.6) — ``L_TF`` is the same MSE on a second roll-out in which each
   step feeds the ground truth with probability ``tf_prob`` (pose and hip
-  GRUs); ``L_sim`` (eqs. 2.8–2.11) only for steps ``< sim_steps`` (M);
+  GRUs); ``L_sim`` (eqs. 2.8–2.11) only for steps ``< sim_steps`` (M; ``None``: every step);
   MMGAN has no ``L_sim``.  Losses in :mod:`jaxfollow.models.diverse`.
   Beyond the thesis, off in ``configs/dmmgan.yaml`` and on in
-  ``configs/dmmgan_small.yaml``, where they measured better
-  (``docs/experiments.md``): ``sim_cap``, a bound on eq. 2.11's
-  ``distPenalize`` so that ``L_sim`` is bounded below and can stay on for
-  the whole run (``sim_steps`` = the run's steps; off after M steps the
-  samples fall back to MMGAN's diversity), ``hip_residual:
+  ``configs/dmmgan_small.yaml`` (``docs/experiments.md``): ``sim_cap``, a
+  bound on eq. 2.11's ``distPenalize`` so that ``L_sim`` is bounded below
+  and can stay on for the whole run (``sim_steps: null``; unbounded it
+  diverged, and off after M steps the samples fall back to MMGAN's
+  diversity), and, where they measured better, ``hip_residual:
   mixed_velocity`` and ``train.ema`` (a Polyak average of the generator that
   validation and inference read).  Also an option, off in both:
   ``best_relax`` ε, a relaxed ``L_best`` ``(1-ε)·L_best + ε·`` the mean
@@ -111,7 +111,7 @@ class DMMGANConfig:
     best_relax: float = 0.0  # ε of a relaxed best loss: (1-ε)·eq. 2.5 + ε·the mean over all N samples
     tf_weight: float = 1.0
     sim_weight: float = 0.01
-    sim_steps: int = 20000  # M
+    sim_steps: int | None = 20000  # M; None: the whole run
     sim_threshold: float = 0.5  # ε of eq. 2.11
     sim_cap: float | None = None  # distPenalize clipped here (bounded loss); None: eq. 2.10 as written
     joint_weight: float = 0.1
@@ -142,8 +142,9 @@ class DMMGANConfig:
         if self.sim_cap is not None and not float(self.sim_cap) > float(self.sim_threshold):
             raise ValueError(f"model.sim_cap must be null or above model.sim_threshold={self.sim_threshold}, "
                              f"got {self.sim_cap!r}")
-        if isinstance(self.sim_steps, bool) or not isinstance(self.sim_steps, int) or self.sim_steps < 0:
-            raise ValueError(f"model.sim_steps must be an integer >= 0, got {self.sim_steps!r}")
+        if self.sim_steps is not None and (isinstance(self.sim_steps, bool) or not isinstance(self.sim_steps, int)
+                                           or self.sim_steps < 0):
+            raise ValueError(f"model.sim_steps must be null or an integer >= 0, got {self.sim_steps!r}")
         if not isinstance(self.hip_detach_pose, bool):
             raise ValueError("model.hip_detach_pose must be true or false")
         if not isinstance(self.critic_optim, dict):
@@ -474,7 +475,8 @@ class DMMGANTask:
             return _flat_samples(jnp.broadcast_to(x[:, None], (b, c.n_samples) + x.shape[1:]))
 
         tf = jax.random.bernoulli(k_tf, c.tf_prob, (b, c.future)) if c.tf_weight > 0 else None
-        sim_on = (state.step < c.sim_steps).astype(jnp.float32)  # similarity loss for the first M steps
+        # similarity loss for the first M steps (every step without M)
+        sim_on = 1.0 if c.sim_steps is None else (state.step < c.sim_steps).astype(jnp.float32)
 
         def gen_obj(params):
             out = self.generator.apply({"params": params}, tp, pp, True, batch.traj_future, batch.pose_future, tf,
