@@ -22,7 +22,7 @@ bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compil
 	$(VENV)/bin/pip install --quiet -e '.[dev,bench]'
 	$(VENV)/bin/python -m benchmarks.world_throughput
 
-latency: $(STAMP)  ## latency suite (issue 14): inference, planner, EKF, control step, training speed -> runs/latency/ (ARGS=--full: batch 256, thesis-size DMMGAN)
+latency: $(STAMP)  ## latency suite: inference, planner, EKF, control step, training speed -> runs/latency/ (ARGS=--full: batch 256, thesis-size DMMGAN)
 	$(VENV)/bin/python -m benchmarks.latency $(ARGS)
 
 clean-venv:

@@ -1,4 +1,4 @@
-"""Latency suite (issue 14): jitted inference on this CPU against the 100 ms control budget.
+"""Latency suite: jitted inference on this CPU against the 100 ms control budget.
 
     .venv/bin/python -m benchmarks.latency                    # every group, batches 1 and 16 -> runs/latency/
     .venv/bin/python -m benchmarks.latency --full             # also batch 256 and DMMGAN/HipOnly at thesis size
@@ -18,7 +18,7 @@ Measures, in one process (cases in :mod:`benchmarks.latency_cases`):
 * the trajectory optimiser (``plan_step``, ``plan_step_batch``), the EKF
   (``ekf_step``) and one follow-ahead control step (``control.hc``,
   ``control.<model>``);
-* training: STPOTR through ``jaxfollow.training.train`` against the plain
+* training: STPOTR through ``jaxfollow.models.train`` against the plain
   Flax/optax AdamW step (samples/s);
 * the machine limits (:mod:`benchmarks.machine_limits`): memory bandwidth
   and matmul FLOP/s at the model's shapes.
@@ -53,29 +53,33 @@ if not __package__:  # run as a file (python benchmarks/latency.py): the package
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks import harness, machine_limits  # noqa: E402
+from jaxfollow.models import FAMILIES  # noqa: E402
 from benchmarks import latency_cases as cases  # noqa: E402
 
 BENCHMARK = "latency"
 #: Thesis §2.3.2.6: prediction + pose estimation + planning within 100 ms (10 Hz input).
 CONTROL_BUDGET_S = 0.100
-#: Thesis Table 2.3 inference durations, ms (laptop: i9-9980HK, RTX 2080 Max-Q).
-THESIS_MS = {"stpotr": 25.0, "stpotr_small": 25.0, "dmmgan": 100.0, "hiponly": 18.0}
 #: The motion models: suite label -> registry name (``model.name``), shipped config, the config of a ``--full``
 #: run (``full_config``, where it differs), samples drawn per call (``None``: the config's ``model.n_samples``,
-#: else 1).  HipOnly is the DMMGAN config with ``name: hiponly``.
+#: else 1); configs and thesis figures from the family registry (:data:`jaxfollow.models.FAMILIES`).
 MODELS = {
-    "stpotr": {"model": "stpotr", "config": "stpotr.yaml", "n_samples": 1},
-    "stpotr_small": {"model": "stpotr", "config": "stpotr_small.yaml", "n_samples": 1},
-    "dmmgan": {"model": "dmmgan", "config": "dmmgan_small.yaml", "full_config": "dmmgan.yaml", "n_samples": 10},
-    "hiponly": {"model": "hiponly", "config": "dmmgan_small.yaml", "full_config": "dmmgan.yaml", "n_samples": None},
+    "stpotr": {"model": "stpotr", "config": FAMILIES["stpotr"].config, "n_samples": 1},
+    "stpotr_small": {"model": "stpotr", "config": FAMILIES["stpotr"].small_config, "n_samples": 1},
+    "dmmgan": {"model": "dmmgan", "config": FAMILIES["dmmgan"].small_config, "full_config": FAMILIES["dmmgan"].config,
+               "n_samples": 10},
+    "hiponly": {"model": "hiponly", "config": FAMILIES["hiponly"].small_config,
+                "full_config": FAMILIES["hiponly"].config, "n_samples": None},
 }
-#: Why the paper-size STPOTR is not the 48.9 M parameters issue 14 quotes (printed under the table).
+#: Thesis Table 2.3 inference durations, ms (laptop: i9-9980HK, RTX 2080 Max-Q), per suite label.
+THESIS_MS = {label: FAMILIES[spec["model"]].thesis_ms for label, spec in MODELS.items()
+             if FAMILIES[spec["model"]].thesis_ms is not None}
+#: Why the paper-size STPOTR is not 48.9 M parameters (printed under the table).
 PARAM_NOTE = (
     "STPOTR at paper size (stpotr.yaml) is the architecture of thesis §2.3.2.3 (D_Pose 512, D_Traj 64, FFN 2048, "
     "4 encoder and 4 decoder layers per stream, 8 heads) laid out as reference/prediction-notes.md describes the "
     "published code (GCN embedding 3 -> 512 -> D shared by the encoder input and the decoder query, one residual "
     "GCN block, shared attention pose -> trajectory, one end-attention module per stream, linear heads). That "
-    "counts about 38.7 M parameters; the 48.9 M of the issue appears in neither the thesis (which gives no count) "
+    "counts about 38.7 M parameters; the 48.9 M sometimes quoted appears in neither the thesis (which gives no count) "
     "nor the notes, so the config keeps the specified sizes. The plain transformer of the same sizes has about 37.3 M.")
 GROUPS = tuple(MODELS) + ("planner", "ekf", "control", "train")
 COLUMNS = (

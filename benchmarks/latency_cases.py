@@ -35,7 +35,7 @@ Cases:
   ``control.<model>.policy`` (:func:`policy_rows`): the prediction-driven
   policy itself (``follow.predictive``; DMMGAN with N = 10 and the
   uncertainty-aware goal) and the same command, one compiled call.
-* :func:`train_rows` — STPOTR through ``jaxfollow.training.train`` (samples/s
+* :func:`train_rows` — STPOTR through ``jaxfollow.models.train`` (samples/s
   of the loop, from its ``metrics.csv`` after the first, compiling, log
   interval and from ``TrainResult.samples_per_s``) and the plain Flax/optax
   step (:func:`benchmarks.plain_flax.train_step`).
@@ -250,7 +250,7 @@ def planner_rows(batches, effort: Effort) -> list[harness.Result]:
 
 def ekf_rows(batches, effort: Effort) -> list[harness.Result]:
     """``ekf.ekf_step`` (predict + position and heading update, dt = 0.2 s); vmapped for a batch."""
-    from jaxfollow.follow import ekf
+    from jaxfollow.follow.policies import ekf
 
     ep = ekf.EKFParams()
     rows = []
@@ -329,12 +329,12 @@ def policy_rows(predictors: dict, effort: Effort) -> list[harness.Result]:
 
     ``follow.predictive.prediction_policy`` of each predictor (a diverse model
     draws ``min(N, 10)`` futures and takes the uncertainty-aware ``choice="worst"``
-    goal; issue 16) — its ``act`` (body history -> prediction -> goal) and the
+    goal) — its ``act`` (body history -> prediction -> goal) and the
     world's goal-mode ``follow.world.command`` (trajectory optimiser with the
     predicted hips) — as one jitted call with the weights as an argument.
     """
     from jaxfollow.follow import world
-    from jaxfollow.follow.predictive import prediction_policy
+    from jaxfollow.follow.policies.predictive import prediction_policy
 
     cfg = world.EnvConfig(action="goal", goal_controller="planner")
     k1, k2, key = jax.random.split(jax.random.PRNGKey(3), 3)
@@ -374,7 +374,7 @@ def fused_control(pred, step: Callable, stride: int, variables, history, ws, ps,
 # ----------------------------------------------------------------------------- training
 
 def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, effort: Effort) -> list[harness.Result]:
-    """``train.<label>`` through ``jaxfollow.training.train`` and ``train.plain`` (the plain Flax/optax step), batch ``batch``.
+    """``train.<label>`` through ``jaxfollow.models.train`` and ``train.plain`` (the plain Flax/optax step), batch ``batch``.
 
     The loop runs ``steps`` steps on synthetic clips without validation, logging
     every ``log_every`` steps; ``samples_per_s`` is the mean of the logged
@@ -382,7 +382,7 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     ``loop_samples_per_s`` the loop's own figure (first step excluded,
     the final checkpoint included).
     """
-    from jaxfollow import data, training
+    from jaxfollow import data, models
     from jaxfollow.training.logging import CSV_NAME, read_metrics_csv
 
     if steps < 2 * log_every:
@@ -395,7 +395,7 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     clips = data.synthetic(n_clips=4, seconds=20.0, seed=0)
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        res = training.train(run_cfg, clips, [], tmp, steps=steps, progress=False)
+        res = models.train(run_cfg, clips, [], tmp, steps=steps, progress=False)
         wall = time.perf_counter() - t0
         logged = [r for r in read_metrics_csv(f"{tmp}/{CSV_NAME}") if r["split"] == "train" and r["metric"] == "samples_per_s"]
     steady = [r["value"] for r in sorted(logged, key=lambda r: r["step"])[1:]]

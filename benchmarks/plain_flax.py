@@ -1,6 +1,6 @@
 """A plain Flax encoder-decoder transformer of STPOTR's size: the latency and training baseline.
 
-The baseline of issue 14 ("a plain jitted Flax forward of the same model"):
+The latency baseline ("a plain jitted Flax forward of the same model"):
 the same two streams, widths, layer counts and sequence lengths as STPOTR
 (thesis §2.3.1; ``jaxfollow.models.stpotr``), built only from stock
 ``flax.linen`` layers (``nn.Dense``, ``nn.LayerNorm``,

@@ -1,4 +1,4 @@
-"""Where batch-1 inference time goes, and which options pay (issue 14), measured A/B in one process.
+"""Where batch-1 inference time goes, and which options pay, measured A/B in one process.
 
     .venv/bin/python -m benchmarks.predict_speed                      # paper-size STPOTR, batch 1 -> runs/predict_speed/
     .venv/bin/python -m benchmarks.predict_speed --config stpotr_small.yaml --rounds 20

@@ -9,7 +9,7 @@ mode, checked against the JAX world first): a plain Python loop over
 episodes, numpy batched over episodes and — with numba installed (``pip
 install -e .[bench]``) — the same world compiled by numba over all cores,
 once as a plain loop per episode and once as a loop written for the CPU's
-vector units: what compiled code reaches here.  Then the issue-15 ratios,
+vector units: what compiled code reaches here.  Then the throughput ratios,
 each size timed interleaved in one run (:func:`interleaved_ratios`: JAX
 against the numba lanes loop, and the observation noise's cost against the
 noiseless step), the goal-mode rate, and one robot's step and plan time
@@ -153,7 +153,7 @@ def time_reference(kind: str, cfg, B: int, steps: int, repeats: int = 1):
 
 
 def interleaved_ratios(B: int, steps: int, rounds: int = 12) -> dict:
-    """The issue-15 ratios at B episodes, from one interleaved run (:func:`harness.interleaved`).
+    """The throughput ratios at B episodes, from one interleaved run (:func:`harness.interleaved`).
 
     Cases: the JAX world in velocity mode noiseless and with the default
     observation noise, and (with numba) the numba lanes loop on the same

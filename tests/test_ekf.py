@@ -5,7 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxfollow.follow.ekf import EKFParams, ekf_init, ekf_predict, ekf_step, ekf_update, predict_ahead
+from jaxfollow.follow.policies.ekf import EKFParams, ekf_init, ekf_predict, ekf_step, ekf_update, predict_ahead
 
 DT = 0.2
 SIG = 0.1

@@ -29,7 +29,7 @@ def _fake_evaluate(calls):
 def test_run_writes_results_tables_and_figures(tmp_path, monkeypatch):
     calls = []
     monkeypatch.setattr(evaluation, "evaluate", _fake_evaluate(calls))
-    monkeypatch.setattr(evaluation, "resolve_policy", lambda p: f"<{p}>")
+    monkeypatch.setattr(follow, "resolve", lambda p: f"<{p}>")
     lines = []
     run = follow.run(["hc", "heuristic"], {"table3_1": "table3_1", "mine": {"x": None}}, n_episodes=2, seed=3,
                      env_config={"dt": 0.2}, out_dir=tmp_path, log=lines.append)
@@ -54,7 +54,7 @@ def test_run_writes_results_tables_and_figures(tmp_path, monkeypatch):
 
 def test_run_without_out_dir_writes_nothing(tmp_path, monkeypatch):
     monkeypatch.setattr(evaluation, "evaluate", _fake_evaluate([]))
-    monkeypatch.setattr(evaluation, "resolve_policy", lambda p: p)
+    monkeypatch.setattr(follow, "resolve", lambda p: p)
     monkeypatch.chdir(tmp_path)
     run = follow.run(["hc"], {"a": "a"}, log=None)
     assert run.figures == [] and "![" not in run.markdown and list(tmp_path.iterdir()) == []
@@ -149,7 +149,7 @@ def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, m
         return {n: dict(m, reward=m["reward"] - (0.5 if worse else 0.0)) for n, m in res.items()}, rolls
 
     monkeypatch.setattr(evaluation, "evaluate", evaluate)
-    monkeypatch.setattr(evaluation, "resolve_policy", lambda p: p)
+    monkeypatch.setattr(follow, "resolve", lambda p: p)
     out = follow.mismatch_run(["hc"], {"t": "t"}, {"delay_steps": 1}, n_episodes=1, out_dir=tmp_path, log=None)
     assert [c[4] is None for c in calls] == [True, False] and calls[1][4]["robot"]["delay_steps"] == 1
     assert [(r["condition"], r["reward"], r["reward_change"]) for r in out["summary"]] == [

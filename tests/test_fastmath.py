@@ -5,6 +5,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxfollow.follow import fastmath as fm
+from jaxfollow.follow.geometry import wrap_angle
 
 
 def test_sincos_matches_numpy_over_a_wide_range():
@@ -31,7 +32,7 @@ def test_arctan2_matches_numpy_including_axes_and_origin():
 
 def test_wrap_angle_interval_and_values():
     a = np.linspace(-50.0, 50.0, 100_001).astype(np.float32)
-    w = np.asarray(jax.jit(fm.wrap_angle)(a))
+    w = np.asarray(jax.jit(wrap_angle)(a))
     assert w.min() >= -np.pi and w.max() < np.pi
     ref = np.mod(a.astype(np.float64) + np.pi, 2 * np.pi) - np.pi
     d = np.abs(w - ref)

@@ -9,7 +9,8 @@ import yaml
 
 from jaxfollow import skeleton as sk
 from jaxfollow.data.corpus import real_corpus
-from jaxfollow.follow import bodies, mocap_scenes, scenarios
+from jaxfollow.follow import scenarios
+from jaxfollow.follow.scenarios import bodies, mocap as mocap_scenes
 
 
 def _wrap(a):
@@ -212,7 +213,7 @@ def test_shape_rules_for_real_people():
 
 @pytest.fixture(scope="module")
 def t35_mocap():
-    return bodies.table3_5(source="mocap")
+    return mocap_scenes.mocap_table3_5()
 
 
 def test_table3_5_mocap_names_lengths_and_starts(t35_mocap):
@@ -293,10 +294,12 @@ def test_mocap_windows_deterministic():
 
 def test_mocap_bad_input():
     with pytest.raises(ValueError, match="MocapTable35Config"):
-        bodies.table3_5(source="mocap", cfg=bodies.Table35Config())
+        mocap_scenes.mocap_table3_5(cfg=bodies.Table35Config())
     with pytest.raises(ValueError, match="Table35Config"):
         bodies.table3_5(cfg=mocap_scenes.MocapTable35Config())
     with pytest.raises(ValueError, match="min_seconds"):
-        bodies.table3_5(source="mocap", steps=20)
+        mocap_scenes.mocap_table3_5(steps=20)
+    with pytest.raises(ValueError, match="table3_5_mocap"):
+        bodies.table3_5(source="mocap")
     with pytest.raises(ValueError, match="unknown subjects"):
         mocap_scenes.mocap_windows(cfg=mocap_scenes.MocapTable35Config(subjects=("999",)))

@@ -11,8 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxfollow.follow.controller import bearing_goal
-from jaxfollow.follow.obs import Observation
+from jaxfollow.follow.world.controller import bearing_goal
+from jaxfollow.follow.world.obs import Observation
 from jaxfollow.follow.planner import PlannerParams, plan_init, plan_step
 from jaxfollow.follow.policies import hc_policy
 

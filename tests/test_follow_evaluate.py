@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from flax import struct
 
-from jaxfollow.follow import actions, evaluation, scenarios
+from jaxfollow.eval.follow import to_markdown
+from jaxfollow.follow import evaluation, policies, scenarios
+from jaxfollow.follow.world import actions
 
 REQUIRED = ("distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "in_band",
             "collisions", "lost", "min_distance", "jerk")
@@ -48,7 +50,7 @@ def test_evaluate_keys_and_values():
     assert res["ahead"]["steps"] == 10 and res["side"]["steps"] == 8  # each truncated at its own length
     assert abs(res["ahead"]["angle_mean"]) < 5.0 and res["side"]["angle_mean"] > 10.0
     assert res["ahead"]["reward"] > res["side"]["reward"]
-    md = evaluation.to_markdown(res, "t")
+    md = to_markdown(res, "t")
     assert "| ahead |" in md and "| side |" in md
     assert "ang. jerk (rad/s³)" in md and "spin (rad)" in md and f"{res['ahead']['path_length']:.2f}" in md
 
@@ -79,7 +81,7 @@ def test_evaluate_rejects_bad_input():
 def test_named_policies_resolve():
     policies = pytest.importorskip("jaxfollow.follow.policies")
     for name in ("hc", "heuristic"):
-        p = evaluation.resolve_policy(name)
+        p = policies.resolve(name)
         assert hasattr(p, "act") and p.action_type in ("goal", "velocity")
 
 

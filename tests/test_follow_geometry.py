@@ -6,12 +6,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxfollow.follow import actions, ekf, fastmath, geometry, humans, obs, robot, world
+from jaxfollow.follow import fastmath, geometry, world
+from jaxfollow.follow.world import actions, humans, obs, robot
+from jaxfollow.follow.policies import ekf
 from jaxfollow.follow.planner import band
 
 
 def test_one_definition_per_form():
-    assert fastmath.wrap_angle is geometry.wrap_angle and robot.wrap_angle is geometry.wrap_angle
+    assert robot.wrap_angle is geometry.wrap_angle
     assert humans.wrap_angle is geometry.wrap_angle and world.wrap_angle is geometry.wrap_angle
     assert band._wrap is geometry.wrap_angle_round and ekf._wrap is geometry.wrap_angle_trig
     assert obs.relative_pose is geometry.relative_pose and obs.from_relative is geometry.from_relative

@@ -11,7 +11,7 @@ import pytest
 
 from jaxfollow import follow
 from jaxfollow.follow import policies, scenarios
-from jaxfollow.follow.env import FollowAheadEnv
+from jaxfollow.follow.world.env import FollowAheadEnv
 
 SETTINGS = ("straight_ahead", "turning_inside", "trajectory_one")
 STEPS = 30

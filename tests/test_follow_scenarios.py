@@ -10,7 +10,8 @@ import pytest
 
 from conftest import shared_data_dir
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.follow import humans, scenarios, world
+from jaxfollow.follow import scenarios, world
+from jaxfollow.follow.world import humans
 
 _SHARED = shared_data_dir()
 PATHS_DIR = str(_SHARED / "paths") if _SHARED is not None else ""

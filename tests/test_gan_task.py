@@ -20,7 +20,7 @@ import pytest
 from flax import struct
 
 import jaxfollow
-from jaxfollow.training import train
+from jaxfollow.models import train
 from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
 
 from test_training import make_clips, tiny_config

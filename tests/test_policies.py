@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxfollow.follow.actions import action_to_world_goal
-from jaxfollow.follow.obs import Observation
+from jaxfollow.follow.world.actions import action_to_world_goal
+from jaxfollow.follow.world.obs import Observation
 from jaxfollow.follow.policies import Policy, get_policy, hc_policy, heuristic_policy
 
 

@@ -27,7 +27,8 @@ import pytest
 from jaxfollow import skeleton
 from jaxfollow.data.clip import MotionClip
 from jaxfollow.follow import world
-from jaxfollow.models.preprocess import Preprocessor
+from jaxfollow.training.preprocess import Preprocessor
+from jaxfollow.models import train
 from jaxfollow.training import (
     MotionPipeline,
     NonFiniteLossError,
@@ -36,7 +37,7 @@ from jaxfollow.training import (
     load_data,
     make_optimizer,
     parse_data_specs,
-    train,
+
     with_defaults,
 )
 from jaxfollow.training import datasets as ds
@@ -61,7 +62,7 @@ class _MLP(nn.Module):
         return nn.Dense(self.out)(x)
 
 
-from jaxfollow.models.task import TrainState
+from jaxfollow.training.task import TrainState
 
 
 class StandInTask:

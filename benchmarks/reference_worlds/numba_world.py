@@ -27,7 +27,8 @@ import math
 
 import numpy as np
 
-from jaxfollow.follow import fastmath, obs
+from jaxfollow.follow import fastmath
+from jaxfollow.follow.world import obs
 
 try:
     import numba

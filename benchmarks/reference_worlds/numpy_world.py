@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxfollow.follow.obs import ANGLE_SCALE, POS_SCALE, VEL_SCALE
+from jaxfollow.follow.world.obs import ANGLE_SCALE, POS_SCALE, VEL_SCALE
 
 HISTORY = 10  # frames in the observation
 

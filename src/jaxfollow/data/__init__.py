@@ -6,7 +6,7 @@ Human3.6M positions files :func:`load_h36m`, BVH motion capture
 :func:`load_bvh` / :func:`load_bvh_folder` (CMU and other rigs; the package
 :mod:`jaxfollow.data.bvh`), the CMU BVH clips the project carries,
 :func:`embedded_cmu`, and the real motion corpus it carries,
-:func:`real_corpus`: every CMU clip of ``../shared/data/bvh`` (all rigs,
+:func:`real_corpus`: every carried CMU clip (all rigs,
 leading T-pose dropped) in one compact file, ``subject`` the CMU subject
 number (:mod:`jaxfollow.data.corpus`: :func:`build_corpus`,
 :func:`save_corpus`, :func:`load_corpus`, :func:`motion_kind`).

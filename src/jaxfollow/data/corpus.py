@@ -4,7 +4,7 @@
 any rig it maps; leading T-pose dropped), :func:`save_corpus` writes them to
 one ``.npz`` file and :func:`load_corpus` reads them back as
 :class:`~jaxfollow.data.clip.MotionClip` s.  The package carries the corpus
-built from the CMU clips of ``../shared/data/bvh`` (:data:`REAL_CORPUS`), read
+built from CMU motion-capture BVH clips (:data:`REAL_CORPUS`), read
 by :func:`real_corpus` without any file outside the package.
 
 File layout (``numpy.savez_compressed``, no pickled objects), ``N`` frames of
@@ -42,7 +42,7 @@ from jaxfollow.data.clip import TARGET_FPS, MotionClip
 #: Licence string of the CMU Graphics Lab clips (``mocap.cs.cmu.edu``).
 CMU_LICENCE: str = "CMU Graphics Lab Motion Capture Database, mocap.cs.cmu.edu; free for research use"
 
-#: The corpus the package carries (built by ``scripts/build_corpus.py`` from ``../shared/data/bvh``).
+#: The corpus the package carries (built by ``scripts/build_corpus.py`` from a folder of CMU BVH clips).
 REAL_CORPUS: str = "corpus/cmu_real.npz"
 
 FORMAT_VERSION = 1
@@ -219,7 +219,7 @@ def load_corpus(source: str | Path | bytes) -> list[MotionClip]:
 def real_corpus(subjects: Sequence[str] | None = None) -> list[MotionClip]:
     """Every real motion-capture clip the package carries (:data:`REAL_CORPUS`), 10 Hz.
 
-    The CMU clips of ``../shared/data/bvh`` in every rig (T-pose dropped),
+    The carried CMU clips in every rig (T-pose dropped),
     ``subject`` the CMU subject number as text (``"35"``), licence
     :data:`CMU_LICENCE`; needs no file outside the package.  The data was
     obtained from mocap.cs.cmu.edu (created with funding from NSF EIA-0196217).

@@ -280,7 +280,7 @@ class NormStats:
     the test set too is not copied; prediction notes).  Pose stats are per
     48-D coordinate, trajectory stats per axis; both pool past and future
     frames.  A run saves them inside its preprocessor
-    (:class:`jaxfollow.models.preprocess.Preprocessor`, ``preprocess.json``);
+    (:class:`jaxfollow.training.preprocess.Preprocessor`, ``preprocess.json``);
     ``norm_stats.json`` is the file of older runs.
     """
 

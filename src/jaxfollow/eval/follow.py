@@ -27,10 +27,17 @@ import time
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+from jaxfollow.eval.tables import markdown_table, plus_minus, section
+from jaxfollow.follow import evaluation
+from jaxfollow.follow.policies import BUILTIN, resolve
+from jaxfollow.follow.policies.predictive import parse_spec
+from jaxfollow.follow.scenarios import bodies as bodies_lib, get_suite, real_path_scenarios
+from jaxfollow.follow.world import EnvConfig
+from jaxfollow.follow.world.robot import RobotParams
+
 #: The suite name of the real-path scenarios.
 REAL_PATHS = "real_paths"
 #: Policy names built into ``follow.policies.get_policy``.
-BUILTIN = ("hc", "heuristic")
 #: The default robot mismatch of :func:`mismatch_run`: ``EnvConfig.robot`` fields that the
 #: simulated robot gets while the planner keeps the nominal limits (one 0.2 s step of actuation
 #: delay, half the acceleration limits, 10 % multiplicative velocity noise).
@@ -70,9 +77,9 @@ def load_env_config(path: str | os.PathLike | None) -> dict | None:
     if not p.is_file():
         raise ValueError(f"env config file {p} does not exist")
     if p.suffix in (".yaml", ".yml"):
-        import yaml
+        from jaxfollow.config import read_yaml
 
-        cfg = yaml.safe_load(p.read_text())
+        cfg = read_yaml(p)
     else:
         cfg = json.loads(p.read_text())
     if not isinstance(cfg, dict):
@@ -94,23 +101,18 @@ def suites_with_paths(suites: Sequence[str], paths: Sequence[str | os.PathLike] 
     """
     sets: dict = {s: s for s in suites}
     if paths:
-        from jaxfollow.follow.scenarios import real_path_scenarios
-
         for sp in path_speeds:
             name = REAL_PATHS if float(sp) == 1.0 else f"{REAL_PATHS}_x{float(sp):g}"
             sets[name] = real_path_scenarios(list(paths), n_per_file=paths_per_file, min_seconds=min_seconds,
                                              max_steps=max_path_steps, speed=float(sp))
     if bodies:
-        from jaxfollow.follow import bodies as bodies_lib
-        from jaxfollow.follow.scenarios import get_suite
-
         sets = {k: bodies_lib.with_bodies(get_suite(v) if isinstance(v, str) else v, body_seed)
                 for k, v in sets.items()}
     return sets
 
 
 def policy_label(policy, base_dir: str | os.PathLike | None = None):
-    """``(label, policy)``: the name results are filed under and what ``evaluation.resolve_policy`` takes.
+    """``(label, policy)``: the name results are filed under and what :func:`jaxfollow.follow.policies.resolve` takes.
 
     ``policy``: a built-in name (``"hc"``), ``"label=folder"``, a learned policy's folder (label: the
     folder's name), a bare name of a folder below ``base_dir``, a prediction-driven policy
@@ -128,7 +130,6 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
     label, sep, path = text.partition("=")
     if not sep:
         label, path = Path(text).name, text
-    from jaxfollow.follow.predictive import parse_spec
 
     spec = parse_spec(path)  # "stpotr[-mode]:folder": a prediction-driven policy (§3.3.1)
     prefix, folder = (path.partition(":")[0], spec[-1]) if spec is not None else (None, path)
@@ -144,7 +145,7 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
     if spec is not None:
         raise ValueError(f"policy {text!r}: no checkpoint folder at {where} "
                          f"(train one with scripts/train_stpotr.py or scripts/train_dmmgan.py)")
-    raise ValueError(f"policy {text!r}: not one of {BUILTIN} and no learned-policy folder at "
+    raise ValueError(f"policy {text!r}: not one of {sorted(BUILTIN)} and no learned-policy folder at "
                      f"{where} (train one with scripts/train_lbgp.py --out FOLDER)")
 
 
@@ -166,7 +167,6 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
       log: called with one line per evaluated suite (None: silent).
       base_dir: where bare names of learned policies are looked up (e.g. the demo's output folder).
     """
-    from jaxfollow.follow import evaluation
     from jaxfollow.viz.follow import plot_rollouts
 
     if out_dir is not None:
@@ -178,14 +178,14 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
         raise ValueError(f"run: two policies share a label in {[n for n, _ in labelled]}; label them (name=folder)")
     for name, pol in labelled:
         results[name], seconds[name] = {}, {}
-        policy = evaluation.resolve_policy(pol)  # one object: suites of one padded size share the compiled rollout
+        policy = resolve(pol)  # one object: suites of one padded size share the compiled rollout
         for sname, suite in suites.items():
             t0 = time.perf_counter()
             res, rolls = evaluation.evaluate(policy, suite, n_episodes=n_episodes, seed=seed, env_config=env_config,
                                              return_rollouts=True)
             dt = time.perf_counter() - t0
             results[name][sname], seconds[name][sname] = res, dt
-            md.append(evaluation.to_markdown(res, f"{name} — {sname} ({n_episodes} episodes a setting, {dt:.1f} s)"))
+            md.append(to_markdown(res, f"{name} — {sname} ({n_episodes} episodes a setting, {dt:.1f} s)"))
             if out_dir is not None:
                 fig = plot_rollouts(rolls, os.path.join(out_dir, f"{name}_{sname}.png"), suptitle=f"{name} on {sname}")
                 figures.append(fig)
@@ -200,13 +200,35 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
     return out
 
 
+def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
+    """A markdown table of :func:`jaxfollow.follow.evaluate` results (Table 3.1 style plus the extra metrics).
+
+    Written by :func:`~jaxfollow.eval.tables.markdown_table`; with ``title`` the table sits under a ``###`` heading.
+    """
+    rows = [
+        {"setting": k, "distance (m)": plus_minus(m["distance_mean"], m["distance_std"]),
+         "angle (deg)": plus_minus(m["angle_mean"], m["angle_std"], ".1f"), "reward": m["reward"],
+         "in band": m["in_band"], "collisions": m["collisions"], "lost": m["lost"],
+         "min dist (m)": m["min_distance"], "jerk (m/s³)": m["jerk"],
+         "ang. jerk (rad/s³)": m.get("angular_jerk", float("nan")), "path (m)": m.get("path_length", float("nan")),
+         "spin (rad)": m.get("spin", float("nan"))}
+        for k, m in results.items()
+    ]
+    table = markdown_table(rows, _MD_COLUMNS, formats={c: ".2f" for c in _MD_COLUMNS[3:]})
+    return section(title, table) if title else table + "\n"
+
+
+_MD_COLUMNS = ["setting", "distance (m)", "angle (deg)", "reward", "in band", "collisions", "lost", "min dist (m)",
+               "jerk (m/s³)", "ang. jerk (rad/s³)", "path (m)", "spin (rad)"]
+
+
 def comparison_table(results: Mapping, suite: str, metrics: Sequence[str] = ("reward", "collisions")) -> str:
     """The thesis Table 3.1 form: a row per setting of ``suite``, a column per policy and metric, a mean row.
 
     ``results``: :attr:`FollowRun.results` (``{policy: {suite: {setting: {metric: value}}}}``); policies
     without ``suite`` are left out.
     """
-    from jaxfollow.eval.tables import markdown_table
+
 
     import numpy as np
 
@@ -227,8 +249,6 @@ def mismatch_config(env_config: dict | None = None, mismatch: Mapping | None = N
     The planner keeps the nominal robot's velocity and acceleration limits (it does not know the
     mismatch); only the simulated robot changes.
     """
-    from jaxfollow.follow.robot import RobotParams
-    from jaxfollow.follow.world import EnvConfig
 
     base = EnvConfig.from_dict(dict(env_config or {}))
     mm = dict(DEFAULT_MISMATCH if mismatch is None else mismatch)
@@ -256,7 +276,7 @@ def mismatch_run(policies: Sequence, suites: Mapping, mismatch: Mapping | None =
     lost, jerk) and ``reward_change`` is the mismatched minus the nominal reward.  With ``out_dir``:
     ``mismatch.json`` and ``mismatch.md``.
     """
-    from jaxfollow.eval.tables import markdown_table
+
 
     import numpy as np
 
@@ -296,5 +316,5 @@ def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
     return paths
 
 
-__all__ = ["BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATHS", "comparison_table", "load_env_config",
+__all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATHS", "comparison_table", "load_env_config",
            "mismatch_config", "mismatch_run", "policy_label", "run", "suites_with_paths", "write"]

@@ -1,22 +1,30 @@
-"""Follow-ahead world, scenarios, evaluation and policies (thesis §3.2).
+"""Follow-ahead world, scenarios, policies and evaluation (thesis §3.2, §3.3).
 
-``FollowAheadEnv`` (brax ``Env``), ``evaluate`` and ``scenarios`` are the
-entry points; the modules: ``robot`` (diff-drive dynamics), ``geometry``
-(angle wrapping and frames), ``obs`` (observations), ``actions`` (action
-conventions, ``GoalAction``), ``controller`` (the goal-mode layer: action
--> velocity command), ``humans`` (person motion models), ``reward``
-(reward and the in-band rule), ``world`` (pure reset/step), ``env`` (the
-brax Env; ``evaluate`` runs through it), ``scenarios``, ``evaluation``;
-the optimiser, EKF and policies are ``planner``, ``ekf`` and ``policies``;
-``learned`` wraps trained actors (``jaxfollow.rl``) as policies (``load_policy``);
-``bodies`` gives every person a full body (Table 3.5, sit-to-stand) and
-``predictive`` is the prediction-driven policy of §3.3.1.
+Sub-packages, each importing only those above it in this list:
+
+* ``geometry``, ``fastmath`` — angle wrapping, frames, fast sin/cos/atan2;
+* ``world`` — the pure batched world (:func:`world.reset` / :func:`world.step`,
+  :class:`EnvConfig`) with its parts ``robot`` (diff-drive dynamics), ``humans``
+  (person motion models), ``obs`` (observations), ``reward`` (reward, in-band
+  rule), ``actions`` (``GoalAction``), ``controller`` (goal -> command),
+  ``scenario`` (the :class:`~world.scenario.Scenario` pytree) and ``env`` (the
+  brax ``Env``, :class:`FollowAheadEnv`);
+* ``planner`` — the differentiable trajectory optimiser (stands in for TEB);
+* ``scenarios`` — the suites (one registry, ``scenarios.SUITES``), recorded
+  paths, bodies for every person (``scenarios.bodies``) and real CMU walks
+  (``scenarios.mocap``);
+* ``policies`` — the policy seam, HC (EKF) and the heuristic, learned actors
+  (``policies.learned``, :func:`load_policy`) and prediction-driven
+  following (``policies.predictive``); one registry (``policies.resolve``);
+* ``evaluation`` — :func:`evaluate`: any policy on any suite through the Env.
 """
 
-from jaxfollow.follow import actions, bodies, controller, geometry, humans, obs, reward, robot, scenarios, world
-from jaxfollow.follow.env import FollowAheadEnv
+from jaxfollow.follow import geometry, scenarios, world
+from jaxfollow.follow.world import actions, controller, humans, obs, reward, robot
+from jaxfollow.follow.scenarios import bodies
+from jaxfollow.follow.world.env import FollowAheadEnv
 from jaxfollow.follow.evaluation import evaluate
-from jaxfollow.follow.learned import load_policy
+from jaxfollow.follow.policies.learned import load_policy
 from jaxfollow.follow.world import EnvConfig
 
 __all__ = [
@@ -24,4 +32,5 @@ __all__ = [
     "actions", "bodies", "controller", "geometry", "humans", "obs", "reward", "robot", "world", "env", "evaluation",
 ]
 
-from jaxfollow.follow import env, evaluation  # noqa: E402
+from jaxfollow.follow import evaluation  # noqa: E402
+from jaxfollow.follow.world import env

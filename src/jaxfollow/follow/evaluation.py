@@ -2,7 +2,7 @@
 
 ``evaluate(policy, suite_or_scenarios, ...)`` runs every setting
 ``n_episodes`` times in one jitted, vmapped rollout through
-:class:`~jaxfollow.follow.env.FollowAheadEnv` (its ``reset_to`` and
+:class:`~jaxfollow.follow.world.env.FollowAheadEnv` (its ``reset_to`` and
 ``step``: the same step as RL training) and returns
 ``{setting_name: {metric: value}}``.  Metrics (over the steps before an
 episode ended; angles in degrees, distances in m):
@@ -11,7 +11,7 @@ episode ended; angles in degrees, distances in m):
   valid steps of all episodes of the setting (Table 3.1's "mean ± std");
 * ``reward`` — accumulated episode reward (mean over episodes), and
   ``discounted_reward`` (γ = 0.99);
-* ``in_band`` — fraction of steps in the band (:func:`jaxfollow.follow.reward.in_band`
+* ``in_band`` — fraction of steps in the band (:func:`jaxfollow.follow.world.reward.in_band`
   of the config: |d − 1.5| < 0.5 m and |α| < 25° by default);
 * ``collisions``, ``lost``, ``timeout`` — fraction of episodes that ended by
   d < 0.5 m, by d > 5 m, or ran to the end;
@@ -25,20 +25,17 @@ episode ended; angles in degrees, distances in m):
 
 from __future__ import annotations
 
-import os
 from typing import Any, Mapping, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxfollow.eval.tables import markdown_table, plus_minus, section
-from jaxfollow.follow import scenarios as scenarios_lib
-from jaxfollow.follow import reward as reward_lib
-from jaxfollow.follow import world
-from jaxfollow.follow.actions import GoalAction
-from jaxfollow.follow.env import FollowAheadEnv
+from jaxfollow.follow import policies, scenarios as scenarios_lib, world
 from jaxfollow.follow.scenarios import Scenario
+from jaxfollow.follow.world import reward as reward_lib
+from jaxfollow.follow.world.actions import GoalAction
+from jaxfollow.follow.world.env import FollowAheadEnv
 
 METRICS = (
     "distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "discounted_reward", "in_band",
@@ -46,43 +43,6 @@ METRICS = (
     "spin",
 )
 SPIN_SPEED = 0.1  # m/s: below it a heading change counts as turning on the spot (``spin``)
-
-
-def resolve_policy(policy, share_prediction: bool = False):
-    """A policy object from a name (``"hc"``, ``"heuristic"``) via ``follow.policies.get_policy``,
-    from the folder of a learned policy (``follow.load_policy``, e.g. ``runs/demo/lbgp``), or from a
-    motion model's checkpoint as ``"<model>[-<mode>]:<folder>"`` (``follow.predictive.from_spec``,
-    e.g. ``"stpotr:runs/demo/stpotr"``).
-
-    ``share_prediction``: build a named policy that hands its person
-    prediction to the optimiser (``ValueError`` for one that has none).
-    """
-    if isinstance(policy, str):
-        from jaxfollow.follow import predictive
-
-        if predictive.parse_spec(policy) is not None:  # "stpotr:runs/demo/stpotr" (§3.3.1)
-            if share_prediction:
-                raise ValueError(f"policy {policy!r} hands its prediction to the optimiser already")
-            return predictive.from_spec(policy)
-    if isinstance(policy, (str, os.PathLike)) and os.path.isdir(policy):
-        from jaxfollow.follow.learned import load_policy
-
-        if share_prediction:
-            raise ValueError(f"policy {os.fspath(policy)!r} makes no person prediction to share (only 'hc' does)")
-        return load_policy(policy)
-    if isinstance(policy, str):
-        try:
-            from jaxfollow.follow import policies
-        except ImportError as e:  # pragma: no cover - depends on the other module being present
-            raise ValueError(f"policy {policy!r}: follow.policies is not available ({e})") from None
-        if share_prediction:
-            if policy != "hc":
-                raise ValueError(f"policy {policy!r} makes no person prediction to share (only 'hc' does)")
-            return policies.get_policy(policy, share_prediction=True)
-        return policies.get_policy(policy)
-    if not (hasattr(policy, "act") and hasattr(policy, "init_state")):
-        raise ValueError(f"policy must be a name or have act/init_state, got {type(policy).__name__}")
-    return policy
 
 
 def resolve_scenarios(suite_or_scenarios) -> dict[str, Scenario]:
@@ -133,7 +93,7 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       key: PRNG key.
       steps: number of steps to simulate (static).
       pass_prediction: what reaches the trajectory optimiser of a policy whose
-        ``act`` returns a :class:`~jaxfollow.follow.actions.GoalAction`:
+        ``act`` returns a :class:`~jaxfollow.follow.world.actions.GoalAction`:
         ``None`` its ``person_pred`` as given, ``False`` none (constant
         velocity), ``True`` its ``person_pred``, with ``ValueError`` if the
         policy returns plain actions.
@@ -144,7 +104,7 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       ``valid`` ``(B, steps)`` (1 where the step happened before the episode
       ended), ``collision``, ``lost`` ``(B, steps)``, ``action`` ``(B, steps, 2)``; and ``pred``
       ``(B, steps, H, 2)`` (world, m) when the policy hands a person prediction
-      over (a :class:`~jaxfollow.follow.actions.GoalAction` with ``person_pred``:
+      over (a :class:`~jaxfollow.follow.world.actions.GoalAction` with ``person_pred``:
       STPOTR's predicted hips, HC's EKF path with ``share_prediction``).
 
     The compiled rollout is cached by jax per (policy functions, config,
@@ -238,7 +198,7 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
     """Metrics (module docstring) from a :func:`rollout` result of one setting's episodes.
 
     ``config``: the :class:`EnvConfig` whose band ``in_band`` counts
-    (:func:`jaxfollow.follow.reward.in_band`; ``None``: the defaults).
+    (:func:`jaxfollow.follow.world.reward.in_band`; ``None``: the defaults).
     """
     valid = res["valid"] > 0
     n_ep = valid.shape[0]
@@ -294,7 +254,7 @@ def evaluate(
     """Evaluate ``policy`` on every setting of a suite.
 
     Args:
-      policy: ``"hc"``, ``"heuristic"`` (through ``follow.policies.get_policy``),
+      policy: anything :func:`jaxfollow.follow.policies.resolve` takes: ``"hc"``, ``"heuristic"``,
         the folder of a learned policy (``follow.load_policy``) or a policy object (``act``, ``init_state``, ``params``, ``action_type``).
       suite_or_scenarios: ``"table3_1"``, ``"table3_2_4"``, a ``{name: Scenario}``
         dict, a list of scenarios or one scenario.
@@ -304,7 +264,7 @@ def evaluate(
       return_rollouts: also return ``{setting: rollout dict}`` (for plots).
       suite: keyword alias of ``suite_or_scenarios``.
       pass_prediction: whether the policy's person prediction (the
-        ``person_pred`` of a :class:`~jaxfollow.follow.actions.GoalAction` its
+        ``person_pred`` of a :class:`~jaxfollow.follow.world.actions.GoalAction` its
         ``act`` returns) reaches the trajectory optimiser: ``None`` (default)
         as the policy returns it, ``False`` never, ``True`` required (a
         policy name is then built with ``share_prediction=True``, e.g. HC's
@@ -317,7 +277,7 @@ def evaluate(
         suite_or_scenarios = suite
     if int(n_episodes) < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
-    policy = resolve_policy(policy, share_prediction=bool(pass_prediction))
+    policy = policies.resolve(policy, share_prediction=bool(pass_prediction))
     scen = resolve_scenarios(suite_or_scenarios)
     cfg = _config(env_config, policy)
     names = list(scen)
@@ -334,25 +294,3 @@ def evaluate(
         out[name] = summarize(part, cfg.dt, config=cfg)
         rolls[name] = part
     return (out, rolls) if return_rollouts else out
-
-
-def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
-    """A markdown table of :func:`evaluate` results (Table 3.1 style plus the extra metrics).
-
-    Written by :func:`jaxfollow.eval.tables.markdown_table`; with ``title`` the table sits under a ``###`` heading.
-    """
-    rows = [
-        {"setting": k, "distance (m)": plus_minus(m["distance_mean"], m["distance_std"]),
-         "angle (deg)": plus_minus(m["angle_mean"], m["angle_std"], ".1f"), "reward": m["reward"],
-         "in band": m["in_band"], "collisions": m["collisions"], "lost": m["lost"],
-         "min dist (m)": m["min_distance"], "jerk (m/s³)": m["jerk"],
-         "ang. jerk (rad/s³)": m.get("angular_jerk", float("nan")), "path (m)": m.get("path_length", float("nan")),
-         "spin (rad)": m.get("spin", float("nan"))}
-        for k, m in results.items()
-    ]
-    table = markdown_table(rows, _MD_COLUMNS, formats={c: ".2f" for c in _MD_COLUMNS[3:]})
-    return section(title, table) if title else table + "\n"
-
-
-_MD_COLUMNS = ["setting", "distance (m)", "angle (deg)", "reward", "in band", "collisions", "lost", "min dist (m)",
-               "jerk (m/s³)", "ang. jerk (rad/s³)", "path (m)", "spin (rad)"]

@@ -81,13 +81,3 @@ def arctan2(y: jax.Array, x: jax.Array) -> jax.Array:
     t = jnp.where(ay > ax, 0.5 * _PI - t, t)
     t = jnp.where(jnp.signbit(x), _PI - t, t)
     return jnp.where(jnp.signbit(y), -t, t)
-
-
-def __getattr__(name):
-    # ``fastmath.wrap_angle`` is :func:`jaxfollow.follow.geometry.wrap_angle` (one definition;
-    # imported lazily because geometry builds on this module)
-    if name == "wrap_angle":
-        from jaxfollow.follow.geometry import wrap_angle
-
-        return wrap_angle
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -92,7 +92,7 @@ class BaselinePredictor:
     max_samples = 1
 
     def predict(self, history, n_samples: int | None = None, key=None) -> Prediction:
-        from jaxfollow.models.task import check_n_samples
+        from jaxfollow.training.task import check_n_samples
 
         fn = BASELINES.get(self.name)
         if fn is None:

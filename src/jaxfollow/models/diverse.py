@@ -18,7 +18,7 @@ to :func:`joint_loss`, which DMMGAN feeds denormalised poses in metres).
 * :func:`gradient_penalty`, :func:`critic_loss` — WGAN-GP, eqs. 2.2–2.3.
 * :func:`sample_metrics` — best-of-N ADE/FDE (pose and trajectory) and APD
   via :mod:`jaxfollow.metrics`, named with the suffix ``_n`` (normalised units).
-* :func:`train_diverse` — ``training.train`` for these families, with the
+* :func:`train_diverse` — ``models.train`` for these families, with the
   DMMGAN task built on the training statistics (its joint loss in metres).
 """
 
@@ -199,57 +199,7 @@ def sample_metrics(traj: jax.Array, pose: jax.Array, traj_true: jax.Array, pose_
     return out
 
 
-def training_norm(config: dict, clips_train, out_dir, resume: bool = True):
-    """The normalisation statistics ``training.train`` will use for ``config`` on ``clips_train`` in ``out_dir``.
-
-    A run that resumes (``out_dir/checkpoints`` not empty) keeps the
-    statistics saved beside it (``preprocess.json``); a new run gets those
-    of :class:`~jaxfollow.training.MotionPipeline` on the same clips and
-    config (deterministic: the pipeline inside ``train`` computes the same).
-    Returns a :class:`~jaxfollow.data.windows.NormStats`.
-    """
-    from pathlib import Path
-
-    from jaxfollow.models.preprocess import Preprocessor
-    from jaxfollow.training import MotionPipeline
-    from jaxfollow.training.checkpoint import CHECKPOINTS
-
-    ck = Path(out_dir) / CHECKPOINTS
-    if resume and ck.is_dir() and any(ck.iterdir()):
-        try:
-            return Preprocessor.load(out_dir, config).norm
-        except FileNotFoundError:
-            pass
-    return MotionPipeline(config, clips_train).preprocess.norm
-
-
-def train_diverse(config: dict, clips_train, clips_val, out_dir, steps: int | None = None, progress: bool = True,
-                  resume: bool = True):
-    """Train DMMGAN / MMGAN / HipOnly or the adapted DLow with :func:`jaxfollow.training.train`.
-
-    The DMMGAN variants get their task built with the training statistics
-    (:func:`training_norm`) so the joint loss (eqs. 2.12–2.14) compares bone
-    lengths in metres; DLow (no joint loss) goes through the registry.
-    Checkpoints, resume, logs and the returned ``TrainResult`` are ``train``'s.
-
-    Raises:
-      ValueError: as ``train`` (bad config, a different config in ``out_dir``, ...).
-    """
-    from jaxfollow.models.dmmgan import VARIANTS, DMMGANTask
-    from jaxfollow.training import train, with_defaults
-
-    full = with_defaults(config)
-    task = None
-    if (full.get("model") or {}).get("name") in VARIANTS:
-        # the task's optimiser schedules run over this call's steps, as train() does for the registry's task
-        task_config = full if steps is None else {**full, "train": {**full["train"], "steps": int(steps)}}
-        task = DMMGANTask(task_config, norm=training_norm(full, clips_train, out_dir, resume))
-    return train(config, clips_train, clips_val, out_dir, steps=steps, progress=progress, task=task, resume=resume)
-
-
 __all__ = [
-    "train_diverse",
-    "training_norm",
     "model_options",
     "sequence_distance",
     "best_index",

@@ -38,7 +38,7 @@ from jaxfollow.models import diverse
 from jaxfollow.models import layers as L
 from jaxfollow.models.dmmgan import Rollout
 from jaxfollow.models.stpotr import check_inputs
-from jaxfollow.models.task import check_n_samples
+from jaxfollow.training.task import check_n_samples
 
 FRAME = 3 + skeleton.POSE_DIM  # hip + pose per frame: 51
 
@@ -53,6 +53,7 @@ class DLowConfig:
     mlp: int = 300  # MLP width (posterior and mapping)
     beta: float = 0.1  # KL weight of the CVAE
     cvae_steps: int = 25000  # stage 1 length; the mapping trains after it
+    cvae_fraction: float | None = None  # set: stage 1 is this fraction of train.steps (cvae_steps ignored)
     d_scale: float = 100.0  # diversity-loss distance scale
     div_weight: float = 25.0
     recon_weight: float = 2.0
@@ -76,7 +77,13 @@ class DLowConfig:
     @classmethod
     def from_config(cls, config: dict) -> "DLowConfig":
         """From the full config dict (``model`` section, ``name: dlow``; ``data.past``/``data.future``)."""
-        return diverse.model_options(cls, config, "DLow")
+        c = diverse.model_options(cls, config, "DLow")
+        if c.cvae_fraction is not None:
+            f, steps = float(c.cvae_fraction), int((config.get("train") or {}).get("steps", 0))
+            if not 0.0 < f < 1.0:
+                raise ValueError(f"model.cvae_fraction must be in (0, 1), got {c.cvae_fraction!r}")
+            c = dataclasses.replace(c, cvae_steps=max(1, int(f * steps)))
+        return c
 
 
 def to_frames(traj: jax.Array, pose: jax.Array) -> jax.Array:
@@ -193,7 +200,7 @@ def _kl(mu: jax.Array, logvar: jax.Array) -> jax.Array:
 
 
 class DLowTask:
-    """Adapted DLow behind the :class:`~jaxfollow.models.task.Task` seam (stages by step, see the module docstring).
+    """Adapted DLow behind the :class:`~jaxfollow.training.task.Task` seam (stages by step, see the module docstring).
 
     ``DLowTask(config)``: ``model`` section ``name: dlow``; both optimisers
     from the ``optim`` section.  ``max_samples`` is N; ``infer`` draws ``ε``

@@ -67,7 +67,7 @@ from jaxfollow.data.windows import FUTURE, PAST, NormStats, WindowBatch
 from jaxfollow.models import diverse
 from jaxfollow.models import layers as L
 from jaxfollow.models.stpotr import check_inputs
-from jaxfollow.models.task import check_n_samples, ema_average, ema_decay
+from jaxfollow.training.task import check_n_samples, ema_average, ema_decay
 
 VARIANTS = ("dmmgan", "mmgan", "hiponly")
 HIP_RESIDUAL = ("last", "mixed_velocity")
@@ -389,7 +389,7 @@ def _flat_samples(x: jax.Array) -> jax.Array:
 
 
 class DMMGANTask:
-    """DMMGAN / MMGAN / HipOnly behind the :class:`~jaxfollow.models.task.Task` seam.
+    """DMMGAN / MMGAN / HipOnly behind the :class:`~jaxfollow.training.task.Task` seam.
 
     ``DMMGANTask(config, norm=None)``: full config (``model.name`` the
     variant; ``optim`` the generator optimiser, ``model.critic_optim`` over
@@ -401,7 +401,7 @@ class DMMGANTask:
     (``pose = (x - mean_jk) / std_jk``), so a normalised bone vector is
     ``(x_a - mean_a)/std_a - (x_b - mean_b)/std_b``, which is neither a
     rescaled metric bone nor independent of where the bone points.
-    :func:`jaxfollow.models.diverse.train_diverse` (what
+    :func:`jaxfollow.models.train_diverse` (what
     ``scripts/train_dmmgan.py`` and the demo call) builds the task with the
     statistics the training pipeline computes; the registry's
     ``build_task(config)`` has none and serves init and inference.  ``select_metric`` is
@@ -455,7 +455,7 @@ class DMMGANTask:
         """Normalised hip-relative poses ``(..., 16, 3)`` -> metres."""
         if self.norm is None:
             raise ValueError("DMMGAN's joint loss (model.joint_weight > 0) compares bone lengths in metres and needs "
-                             "the training statistics: train with jaxfollow.models.diverse.train_diverse "
+                             "the training statistics: train with jaxfollow.models.train_diverse "
                              "(scripts/train_dmmgan.py) or DMMGANTask(config, norm=...), or set model.joint_weight=0")
         return self.norm.denormalize_pose(pose)
 

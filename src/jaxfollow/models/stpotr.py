@@ -61,7 +61,7 @@ import optax
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, PAST, WindowBatch
 from jaxfollow.models import layers as L
-from jaxfollow.models.task import EMATrainState, TrainState, ema_decay, ema_update
+from jaxfollow.training.task import EMATrainState, TrainState, ema_decay, ema_update
 
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
@@ -326,7 +326,7 @@ def stpotr_loss(
 
 
 class STPOTRTask:
-    """STPOTR behind the :class:`~jaxfollow.models.task.Task` seam.
+    """STPOTR behind the :class:`~jaxfollow.training.task.Task` seam.
 
     ``STPOTRTask(config)`` with the full config dict (``model`` section
     ``name: stpotr``; ``data.past``/``data.future``; ``optim`` and

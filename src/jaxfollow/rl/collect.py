@@ -1,6 +1,6 @@
 """Parallel episode collection for off-policy training (thesis §3.2.2.3–3.2.2.4).
 
-The :class:`~jaxfollow.follow.env.FollowAheadEnv` is vmapped over
+The :class:`~jaxfollow.follow.world.env.FollowAheadEnv` is vmapped over
 ``num_envs`` episodes (brax style).  Each iteration draws one fresh start
 state per episode from the current curriculum level (:class:`ScenarioSampler`)
 and runs ``unroll`` steps; an episode that ends swaps in its fresh start
@@ -21,8 +21,9 @@ import numpy as np
 from flax import struct
 
 from jaxfollow import skeleton
-from jaxfollow.follow import humans, scenarios as scenarios_lib
-from jaxfollow.follow.env import FollowAheadEnv
+from jaxfollow.follow import scenarios as scenarios_lib
+from jaxfollow.follow.world import humans
+from jaxfollow.follow.world.env import FollowAheadEnv
 from jaxfollow.follow.scenarios import Scenario
 
 __all__ = ["ScenarioSampler", "CollectorState", "Collector", "real_training_tracks"]

@@ -1,4 +1,4 @@
-"""D4PG networks: a deterministic tanh actor and a categorical (distributional) critic (thesis §3.2.2.3).
+"""D4PG networks: the deterministic tanh actor (:mod:`jaxfollow.follow.policies.actor`) and a categorical (distributional) critic (thesis §3.2.2.3).
 
 Both are MLPs of ``hidden`` layers (ReLU, optionally layer-normed as in
 acme's D4PG), the last layer initialised uniformly in ``±final_init``
@@ -17,56 +17,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from jaxfollow.follow.policies.actor import Actor, Torso as _Torso, uniform_init as _uniform
+
 __all__ = ["Actor", "Critic", "make_support", "support_bound", "q_mean"]
-
-
-def _uniform(scale: float):
-    def init(key, shape, dtype=jnp.float32):
-        return jax.random.uniform(key, shape, dtype, -scale, scale)
-
-    return init
-
-
-class _Torso(nn.Module):
-    hidden: Sequence[int]
-    layer_norm: bool = False
-
-    @nn.compact
-    def __call__(self, x):
-        for i, h in enumerate(self.hidden):
-            x = nn.Dense(h, name=f"dense_{i}")(x)
-            if self.layer_norm:
-                x = nn.LayerNorm(name=f"ln_{i}")(x)
-            x = nn.relu(x)
-        return x
-
-
-class Actor(nn.Module):
-    """Deterministic policy ``obs (..., D) -> action (..., action_dim)`` in [-1, 1] (tanh).
-
-    ``init_action``: the action of the freshly initialised network (the output
-    bias starts at ``atanh(init_action)``; ``None``: about 0, the published
-    code).  It only changes the initialisation.
-    """
-
-    hidden: Sequence[int] = (400, 400)
-    action_dim: int = 2
-    layer_norm: bool = False
-    final_init: float = 3e-3
-    init_action: tuple | None = None
-
-    @nn.compact
-    def __call__(self, obs):
-        x = _Torso(tuple(self.hidden), self.layer_norm, name="torso")(obs)
-        bias_init = _uniform(self.final_init)
-        if self.init_action is not None:
-            b0 = jnp.arctanh(jnp.clip(jnp.asarray(self.init_action, jnp.float32), -0.99, 0.99))
-
-            def bias_init(key, shape, dtype=jnp.float32):
-                return (b0 + _uniform(self.final_init)(key, shape, dtype)).astype(dtype)
-
-        x = nn.Dense(self.action_dim, kernel_init=_uniform(self.final_init), bias_init=bias_init, name="out")(x)
-        return jnp.tanh(x)
 
 
 class Critic(nn.Module):

@@ -27,8 +27,9 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from jaxfollow.config import read_yaml
 from jaxfollow.rl.config import TrainConfig
-from jaxfollow.rl.train import make_train
+from jaxfollow.rl.trainers import make_train
 
 __all__ = ["train_run", "plot_learning_curve", "curve_from_csv"]
 
@@ -49,7 +50,7 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     Raises:
       ValueError: ``out`` holds a run of another config (resume), or ``seeds < 1``.
     """
-    from jaxfollow.follow.learned import save_policy
+    from jaxfollow.follow.policies.learned import save_policy
     from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
     from jaxfollow.training.logging import RunLogger
 
@@ -62,7 +63,7 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     ckpt = RunCheckpoints(out, keep=2)
     start = 0
     if ckpt.latest_step() is not None and resume:
-        old = yaml.safe_load(cfg_file.read_text()) if cfg_file.exists() else None
+        old = read_yaml(cfg_file) if cfg_file.exists() else None
         if old != json.loads(json.dumps(meta)):
             raise ValueError(f"train_run: {out} holds a run of another config or seed count; use another --out "
                              "or --no-resume")

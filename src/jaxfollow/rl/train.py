@@ -34,13 +34,13 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from jaxfollow.follow.env import FollowAheadEnv
+from jaxfollow.follow.world.env import FollowAheadEnv
 from jaxfollow.rl import losses
 from jaxfollow.rl.collect import Collector, CollectorState, ScenarioSampler, real_training_tracks
 from jaxfollow.rl.config import TrainConfig
 from jaxfollow.rl.networks import Actor, Critic, make_support, q_mean, support_bound
 
-__all__ = ["RunnerState", "Trainer", "make_train"]
+__all__ = ["RunnerState", "Trainer"]
 
 
 @struct.dataclass
@@ -249,27 +249,8 @@ class Trainer:
 
     def policy(self, rs_or_params, name: str | None = None):
         """The trained actor as a ``follow`` policy (``act(params, state, obs, key)``)."""
-        from jaxfollow.follow.learned import learned_policy
+        from jaxfollow.follow.policies.learned import learned_policy
 
         params = rs_or_params.actor if isinstance(rs_or_params, RunnerState) else rs_or_params
         return learned_policy(params, hidden=self.config.hidden, layer_norm=self.config.layer_norm,
                               action_type=self.env_config.action, name=name or self.config.variant)
-
-
-def make_train(config: TrainConfig | dict | None = None) -> Trainer:
-    """The pure training functions of ``config`` (a :class:`TrainConfig`, a dict of its fields or ``None``).
-
-    One trainer per config and process (cached), so its jitted functions compile once.
-    """
-    if not isinstance(config, TrainConfig):
-        config = TrainConfig.from_dict(config)
-    return _make_train(config)
-
-
-@functools.lru_cache(maxsize=8)
-def _make_train(config: TrainConfig):
-    if config.variant == "apg":
-        from jaxfollow.rl.apg import make_train_apg
-
-        return make_train_apg(config)
-    return Trainer(config)

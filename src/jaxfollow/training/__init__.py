@@ -1,7 +1,7 @@
 """The shared training infrastructure (DESIGN.md "Two seams": Training).
 
-One loop for every model: :func:`train` (motion models from clips) on top of
-the model-agnostic :func:`fit` (any Task + data pipeline).  Around it:
+One loop for every model: the model-agnostic :func:`fit` (any Task + data
+pipeline; :func:`jaxfollow.models.train` builds a family's Task and calls it).  Around it:
 configs (:func:`load_config`), the optimiser (:func:`make_optimizer`),
 data parallelism (``sharding``), orbax checkpoints (``checkpoint``),
 logging (``logging``) and the ``--data`` sources (``datasets``).
@@ -9,7 +9,8 @@ logging (``logging``) and the ``--data`` sources (``datasets``).
 
 from jaxfollow.training.config import DEFAULTS, apply_overrides, load_config, save_config, with_defaults
 from jaxfollow.training.optim import make_optimizer, make_schedule
-from jaxfollow.training.loop import NonFiniteLossError, Pipeline, Task, TrainResult, fit, run_training, train
+from jaxfollow.training.loop import NonFiniteLossError, Pipeline, TrainResult, fit, run_training
+from jaxfollow.training.task import Task
 from jaxfollow.training.datasets import DataSplits, MotionPipeline, load_data, parse_data_specs
 from jaxfollow.training.checkpoint import RunCheckpoints
 
@@ -21,7 +22,6 @@ __all__ = [
     "with_defaults",
     "make_optimizer",
     "make_schedule",
-    "train",
     "fit",
     "run_training",
     "Task",

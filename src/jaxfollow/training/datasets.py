@@ -37,7 +37,7 @@ import numpy as np
 from jaxfollow import data as jdata
 from jaxfollow.data.clip import MotionClip
 from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, windows
-from jaxfollow.models.preprocess import Preprocessor
+from jaxfollow.training.preprocess import Preprocessor
 
 KINDS = ("synthetic", "cmu", "h36m", "bvh")
 #: Sources of recorded people, split by ``data.test_subjects`` / ``data.val_subjects`` when the config names any.
@@ -190,7 +190,7 @@ class MotionPipeline:
     heading is +x) and normalisation.
 
     The model frame and normalisation are one
-    :class:`~jaxfollow.models.preprocess.Preprocessor` (``self.preprocess``),
+    :class:`~jaxfollow.training.preprocess.Preprocessor` (``self.preprocess``),
     saved as ``preprocess.json`` and used again by :func:`jaxfollow.predict`.
     Its statistics come from the training windows only (augmented once with
     a fixed key when augmentation is on, so they match what the model sees);

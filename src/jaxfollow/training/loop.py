@@ -1,7 +1,7 @@
-"""The one training loop every model uses (STPOTR now; DMMGAN and D4PG later).
+"""The one supervised training loop every motion model uses (:func:`fit`).
 
 The loop knows nothing about any model.  A model supplies a *Task*
-(:class:`jaxfollow.models.task.Task`: ``init`` with its own optimisers,
+(:class:`jaxfollow.training.task.Task`: ``init`` with its own optimisers,
 ``train_step``, ``eval_step``, ``select_metric``, ``inference_params``;
 DESIGN.md "Two seams"), the data
 side supplies a *pipeline* (host batches by step, a pure ``prepare`` run
@@ -30,9 +30,9 @@ import numpy as np
 
 from jaxfollow.training import checkpoint as ckpt_lib
 from jaxfollow.training import sharding as shd
-from jaxfollow.training.config import CONFIG_DEFAULT_EXCLUDE, diff_configs, save_config, to_plain, with_defaults
+from jaxfollow.training.config import save_config, to_plain
 from jaxfollow.training.logging import RunLogger
-from jaxfollow.models.task import Task, select_metric
+from jaxfollow.training.task import Task, select_metric
 
 
 class Pipeline(Protocol):
@@ -342,60 +342,8 @@ def fit(task: Task, pipeline: Pipeline, config: Mapping, out_dir: str | Path, st
     total = int(config["train"]["steps"] if steps is None else steps)
     if total < 1:
         raise ValueError(f"steps must be >= 1, got {total}")
+    config["train"] = {**(config.get("train") or {}), "steps": total}  # the run folder's config.yaml records the steps trained
     return _Run(task, pipeline, config, Path(out_dir), total, progress, resume).run()
-
-
-def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: int | None = None,
-          progress: bool = True, task: Task | None = None, resume: bool = True) -> TrainResult:
-    """Train a motion model from its config on clips; the entry point scripts call.
-
-    Builds the task with ``jaxfollow.models.build_task(config)`` (or uses
-    ``task``), the :class:`~jaxfollow.training.datasets.MotionPipeline` of
-    the clips, and runs :func:`fit`.  When ``out_dir`` already holds
-    checkpoints the run resumes from the latest one; the saved config must
-    then match ``config`` except for ``train.steps`` (``ValueError`` naming
-    the differing keys otherwise — use a new ``out_dir`` for a new run).
-
-    Args:
-      config: full config (defaults are filled in).
-      clips_train, clips_val: lists of :class:`MotionClip`.
-      out_dir: run directory (layout in ``checkpoint.py``).
-      steps: total steps (default ``train.steps``).
-      progress: show the progress bar.
-      task: a Task instead of the registry's (its optimiser is its own:
-        built from its config, whatever ``steps`` says).
-      resume: continue from the latest checkpoint in ``out_dir``.
-    """
-    from jaxfollow.models.preprocess import Preprocessor
-    from jaxfollow.training.datasets import MotionPipeline
-
-    config = with_defaults(config)
-    out = Path(out_dir)
-    pre = None
-    if resume and (out / ckpt_lib.CHECKPOINTS).is_dir() and any((out / ckpt_lib.CHECKPOINTS).iterdir()):
-        saved_path = out / ckpt_lib.CONFIG
-        if saved_path.exists():
-            import yaml
-
-            saved = yaml.safe_load(saved_path.read_text()) or {}
-            diff = [k for k in diff_configs(saved, to_plain(config)) if k not in CONFIG_DEFAULT_EXCLUDE]
-            if diff:
-                raise ValueError(
-                    f"{out} holds a run with a different config ({', '.join(diff)}); "
-                    f"resume with the same config (e.g. --config {saved_path}) or train into a new --out directory"
-                )
-        try:
-            pre = Preprocessor.load(out, config)  # the statistics of the first run (older runs: norm_stats.json)
-        except FileNotFoundError:
-            pre = None
-    if task is None:
-        from jaxfollow import models
-
-        # the optimiser's schedule runs over the steps of this call (``steps`` or train.steps)
-        task_config = config if steps is None else {**config, "train": {**config["train"], "steps": int(steps)}}
-        task = models.build_task(task_config)
-    pipeline = MotionPipeline(config, clips_train, clips_val, preprocess=pre)
-    return fit(task, pipeline, config, out, steps=steps, progress=progress, resume=resume)
 
 
 def run_training(train_fn: Callable[..., TrainResult], config: Any, overrides: Sequence[str], data: Sequence[str],

@@ -28,7 +28,7 @@ supplies pure functions written for a global batch, which the loop
 
 All array arguments are *normalised* model-frame windows
 (:class:`~jaxfollow.data.windows.WindowBatch`, made by
-:class:`~jaxfollow.models.preprocess.Preprocessor`); the loop owns data,
+:class:`~jaxfollow.training.preprocess.Preprocessor`); the loop owns data,
 jit, sharding, checkpoints, logging and model selection.
 """
 

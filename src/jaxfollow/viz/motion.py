@@ -2,7 +2,7 @@
 
 Functions return a ``matplotlib.figure.Figure`` built with matplotlib's
 object API (no pyplot, no backend chosen or switched: ``fig.savefig(path)``
-renders to a file whatever the session's backend); saving is the caller's
+renders to a file whatever matplotlib's backend); saving is the caller's
 choice, so nothing here writes files unasked.
 """
 

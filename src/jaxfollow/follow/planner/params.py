@@ -7,7 +7,6 @@ the time elastic band that is optimised and warm-started from step to step.
 
 from __future__ import annotations
 
-import os
 from typing import Any, Mapping
 
 import jax
@@ -25,7 +24,7 @@ class PlannerParams:
     (follow-notes.md: reference interval 0.3 s, kinematics 1000, forward drive
     3000, optimal time 100, obstacle 150, dynamic obstacle 800, velocity 19 / 5,
     acceleration 100 / 1) with the limits scaled to the faster default robot
-    (:class:`jaxfollow.follow.robot.RobotParams`: 2.0 m/s, 2.0 rad/s, 2 m/s²,
+    (:class:`jaxfollow.follow.world.robot.RobotParams`: 2.0 m/s, 2.0 rad/s, 2 m/s²,
     3 rad/s²) and the clearances widened for it (a 2 m/s robot needs more
     room than a 1 m/s one).  All weights multiply squared residuals.
 
@@ -84,8 +83,8 @@ class PlannerParams:
       cmd_smoothing: first-order filter on the linear command towards the band's
         velocity, ``v = v_now + cmd_smoothing * (v_band - v_now)``
         (1: off, the thesis/TEB command; smaller: smoother, less jerk, more
-        lag); applied before the safety filter, so braking is not delayed
-        (issue 15).  In (0, 1].
+        lag); applied before the safety filter, so braking is not delayed.
+        In (0, 1].
       cmd_smoothing_w: the same filter on the angular command, in (0, 1].
       goal_tolerance: hold still (command 0, 0) while the robot is within this
         distance of the goal and the person's measured speed is under
@@ -97,7 +96,7 @@ class PlannerParams:
         ``"observed"`` (the world's goal-action convention, the observed
         person heading, which flips when a person stands) or ``"bearing"``
         (the direction from the observed person to the goal; a goal within
-        0.3 m of the person keeps the observed heading) (issue 15).
+        0.3 m of the person keeps the observed heading).
       safety_filter: cap the command so that the robot can still brake (at
         ``max_acc``) before coming within ``safety_dist`` of the person, given
         the person's current velocity (speed-and-separation monitoring on top
@@ -110,7 +109,7 @@ class PlannerParams:
         ``yield_horizon`` against the person's prediction and their constant
         velocity and, if it falls under ``safety_dist``, take the nearest
         command of a grid that keeps it, or the one with the most clearance:
-        the robot steps aside or lets a faster walker pass (issue 15) (static).
+        the robot steps aside or lets a faster walker pass (static).
       yield_grid: ``(n_v, n_w)`` candidate commands of the yield step, evenly
         over ``[min_v, max_v] x [-max_w, max_w]`` (static).
       yield_horizon: how far ahead the yield step checks the clearance, s (static).
@@ -213,7 +212,7 @@ class PlannerParams:
 
     @classmethod
     def for_robot(cls, robot_params, **overrides) -> "PlannerParams":
-        """Planner limits copied from a :class:`~jaxfollow.follow.robot.RobotParams`."""
+        """Planner limits copied from a :class:`~jaxfollow.follow.world.robot.RobotParams`."""
         kw = dict(
             max_v=robot_params.max_v,
             min_v=robot_params.min_v,
@@ -265,14 +264,14 @@ class PlannerParams:
 
 
 def load_planner_params(path) -> PlannerParams:
-    """Read :class:`PlannerParams` from a YAML file (e.g. ``configs/planner.yaml``)."""
-    import yaml
+    """Read :class:`PlannerParams` from a YAML file or shipped config name (e.g. ``"planner.yaml"``).
 
-    if not os.path.exists(path):
-        raise ValueError(f"load_planner_params: no such file {path!r}")
-    with open(path) as f:
-        d = yaml.safe_load(f) or {}
-    return PlannerParams.from_dict(d)
+    Raises:
+      ValueError: no such file, bad YAML, not a mapping, or an invalid setting.
+    """
+    from jaxfollow.config import read_yaml
+
+    return PlannerParams.from_dict(read_yaml(path))
 
 
 @struct.dataclass

@@ -74,7 +74,7 @@ def _yield(v, w, rx, ry, rth, c: _Ctx, params: PlannerParams):
     yield_margin`` (a replacement chosen at the bare limit is lost to the
     next prediction error), or, when none does, the one with the largest clearance: the robot steps out of the
     person's predicted path or lets them pass instead of holding its course
-    (a walker faster than the robot, a person turning into it; issue 15).
+    (a walker faster than the robot, a person turning into it).
     """
     nv, nw = params.yield_grid
     gv = jnp.linspace(params.min_v, params.max_v, nv, dtype=v.dtype)

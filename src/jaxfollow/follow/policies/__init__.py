@@ -4,7 +4,7 @@ A policy is a pure ``act(params, policy_state, obs, key) -> (action, policy_stat
 with an ``init_state(key, obs)`` (DESIGN.md, "Following").  ``action`` is
 either a ``(2,)`` array (goal or velocity mode, the policy's
 ``action_type``) or, to hand the trajectory optimiser a predicted person
-path, a :class:`~jaxfollow.follow.actions.GoalAction` ``(action (2,),
+path, a :class:`~jaxfollow.follow.world.actions.GoalAction` ``(action (2,),
 person_pred (H, 2))``; the world's step (``FollowAheadEnv.step``,
 ``follow.evaluate``) uses its ``person_pred`` in place of the optimiser's
 constant-velocity prediction.  That output is the only way a prediction
@@ -17,7 +17,7 @@ optimiser to the goal.
 * :func:`hc_policy` — the HC baseline: "exploits EKF to predict the position of
   the user and then navigates to a point ahead of the predicted position using
   a trajectory planner" (§3.2.3).  An EKF on a unicycle person model
-  (:mod:`jaxfollow.follow.ekf`) lives in the policy state; the goal is
+  (:mod:`jaxfollow.follow.policies.ekf`) lives in the policy state; the goal is
   ``distance`` ahead of the pose predicted ``horizon`` seconds ahead (the
   thesis gives no horizon; 1.0 s by default).  The policy state also carries
   the EKF's prediction ``pred`` ``(pred_steps, 2)`` at ``k * pred_dt``
@@ -26,7 +26,7 @@ optimiser to the goal.
   its actions are ``GoalAction`` s carrying it to the optimiser.
 
   Calm mode (``hc_policy(calm=True)``, off by default = the thesis HC;
-  issue 15): the goal's direction comes from the *last confident* heading.
+  beyond the thesis): the goal's direction comes from the *last confident* heading.
   The EKF heading counts as confident with hysteresis: it becomes confident
   when the estimated speed exceeds ``calm_speed_hi`` and the heading std is
   below ``calm_heading_std``, and stops being confident when the speed drops
@@ -39,6 +39,8 @@ optimiser to the goal.
 
 from __future__ import annotations
 
+import os
+
 import dataclasses
 from typing import Any, Callable
 
@@ -46,11 +48,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from jaxfollow.follow import ekf as ekf_lib
-from jaxfollow.follow.actions import GoalAction, world_goal_to_action
+from jaxfollow.follow.policies import ekf as ekf_lib
+from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.geometry import ahead as _ahead
 
-__all__ = ["Policy", "HCState", "heuristic_policy", "hc_policy", "get_policy"]
+__all__ = ["Policy", "HCState", "BUILTIN", "heuristic_policy", "hc_policy", "get_policy", "resolve"]
 
 
 @struct.dataclass
@@ -59,7 +61,7 @@ class Policy:
 
     Attributes:
       act: ``act(params, policy_state, obs, key) -> (action, policy_state)``; ``action``
-        ``(2,)`` or a :class:`~jaxfollow.follow.actions.GoalAction` (module docstring).
+        ``(2,)`` or a :class:`~jaxfollow.follow.world.actions.GoalAction` (module docstring).
       init_state: ``init_state(key, obs) -> policy_state``.
       params: the policy's parameters (network weights; ``None`` for hand-made ones).
       action_type: ``"goal"`` or ``"velocity"``.
@@ -94,7 +96,7 @@ class HCState:
     """HC policy state.
 
     Attributes:
-      ekf: the person tracker (:class:`~jaxfollow.follow.ekf.EKFState`).
+      ekf: the person tracker (:class:`~jaxfollow.follow.policies.ekf.EKFState`).
       t_prev: ``()`` observation time of the last update, s.
       pred: ``(pred_steps, 2)`` predicted person positions at ``k * pred_dt``
         s ahead (``k = 1..pred_steps``), world, m.
@@ -113,7 +115,7 @@ class HCState:
 
 @dataclasses.dataclass(frozen=True)
 class CalmSettings:
-    """Calm mode of :func:`hc_policy` (module docstring; issue 15).
+    """Calm mode of :func:`hc_policy` (module docstring).
 
     Attributes:
       speed_lo, speed_hi: hysteresis on the EKF speed, m/s (confident above
@@ -155,12 +157,12 @@ def hc_policy(
     Args:
       distance: goal distance ahead of the predicted person pose, m.
       horizon: how far ahead the pose is predicted, s (the thesis gives none).
-      ekf_params: :class:`~jaxfollow.follow.ekf.EKFParams` (defaults: the
+      ekf_params: :class:`~jaxfollow.follow.policies.ekf.EKFParams` (defaults: the
         world's observation noise, 0.1 m and 0.2 rad, heading fused).
       pred_steps, pred_dt: the prediction kept in the state for the planner
         (``person_pred``; ``pred_dt`` should equal the planner's ``ref_dt``).
       default_dt: update interval used when ``obs.t`` does not advance, s.
-      share_prediction: return :class:`~jaxfollow.follow.actions.GoalAction`
+      share_prediction: return :class:`~jaxfollow.follow.world.actions.GoalAction`
         s whose ``person_pred`` is the state's ``pred``, so the optimiser
         plans against the EKF's prediction (False: plain actions; the
         optimiser predicts the person at constant velocity).
@@ -276,12 +278,48 @@ def _calm_goal(e, state, distance, horizon, cs: CalmSettings):
     return jnp.where(confident, g_conf, g_held), ref, confident
 
 
+#: The one registry of named policies: name -> constructor(**kwargs) -> :class:`Policy`.  Learned
+#: policies (a folder, :mod:`~jaxfollow.follow.policies.learned`) and prediction-driven ones
+#: (``"<model>[-<mode>]:<folder>"``, :mod:`~jaxfollow.follow.policies.predictive`) are resolved
+#: by :func:`resolve`.  Adding a named policy: its constructor and one entry here.
+BUILTIN: dict = {"hc": hc_policy, "heuristic": heuristic_policy}
+
+
 def get_policy(name_or_policy, **kwargs) -> Policy:
-    """``"hc"`` | ``"heuristic"`` (keyword arguments go to the constructor) | a :class:`Policy` (returned)."""
+    """A :data:`BUILTIN` policy by name (keyword arguments go to the constructor), or a :class:`Policy` as it is."""
     if isinstance(name_or_policy, Policy):
         return name_or_policy
-    if name_or_policy == "hc":
-        return hc_policy(**kwargs)
-    if name_or_policy == "heuristic":
-        return heuristic_policy(**kwargs)
-    raise ValueError(f"get_policy: unknown policy {name_or_policy!r}; use 'hc', 'heuristic' or a Policy")
+    if name_or_policy in BUILTIN:
+        return BUILTIN[name_or_policy](**kwargs)
+    raise ValueError(f"get_policy: unknown policy {name_or_policy!r}; known: {sorted(BUILTIN)} or a Policy")
+
+
+def resolve(policy, share_prediction: bool = False):
+    """A policy object from a :data:`BUILTIN` name (``"hc"``, ``"heuristic"``), from the folder of a
+    learned policy (:func:`~jaxfollow.follow.policies.learned.load_policy`, e.g. ``runs/demo/lbgp``),
+    or from a motion model's checkpoint as ``"<model>[-<mode>]:<folder>"``
+    (:func:`~jaxfollow.follow.policies.predictive.from_spec`, e.g. ``"stpotr:runs/demo/stpotr"``);
+    an object with ``act`` and ``init_state`` is returned as it is.
+
+    ``share_prediction``: build a named policy that hands its person
+    prediction to the optimiser (``ValueError`` for one that has none).
+    """
+    from jaxfollow.follow.policies import learned, predictive
+
+    if isinstance(policy, str) and predictive.parse_spec(policy) is not None:  # "stpotr:runs/demo/stpotr" (§3.3.1)
+        if share_prediction:
+            raise ValueError(f"policy {policy!r} hands its prediction to the optimiser already")
+        return predictive.from_spec(policy)
+    if isinstance(policy, (str, os.PathLike)) and os.path.isdir(policy):
+        if share_prediction:
+            raise ValueError(f"policy {os.fspath(policy)!r} makes no person prediction to share (only 'hc' does)")
+        return learned.load_policy(policy)
+    if isinstance(policy, str):
+        if share_prediction:
+            if policy != "hc":
+                raise ValueError(f"policy {policy!r} makes no person prediction to share (only 'hc' does)")
+            return get_policy(policy, share_prediction=True)
+        return get_policy(policy)
+    if not (hasattr(policy, "act") and hasattr(policy, "init_state")):
+        raise ValueError(f"policy must be a name or have act/init_state, got {type(policy).__name__}")
+    return policy

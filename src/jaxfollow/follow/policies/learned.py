@@ -18,6 +18,7 @@ import jax.numpy as jnp
 from flax import serialization
 
 from jaxfollow.follow.policies import Policy
+from jaxfollow.follow.policies.actor import Actor
 
 __all__ = ["learned_policy", "save_policy", "load_policy", "POLICY_FILE", "WEIGHTS_FILE"]
 
@@ -31,8 +32,6 @@ class _ActorAct:
     layer_norm: bool
 
     def __call__(self, params, state, obs, key):
-        from jaxfollow.rl.networks import Actor
-
         del key
         a = Actor(hidden=self.hidden, layer_norm=self.layer_norm).apply(params, obs.vector)
         return a, state
@@ -45,7 +44,7 @@ def _no_state(key, obs):
 
 def learned_policy(params, hidden=(256, 256), layer_norm: bool = True, action_type: str = "goal",
                    name: str = "lbgp") -> Policy:
-    """A :class:`Policy` from actor weights (``jaxfollow.rl.networks.Actor`` of ``hidden`` / ``layer_norm``).
+    """A :class:`Policy` from actor weights (:class:`~jaxfollow.follow.policies.actor.Actor` of ``hidden`` / ``layer_norm``).
 
     ``action_type``: ``"goal"`` (LBGP, APG) or ``"velocity"`` (E2E).
     """
@@ -80,7 +79,6 @@ def load_policy(path: str | os.PathLike) -> Policy:
         if not f.is_file():
             raise ValueError(f"load_policy: {f} does not exist (train with scripts/train_lbgp.py --out {p})")
     meta = json.loads(meta_f.read_text())
-    from jaxfollow.rl.networks import Actor
     import jax
 
     template = Actor(hidden=tuple(meta["hidden"]), layer_norm=bool(meta["layer_norm"])).init(
@@ -90,6 +88,6 @@ def load_policy(path: str | os.PathLike) -> Policy:
 
 
 def _obs_size() -> int:
-    from jaxfollow.follow.obs import FRAME_FEATURES, HISTORY
+    from jaxfollow.follow.world.obs import FRAME_FEATURES, HISTORY
 
     return HISTORY * FRAME_FEATURES

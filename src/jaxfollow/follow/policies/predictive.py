@@ -21,7 +21,7 @@ the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policie
    a distance growing with the predicted walking speed (``"variable"``:
    ``clip(distance + speed_gain * v, min_distance, max_distance)``, ``v`` the
    predicted hip speed over the horizon);
-5. the action is a :class:`~jaxfollow.follow.actions.GoalAction` whose
+5. the action is a :class:`~jaxfollow.follow.world.actions.GoalAction` whose
    ``person_pred`` (the predicted hip at ``k * pred_dt`` s, ``k = 1..pred_steps``,
    held after the model's horizon) replaces the optimiser's constant-velocity
    obstacle prediction, and whose ``heading`` is the predicted heading (the goal
@@ -30,7 +30,7 @@ the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policie
 
 With ``n_samples > 1`` (a diverse predictor such as DMMGAN) ``choice`` says
 how the N futures make one goal: ``"mean"`` takes the goal of their mean, and
-``"worst"`` (beyond the thesis; issue 16) is uncertainty-aware: the
+``"worst"`` (beyond the thesis) is uncertainty-aware: the
 candidates are the N per-sample goals and the mean's, each scored by its
 *worst* thesis reward (§3.2.2.2, ``R_d + R_o``) over the N predicted person
 poses on the goal frame, and the best worst case wins; the optimiser's
@@ -53,10 +53,10 @@ from flax import struct
 
 from jaxfollow import skeleton
 from jaxfollow.data.clip import TARGET_FPS
-from jaxfollow.follow.actions import GoalAction, world_goal_to_action
+from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.geometry import person_robot_angle
 from jaxfollow.follow.policies import Policy
-from jaxfollow.follow.reward import angle_reward, distance_reward
+from jaxfollow.follow.world.reward import angle_reward, distance_reward
 
 __all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_spec", "from_spec", "MODES",
            "robust_goal"]

@@ -21,7 +21,7 @@ one to each kind of scenario:
   U-shaped walks, each with the robot starting left, right, in front of and
   behind the person, the person a full-body clip (generated, a drawn path
   walked by the generated body, or real motion capture:
-  :mod:`jaxfollow.follow.mocap_scenes`).
+  :mod:`jaxfollow.follow.scenarios.mocap`).
 * :func:`sit_stand_scenarios` — the person sits down or stands up in place
   (Fig. 3.12), robot in front.
 
@@ -489,25 +489,19 @@ def table3_5(dt: float = DT, steps: int = 80, source: str = "synthetic", seed: i
         through :func:`~jaxfollow.follow.scenarios.from_clip`; ``"drawn"``:
         the drawn paths of §3.2.4 (:func:`~jaxfollow.follow.scenarios.table3_2_4`:
         7 m straight, a 7 m sine S, a 1 m radius left U-turn, 0.6 m/s) walked
-        by the procedural body (:func:`with_body`); ``"mocap"``: windows of
-        the real CMU clips played back with their real pose
-        (:func:`jaxfollow.follow.mocap_scenes.mocap_table3_5`: the windows,
-        their subjects and shapes are in its docstring; episodes there are
-        shorter than ``steps``, their ``length`` set, tables padded to ``steps``).
-      seed: the generator's seed (body, gait and, for ``"synthetic"``, the
-        draws); ``"mocap"`` has no randomness and ignores it.
-      cfg: the shape checks: a :class:`Table35Config` for ``"synthetic"``
-        (None: the defaults; unused by ``"drawn"``), a
-        :class:`~jaxfollow.follow.mocap_scenes.MocapTable35Config` for
-        ``"mocap"`` (None: its defaults).
+        by the procedural body (:func:`with_body`).  Real CMU walks played
+        back with their real pose are the suite ``"table3_5_mocap"``
+        (:func:`jaxfollow.follow.scenarios.mocap.mocap_table3_5`).
+      seed: the generator's seed (body, gait and, for ``"synthetic"``, the draws).
+      cfg: the shape checks, a :class:`Table35Config` for ``"synthetic"``
+        (None: the defaults; unused by ``"drawn"``).
     Raises:
       ValueError: unknown source or bad arguments.
     """
     _check_suite_args("table3_5", dt, steps, seed)
     if source == "mocap":
-        from jaxfollow.follow import mocap_scenes  # imports this module
-
-        return mocap_scenes.mocap_table3_5(dt=dt, steps=steps, cfg=cfg)
+        raise ValueError("table3_5: real CMU walks are the suite 'table3_5_mocap' "
+                         "(jaxfollow.follow.scenarios.mocap.mocap_table3_5)")
     cfg = Table35Config() if cfg is None else cfg
     if not isinstance(cfg, Table35Config):
         raise ValueError(f"table3_5: source {source!r} takes a Table35Config, got {type(cfg).__name__}")
@@ -518,7 +512,7 @@ def table3_5(dt: float = DT, steps: int = 80, source: str = "synthetic", seed: i
         keys = {"straight": "straight_ahead", "s": "s_shape_ahead", "u": "u_turn_ahead"}
         people = {w: with_body(drawn[k], seed, dt=dt) for w, k in keys.items()}
     else:
-        raise ValueError(f"table3_5: unknown source {source!r}; known: 'synthetic', 'drawn', 'mocap'")
+        raise ValueError(f"table3_5: unknown source {source!r}; known: 'synthetic', 'drawn'")
     return with_starts(people)
 
 
@@ -563,7 +557,7 @@ def sit_stand_scenarios(dt: float = DT, steps: int = 80, seed: int = 0, robot_st
     the body (:func:`facing_table`).  The hip moves about 0.3-0.45 m forward
     over the feet when rising (measured); nothing else walks.
 
-    Mocap: the CMU clips the project has (``../shared/data/bvh``, the
+    Mocap: the CMU clips the project carries (the
     package's real corpus) hold no sitting (walks, turns, runs; lowest hip
     0.73 m), so these scenarios are synthetic only.
 

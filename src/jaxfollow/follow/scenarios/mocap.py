@@ -1,7 +1,7 @@
 """Table 3.5 with real people: windows of the CMU motion capture as the straight, S and U walks (thesis §3.3).
 
-Issue 16 asks for the Table 3.5 comparison (straight, S, U x robot left /
-right / front / behind, :func:`jaxfollow.follow.bodies.table3_5`) with
+The Table 3.5 comparison (straight, S, U x robot left /
+right / front / behind, :func:`jaxfollow.follow.scenarios.bodies.table3_5`) with
 "mocap-driven people": the person is a real motion-capture clip played back
 with its real pose (:func:`~jaxfollow.follow.scenarios.from_clip`, the
 body's bone lengths are the subject's).  The clips are the package's real
@@ -10,59 +10,22 @@ corpus (:func:`jaxfollow.data.corpus.real_corpus`, 44 CMU clips at 10 Hz).
 :func:`mocap_windows` scans windows of those clips (every ``start_stride_s``,
 lengths from ``steps`` down to ``min_seconds`` every ``length_stride_s``) and
 judges each by the same measured rules as the synthetic source
-(:func:`~jaxfollow.follow.bodies.walk_shape_ok` with
+(:func:`~jaxfollow.follow.scenarios.bodies.walk_shape_ok` with
 :data:`MOCAP_SHAPE`), taking per walk the first group of subjects that has
 one (the STPOTR test subjects first, :data:`TEST_SUBJECTS`), there the
 longest window, then the clearest shape.
 
-What the corpus holds (measured with the defaults, dt 0.2 s, steps 80; the
-tests check the subjects and shapes):
-
-* The test subjects' clips are at most 7.6 s and hold one turn each at most
-  (83_37/38/39: walk about 4.5 s, slow down, turn 90°, walk on; 45_01:
-  3.8 s, -103°; 46_01: 5.1 s, one left turn of 248° while walking; 38_03: a
-  1.9 m/s run, 316°; 32_02, 37_01, 38_01/02: straight, under 4.5 s).  None
-  holds a straight, S or U of 6 s or more (no S at any length), so **all
-  three walks come from training subjects** (of configs/stpotr_small.yaml:
-  neither test nor validation):
-
-  - straight: ``cmu_132_35_pfnn60`` (subject 132, "walking leaning"),
-    0.0-7.0 s, 0.55 m/s, path heading within 17° (one drift of -17°), body
-    facing within 7°;
-  - S: ``cmu_69_06_pfnn60`` (subject 69, a long walk-and-turn), 8.4-18.4 s,
-    0.68 m/s, path turns -210° / +226° (facing -225° / +236°): walking back
-    and forth along about 2 m, a hairpin to the right, then one to the left.
-    A tight serpentine, far sharper than the thesis' S (the drawn S of
-    §3.2.4 turns -82° / +83°); the corpus holds nothing gentler with two turns;
-  - U: ``cmu_36_28_cgspeed`` (subject 36, walk on uneven ground with stops
-    and turns), 7.6-16.6 s, 0.53 m/s, net +181° to the left (facing +180°),
-    as two 90° left turns about 1.8 m apart, each at a short stop
-    (at most 0.6 s): a squared U about 1.9 m wide.
-
-  With the start stride halved (0.2 s) the same clips are chosen, shifted by
-  0.2 s.  Restricted to the test subjects and 4 s: a straight only
-  (``cmu_37_01`` 0-4 s); a U of 46_01 needs the U range raised to 250°.
-* Thresholds (:data:`MOCAP_SHAPE`): the synthetic ones unchanged (speed
-  0.5-1.0 m/s, straight within 20°, S two opposite turns of at least 60°,
-  U net 150-210° to the left, wiggles under 15° ignored), plus, for real
-  people: ``body_facing`` (the body's facing passes the same rule and turns
-  the same way: a walker who turns on the spot leaves the path heading held
-  while the body turns; without it and ``max_stop_s``, ``cmu_132_36``
-  0.4-7.4 s passed as "straight" while the body turned 175°);
-  ``max_stop_s`` 1 s (standing longer between walking is not a walk);
-  ``s_max_turn_deg`` 240° (the longest windows of 69_06 hold two hairpins
-  each way, ±400°: loops, not an S); ``u_max_back_deg`` 45° (one turn, not a
-  net of several).  Measured: with ``u_direction="any"`` the U would be a
-  hairpin of ``cmu_132_36`` (13.2-24.2 s, -178°) instead.
-* Lengths: the real clips are short, so the episodes are 6-16 s
-  (``min_seconds``; chosen: 7, 10, 9 s) instead of 16 s; each scenario has
-  its ``length`` and its tables padded to ``steps``
-  (:func:`~jaxfollow.follow.scenarios.pad`: the person stands at the end).
-  :func:`jaxfollow.follow.evaluate` stacks a suite at its longest table and
-  ends each episode at its own ``length``, so rewards of one setting compare
-  between methods (same steps), not between settings of different lengths.
-* Sit-to-stand: the corpus has no sitting (see
-  :func:`~jaxfollow.follow.bodies.sit_stand_scenarios`).
+With the defaults (dt 0.2 s, steps 80) no test subject holds a straight,
+S or U of 6 s or more, so all three walks come from training subjects:
+straight ``cmu_132_35_pfnn60`` 0.0-7.0 s, S ``cmu_69_06_pfnn60`` 8.4-18.4 s
+(two hairpins, far sharper than the thesis' S), U ``cmu_36_28_cgspeed``
+7.6-16.6 s (two 90° left turns); the tests pin these.  :data:`MOCAP_SHAPE`
+adds to the synthetic thresholds what real people need (the body's facing
+follows the same rule, at most 1 s standing, an S's turns bounded, a U of
+one turn).  The episodes are 6-16 s, each with its ``length`` and its
+tables padded to ``steps`` (:func:`~jaxfollow.follow.scenarios.pad`).  The
+corpus has no sitting (see
+:func:`~jaxfollow.follow.scenarios.bodies.sit_stand_scenarios`).
 """
 
 from __future__ import annotations
@@ -75,7 +38,7 @@ import numpy as np
 from jaxfollow.data.clip import MotionClip
 from jaxfollow.data.corpus import real_corpus
 from jaxfollow.follow import scenarios as scn
-from jaxfollow.follow.bodies import (
+from jaxfollow.follow.scenarios.bodies import (
     TABLE3_5_WALKS, Table35Config, canonical_clip, facing_table, heading_turns, walk_facing, walk_heading, walk_shape_ok,
     with_starts,
 )
@@ -94,7 +57,7 @@ class MocapTable35Config:
     """How :func:`mocap_windows` picks the windows of the real corpus.
 
     Attributes:
-      shape: the shape and speed rules (:func:`~jaxfollow.follow.bodies.walk_shape_ok`).
+      shape: the shape and speed rules (:func:`~jaxfollow.follow.scenarios.bodies.walk_shape_ok`).
       min_seconds: shortest window, s (the real clips are short: 2.5-43.5 s).
       start_stride_s: window starts every this many seconds of a clip.
       length_stride_s: window lengths from ``steps * dt`` down every this many seconds.
@@ -125,7 +88,7 @@ class MocapWindow:
       preferred: whether the subject is one of ``prefer_subjects``.
       start_s, seconds: where in the source clip, s; ``steps``: the episode length at ``dt``.
       speed: mean hip speed, m/s (the table's ``v``).
-      turns, net: :func:`~jaxfollow.follow.bodies.heading_turns` and the net
+      turns, net: :func:`~jaxfollow.follow.scenarios.bodies.heading_turns` and the net
         change of the path heading; ``facing_turns``, ``facing_net``: the same
         of the body's facing.
     """
@@ -234,7 +197,7 @@ def mocap_windows(dt: float = DT, steps: int = 80, cfg: MocapTable35Config = Moc
     ``cfg.prefer_subjects`` (then, only if none there passes, the other
     subjects), the longest window (lengths ``steps``, ``steps - stride``, ...
     down to ``min_seconds``) that passes
-    :func:`~jaxfollow.follow.bodies.walk_shape_ok` with ``cfg.shape``; among
+    :func:`~jaxfollow.follow.scenarios.bodies.walk_shape_ok` with ``cfg.shape``; among
     those of that length, the clearest shape (straight: least heading
     deviation; S: the largest smaller turn of an opposite pair; U: net turn
     nearest 180°), then the first by clip name and start.  None where no
@@ -255,13 +218,13 @@ def mocap_table3_5(dt: float = DT, steps: int = 80, cfg: MocapTable35Config | No
     Each walk's window is played back with its real joints
     (:func:`~jaxfollow.follow.scenarios.from_clip`; hip path -> the person
     table, joints ``(steps + 1, 17, 3)`` metres), the table's heading and
-    yaw rate the body's facing (:func:`~jaxfollow.follow.bodies.facing_table`:
+    yaw rate the body's facing (:func:`~jaxfollow.follow.scenarios.bodies.facing_table`:
     a real person starting from standing or turning on the spot has no path
     heading; measured, the path heading of :func:`from_clip` at the first
     step was 42°, 22° and 17° off the body's facing in the straight, S and U
     windows, and the robot starts are relative to it), ``length`` the window's
     steps, tables padded to ``steps`` (standing at the end); the robot starts
-    of :data:`~jaxfollow.follow.bodies.TABLE3_5_STARTS` (1.5 m left / right /
+    of :data:`~jaxfollow.follow.scenarios.bodies.TABLE3_5_STARTS` (1.5 m left / right /
     front / behind in the person's frame at the first step).
 
     Raises:

@@ -8,15 +8,15 @@ forms and :func:`shard` places a batch of episodes over all devices
 
 Each control step (``config.dt`` = 0.2 s, 5 Hz):
 
-1. the action becomes a velocity command (:mod:`jaxfollow.follow.controller`,
+1. the action becomes a velocity command (:mod:`jaxfollow.follow.world.controller`,
    the goal-mode layer): in goal mode the goal (5 m times the action, in the
    observed person frame) goes through the trajectory optimiser
    (:func:`jaxfollow.follow.planner.plan_step`, warm-started from the plan in
    the state, with the policy's person prediction when its action is a
-   :class:`~jaxfollow.follow.actions.GoalAction`) — or a cheap pursuit
+   :class:`~jaxfollow.follow.world.actions.GoalAction`) — or a cheap pursuit
    controller with ``goal_controller="pursuit"``; in velocity mode the action
    is scaled to the robot's limits;
-2. the robot integrates it (:func:`jaxfollow.follow.robot.robot_step`);
+2. the robot integrates it (:func:`jaxfollow.follow.world.robot.robot_step`);
 3. the person moves to the next row of the scenario's table;
 4. reward, termination (§3.2.2.2) and metrics come from the true states;
    the observation from the measured (noisy) ones.
@@ -35,15 +35,15 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxfollow.follow import controller, humans, reward as reward_lib
-from jaxfollow.follow.actions import GOAL_SCALE, GoalAction, split_action  # noqa: F401
-from jaxfollow.follow.controller import pursuit_command  # noqa: F401  (public name of the world)
-from jaxfollow.follow.obs import (
+from jaxfollow.follow.world import controller, humans, reward as reward_lib
+from jaxfollow.follow.world.actions import GOAL_SCALE, GoalAction, split_action  # noqa: F401
+from jaxfollow.follow.world.controller import pursuit_command  # noqa: F401  (public name of the world)
+from jaxfollow.follow.world.obs import (
     HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
 )
 from jaxfollow.follow.geometry import wrap_angle  # noqa: F401  (world.wrap_angle)
-from jaxfollow.follow.robot import RobotParams, RobotState, robot_init, robot_step
-from jaxfollow.follow.scenarios import Scenario
+from jaxfollow.follow.world.robot import RobotParams, RobotState, robot_init, robot_step
+from jaxfollow.follow.world.scenario import Scenario
 
 MOTIONS = {
     "straight": (1.0, 0.0, 0.0, 0.0),
@@ -69,7 +69,7 @@ class EnvConfig:
       reward_variant: ``"thesis"`` (§3.2.2.2) or ``"code"`` (the published code, reward.py).
       collision_dist: footprint contact distance for the code variant, m.
       target_distance, band_distance, band_angle_deg: the band (|d - 1.5| < 0.5 m, |alpha| < 25°) of
-        :func:`jaxfollow.follow.reward.in_band` (metric and code-variant bonus); ``target_distance`` is
+        :func:`jaxfollow.follow.world.reward.in_band` (metric and code-variant bonus); ``target_distance`` is
         also the goal of the first plan.
       noise_pos, noise_heading, noise_vel: observation noise std (m, rad, m/s & rad/s), follow-notes.md.
       noise_on_robot: add the noise to the robot's odometry too.
@@ -306,9 +306,9 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
 
 
 def command(state: WorldState, action, config: EnvConfig, person_pred=None, goal_heading=None):
-    """The velocity command ``(2,)`` for ``action`` and the new plan: :func:`jaxfollow.follow.controller.command`.
+    """The velocity command ``(2,)`` for ``action`` and the new plan: :func:`jaxfollow.follow.world.controller.command`.
 
-    ``action``: ``(2,)`` or a :class:`~jaxfollow.follow.actions.GoalAction`
+    ``action``: ``(2,)`` or a :class:`~jaxfollow.follow.world.actions.GoalAction`
     (its ``person_pred`` and ``heading`` are used, as :func:`step` does).
     ``person_pred``: optional ``(H, 2)`` predicted person positions (world, m)
     at ``k * ref_dt`` s ahead, ``k = 1..H``, for the trajectory optimiser
@@ -329,7 +329,7 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
     Args:
       state: the current :class:`WorldState`.
       action: ``(2,)`` in [-1, 1] (goal or velocity, ``config.action``), or a
-        :class:`~jaxfollow.follow.actions.GoalAction` whose ``person_pred``
+        :class:`~jaxfollow.follow.world.actions.GoalAction` whose ``person_pred``
         (and ``heading``, when set) the optimiser uses (the policy protocol, ``follow.policies``).
       config: the :class:`EnvConfig`.
       person_pred: optional ``(H, 2)`` person prediction for the optimiser

@@ -60,7 +60,7 @@ def split_action(action, person_pred=None):
 def action_to_world_goal(action: jax.Array, obs, scale: float = GOAL_SCALE) -> jax.Array:
     """Goal pose ``(3,)`` (world x, y m; heading rad) for a goal-mode ``action`` ``(2,)``.
 
-    ``obs`` is an :class:`~jaxfollow.follow.obs.Observation` (only
+    ``obs`` is an :class:`~jaxfollow.follow.world.obs.Observation` (only
     ``person_xy`` and ``person_heading`` are read).  The action is clipped to [-1, 1].
     """
     a = jnp.clip(jnp.asarray(action, jnp.float32), -1.0, 1.0) * scale

@@ -1,19 +1,19 @@
 """The goal-mode layer of the follow-ahead world: action -> velocity command (thesis §3.2.2, §3.2.3).
 
 Every follow-ahead step runs through :func:`jaxfollow.follow.world.step` (and
-so through :class:`~jaxfollow.follow.env.FollowAheadEnv`, ``follow.evaluate``
+so through :class:`~jaxfollow.follow.world.env.FollowAheadEnv`, ``follow.evaluate``
 and RL training alike); its first stage is :func:`command` here:
 
 * velocity mode (``EnvConfig.action == "velocity"``, E2E): the action scaled
-  to the robot's limits (:func:`~jaxfollow.follow.actions.velocity_action_to_cmd`);
+  to the robot's limits (:func:`~jaxfollow.follow.world.actions.velocity_action_to_cmd`);
 * goal mode with ``goal_controller="planner"`` (LBGP, HC, the heuristic,
   §3.2.3): the goal (``goal_scale`` times the action in the observed person
-  frame, :func:`~jaxfollow.follow.actions.action_to_world_goal`) goes
+  frame, :func:`~jaxfollow.follow.world.actions.action_to_world_goal`) goes
   through the trajectory optimiser
   (:func:`jaxfollow.follow.planner.plan_step`), warm-started from the plan in
   the world state; the person is predicted at constant velocity unless the
   policy hands a prediction over (a
-  :class:`~jaxfollow.follow.actions.GoalAction` with ``person_pred``);
+  :class:`~jaxfollow.follow.world.actions.GoalAction` with ``person_pred``);
 * goal mode with ``goal_controller="pursuit"``: :func:`pursuit_command`, a
   proportional controller towards the goal (no obstacle avoidance).
 
@@ -25,7 +25,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxfollow.follow.actions import action_to_world_goal, velocity_action_to_cmd
+from jaxfollow.follow.world.actions import action_to_world_goal, velocity_action_to_cmd
 from jaxfollow.follow.fastmath import arctan2, sincos
 from jaxfollow.follow.geometry import wrap_angle
 
@@ -35,7 +35,7 @@ __all__ = ["bearing_goal", "pursuit_command", "uses_planner", "init_plan", "comm
 def pursuit_command(robot_pose, goal, robot, k_v: float = 1.0, k_w: float = 2.0):
     """Proportional controller to a goal ``(3,)``: ``(v, w)`` ``(2,)`` (no obstacle avoidance).
 
-    ``robot``: the :class:`~jaxfollow.follow.robot.RobotParams` whose limits clip the command.
+    ``robot``: the :class:`~jaxfollow.follow.world.robot.RobotParams` whose limits clip the command.
     """
     dx, dy = goal[0] - robot_pose[0], goal[1] - robot_pose[1]
     dist = jnp.sqrt(dx * dx + dy * dy)
@@ -52,7 +52,7 @@ def bearing_goal(goal, person_xy, person_heading, min_dist: float = 0.3):
 
     A follow-ahead goal ahead of the person then faces the way the person is
     (smoothly) estimated to walk, not the observed heading that flips while
-    a person stands (``PlannerParams.goal_heading="bearing"``, issue 15); a
+    a person stands (``PlannerParams.goal_heading="bearing"``); a
     goal within ``min_dist`` m of the person keeps ``person_heading``.
     """
     dx, dy = goal[0] - person_xy[0], goal[1] - person_xy[1]
@@ -81,7 +81,7 @@ def command(plan, obs, person_speed, action: jax.Array, config, person_pred=None
 
     Args:
       plan: the optimiser's warm start (goal/planner mode) or ``()``.
-      obs: the current :class:`~jaxfollow.follow.obs.Observation`.
+      obs: the current :class:`~jaxfollow.follow.world.obs.Observation`.
       person_speed: ``()`` measured person speed, m/s (with ``obs.person_heading``
         the optimiser's constant-velocity person model).
       action: ``(2,)`` in [-1, 1], goal or velocity (``config.action``).

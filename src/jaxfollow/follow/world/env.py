@@ -4,16 +4,16 @@
 and ``step(State, action) -> State`` for one episode, so brax's wrappers
 (``brax.envs.wrappers.training.wrap``: vmap, episode, auto-reset) and trainers
 work with it.  ``State.obs`` is the scaled observation vector ``(100,)``; the
-full :class:`~jaxfollow.follow.obs.Observation` (for hand-crafted policies) and
+full :class:`~jaxfollow.follow.world.obs.Observation` (for hand-crafted policies) and
 the whole world state are ``State.pipeline_state`` (a
 :class:`~jaxfollow.follow.world.WorldState`; brax's auto-reset swaps it back
 to the first state together with ``obs``).  ``State.metrics`` holds the
 per-step metrics (distance, angle, in_band, collision, lost).
 
 Actions: ``(2,)`` arrays (goal or velocity mode, ``config.action``) or a
-:class:`~jaxfollow.follow.actions.GoalAction` carrying a policy's predicted
+:class:`~jaxfollow.follow.world.actions.GoalAction` carrying a policy's predicted
 person path for the trajectory optimiser (the goal-mode layer,
-:mod:`jaxfollow.follow.controller`).  ``follow.evaluate`` runs its
+:mod:`jaxfollow.follow.world.controller`).  ``follow.evaluate`` runs its
 rollouts through :meth:`FollowAheadEnv.reset_to` and
 :meth:`FollowAheadEnv.step`, so hand-made policies, evaluation and RL
 training share this one step.
@@ -26,9 +26,9 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State
 
 from jaxfollow.follow import world
-from jaxfollow.follow.humans import drawn_path_library
-from jaxfollow.follow.obs import FRAME_FEATURES, HISTORY
-from jaxfollow.follow.scenarios import Scenario
+from jaxfollow.follow.world.humans import drawn_path_library
+from jaxfollow.follow.world.obs import FRAME_FEATURES, HISTORY
+from jaxfollow.follow.world.scenario import Scenario
 
 
 class FollowAheadEnv(Env):
@@ -90,7 +90,7 @@ class FollowAheadEnv(Env):
         )
 
     def step(self, state: State, action) -> State:
-        """One control step: ``action`` ``(2,)`` or a :class:`~jaxfollow.follow.actions.GoalAction` (module docstring)."""
+        """One control step: ``action`` ``(2,)`` or a :class:`~jaxfollow.follow.world.actions.GoalAction` (module docstring)."""
         ws = world.step(state.pipeline_state, action, self.config)
         info = dict(state.info)
         info["truncation"] = ws.metrics.truncated * (1.0 - _terminated(ws))

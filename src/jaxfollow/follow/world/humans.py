@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxfollow.follow.geometry import wrap_angle
-from jaxfollow.follow.robot import integrate_arc
+from jaxfollow.follow.world.robot import integrate_arc
 
 LEVELS = ("straight", "circle", "curve", "path")
 
