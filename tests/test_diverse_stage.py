@@ -33,7 +33,13 @@ def test_settings_and_variant_configs(tmp_path):
     assert s["variants"] == ["dmmgan", "dlow", "mmgan", "hiponly"] and s["configs"]["dlow"] == "dlow_small.yaml"
     m = ds.variant_config(ctx, "mmgan")
     assert m["model"]["name"] == "mmgan" and m["model"]["critic_steps"] == 1 and m["train"]["steps"] == 2
-    assert m["data"] == ctx.model_config()["data"]  # STPOTR's splits and frame
+    from jaxfollow.training import load_config
+    from jaxfollow.training.config import SPLIT_KEYS
+
+    own = load_config("dmmgan_small.yaml", list(ctx.config["data"]["set"]))["data"]
+    assert {k: v for k, v in m["data"].items() if k not in SPLIT_KEYS} == {k: v for k, v in own.items() if k not in SPLIT_KEYS}
+    assert m["data"]["canonical"] == own["canonical"] != ctx.model_config()["data"]["canonical"]  # its own model frame
+    assert all(m["data"].get(k) == ctx.model_config()["data"].get(k) for k in SPLIT_KEYS)  # STPOTR's splits
     d = ds.variant_config(ctx, "dlow")
     assert d["model"]["name"] == "dlow" and d["train"]["steps"] == 10 and d["model"]["cvae_steps"] == 5
     assert d["train"]["batch_size"] == 4 and m["model"]["n_samples"] == 3 and d["model"]["n_samples"] == 10

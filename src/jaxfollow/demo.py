@@ -182,7 +182,8 @@ def stage_baselines(ctx: Context) -> dict:
 
 def stage_stpotr(ctx: Context) -> dict:
     """Train STPOTR (small config) on the embedded data -> ``stpotr/`` (resumes if interrupted)."""
-    from jaxfollow.training import NonFiniteLossError, train
+    from jaxfollow.models import train
+    from jaxfollow.training import NonFiniteLossError
 
     steps = int(ctx.config["stpotr"]["steps"])
     splits = ctx.splits()
@@ -277,8 +278,8 @@ def stage_diverse_eval(ctx: Context) -> dict:
 
 
 def stage_lbgp(ctx: Context) -> dict:
-    """Train a small LBGP (D4PG goal policy) -> ``lbgp/`` (:func:`jaxfollow.rl.demo_stage.stage_lbgp`)."""
-    from jaxfollow.rl import demo_stage
+    """Train a small LBGP (D4PG goal policy) -> ``lbgp/`` (:func:`jaxfollow.eval.lbgp_stage.stage_lbgp`)."""
+    from jaxfollow.eval import lbgp_stage as demo_stage
 
     return demo_stage.stage_lbgp(ctx)
 
@@ -314,7 +315,7 @@ def stage_report(ctx: Context) -> dict:
     if ctx.load_json("diverse_eval.json") or ctx.load_json("dmmgan.json"):
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
     if ctx.load_json("lbgp.json"):
-        lines += _section("jaxfollow.rl.demo_stage", ctx)
+        lines += _section("jaxfollow.eval.lbgp_stage", ctx)
     for section, title in (("follow", "Following ahead"), ("predictive", "Prediction-driven following (§3.3)")):
         md = ctx.out / section / "results.md"
         if ctx.load_json(f"{section}.json") and md.exists():
@@ -363,15 +364,10 @@ def load_demo_config(path: str | Path = DEFAULT_CONFIG, overrides: list[str] | t
     Raises:
       ValueError: no such file or shipped config, not a mapping, or a malformed override.
     """
-    import yaml
-
-    from jaxfollow.training.config import apply_overrides
+    from jaxfollow.config import apply_overrides, read_yaml
 
     p = config_path(path)
-    raw = yaml.safe_load(p.read_text()) or {}
-    if not isinstance(raw, dict):
-        raise ValueError(f"config file {p} must hold a mapping, got {type(raw).__name__}")
-    cfg = apply_overrides(raw, list(overrides))
+    cfg = apply_overrides(read_yaml(p), list(overrides))
     cfg["_source"] = str(p)
     return cfg
 

@@ -12,7 +12,7 @@ The history is world-frame joints in metres (z-up, the 17-joint order of
 (thesis §2.3: the model predicts the hip trajectory and the hip-relative pose
 relative to the last observed hip, turned to the person's heading when the
 config's ``data.canonical`` says so; ``predict`` undoes that and the
-normalisation with the run's :class:`~jaxfollow.models.preprocess.Preprocessor`,
+normalisation with the run's :class:`~jaxfollow.training.preprocess.Preprocessor`,
 the one its training pipeline used).  Each input shape is compiled once, ahead of time, and
 cached on the predictor.
 
@@ -165,7 +165,7 @@ class Predictor:
 
     Build it with :func:`load_predictor`.  Attributes: ``task`` (the model's
     Task), ``variables`` (``task.inference_params`` of the trained state),
-    ``preprocess`` (the :class:`~jaxfollow.models.preprocess.Preprocessor`
+    ``preprocess`` (the :class:`~jaxfollow.training.preprocess.Preprocessor`
     the model was trained with), ``config``, ``path`` (the checkpoint
     directory, ``None`` when randomly initialised), ``step`` (training step of
     the weights), ``which`` (``"best"``, ``"latest"`` or ``"random"``),
@@ -272,7 +272,7 @@ class Predictor:
           ValueError: a bad history (:func:`check_history`), or ``n_samples``
             above the model's :attr:`max_samples`.
         """
-        from jaxfollow.models.task import check_n_samples
+        from jaxfollow.training.task import check_n_samples
 
         n = check_n_samples(n_samples, self.max_samples, f"model {self.config.get('model', {}).get('name', '?')!r}")
         h = check_history(history, self.past_len)
@@ -290,16 +290,15 @@ class Predictor:
 
 
 def _read_config(path: Path) -> dict:
-    import yaml
-
+    from jaxfollow.config import read_yaml
     from jaxfollow.training.config import with_defaults
 
     cfg_path = path / "config.yaml"
     if not cfg_path.is_file():
         raise ValueError(f"{path} is not a jaxfollow checkpoint directory: no config.yaml")
     try:
-        raw = yaml.safe_load(cfg_path.read_text())
-    except yaml.YAMLError as e:
+        raw = read_yaml(cfg_path)
+    except ValueError as e:
         raise ValueError(f"corrupt config {cfg_path}: {e}") from None
     if not isinstance(raw, dict) or not isinstance(raw.get("model"), dict):
         raise ValueError(f"corrupt config {cfg_path}: no model section")
@@ -320,7 +319,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
     """Load a trained predictor from a run directory, or build an untrained one.
 
     Args:
-      path: run directory written by ``training.train`` (``config.yaml``,
+      path: run directory written by ``models.train`` (``config.yaml``,
         ``preprocess.json`` — or ``norm_stats.json`` of older runs —,
         ``best/`` and ``checkpoints/``).
       config: with ``random_init=True``: a config dict or YAML path.
@@ -357,7 +356,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
         use_compile_cache(opts["compile_cache_dir"])
         abstract = jax.eval_shape(lambda k: task.inference_params(task.init(k, _example_batch(cfg))), jax.random.PRNGKey(seed))
         variables = random_variables(abstract, seed)
-        from jaxfollow.models.preprocess import Preprocessor
+        from jaxfollow.training.preprocess import Preprocessor
 
         return Predictor(task, variables, Preprocessor.identity(cfg), cfg, None, 0, "random", opts)
 
@@ -369,7 +368,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
     cfg = _read_config(path)
     opts = predictor_options(cfg, options)
     use_compile_cache(opts["compile_cache_dir"])
-    from jaxfollow.models.preprocess import Preprocessor
+    from jaxfollow.training.preprocess import Preprocessor
     from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
 
     try:

@@ -17,29 +17,39 @@ follow:
   suites: [table3_1, table3_2_4]
   paths_per_file: 2                  # longest tracks of each carried ETH/UCY file
   n_episodes: 4
-predictive:                          # §3.3.1 prediction-driven following (jaxfollow.follow.predictive), people with a body
+predictive:                          # §3.3.1 prediction-driven following (jaxfollow.follow.policies.predictive), people with a body
   policies: [hc, lbgp, "stpotr:stpotr", "dmmgan:dmmgan"]   # <model>:<folder> = that stage's model driving the goal
   suites: [table3_5, sit_stand]      # + the carried ETH/UCY paths, walked by the procedural body
   paths_per_file: 2
   n_episodes: 4
-dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (jaxfollow.eval.diverse_stage; defaults: its DEFAULTS)
+dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (jaxfollow.eval.diverse_stage)
   variants: [dmmgan, dlow, mmgan, hiponly]   # trained in this order into <out>/<variant>
-  steps: 250
-  steps_per_variant: {dlow: 400}     # DLow: the CVAE for dlow_cvae_fraction (0.5) of its steps, then the mapping
-  budget_s: 150                      # variants not started after this many stage seconds are skipped (named in the report)
-  set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]   # model settings: dmmgan_small.yaml / dlow_small.yaml
-  family_set:                        # 250 steps: dmmgan_small's settings (measured at 2000) do worse this short
-    dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant,   # (pose ADE .503/.680 against .428/.596 with these)
+  configs: {dmmgan: dmmgan_small.yaml, dlow: dlow_small.yaml}   # each family's model config
+  steps: 250                         # training steps of every variant
+  steps_per_variant: {dlow: 400}     # {variant: steps} instead of steps
+  dlow_cvae_fraction: 0.5            # DLow: the CVAE for this fraction of its steps, then the mapping
+  budget_s: 150                      # variants not started after this many stage seconds are skipped (named in the report); null: none
+  set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]   # overrides of every variant's model config
+  family_set:                        # {dmmgan | dlow: [overrides]}: settings for a 250-step run
+    dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant,
              model.hip_d=8, model.hip_heads=2, model.hip_ffn=16, model.hip_gru_hidden=32,   # a hip module a quarter as wide
-             model.sim_weight=1.0e-3, model.sim_steps=80, model.sim_threshold=0.5, model.sim_cap=null]   # the thesis's M steps (APD ~2x MMGAN's at 250 steps)
-  n_samples: 10
-  eval_windows: 300
-  stpotr: stpotr
-lbgp:                                # jaxfollow.rl.demo_stage: a small LBGP (D4PG goal policy) -> lbgp/
-  config: lbgp.yaml
-  set: []
-  iterations: 400                    # a rerun continues towards it
+             model.sim_weight=1.0e-3, model.sim_steps=80, model.sim_threshold=0.5, model.sim_cap=null]   # the thesis's M steps
+  variant_set: {}                    # {variant: [overrides]}
+  n_samples: 10                      # N of the tables
+  eval_windows: 300                  # test windows per set (evenly spaced)
+  eval_batch: 64
+  figure_windows: 3
+  figure_model: dmmgan               # whose samples the figures show
+  stpotr: stpotr                     # STPOTR run folder under out (skipped when absent)
+lbgp:                                # jaxfollow.eval.lbgp_stage: a small LBGP (D4PG goal policy) -> lbgp/
+  config: lbgp.yaml                  # rl.load_config name or path
+  set: []                            # TrainConfig overrides (key=value)
+  iterations: 400                    # of the LBGP run (a rerun continues towards it)
   max_minutes: 4.0                   # wall-clock cap of one call (checkpointed; a rerun resumes)
-  seeds: 1
+  seeds: 1                           # seeds trained at once (vmap); the best one is exported
+  seed: 0
   e2e_minutes: 0.0                   # > 0: also train E2E -> e2e/ (then add e2e to follow.policies)
-  mismatch: false
+  e2e_iterations: 300
+  mismatch: false                    # evaluate HC, LBGP (and E2E) with and without the robot mismatch
+  mismatch_suites: [table3_1]
+  mismatch_episodes: 2

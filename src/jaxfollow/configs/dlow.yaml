@@ -9,31 +9,13 @@ model:
   mlp: 300               # MLP width of the posterior and the mapping
   beta: 0.1              # CVAE KL weight
   cvae_steps: 25000      # stage 1 (CVAE) steps; the mapping trains for train.steps - cvae_steps
+  cvae_fraction: null    # with cvae_steps null: stage 1 is this fraction (0-1) of the run's train.steps
   d_scale: 100.0         # diversity loss exp(-d^2 / d_scale)
   div_weight: 25.0
   recon_weight: 2.0      # best-of-N reconstruction of the mapping stage
   kl_weight: 1.0         # KL of each mapped code
-optim:
+optim:                   # the rest: the training defaults (jaxfollow.training.config.DEFAULTS)
   lr: 1.0e-3
   weight_decay: 0.0
-  b1: 0.9
-  b2: 0.999
   warmup_steps: 0
   clip_norm: 1.0
-train:
-  batch_size: 16
-  steps: 50000
-  eval_every: 1000
-  checkpoint_every: 1000
-  keep: 3
-  input_noise_std: 0.0
-  seed: 0
-  augment: {yaw: true, mirror: true}
-data:
-  past: 5
-  future: 20
-  stride: 1
-  reference: last
-  canonical: none
-  val_fraction: 0.1
-  test_fraction: 0.2

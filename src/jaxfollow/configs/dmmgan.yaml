@@ -38,27 +38,6 @@ model:
   sim_cap: null          # clip distPenalize here (a bounded loss, not in the thesis; null: eq. 2.10 as written)
   joint_weight: 0.1      # eqs. 2.12-2.14
   traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
-optim:
-  lr: 1.0e-4
-  weight_decay: 1.0e-5
-  b1: 0.9
-  b2: 0.999
+optim:                   # the rest: the training defaults (jaxfollow.training.config.DEFAULTS)
   warmup_steps: 1000
   clip_norm: 1.0
-train:
-  batch_size: 16
-  steps: 50000
-  eval_every: 1000
-  checkpoint_every: 1000
-  keep: 3
-  input_noise_std: 0.0
-  seed: 0
-  augment: {yaw: true, mirror: true}
-data:
-  past: 5
-  future: 20
-  stride: 1
-  reference: last
-  canonical: none
-  val_fraction: 0.1
-  test_fraction: 0.2

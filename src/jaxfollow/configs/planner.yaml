@@ -7,7 +7,7 @@
 # Here the limits are those of the faster default robot (RobotParams: 2.0 m/s) and the
 # clearances are centre-to-centre and wider for it.
 planner:
-  # limits (match jaxfollow.follow.robot.RobotParams defaults)
+  # limits (match jaxfollow.follow.world.robot.RobotParams defaults)
   max_v: 2.0            # m/s
   min_v: -0.5           # m/s (reverse)
   max_w: 2.0            # rad/s
@@ -42,11 +42,8 @@ planner:
   iterations: 6
   line_search: 4        # step sizes tried per LM iteration (1, 0.5, 0.25, 0.1: the first N)
   lm_lambda: 0.1
-  normal_equations: auto  # J^T J per LM iteration: dense (form J), structured (sums over shared rows) or
-                          # auto (dense for one episode: plan_step, vmapped; structured for plan_step_batch)
   # command and safety filter
-  goal_tolerance: 0.0   # m; > 0: hold still this near the goal of a standing person (0.35: sit-stand spin
-                        # 3.5/8.4 -> 0.0/2.4 rad for STPOTR-driven following, reward -3/-11 %; docs/experiments.md)
+  goal_tolerance: 0.0   # m; > 0: hold still this near the goal of a standing person
   hold_speed: 0.3       # m/s, the person speed under which goal_tolerance holds
   cmd_dt: 0.2           # s, control period
   safety_filter: true
@@ -56,8 +53,7 @@ planner:
   yield_grid: [6, 5]    # candidate commands (n_v, n_w) over the limits
   yield_horizon: 1.0    # s, clearance checked this far ahead (person as predicted and at constant velocity)
   yield_steps: 5
-  yield_margin: 0.3     # m, a replacement command keeps safety_dist + this (real CMU walks: 0 collisions of 192
-                        # for HC / LBGP / STPOTR-driven against 1 / 2 / 0 at 0; docs/experiments.md)
+  yield_margin: 0.3     # m, a replacement command keeps safety_dist + this
   # warm-start sanity reset
   reset_start_dist: 1.0 # m
   reset_goal_dist: 1.5  # m

@@ -1,5 +1,7 @@
 # STPOTR at paper size (thesis §2.3.2.2-2.3.2.3; published details in
 # reference/prediction-notes.md).  Train on Human3.6M (S1 S5 S6 S7 S8).
+# optim / train / data: the training defaults (jaxfollow.training.config.DEFAULTS; the
+# thesis's AdamW, lr 1e-4, weight decay 1e-5, 10000 warm-up steps, clip 0.1, batch 16).
 model:
   name: stpotr
   d_pose: 512            # pose stream width D_Pose
@@ -19,27 +21,3 @@ model:
   traj_residual: last         # published: trajectory offsets from the last observed hip
   pose_weight: 1.0
   traj_weight: 1.0
-optim:
-  lr: 1.0e-4
-  weight_decay: 1.0e-5
-  b1: 0.9
-  b2: 0.999
-  warmup_steps: 10000
-  clip_norm: 0.1
-train:
-  batch_size: 16
-  steps: 50000
-  eval_every: 1000
-  checkpoint_every: 1000
-  keep: 3
-  input_noise_std: 0.0
-  seed: 0
-  augment: {yaw: true, mirror: true}
-data:
-  past: 5
-  future: 20
-  stride: 1
-  reference: last
-  canonical: none          # model-frame heading: none (world axes, paper) | facing | velocity
-  val_fraction: 0.1
-  test_fraction: 0.2

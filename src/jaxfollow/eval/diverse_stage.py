@@ -3,7 +3,7 @@
 * :func:`stage_dmmgan` trains the variants of ``dmmgan.variants`` in order
   (default DMMGAN, adapted DLow, MMGAN, HipOnly) on the demo's training
   clips (``ctx.splits()``) into ``ctx.out/<variant>`` through
-  :func:`jaxfollow.models.diverse.train_diverse` (checkpoints, resume: a
+  :func:`jaxfollow.models.train_diverse` (checkpoints, resume: a
   rerun continues each run from its latest checkpoint, a finished run is
   left as it is; progress bar).  ``dmmgan.budget_s`` bounds the stage:
   a variant not yet started when the stage has used that many seconds is
@@ -19,16 +19,19 @@
 * :func:`report_section` gives the report's markdown lines.
 
 Each variant's config is its family's shipped config (``dmmgan.configs``)
-with ``model.name`` the variant, the ``data`` section of the demo's STPOTR
-config (``ctx.model_config()``: the same splits, test subjects and model
-frame as STPOTR, so the tables compare like with like), ``train.steps`` from
+with ``model.name`` the variant, its own ``data`` section (model frame,
+windows) with the demo's shared data overrides (``data.set``) and the split
+keys (``training.config.SPLIT_KEYS``) of the demo's STPOTR config
+(``ctx.model_config()``: the clips are ``ctx.splits()``, the same splits
+and test subjects as STPOTR, so the tables compare like with like), ``train.steps`` from
 ``dmmgan.steps`` (``dmmgan.steps_per_variant`` per variant; a ``train.steps``
 override does not count) and the overrides ``dmmgan.set`` (every variant),
 ``dmmgan.family_set[family]`` (``dmmgan`` or ``dlow``) and
 ``dmmgan.variant_set[variant]``, in that order.  DLow's CVAE
 stage is ``dmmgan.dlow_cvae_fraction`` of its steps.
 
-The ``dmmgan:`` keys and their defaults are :data:`DEFAULTS`.
+The ``dmmgan:`` keys and their defaults are the ``dmmgan:`` section of the shipped
+``configs/demo.yaml`` (:data:`DEFAULTS`).
 """
 
 from __future__ import annotations
@@ -40,24 +43,11 @@ import time
 
 import numpy as np
 
-#: The ``dmmgan:`` section of the demo config (any key left out takes this value).
-DEFAULTS = {
-    "variants": ["dmmgan", "dlow", "mmgan", "hiponly"],  # trained in this order (DLow is the cheapest)
-    "configs": {"dmmgan": "dmmgan_small.yaml", "dlow": "dlow_small.yaml"},  # per family
-    "steps": 600,
-    "steps_per_variant": {},  # {variant: steps}
-    "dlow_cvae_fraction": 0.5,  # DLow: CVAE for this fraction of its steps, then the mapping
-    "set": [],  # overrides for every variant
-    "family_set": {},  # {dmmgan | dlow: [overrides]}: for the variants of one family (model keys differ)
-    "variant_set": {},  # {variant: [overrides]}
-    "budget_s": None,  # seconds: variants not started by then are skipped
-    "n_samples": 10,  # N of the tables
-    "eval_windows": 300,  # test windows per set (evenly spaced)
-    "eval_batch": 64,
-    "figure_windows": 3,
-    "figure_model": "dmmgan",  # whose samples the figures show
-    "stpotr": "stpotr",  # STPOTR run folder under ctx.out (skipped when absent)
-}
+from jaxfollow.config import read_yaml
+
+#: The ``dmmgan:`` section of the shipped ``demo.yaml``: every key, with the value a demo config
+#: that leaves it out takes (written once, there).
+DEFAULTS = read_yaml("demo.yaml")["dmmgan"]
 FAMILY = {"dmmgan": "dmmgan", "mmgan": "dmmgan", "hiponly": "dmmgan", "dlow": "dlow"}
 LABELS = {"dmmgan": "DMMGAN", "mmgan": "MMGAN", "hiponly": "HipOnly", "dlow": "Adapted DLow"}
 OUT = "diverse_eval"
@@ -94,10 +84,13 @@ def variant_config(ctx, variant: str) -> dict:
     """The full training config of ``variant`` (module docstring)."""
     from jaxfollow.configs import config_path
     from jaxfollow.training import apply_overrides, load_config
+    from jaxfollow.training.config import SPLIT_KEYS
 
     s = settings(ctx)
-    cfg = load_config(config_path(s["configs"][FAMILY[variant]]), [f"model.name={variant}"])
-    cfg["data"] = copy.deepcopy(ctx.model_config()["data"])
+    shared = list(ctx.config["data"].get("set") or [])
+    cfg = load_config(config_path(s["configs"][FAMILY[variant]]), [f"model.name={variant}"] + shared)
+    split = ctx.model_config()["data"]  # the clips come from ctx.splits(): record the split they were drawn by
+    cfg["data"].update({k: copy.deepcopy(split[k]) for k in SPLIT_KEYS if k in split})
     steps = variant_steps(s, variant)
     first = [f"model.cvae_steps={max(1, int(float(s['dlow_cvae_fraction']) * steps))}"] if variant == "dlow" else []
     user = (list(s["set"] or []) + list((s["family_set"] or {}).get(FAMILY[variant]) or [])
@@ -111,7 +104,7 @@ def _log(msg: str) -> None:
 
 def stage_dmmgan(ctx) -> dict:
     """Train the ``dmmgan.variants`` into ``ctx.out/<variant>`` (resumes; ``budget_s`` skips the rest)."""
-    from jaxfollow.models.diverse import train_diverse
+    from jaxfollow.models import train_diverse
     from jaxfollow.training import NonFiniteLossError
 
     s = settings(ctx)

@@ -11,20 +11,9 @@ into ``<out>/e2e`` and runs the dynamics-mismatch evaluation
 (``jaxfollow.eval.follow.mismatch_run``) into ``<out>/mismatch``.
 :func:`report_section` gives the markdown of ``report.md``.
 
-Settings (``ctx.config["lbgp"]``, every key optional; :data:`DEFAULTS`)::
-
-    lbgp:
-      config: lbgp.yaml       # rl.load_config name or path
-      set: []                 # TrainConfig overrides (key=value)
-      iterations: 300         # of the LBGP run (a rerun continues towards it)
-      max_minutes: 4.0        # wall-clock cap of one call (checkpointed; a rerun resumes)
-      seeds: 1                # seeds trained at once (vmap); the best one is exported
-      seed: 0
-      e2e_minutes: 0.0        # > 0: also train E2E for this long into e2e/
-      e2e_iterations: 300
-      mismatch: false         # evaluate HC, LBGP (and E2E) with and without the robot mismatch
-      mismatch_suites: [table3_1]
-      mismatch_episodes: 2
+Settings: ``ctx.config["lbgp"]``, every key optional; the keys, what they mean and
+their defaults are the ``lbgp:`` section of the shipped ``configs/demo.yaml``
+(:data:`DEFAULTS`).
 """
 
 from __future__ import annotations
@@ -33,21 +22,13 @@ import json
 import time
 from pathlib import Path
 
+from jaxfollow.config import read_yaml
+
 __all__ = ["DEFAULTS", "settings", "stage_lbgp", "report_section"]
 
-DEFAULTS = {
-    "config": "lbgp.yaml",
-    "set": [],
-    "iterations": 300,
-    "max_minutes": 4.0,
-    "seeds": 1,
-    "seed": 0,
-    "e2e_minutes": 0.0,
-    "e2e_iterations": 300,
-    "mismatch": False,
-    "mismatch_suites": ["table3_1"],
-    "mismatch_episodes": 2,
-}
+#: The ``lbgp:`` section of the shipped ``demo.yaml``: every key, with the value a demo config that
+#: leaves it out takes (written once, there).
+DEFAULTS = read_yaml("demo.yaml")["lbgp"]
 #: The result file in ``<out>/results``.
 RESULT = "lbgp.json"
 

@@ -53,7 +53,7 @@ class DLowConfig:
     mlp: int = 300  # MLP width (posterior and mapping)
     beta: float = 0.1  # KL weight of the CVAE
     cvae_steps: int = 25000  # stage 1 length; the mapping trains after it
-    cvae_fraction: float | None = None  # set: stage 1 is this fraction of train.steps (cvae_steps ignored)
+    cvae_fraction: float | None = None  # with cvae_steps null: stage 1 is this fraction of train.steps
     d_scale: float = 100.0  # diversity-loss distance scale
     div_weight: float = 25.0
     recon_weight: float = 2.0
@@ -66,7 +66,10 @@ class DLowConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ValueError(f"model.{name} must be a positive integer, got {v!r}")
-        if isinstance(self.cvae_steps, bool) or not isinstance(self.cvae_steps, int) or self.cvae_steps < 0:
+        if self.cvae_steps is None:
+            if self.cvae_fraction is None or not 0.0 < float(self.cvae_fraction) < 1.0:
+                raise ValueError(f"model.cvae_steps null needs model.cvae_fraction in (0, 1), got {self.cvae_fraction!r}")
+        elif isinstance(self.cvae_steps, bool) or not isinstance(self.cvae_steps, int) or self.cvae_steps < 0:
             raise ValueError(f"model.cvae_steps must be an integer >= 0, got {self.cvae_steps!r}")
         for name in ("beta", "div_weight", "recon_weight", "kl_weight"):
             if float(getattr(self, name)) < 0:
@@ -78,11 +81,9 @@ class DLowConfig:
     def from_config(cls, config: dict) -> "DLowConfig":
         """From the full config dict (``model`` section, ``name: dlow``; ``data.past``/``data.future``)."""
         c = diverse.model_options(cls, config, "DLow")
-        if c.cvae_fraction is not None:
-            f, steps = float(c.cvae_fraction), int((config.get("train") or {}).get("steps", 0))
-            if not 0.0 < f < 1.0:
-                raise ValueError(f"model.cvae_fraction must be in (0, 1), got {c.cvae_fraction!r}")
-            c = dataclasses.replace(c, cvae_steps=max(1, int(f * steps)))
+        if c.cvae_steps is None:  # the CVAE for a fraction of this run's steps (train.steps)
+            steps = int((config.get("train") or {}).get("steps", 0))
+            c = dataclasses.replace(c, cvae_steps=max(1, int(float(c.cvae_fraction) * steps)))
         return c
 
 

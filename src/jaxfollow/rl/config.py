@@ -7,14 +7,12 @@ key=value`` overrides, dotted for nested keys: ``--set curriculum.mode=none``).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
-from pathlib import Path
 from typing import Any
 
-import yaml
-
-__all__ = ["TrainConfig", "load_config", "apply_overrides", "VARIANTS", "SOURCES"]
+__all__ = ["TrainConfig", "load_config", "apply_overrides", "VARIANTS", "SOURCES", "APG_DEFAULTS", "CURRICULUM_KEYS"]
 
 VARIANTS = ("lbgp", "e2e", "apg")
 #: The person sources a curriculum level mixes (humans.LEVELS plus recorded ETH/UCY paths).
@@ -28,9 +26,21 @@ _DEFAULT_LEVELS = (
 )
 
 
+#: The ``apg:`` keys and their defaults (:mod:`jaxfollow.rl.apg` reads ``apg_dict``).
+APG_DEFAULTS = {"horizon": 10, "lr": 3e-4, "num_envs": 64}
+#: The ``curriculum:`` keys the trainer reads (``mode`` defaults to ``"schedule"``; the others to
+#: the published code's counts, ``rl.train``, and :data:`_DEFAULT_LEVELS`).
+CURRICULUM_KEYS = ("mode", "schedule", "thresholds", "levels", "real_level", "real_weight")
+
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
     """Every training setting (YAML keys of the same names).
+
+    The defaults are the shipped ``configs/lbgp.yaml`` run (sized for a 15-minute
+    run on a 2-core CPU); the published code's settings, where they differ: 128
+    envs in 1 exploiting + 3 exploring actors, batch 1024, tau 1e-3 (with far more
+    updates), actor lr 5e-4 (its actor saturates at the action bounds here),
+    hidden [400, 400], init_action about 0, OU noise (theta 0.15, sigma 0.3).
 
     Attributes:
       variant: ``"lbgp"`` (goal actions through the trajectory optimiser), ``"e2e"``
@@ -71,28 +81,28 @@ class TrainConfig:
 
     variant: str = "lbgp"
     env: Any = None
-    num_envs: int = 128
-    unroll: int = 16
-    iterations: int = 400
-    chunk: int = 20
-    updates_per_iter: int = 8
+    num_envs: int = 64
+    unroll: int = 8
+    iterations: int = 1500
+    chunk: int = 10
+    updates_per_iter: int = 16
     batch_size: int = 256
     n_step: int = 5
     gamma: float = 0.99
     tau: float = 0.005
-    actor_lr: float = 5e-4
+    actor_lr: float = 1e-4
     critic_lr: float = 5e-4
     max_grad_norm: float = 40.0
     hidden: tuple = (256, 256)
     layer_norm: bool = True
     num_atoms: int = 51
     v_max: float = 0.0
-    init_action: tuple = ()
+    init_action: tuple = (0.3, 0.0)
     noise: str = "gaussian"
-    sigma: float = 0.3
+    sigma: float = 0.15
     ou_theta: float = 0.15
     exploit_fraction: float = 0.25
-    buffer_size: int = 100_000
+    buffer_size: int = 200_000
     min_replay: int = 2048
     curriculum: Any = None
     real_paths: tuple = ()
@@ -108,8 +118,9 @@ class TrainConfig:
                 return tuple(freeze(v) for v in x)
             return x
 
-        for f in ("env", "curriculum", "apg"):
-            object.__setattr__(self, f, freeze(getattr(self, f) or {}))
+        object.__setattr__(self, "env", freeze(self.env or {}))
+        object.__setattr__(self, "curriculum", freeze({"mode": "schedule", **dict(self.curriculum or {})}))
+        object.__setattr__(self, "apg", freeze({**APG_DEFAULTS, **dict(self.apg or {})}))
         object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
         object.__setattr__(self, "real_paths", tuple(str(p) for p in self.real_paths))
         object.__setattr__(self, "init_action", tuple(float(a) for a in self.init_action))
@@ -151,7 +162,7 @@ class TrainConfig:
 
     @property
     def apg_dict(self) -> dict:
-        return {"horizon": 10, "lr": 3e-4, "num_envs": 64, **dict(self.apg)}
+        return {**APG_DEFAULTS, **dict(self.apg)}
 
     @property
     def levels(self) -> tuple:
@@ -196,42 +207,76 @@ class TrainConfig:
         return cls(**d)
 
 
-def _parse_value(text: str):
-    return yaml.safe_load(text)
+#: Sections of the nested ``env:`` whose keys are checked where they are read (RobotParams, PlannerParams).
+_OPEN_ENV = ("env.robot", "env.planner")
+_UNSET = "<unset>"
+
+
+def _env_keys() -> tuple:
+    from jaxfollow.follow.world import EnvConfig
+
+    return tuple(f.name for f in dataclasses.fields(EnvConfig))
+
+
+def _check_nested(d: dict) -> None:
+    """Unknown keys of the free-form ``env`` / ``curriculum`` / ``apg`` sections -> ``ValueError``."""
+    for name, known in (("env", _env_keys()), ("curriculum", CURRICULUM_KEYS), ("apg", tuple(APG_DEFAULTS))):
+        v = d.get(name)
+        if v is None:
+            continue
+        if not isinstance(v, dict):
+            raise ValueError(f"TrainConfig.{name} must be a mapping, got {v!r}")
+        unknown = sorted(set(v) - set(known))
+        if unknown:
+            raise ValueError(f"TrainConfig.{name}: unknown keys {unknown}; known: {sorted(known)}")
 
 
 def apply_overrides(d: dict, overrides) -> dict:
-    """``d`` with ``key=value`` overrides applied (YAML values; dotted keys go into nested dicts)."""
-    d = {k: (dict(v) if isinstance(v, dict) else v) for k, v in d.items()}
-    for item in overrides or ():
-        if "=" not in item:
-            raise ValueError(f"override {item!r} is not key=value")
-        key, val = item.split("=", 1)
-        parts = key.strip().split(".")
-        node = d
-        for p in parts[:-1]:
-            node = node.setdefault(p, {})
-            if not isinstance(node, dict):
-                raise ValueError(f"override {item!r}: {p!r} is not a mapping")
-        node[parts[-1]] = _parse_value(val)
-    return d
+    """``d`` with ``key=value`` overrides applied (:func:`jaxfollow.config.apply_overrides`).
+
+    Top-level keys are :class:`TrainConfig` fields; ``env.<k>`` an
+    :class:`~jaxfollow.follow.world.EnvConfig` field, ``curriculum.<k>`` one of
+    :data:`CURRICULUM_KEYS`, ``apg.<k>`` one of :data:`APG_DEFAULTS`.
+
+    Raises:
+      ValueError: a malformed override or an unknown key (listing the valid keys at that level).
+    """
+    from jaxfollow.config import apply_overrides as strict
+
+    tree = {f.name: d.get(f.name, _UNSET) for f in dataclasses.fields(TrainConfig)}
+    tree.update({k: v for k, v in d.items() if k not in tree})  # unknown YAML keys: from_dict names them
+    for name, known in (("env", _env_keys()), ("curriculum", CURRICULUM_KEYS), ("apg", tuple(APG_DEFAULTS))):
+        given = d.get(name) if isinstance(d.get(name), dict) else {}
+        tree[name] = {**{k: _UNSET for k in known}, **copy.deepcopy(given)}
+        for sub in ("robot", "planner"):
+            if name == "env" and not isinstance(tree[name].get(sub), dict):
+                tree[name][sub] = {} if tree[name][sub] == _UNSET or tree[name][sub] is None else tree[name][sub]
+    out = strict(tree, overrides, open_keys=_OPEN_ENV)
+    for name in ("env", "curriculum", "apg"):
+        given = d.get(name) if isinstance(d.get(name), dict) else {}
+        sec = {k: v for k, v in out[name].items() if v != _UNSET}
+        if name == "env":
+            for sub in ("robot", "planner"):
+                if sec.get(sub) == {} and sub not in given:
+                    sec.pop(sub)
+        out[name] = sec if (sec or name in d) else _UNSET
+    return {k: v for k, v in out.items() if v != _UNSET}
 
 
 def load_config(path: str | os.PathLike | None = None, overrides=(), **kw) -> TrainConfig:
-    """A :class:`TrainConfig` from a YAML file (``None``: the defaults), ``--set`` style overrides, then ``kw``."""
-    d: dict = {}
-    if path:
-        p = Path(path)
-        if not p.is_file():
-            from importlib import resources
+    """A :class:`TrainConfig` from a YAML file (``None``: the defaults), ``--set`` style overrides, then ``kw``.
 
-            q = resources.files("jaxfollow") / "configs" / p.name
-            if not q.is_file():
-                raise ValueError(f"training config {path} does not exist")
-            p = Path(str(q))
-        d = yaml.safe_load(p.read_text()) or {}
-        if not isinstance(d, dict):
-            raise ValueError(f"training config {path} must hold a mapping")
+    ``path``: a file or shipped config name, read by :func:`jaxfollow.config.read_yaml`
+    (``base: lbgp.yaml`` deltas merged).
+
+    Raises:
+      ValueError: no such file, bad YAML, an unknown key in the file or an override
+        (the message lists the valid keys), or an invalid setting.
+    """
+    from jaxfollow.config import read_yaml
+
+    d = read_yaml(path) if path else {}
     d = apply_overrides(d, overrides)
     d.update(kw)
+    _check_nested(d)
     return TrainConfig.from_dict(d)

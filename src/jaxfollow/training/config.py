@@ -13,18 +13,18 @@ infrastructure, so their keys always exist: :data:`DEFAULTS` fills in what a
 YAML file leaves out.  The ``model`` section is whatever the YAML says.
 An override may only set a key that exists after the defaults are merged;
 anything else is a typo and raises ``ValueError`` naming the known keys.
-Override values are parsed as YAML (``1e-4`` -> float, ``true`` -> bool,
+Overrides and YAML reading are :mod:`jaxfollow.config`'s; override values are parsed as YAML (``1e-4`` -> float, ``true`` -> bool,
 ``[1, 2]`` -> list, ``none``/``null`` -> ``None``).
 """
 
 from __future__ import annotations
 
-import copy
-import re
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
 import yaml
+
+from jaxfollow.config import apply_overrides, deep_merge, parse_override, read_yaml  # noqa: F401 (re-exported)
 
 #: Defaults of the sections the training infrastructure owns (thesis §2.3.2.3
 #: for the optimiser: AdamW, lr 1e-4, weight decay 1e-5, warm-up, grad-norm
@@ -76,17 +76,17 @@ DEFAULTS: dict[str, dict[str, Any]] = {
 }
 
 
-_FLOAT = re.compile(r"[-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)")
+#: The ``data`` keys that define the clips and their train/val/test split (read by
+#: ``training.load_data``); the others (past, future, stride, reference, canonical, ...)
+#: shape a model's windows.
+SPLIT_KEYS: tuple[str, ...] = (
+    "val_fraction", "test_fraction", "split_by", "split_seed", "test_clips", "val_clips", "test_subjects",
+    "val_subjects", "synthetic_seed", "synthetic_clips", "synthetic_seconds", "oversample", "time_scales",
+)
 
 
 def _merge(base: dict, extra: Mapping) -> dict:
-    out = copy.deepcopy(base)
-    for k, v in extra.items():
-        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = copy.deepcopy(v)
-    return out
+    return deep_merge(base, extra)
 
 
 def with_defaults(config: Mapping) -> dict:
@@ -96,82 +96,21 @@ def with_defaults(config: Mapping) -> dict:
     return _merge(DEFAULTS, config)
 
 
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """``"train.batch_size=32"`` -> (``["train", "batch_size"]``, ``32``)."""
-    if "=" not in text:
-        raise ValueError(f"override {text!r} is not of the form key.sub=value")
-    key, value = text.split("=", 1)
-    key = key.strip()
-    if not key or any(not part for part in key.split(".")):
-        raise ValueError(f"override {text!r} has an empty key")
-    try:
-        parsed = yaml.safe_load(value) if value.strip() else ""
-    except yaml.YAMLError as e:
-        raise ValueError(f"override {text!r}: value is not valid YAML: {e}") from None
-    if isinstance(parsed, str) and _FLOAT.fullmatch(parsed.strip()):
-        parsed = float(parsed)  # PyYAML (YAML 1.1) reads 1e-4 without a dot as a string
-    return key.split("."), parsed
-
-
-def apply_overrides(config: Mapping, overrides: Iterable[str]) -> dict:
-    """Apply ``key.sub=value`` overrides to a copy of ``config``.
-
-    Raises:
-      ValueError: malformed override, or a key the config does not have
-        (the message lists the keys that exist at that level).
-    """
-    out = copy.deepcopy(dict(config))
-    for text in overrides or ():
-        path, value = parse_override(text)
-        node = out
-        for i, part in enumerate(path):
-            if not isinstance(node, dict):
-                raise ValueError(
-                    f"override {text!r}: {'.'.join(path[:i])} is a value, not a section"
-                )
-            if part not in node:
-                where = ".".join(path[:i]) or "the top level"
-                known = ", ".join(sorted(map(str, node))) or "(none)"
-                raise ValueError(
-                    f"override {text!r}: unknown config key {'.'.join(path[: i + 1])!r}; "
-                    f"keys at {where}: {known}"
-                )
-            if i == len(path) - 1:
-                if isinstance(node[part], dict) and not isinstance(value, dict):
-                    raise ValueError(
-                        f"override {text!r}: {'.'.join(path)} is a section; set one of its keys "
-                        f"({', '.join(sorted(node[part]))})"
-                    )
-                node[part] = value
-            else:
-                node = node[part]
-    return out
-
-
 def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
     """Read a YAML config, fill in the infrastructure defaults, apply overrides.
 
     Args:
       path: YAML file, or the name of a shipped config (``"stpotr_small"``,
-        see :func:`jaxfollow.configs.config_path`); ``None``: the defaults
-        alone, no ``model`` section.
+        see :func:`jaxfollow.configs.config_path`), read by
+        :func:`jaxfollow.config.read_yaml` (``base:`` deltas merged);
+        ``None``: the defaults alone, no ``model`` section.
       overrides: strings ``"key.sub=value"`` (``--set`` on the command line).
     Returns:
       the config dict.
     Raises:
       ValueError: missing or unreadable file, not a mapping, unknown override key.
     """
-    raw: dict = {}
-    if path is not None:
-        from jaxfollow.configs import config_path
-
-        p = config_path(path)
-        try:
-            raw = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise ValueError(f"config file {p} is not valid YAML: {e}") from None
-        if not isinstance(raw, dict):
-            raise ValueError(f"config file {p} must hold a mapping, got {type(raw).__name__}")
+    raw = read_yaml(path) if path is not None else {}
     return apply_overrides(with_defaults(raw), overrides)
 
 

@@ -12,7 +12,6 @@ from typing import Any, Mapping
 import jax
 from flax import struct
 
-NORMAL_EQUATIONS = ("auto", "dense", "structured")
 GOAL_HEADINGS = ("observed", "bearing")
 
 
@@ -69,13 +68,6 @@ class PlannerParams:
       line_search: how many of the step sizes 1, 0.5, 0.25, 0.1 each LM
         iteration tries along its step (1..4; static).
       lm_lambda: initial LM damping (relative to ``diag(J^T J)``).
-      normal_equations: how each LM iteration builds ``J^T J`` and ``J^T r``
-        (static): ``"dense"`` forms the Jacobian ``J`` (coloured ``jvp``,
-        decompressed) and multiplies it out; ``"structured"`` sums only the
-        products of derivatives that share a residual, never forming ``J``;
-        ``"auto"`` takes dense for one episode (:func:`plan_step`, also
-        vmapped; ``plan_step_batch`` with ``B = 1``) and structured for a
-        batch (``plan_step_batch``).  Both give the same step to float rounding.
       cmd_dt: the command is the band's mean velocity over its first
         ``cmd_dt`` seconds (the control period, 0.2 s at 5 Hz); when the
         first interval is longer it equals TEB's first-segment velocity, and a
@@ -152,7 +144,6 @@ class PlannerParams:
     iterations: int = struct.field(pytree_node=False, default=6)
     line_search: int = struct.field(pytree_node=False, default=4)
     lm_lambda: float = 0.1
-    normal_equations: str = struct.field(pytree_node=False, default="auto")
     cmd_dt: float = 0.2
     cmd_smoothing: float = 1.0
     cmd_smoothing_w: float = 1.0
@@ -199,7 +190,7 @@ class PlannerParams:
         for k in flags:
             if k in d:
                 d[k] = bool(d[k])
-        strings = ("normal_equations", "goal_heading")
+        strings = ("goal_heading",)
         for k in strings:
             if k in d:
                 d[k] = str(d[k])
@@ -231,10 +222,6 @@ class PlannerParams:
             raise ValueError(f"PlannerParams: iterations must be >= 1, got {self.iterations}")
         if not 1 <= self.line_search <= 4:
             raise ValueError(f"PlannerParams: line_search must be 1..4, got {self.line_search}")
-        if self.normal_equations not in NORMAL_EQUATIONS:
-            raise ValueError(
-                f"PlannerParams: normal_equations must be one of {NORMAL_EQUATIONS}, got {self.normal_equations!r}"
-            )
         if self.yield_steps < 1 or not self.yield_horizon > 0:
             raise ValueError(f"PlannerParams: need yield_steps >= 1 and yield_horizon > 0, got "
                              f"{self.yield_steps}, {self.yield_horizon}")
