@@ -23,9 +23,7 @@ small, fixed-size, differentiable re-implementation of the same idea
   in one ``lax.scan``; the Jacobian by structured forward mode
   (:mod:`.jacobian`: each residual touches only neighbouring poses /
   intervals once the pose times are separate variables, so 13 coloured
-  ``jvp`` directions replace ``jax.jacfwd``'s 28 at K = 8); ``J^T J`` dense
-  or from the products of derivatives that share a row
-  (``PlannerParams.normal_equations``); Marquardt-damped normal equations
+  ``jvp`` directions replace ``jax.jacfwd``'s 28 at K = 8); Marquardt-damped normal equations
   solved by Cholesky, a four-point backtracking search along the step;
 * warm start and band geometry (:mod:`.band`): the previous plan advanced in
   time by one control period, with a sanity reset to a fresh band (bent
@@ -63,8 +61,8 @@ import jax.numpy as jnp
 
 from jaxfollow.follow.planner.band import _Ctx, _fresh_band, _move_time, _person_at, _wrap  # noqa: F401
 from jaxfollow.follow.planner.costs import _pack, _plan_cost_lanes, _residuals, _segment_vel, _unpack  # noqa: F401
-from jaxfollow.follow.planner.jacobian import _jac_structure, _jacobian, _normal_equations  # noqa: F401
-from jaxfollow.follow.planner.params import NORMAL_EQUATIONS, Plan, PlannerParams, load_planner_params
+from jaxfollow.follow.planner.jacobian import _jac_structure, _jacobian  # noqa: F401
+from jaxfollow.follow.planner.params import Plan, PlannerParams, load_planner_params
 from jaxfollow.follow.planner.solver import _lm, _plan_step_lanes  # noqa: F401
 
 __all__ = [
@@ -77,7 +75,6 @@ __all__ = [
     "plan_cost",
     "plan_velocities",
     "load_planner_params",
-    "NORMAL_EQUATIONS",
 ]
 
 

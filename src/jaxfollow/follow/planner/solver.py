@@ -8,44 +8,22 @@ import numpy as np
 
 from jaxfollow.follow.planner.band import _Ctx, _command, _fresh_band, _shift
 from jaxfollow.follow.planner.costs import _pack, _plan_cost_lanes, _residuals, _unpack
-from jaxfollow.follow.planner.jacobian import _jacobian, _normal_equations
-from jaxfollow.follow.planner.params import NORMAL_EQUATIONS, PlannerParams
+from jaxfollow.follow.planner.jacobian import _jacobian
+from jaxfollow.follow.planner.params import PlannerParams
 from jaxfollow.follow.planner.safety import _safety_filter
-
-
-def _uses_dense(params: PlannerParams, lanes: int) -> bool:
-    """Whether the LM step forms the dense Jacobian (``params.normal_equations``; static).
-
-    ``"dense"``: always; ``"structured"``: never; ``"auto"``: for one lane
-    (:func:`~jaxfollow.follow.planner.plan_step`, also under ``jax.vmap``,
-    which turns the dense products into one batched matrix product, and
-    ``plan_step_batch`` with ``B = 1``), structured for several lanes
-    (``plan_step_batch``).
-    """
-    mode = params.normal_equations
-    if mode not in NORMAL_EQUATIONS:
-        raise ValueError(f"PlannerParams.normal_equations must be one of {NORMAL_EQUATIONS}, got {mode!r}")
-    if mode == "auto":
-        return lanes == 1
-    return mode == "dense"
 
 
 def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
     """The Levenberg–Marquardt step ``(n, N)``: ``(J^T J + lam diag(J^T J)) dx = -J^T r``.
 
-    ``J^T J`` and ``J^T r`` come from :func:`_uses_dense` 's choice: the
-    dense ``J J^T`` of :func:`_jacobian` or the structured sums of
-    :func:`_normal_equations` (equal to float rounding).  The matrix is dense
+    ``J^T J`` and ``J^T r`` are the products of the Jacobian of
+    :func:`_jacobian` (coloured ``jvp``, decompressed).  The matrix is dense
     (the pose times couple all intervals) and small (``n = 4 (K - 1)``); it
     is solved batch-major by a batched Cholesky.
     """
-    if _uses_dense(params, xv.shape[-1]):
-        r, J = _jacobian(xv, x0, y0, th0, c, params)
-        H = jnp.einsum("bir,bjr->bij", J, J)
-        g = jnp.einsum("bir,rb->bi", J, r)
-    else:
-        _, H, g = _normal_equations(xv, x0, y0, th0, c, params)
-        H, g = jnp.transpose(H, (2, 0, 1)), g.T  # batch-major for the Cholesky
+    r, J = _jacobian(xv, x0, y0, th0, c, params)
+    H = jnp.einsum("bir,bjr->bij", J, J)
+    g = jnp.einsum("bir,rb->bi", J, r)
     D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
     n = H.shape[-1]
     A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
