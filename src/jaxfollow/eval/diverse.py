@@ -29,7 +29,11 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from jaxfollow import metrics, skeleton
+from jaxfollow.eval.motion import load_checkpoint_sets, run_batched, slug
 from jaxfollow.eval.tables import markdown_table, section
+from jaxfollow.models.baselines import constant_velocity, zero_velocity
+from jaxfollow.viz.motion import plot_end_poses, plot_sample_paths
 
 SampleMethod = Callable[[np.ndarray], np.ndarray]
 
@@ -53,7 +57,6 @@ def sample_methods(predictors: Mapping[str, object], future_len: int, n_samples:
     """
     import jax
 
-    from jaxfollow.models.baselines import constant_velocity, zero_velocity
 
     methods: dict[str, SampleMethod] = {}
     for label, p in predictors.items():
@@ -86,7 +89,6 @@ def multimodal_errors(samples: np.ndarray, past: np.ndarray, future: np.ndarray,
     Returns:
       ``{"made_pose", "made_traj", "mfde_pose", "mfde_traj"}``.
     """
-    from jaxfollow import metrics, skeleton
 
     samples, past, future = (np.asarray(x, np.float32) for x in (samples, past, future))
     _check(samples, past, future)
@@ -115,7 +117,6 @@ def diverse_metrics(samples: np.ndarray, past: np.ndarray, future: np.ndarray,
     ``groups`` default :func:`jaxfollow.metrics.multimodal_ground_truth` of ``past``.
     Returns the :data:`MOTION_COLUMNS` plus ``samples`` (``S``); ``apd`` is None for ``S = 1``.
     """
-    from jaxfollow import metrics
 
     samples, past, future = (np.asarray(x, np.float32) for x in (samples, past, future))
     _check(samples, past, future)
@@ -138,8 +139,6 @@ def evaluate_diverse(methods: Mapping[str, SampleMethod], sets: Mapping[str, tup
     """
     from tqdm import tqdm
 
-    from jaxfollow import metrics
-    from jaxfollow.eval.motion import run_batched
 
     out = {}
     bar = tqdm(total=len(sets) * len(methods), desc="diverse eval", unit="method", disable=not progress)
@@ -188,9 +187,6 @@ def write_sample_figures(out_dir, name: str, past: np.ndarray, future: np.ndarra
     """
     from pathlib import Path
 
-    from jaxfollow import metrics
-    from jaxfollow.eval.motion import slug
-    from jaxfollow.viz.motion import plot_end_poses, plot_sample_paths
 
     out = Path(out_dir)
     pick = np.linspace(0, past.shape[0] - 1, min(n, past.shape[0])).astype(int)
@@ -232,7 +228,6 @@ def evaluate_diverse_checkpoints(checkpoints: Sequence[tuple[str, str]], data_sp
     """
     from pathlib import Path
 
-    from jaxfollow.eval.motion import load_checkpoint_sets
 
     predictors, _, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows)
     ref = next(iter(predictors.values()))

@@ -32,7 +32,12 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+import jaxfollow
+from jaxfollow import metrics, viz
+from jaxfollow.data import MOTION_KINDS, windows
 from jaxfollow.eval.tables import markdown_table, section
+from jaxfollow.models.baselines import constant_velocity, zero_velocity
+from jaxfollow.training import load_data
 
 COLUMNS = ("ade_pose", "fde_pose", "ade_traj", "fde_traj", "mpjpe", "inference_ms")
 HEADERS = {"ade_pose": "ADE pose", "fde_pose": "FDE pose", "ade_traj": "ADE traj", "fde_traj": "FDE traj",
@@ -76,7 +81,6 @@ def time_ms(fn: Method, history: np.ndarray, repeats: int) -> float:
 
 def methods_for(predictors: Mapping[str, object], future_len: int) -> dict[str, Method]:
     """``{label: fn}``: each predictor's ``predict(h).joints``, then zero- and constant-velocity."""
-    from jaxfollow.models.baselines import constant_velocity, zero_velocity
 
     methods: dict[str, Method] = {label: (lambda h, p=p: p.predict(h).joints) for label, p in predictors.items()}
     methods["zero-velocity"] = lambda h: zero_velocity(h, future_len)
@@ -91,7 +95,6 @@ def window_sets(clips_by_set: Mapping[str, Sequence], past_len: int, future_len:
     At most ``max_windows`` windows a set, evenly spaced.  Empty sets and sets
     too short for one window are left out (the latter with a message on stderr).
     """
-    from jaxfollow.data import windows
 
     out = {}
     for name, clips in clips_by_set.items():
@@ -121,7 +124,6 @@ def per_frame_errors(preds: Mapping[str, np.ndarray], future: np.ndarray, fps: f
       error and the hip error (metres, ``metrics.pose_error_per_frame`` / ``traj_error_per_frame``) of
       frame ``t`` averaged over the windows; frame ``t`` lies ``(t + 1) / fps`` s after the last observed one.
     """
-    from jaxfollow import metrics
 
     out = {"horizon_s": [round((t + 1) / fps, 6) for t in range(future.shape[1])], "pose": {}, "traj": {}}
     for label, pred in preds.items():
@@ -151,7 +153,6 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
       ``"per_frame"``), predictions ``{label: (W, F, 17, 3)}``.  An improvement is None where the
       best baseline's error is 0 (a person standing exactly still).
     """
-    from jaxfollow import metrics
 
     missing = [b for b in (main, *BASELINES) if b not in methods]
     if missing:
@@ -233,7 +234,6 @@ def group_clips(clips: Sequence, kind_fn: Callable) -> dict[str, list]:
     Raises:
       ValueError: ``kind_fn`` gives something other than a non-empty string (the clip is named).
     """
-    from jaxfollow.data import MOTION_KINDS
 
     groups: dict[str, list] = {}
     for clip in clips:
@@ -390,7 +390,6 @@ def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.n
     The horizon figure (pose and trajectory panels, every method) plots
     :func:`horizon_curves`: every predicted frame when ``per_frame`` is given.
     """
-    from jaxfollow import metrics, viz
 
     out = Path(out_dir)
     pick = np.linspace(0, past.shape[0] - 1, min(n, past.shape[0])).astype(int)
@@ -420,8 +419,6 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     Raises:
       ValueError: no checkpoints, or an unknown split.
     """
-    import jaxfollow
-    from jaxfollow.training import load_data
 
     if not checkpoints:
         raise ValueError("give at least one --checkpoint")

@@ -13,6 +13,7 @@ import dataclasses
 import numpy as np
 
 from jaxfollow import skeleton
+from jaxfollow.training.task import check_n_samples
 
 FUTURE: int = 20
 
@@ -92,7 +93,6 @@ class BaselinePredictor:
     max_samples = 1
 
     def predict(self, history, n_samples: int | None = None, key=None) -> Prediction:
-        from jaxfollow.training.task import check_n_samples
 
         fn = BASELINES.get(self.name)
         if fn is None:

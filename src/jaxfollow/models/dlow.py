@@ -34,10 +34,10 @@ from flax import struct
 
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, PAST, WindowBatch
-from jaxfollow.models import diverse
-from jaxfollow.models import layers as L
+from jaxfollow.models import diverse, layers as L
 from jaxfollow.models.dmmgan import Rollout
 from jaxfollow.models.stpotr import check_inputs
+from jaxfollow.training.optim import make_optimizer
 from jaxfollow.training.task import check_n_samples
 
 FRAME = 3 + skeleton.POSE_DIM  # hip + pose per frame: 51
@@ -218,7 +218,6 @@ class DLowTask:
         self.mapping = Mapping(c)
 
     def init(self, key: jax.Array, example: WindowBatch) -> DLowState:
-        from jaxfollow.training.optim import make_optimizer
 
         c = self.model_config
         kc, km = jax.random.split(key)

@@ -63,10 +63,10 @@ import optax
 from flax import struct
 
 from jaxfollow import skeleton
-from jaxfollow.data.windows import FUTURE, PAST, NormStats, WindowBatch
-from jaxfollow.models import diverse
-from jaxfollow.models import layers as L
+from jaxfollow.data.windows import FUTURE, NormStats, PAST, WindowBatch
+from jaxfollow.models import diverse, layers as L
 from jaxfollow.models.stpotr import check_inputs
+from jaxfollow.training.optim import make_optimizer
 from jaxfollow.training.task import check_n_samples, ema_average, ema_decay
 
 VARIANTS = ("dmmgan", "mmgan", "hiponly")
@@ -388,6 +388,23 @@ def _flat_samples(x: jax.Array) -> jax.Array:
     return x.reshape((-1,) + x.shape[2:])
 
 
+def best_losses(out: dict, pose_true: jax.Array, traj_true: jax.Array, traj_weight: float,
+                relax: float = 0.0) -> tuple[dict, jax.Array | None]:
+    """``L_best`` (eq. 2.5) and ``L_TF``, both on sample Γ of the free roll-out (eq. 2.6).
+
+    ``out``: the generator's output (``pose (B, N, F, 16, 3)``, ``traj (B, N, F, 3)``; with teacher
+    forcing also ``pose_tf``/``traj_tf``); ``pose_true (B, F, 16, 3)``, ``traj_true (B, F, 3)``.
+    Returns ``(best, tf)``: :func:`diverse.best_of_n_mse` of the free roll-out (relaxed by ``relax``)
+    and the same MSE of the teacher-forced roll-out's sample Γ, not of its own best (``None``
+    without a teacher-forced roll-out).
+    """
+    best = diverse.best_of_n_mse(out["pose"], out["traj"], pose_true, traj_true, traj_weight, relax=relax)
+    if "pose_tf" not in out:
+        return best, None
+    return best, diverse.best_of_n_mse(out["pose_tf"], out["traj_tf"], pose_true, traj_true, traj_weight,
+                                       best["index"])["loss"]
+
+
 class DMMGANTask:
     """DMMGAN / MMGAN / HipOnly behind the :class:`~jaxfollow.training.task.Task` seam.
 
@@ -423,7 +440,6 @@ class DMMGANTask:
         self.ema = ema_decay(config)
 
     def _optimizers(self):
-        from jaxfollow.training.optim import make_optimizer
 
         steps = (self.config.get("train") or {}).get("steps")
         steps = None if steps is None else int(steps)
@@ -481,8 +497,7 @@ class DMMGANTask:
         def gen_obj(params):
             out = self.generator.apply({"params": params}, tp, pp, True, batch.traj_future, batch.pose_future, tf,
                                        rngs={"dropout": k_drop})
-            best = diverse.best_of_n_mse(out["pose"], out["traj"], batch.pose_future, batch.traj_future, c.traj_weight,
-                                         relax=c.best_relax)
+            best, tf_loss = best_losses(out, batch.pose_future, batch.traj_future, c.traj_weight, c.best_relax)
             m = {"best": best["loss"], "best_pose": best["pose"], "best_traj": best["traj"]}
             fake = _motion(rep(tp), rep(pp), _flat_samples(out["traj"]), _flat_samples(out["pose"]))
             m["adversarial"] = -jnp.mean(self.critic.apply({"params": state.critic}, *fake))  # eq. 2.4
@@ -491,8 +506,7 @@ class DMMGANTask:
                 m["joint"] = self.joint_loss(out["pose"], batch.pose_future)
                 total = total + c.joint_weight * m["joint"]
             if tf is not None:
-                m["teacher_forcing"] = diverse.best_of_n_mse(out["pose_tf"], out["traj_tf"], batch.pose_future,
-                                                             batch.traj_future, c.traj_weight, best["index"])["loss"]
+                m["teacher_forcing"] = tf_loss
                 total = total + c.tf_weight * m["teacher_forcing"]
             if c.use_similarity:
                 m["similarity"] = diverse.similarity_loss(out["pose"], c.sim_threshold, c.sim_cap)
@@ -565,4 +579,4 @@ class DMMGANTask:
 
 
 __all__ = ["DMMGANConfig", "DMMGANGenerator", "DMMGANTask", "Critic", "GANState", "Generator", "GeneratorBank",
-           "HipModule", "PoseModule", "Rollout", "VARIANTS"]
+           "HipModule", "PoseModule", "Rollout", "VARIANTS", "best_losses"]

@@ -61,7 +61,8 @@ import optax
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, PAST, WindowBatch
 from jaxfollow.models import layers as L
-from jaxfollow.training.task import EMATrainState, TrainState, ema_decay, ema_update
+from jaxfollow.training.optim import make_optimizer
+from jaxfollow.training.task import ema_decay, ema_update, EMATrainState, TrainState
 
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
@@ -351,7 +352,6 @@ class STPOTRTask:
     # -- seam ---------------------------------------------------------------
     def make_optimizer(self) -> optax.GradientTransformation:
         """AdamW of thesis §2.3.2.3 from ``config["optim"]`` over ``config["train"]["steps"]`` steps."""
-        from jaxfollow.training.optim import make_optimizer
 
         cfg = self.config
         steps = (cfg.get("train") or {}).get("steps")

@@ -22,9 +22,9 @@ from flax import struct
 
 from jaxfollow import skeleton
 from jaxfollow.follow import scenarios as scenarios_lib
+from jaxfollow.follow.scenarios import path_files, Scenario
 from jaxfollow.follow.world import humans
 from jaxfollow.follow.world.env import FollowAheadEnv
-from jaxfollow.follow.scenarios import Scenario
 
 __all__ = ["ScenarioSampler", "CollectorState", "Collector", "real_training_tracks"]
 
@@ -39,7 +39,6 @@ def real_training_tracks(sources=(), skip_longest: int = 2, min_seconds: float =
 
     if not sources:
         sources = [str(resources.files("jaxfollow") / "assets" / "paths")]
-    from jaxfollow.follow.scenarios import path_files
 
     files = path_files(sources, "real_training_tracks")
     out = []

@@ -34,9 +34,11 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from jaxfollow.follow.policies.learned import learned_policy
+from jaxfollow.follow.world import EnvConfig
 from jaxfollow.follow.world.env import FollowAheadEnv
 from jaxfollow.rl import losses
-from jaxfollow.rl.collect import Collector, CollectorState, ScenarioSampler, real_training_tracks
+from jaxfollow.rl.collect import Collector, CollectorState, real_training_tracks, ScenarioSampler
 from jaxfollow.rl.config import TrainConfig
 from jaxfollow.rl.networks import Actor, Critic, make_support, q_mean, support_bound
 
@@ -72,7 +74,6 @@ class Trainer:
     """The pure functions of one training configuration (module docstring); build with :func:`make_train`."""
 
     def __init__(self, config: TrainConfig):
-        from jaxfollow.follow.world import EnvConfig
 
         self.config = c = config
         self.env_config = EnvConfig.from_dict(c.env_dict)
@@ -249,7 +250,6 @@ class Trainer:
 
     def policy(self, rs_or_params, name: str | None = None):
         """The trained actor as a ``follow`` policy (``act(params, state, obs, key)``)."""
-        from jaxfollow.follow.policies.learned import learned_policy
 
         params = rs_or_params.actor if isinstance(rs_or_params, RunnerState) else rs_or_params
         return learned_policy(params, hidden=self.config.hidden, layer_norm=self.config.layer_norm,

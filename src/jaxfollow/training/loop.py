@@ -28,11 +28,11 @@ from typing import Any, Callable, Mapping, Protocol, Sequence
 import jax
 import numpy as np
 
-from jaxfollow.training import checkpoint as ckpt_lib
-from jaxfollow.training import sharding as shd
-from jaxfollow.training.config import save_config, to_plain
+from jaxfollow.training import checkpoint as ckpt_lib, sharding as shd
+from jaxfollow.training.config import load_config, save_config, to_plain
+from jaxfollow.training.datasets import load_data
 from jaxfollow.training.logging import RunLogger
-from jaxfollow.training.task import Task, select_metric
+from jaxfollow.training.task import select_metric, Task
 
 
 class Pipeline(Protocol):
@@ -358,8 +358,6 @@ def run_training(train_fn: Callable[..., TrainResult], config: Any, overrides: S
     import json
     import sys
 
-    from jaxfollow.training.config import load_config
-    from jaxfollow.training.datasets import load_data
 
     try:
         cfg = load_config(config, list(overrides))

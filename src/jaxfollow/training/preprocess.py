@@ -26,7 +26,9 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, _reference_index, from_model_frame, to_model_frame
+from jaxfollow import skeleton
+from jaxfollow.data.windows import _reference_index, CANONICAL, from_model_frame, NormStats, to_model_frame, WindowBatch
+from jaxfollow.training.config import DEFAULTS
 
 FILENAME = "preprocess.json"
 _VERSION = 1
@@ -64,7 +66,6 @@ class Preprocessor:
     @staticmethod
     def frame_settings(config: Mapping) -> dict:
         """``{reference, canonical, past, future}`` from a config's ``data`` section (training defaults)."""
-        from jaxfollow.training.config import DEFAULTS
 
         d = {**DEFAULTS["data"], **dict(config.get("data") or {})}
         return {"reference": d["reference"] or "last", "canonical": d["canonical"] or "none",
@@ -78,7 +79,6 @@ class Preprocessor:
     @classmethod
     def identity(cls, config: Mapping) -> "Preprocessor":
         """The frame of ``config["data"]`` with identity statistics (mean 0, std 1)."""
-        from jaxfollow import skeleton
 
         j = skeleton.POSE_JOINTS
         norm = NormStats(pose_mean=jnp.zeros((j, 3), jnp.float32), pose_std=jnp.ones((j, 3), jnp.float32),

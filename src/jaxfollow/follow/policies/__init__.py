@@ -304,8 +304,6 @@ def resolve(policy, share_prediction: bool = False):
     ``share_prediction``: build a named policy that hands its person
     prediction to the optimiser (``ValueError`` for one that has none).
     """
-    from jaxfollow.follow.policies import learned, predictive
-
     if isinstance(policy, str) and predictive.parse_spec(policy) is not None:  # "stpotr:runs/demo/stpotr" (§3.3.1)
         if share_prediction:
             raise ValueError(f"policy {policy!r} hands its prediction to the optimiser already")
@@ -323,3 +321,6 @@ def resolve(policy, share_prediction: bool = False):
     if not (hasattr(policy, "act") and hasattr(policy, "init_state")):
         raise ValueError(f"policy must be a name or have act/init_state, got {type(policy).__name__}")
     return policy
+
+
+from jaxfollow.follow.policies import learned, predictive  # noqa: E402  (they build on Policy above)

@@ -19,6 +19,7 @@ from flax import serialization
 
 from jaxfollow.follow.policies import Policy
 from jaxfollow.follow.policies.actor import Actor
+from jaxfollow.follow.world.obs import FRAME_FEATURES, HISTORY
 
 __all__ = ["learned_policy", "save_policy", "load_policy", "POLICY_FILE", "WEIGHTS_FILE"]
 
@@ -88,6 +89,5 @@ def load_policy(path: str | os.PathLike) -> Policy:
 
 
 def _obs_size() -> int:
-    from jaxfollow.follow.world.obs import FRAME_FEATURES, HISTORY
 
     return HISTORY * FRAME_FEATURES

@@ -53,10 +53,12 @@ from flax import struct
 
 from jaxfollow import skeleton
 from jaxfollow.data.clip import TARGET_FPS
-from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.geometry import person_robot_angle
 from jaxfollow.follow.policies import Policy
+from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.world.reward import angle_reward, distance_reward
+from jaxfollow.models import TASKS
+from jaxfollow.predictor import load_predictor
 
 __all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_spec", "from_spec", "MODES",
            "robust_goal"]
@@ -251,7 +253,6 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
       a goal-mode :class:`~jaxfollow.follow.policies.Policy` whose ``params`` are the predictor's variables.
     """
     if not hasattr(predictor, "joints_fn"):
-        from jaxfollow.predictor import load_predictor
 
         predictor = load_predictor(predictor)
     max_n = predictor.max_samples
@@ -280,7 +281,6 @@ def parse_spec(text: str):
     if not sep or not folder:
         return None
     model, *words = head.split("-")
-    from jaxfollow.models import TASKS
 
     if model not in TASKS:
         return None
@@ -306,10 +306,8 @@ def from_spec(text: str, **kwargs) -> Policy:
     if spec is None:
         raise ValueError(f"policy {text!r}: expected '<model>[-<mode>]:<checkpoint folder>', e.g. 'stpotr:runs/demo/stpotr'")
     model, mode, choice, folder = spec
-    from jaxfollow.predictor import load_predictor
 
     pr = load_predictor(folder)
-    from jaxfollow.models import TASKS
 
     family = str(pr.config.get("model", {}).get("name", model))
     if TASKS.get(family) is not TASKS[model]:  # one Task family (dmmgan / mmgan / hiponly share one)

@@ -35,15 +35,17 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
+from jaxfollow import skeleton
+from jaxfollow.follow import planner as planner_lib
 from jaxfollow.follow.world import controller, humans, reward as reward_lib
+from jaxfollow.follow.world.robot import robot_init, robot_step, RobotParams, RobotState
+from jaxfollow.follow.world.scenario import Scenario
 from jaxfollow.follow.world.actions import GOAL_SCALE, GoalAction, split_action  # noqa: F401
 from jaxfollow.follow.world.controller import pursuit_command  # noqa: F401  (public name of the world)
 from jaxfollow.follow.world.obs import (
     HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
 )
 from jaxfollow.follow.geometry import wrap_angle  # noqa: F401  (world.wrap_angle)
-from jaxfollow.follow.world.robot import RobotParams, RobotState, robot_init, robot_step
-from jaxfollow.follow.world.scenario import Scenario
 
 MOTIONS = {
     "straight": (1.0, 0.0, 0.0, 0.0),
@@ -172,7 +174,6 @@ class EnvConfig:
 
     def planner_params(self):
         """The :class:`PlannerParams` used in goal mode (limits from ``robot`` unless given)."""
-        from jaxfollow.follow import planner as planner_lib
 
         if isinstance(self.planner, planner_lib.PlannerParams):
             return self.planner
@@ -376,7 +377,6 @@ def sample_scenario(key: jax.Array, config: EnvConfig, library: dict | None = No
     a = jax.random.uniform(ka, (), minval=-jnp.pi, maxval=jnp.pi)
     h = jax.random.uniform(kh, (), minval=-jnp.pi, maxval=jnp.pi)
     start = jnp.stack([d * jnp.cos(a), d * jnp.sin(a), h])
-    from jaxfollow import skeleton
 
     return Scenario(
         person=person,

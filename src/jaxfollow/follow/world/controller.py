@@ -25,9 +25,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from jaxfollow.follow.world.actions import action_to_world_goal, velocity_action_to_cmd
+from jaxfollow.follow import planner as planner_lib
 from jaxfollow.follow.fastmath import arctan2, sincos
 from jaxfollow.follow.geometry import wrap_angle
+from jaxfollow.follow.world.actions import action_to_world_goal, velocity_action_to_cmd
 
 __all__ = ["bearing_goal", "pursuit_command", "uses_planner", "init_plan", "command"]
 
@@ -70,7 +71,6 @@ def init_plan(obs, config):
     """The optimiser's first band (a ``Plan``): towards ``target_distance`` ahead of the observed person; ``()`` without the planner."""
     if not uses_planner(config):
         return ()
-    from jaxfollow.follow import planner as planner_lib
 
     goal = action_to_world_goal(jnp.array([config.target_distance / config.goal_scale, 0.0]), obs, config.goal_scale)
     return planner_lib.plan_init(obs.robot_pose, goal, config.planner_params(), person_xy=obs.person_xy)
@@ -99,7 +99,6 @@ def command(plan, obs, person_speed, action: jax.Array, config, person_pred=None
         goal = jnp.stack([goal[0], goal[1], jnp.asarray(goal_heading, goal.dtype)])
     if config.goal_controller == "pursuit":
         return pursuit_command(obs.robot_pose, goal, config.robot), plan
-    from jaxfollow.follow import planner as planner_lib
 
     params = config.planner_params()
     if params.goal_heading == "bearing" and goal_heading is None:
