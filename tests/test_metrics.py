@@ -92,6 +92,22 @@ def test_multimodal_ground_truth_and_made():
     assert M.mfde(samples, fut, groups) == pytest.approx((0.2 + 0.2 + 0.0) / 3, abs=1e-6)
 
 
+def test_multimodal_grouping_radius_is_the_threshold_in_metres():
+    """Last observed poses 0.45 m and 0.6 m (48-D) from window 0's: only the first is within 0.5 m (the
+    squared distance 0.36 is under 0.5 itself, so a threshold left unsquared would take it too)."""
+    past = np.zeros((3, 2, 17, 3), np.float32)
+    past[1, -1, 1, 0] = 0.45  # one non-hip joint moved: the 48-D distance is the move
+    past[2, -1, 2, 1] = 0.6
+    past[:, 0] = 5.0  # earlier frames do not count
+    groups = M.multimodal_ground_truth(past, threshold=0.5)
+    assert [g.tolist() for g in groups] == [[0, 1], [0, 1], [2]]  # 1-2: sqrt(0.45² + 0.6²) = 0.75 m
+    assert [g.tolist() for g in M.multimodal_ground_truth(past, threshold=0.61)] == [[0, 1, 2], [0, 1], [0, 2]]
+    # the hip is removed first: a whole-body shift of window 2 by 3 m changes nothing
+    shifted = past.copy()
+    shifted[2] += 3.0
+    assert [g.tolist() for g in M.multimodal_ground_truth(shifted, threshold=0.5)] == [[0, 1], [0, 1], [2]]
+
+
 def test_shape_errors():
     with pytest.raises(ValueError, match="frames"):
         M.ade_pose(seq(4), seq(3))
