@@ -80,10 +80,14 @@ def test_time_fn_on_a_jitted_function_compiles_ahead_and_blocks():
     assert t.min_s <= t.p50_s <= t.p90_s <= t.p99_s <= t.max_s
 
 
-def test_time_fn_known_duration_within_loose_bounds():
+def test_time_fn_on_the_real_clocks():
+    """Real clocks, a 10 ms sleep: three finite, ordered samples, none shorter than the sleep (no upper
+    bound: a loaded machine may take any time)."""
     t = harness.time_fn(time.sleep, 0.01, warmup=0, repeats=3)
-    assert 0.009 < t.min_s and t.p50_s < 1.0
-    assert t.cpu_min_s < t.min_s  # sleeping uses no CPU
+    assert t.repeats == 3 and t.warmup == 0 and t.compile_s is None and len(t.samples_s) == 3
+    assert np.isfinite(t.samples_s).all() and np.isfinite(t.first_call_s)
+    assert 0.009 < t.min_s <= t.p50_s <= t.max_s  # time.sleep waits at least its argument
+    assert t.cpu_min_s >= 0.0 and np.isfinite(t.cpu_p50_s)
 
 
 def test_time_fn_rejects_bad_counts():
@@ -206,7 +210,8 @@ def test_interleaved_budget_stops_early():
     ticks = iter(range(10_000))
     t = harness.interleaved({"a": (lambda: None, ())}, rounds=100, warmup=0, budget_s=5.0,
                             clock=lambda: float(next(ticks)), cpu_clock=lambda: 0.0)
-    assert 3 <= t["a"].repeats < 100
+    # one tick per clock read: start 0; rounds 0-2 read 1-6; the check after round 2 reads 7 > 5: stop
+    assert t["a"].repeats == 3 and t["a"].samples_s == (1.0, 1.0, 1.0)
 
 
 @pytest.mark.slow  # numba's compile and the goal-mode step and plan compiles, ~50 s: out of CI (run with -m slow)
@@ -226,4 +231,4 @@ def test_world_throughput_ratios_and_batch1_on_a_tiny_run():
     b1 = wt.batch1_times(repeats=3)
     assert set(b1) == {"world_step_velocity", "world_step_goal", "plan_step"}
     for v in b1.values():
-        assert 0 < v["best_ms"] <= v["p50_ms"] < 60_000
+        assert 0 < v["best_ms"] <= v["p50_ms"] and np.isfinite(v["p50_ms"])

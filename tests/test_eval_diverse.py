@@ -56,8 +56,10 @@ def test_diverse_metrics_hand_made():
     assert row["ade_pose"] == pytest.approx(0.0, abs=1e-5)  # best by pose: sample 1 ...
     assert row["ade_traj"] == pytest.approx(1.0, rel=1e-5)  # ... and its hip error, not the better hip of sample 0
     assert row["made_pose"] == pytest.approx(0.0, abs=1e-5) and row["made_traj"] == pytest.approx(1.0, rel=1e-5)
-    assert row["apd"] == pytest.approx(float(metrics.apd(samples)), rel=1e-6)
     assert row["apd"] == pytest.approx(0.1 * np.sqrt(48 * 20), rel=1e-4)  # the two pose sequences differ by 0.1 x 960 coords
+    # FDE and MFDE: the final frame's errors, as ADE here (constant offsets): sample 1 by pose, its hip 1 m off
+    assert row["fde_pose"] == pytest.approx(0.0, abs=1e-5) and row["fde_traj"] == pytest.approx(1.0, rel=1e-5)
+    assert row["mfde_pose"] == pytest.approx(0.0, abs=1e-5) and row["mfde_traj"] == pytest.approx(1.0, rel=1e-5)
     one = D.diverse_metrics(samples[:, :1], past, future)
     assert one["apd"] is None and one["ade_pose"] == pytest.approx(0.1 * np.sqrt(48), rel=1e-4)
     with pytest.raises(ValueError, match="samples must be"):

@@ -10,8 +10,10 @@ import pytest
 
 from jaxfollow import follow, skeleton
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.follow import predictive, scenarios, world
-from jaxfollow.follow.actions import GoalAction
+from jaxfollow.follow import scenarios, world
+from jaxfollow.follow.policies import predictive
+from jaxfollow.follow.world.actions import GoalAction
+from jaxfollow.follow.world.obs import Observation
 from jaxfollow.predictor import load_predictor
 
 from conftest import standing_pose, walking_joints
@@ -158,7 +160,7 @@ def test_policy_names_of_motion_models(tmp_path):
     with pytest.raises(ValueError, match="no checkpoint folder"):
         policy_label("stpotr:missing", base_dir=tmp_path)
     with pytest.raises(ValueError, match="not a checkpoint|config"):
-        follow.evaluation.resolve_policy(f"stpotr:{tmp_path / 'stpotr'}")  # an empty folder
+        follow.policies.resolve(f"stpotr:{tmp_path / 'stpotr'}")  # an empty folder
 
 
 def test_suites_with_bodies_give_every_person_a_body():
@@ -190,11 +192,52 @@ def test_robust_goal_takes_the_best_worst_case():
     turned = skeleton.rotate_yaw(straight, np.full((20, 1), np.pi / 2), center=straight[0, 0])
     futs = jnp.asarray(np.stack([straight, straight, turned]))
     s = predictive.PredictiveSettings(n_samples=3)
-    goal, heading, worst = predictive.robust_goal(futs, 4, s)
-    assert worst.shape == (4,) and float(jnp.max(worst)) == float(worst[jnp.argmax(worst)])
-    own = [predictive.goal_from_future(f, 4, s)[0] for f in futs]
-    best = int(jnp.argmax(worst))
-    np.testing.assert_allclose(np.asarray(goal), np.asarray(jnp.concatenate([jnp.stack(own), predictive.goal_from_future(jnp.mean(futs, 0), 4, s)[0][None]])[best]))
-    assert best == 3  # the mean's goal hedges between the two futures
+    goal, heading, worst = jax.jit(predictive.robust_goal, static_argnums=(1, 2))(futs, 4, s)  # one compile
+    # frame 4: the straight hip at (0.5, 0) facing +x, the turned one at (0.1, 0.4) facing +y; each
+    # sample's own goal is 1.5 m ahead of its hip (R = 0.25 + 0.5 there) and, from the other future,
+    # 1.9416 m away at 101.89 deg: R_d = 0.5 (0.5 - (d - 1.5)), R_o = -0.25 |alpha| / 180
+    d, a = np.hypot(1.9, 0.4), np.degrees(np.arctan2(1.9, -0.4))  # in the other's frame: (-0.4, -+1.9)
+    own = 0.5 * (0.5 - (d - 1.5)) - 0.25 * a / 180.0  # -0.1123
+    # the mean's hip (0.3667, 0.1333) and hip line (-0.08, 0.16): heading atan2(0.08, 0.16), goal 1.5 m on
+    h = np.arctan2(0.08, 0.16)
+    g = np.array([1.1 / 3, 0.4 / 3]) + 1.5 * np.array([np.cos(h), np.sin(h)])  # (1.7083, 0.8042)
+    da, aa = np.hypot(*(g - [0.5, 0.0])), np.degrees(np.arctan2(g[1], g[0] - 0.5))  # 1.4515 m, 33.6 deg
+    db, ab = np.hypot(*(g - [0.1, 0.4])), np.degrees(np.arctan2(g[0] - 0.1, g[1] - 0.4))  # 1.6583 m, 75.9 deg
+    mean = min(0.5 * (0.5 - abs(da - 1.5)) - 0.25 * aa / 180.0, 0.5 * (0.5 - abs(db - 1.5)) - 0.25 * ab / 180.0)
+    np.testing.assert_allclose(np.asarray(worst), [own, own, own, mean], atol=1e-5)  # mean = 0.0654
+    # the mean's goal hedges between the two futures and wins
+    np.testing.assert_allclose(np.asarray(goal), g, atol=1e-5)
+    assert float(heading) == pytest.approx(h, abs=1e-5)
     with pytest.raises(ValueError, match="follow-ahead reward"):
         predictive.PredictiveSettings(mode="beside", choice="worst")
+
+
+class _TwoFutures:
+    """A predictor stand-in drawing two fixed futures (standing pose, facing +x): sample 0 walks along +x
+    at 1 m/s from x = 0, sample 1 stands at x = 1 m."""
+
+    past_len, future_len, max_samples, config, inference_variables = 5, 20, 2, {}, {}
+
+    def __init__(self):
+        stand = np.asarray(_future(speed=0.0)) + np.array([1.0, 0.0, 0.0], np.float32)
+        self.futures = np.stack([np.asarray(_future(speed=1.0)), stand])[None]  # (1, 2, 20, 17, 3)
+
+    def joints_fn(self, params, hist, key, n):
+        return jnp.asarray(self.futures[:, :n])
+
+
+def test_worst_case_policy_plans_around_the_sample_nearest_its_goal():
+    """Goal frame 4 (0.5 s): hips at x = 0.5 and 1.0. Candidates: their goals x = 2.0 and 2.5 (worst R
+    0.5 each: 1.5 m from one hip, 1.0 / 2.0 m from the other) and the mean's x = 2.25 (1.75 and 1.25 m:
+    R = 0.125 + 0.5 both), which wins. The optimiser's person path is, at each 0.3 s step, the sample
+    nearer x = 2.25: the standing one (x = 1, 1.25 m off) until the walker is at 1.2 m (step 4)."""
+    pol = predictive.prediction_policy(_TwoFutures(), goal_horizon=0.5, n_samples=2, choice="worst")
+    ob = Observation(vector=jnp.zeros(100), robot_pose=jnp.array([-1.0, 0.0, 0.0]), robot_vel=jnp.zeros(2),
+                            person_xy=jnp.zeros(2), person_heading=jnp.float32(0.0),
+                            person_joints=jnp.asarray(standing_pose()), t=jnp.float32(0.0))
+    ps = pol.init_state(jax.random.PRNGKey(0), ob)
+    action, ps = jax.jit(pol.act)(pol.params, ps, ob, jax.random.PRNGKey(1))  # one compile
+    np.testing.assert_allclose(np.asarray(ps.goal), [2.25, 0.0], atol=1e-5)
+    assert abs(float(action.heading)) < 1e-6
+    np.testing.assert_allclose(np.asarray(action.person_pred),
+                               [[1.0, 0.0], [1.0, 0.0], [1.0, 0.0], [1.2, 0.0], [1.5, 0.0], [1.8, 0.0]], atol=1e-5)

@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxfollow.follow import reward, scenarios, world
+from jaxfollow.follow import scenarios, world
+from jaxfollow.follow.world import reward
 
 NOISELESS = dict(noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
 
@@ -54,23 +55,24 @@ def _standing(distance, alpha_deg, steps=3):
 
 
 @pytest.mark.parametrize(
-    "variant, distance, alpha, extra, expected",
+    "variant, distance, alpha, extra, expected, band",
     [
-        ("thesis", 1.5, 0.0, {}, 0.75),
-        ("code", 1.5, 0.0, {}, 1.0),                        # + 0.25 in the band
-        ("code", 2.0, 0.0, {}, 0.5),                        # band edge: |2 - 1.5| < 0.5 fails, R_d(2) = 0
-        ("code", 2.3, 0.0, {}, 0.5 - 0.25 * 1.3),
-        ("code", 2.3, 0.0, dict(target_distance=2.0), 0.5 - 0.25 * 1.3 + 0.25),  # the config's band
-        ("code", 0.4, 0.0, {}, -1.0 + 0.5 - 0.5),           # too close and in contact (< 0.45 m), not ended
-        ("thesis", 0.4, 0.0, {}, -0.5),
+        ("thesis", 1.5, 0.0, {}, 0.75, True),
+        ("code", 1.5, 0.0, {}, 1.0, True),                        # + 0.25 in the band
+        ("code", 2.0, 0.0, {}, 0.5, False),                       # band edge: |2 - 1.5| < 0.5 fails, R_d(2) = 0
+        ("code", 2.3, 0.0, {}, 0.5 - 0.25 * 1.3, False),
+        ("code", 2.3, 0.0, dict(target_distance=2.0), 0.5 - 0.25 * 1.3 + 0.25, True),  # the config's band
+        ("code", 1.5, 30.0, {}, -0.25 * 30 / 180 + 0.25, False),  # beside the person: out of the 25 deg band
+        ("code", 1.5, 30.0, dict(band_angle_deg=35.0), -0.25 * 30 / 180 + 0.25 + 0.25, True),
+        ("code", 0.4, 0.0, {}, -1.0 + 0.5 - 0.5, False),          # too close and in contact (< 0.45 m), not ended
+        ("thesis", 0.4, 0.0, {}, -0.5, False),
     ],
 )
-def test_reward_through_the_world_step(variant, distance, alpha, extra, expected):
+def test_reward_through_the_world_step(variant, distance, alpha, extra, expected, band):
     cfg = world.EnvConfig(action="velocity", reward_variant=variant, **NOISELESS, **extra)
     s = world.reset(jax.random.PRNGKey(0), _standing(distance, alpha), cfg)
     s = world.step(s, jnp.zeros(2), cfg)  # nobody moves
     assert float(s.metrics.distance) == pytest.approx(distance, abs=1e-5)
     assert float(s.reward) == pytest.approx(expected, abs=1e-5)
     assert bool(s.done) == (variant == "thesis" and distance < 0.5)
-    band = abs(distance - cfg.target_distance) < cfg.band_distance and abs(alpha) < cfg.band_angle_deg
     assert float(s.metrics.in_band) == float(band)
