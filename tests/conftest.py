@@ -67,3 +67,41 @@ def walking_joints(frames: int = 60, speed: float = 1.0, fps: float = 10.0) -> n
     j[:, sk.LEFT_WRIST, 0] += swing
     j[:, sk.RIGHT_WRIST, 0] -= swing
     return j.astype(np.float32)
+
+
+
+_CACHE_ENV = "JAXFOLLOW_TEST_XLA_CACHE"
+
+
+def pytest_configure(config):
+    """One JAX persistent compilation cache per test run, shared by the xdist workers.
+
+    Many tests build the same jitted computation afresh (a new trainer, a new closure, the same
+    tiny model in two files): with the cache the second build loads the executable instead of
+    compiling it again.  The main process makes a fresh folder before xdist starts its workers,
+    which inherit it through ``$JAXFOLLOW_TEST_XLA_CACHE``; no run reads a cache left by another,
+    and the main process removes the folder at the end.  ``JAXFOLLOW_TEST_NO_XLA_CACHE=1`` turns it off
+    (every test compiles afresh, as a test run did before).
+    """
+    import tempfile
+
+    import jax
+
+    if os.environ.get("JAXFOLLOW_TEST_NO_XLA_CACHE"):
+        return
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        folder = tempfile.mkdtemp(prefix="jaxfollow-test-xla-cache-")
+        os.environ[_CACHE_ENV] = folder
+        config._jaxfollow_cache_dir = folder
+    folder = os.environ[_CACHE_ENV]
+    jax.config.update("jax_compilation_cache_dir", folder)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.2)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def pytest_unconfigure(config):
+    import shutil
+
+    folder = getattr(config, "_jaxfollow_cache_dir", None)
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)

@@ -9,7 +9,7 @@ import pytest
 
 from jaxfollow.configs import config_path
 from jaxfollow.follow.planner import Plan, PlannerParams, load_planner_params, plan_init, plan_step
-from jaxfollow.follow.robot import RobotParams, robot_init, robot_step
+from jaxfollow.follow.world.robot import RobotParams, robot_init, robot_step
 
 DT = 0.2  # control step, s (5 Hz)
 ROBOT = RobotParams()
@@ -67,6 +67,8 @@ def track(T, start, vel):
 
 
 FIXED = PlannerParams(goal_follows_person=False)
+#: plan_step jitted with its params static: one compile per setting, shared by the tests (not op by op)
+_plan_step = jax.jit(plan_step, static_argnames=("params",))
 _CONFIG = str(config_path("planner.yaml"))
 
 
@@ -271,7 +273,7 @@ def test_person_pred_is_used():
     goal = jnp.array([5.0, 0.0, 0.0])
     person = jnp.array([2.5, -3.0])
     plan = plan_init(pose, goal, p)
-    step = jax.jit(plan_step, static_argnames=("params",))
+    step = _plan_step
     cmd_cv, _ = step(plan, pose, jnp.zeros(2), goal, person, jnp.zeros(2), params=p)
     pred = jnp.stack([jnp.full(10, 2.5), jnp.linspace(-2.0, 0.0, 10)], 1)
     cmd_pred, plan_pred = step(plan, pose, jnp.zeros(2), goal, person, jnp.zeros(2), params=p, person_pred=pred)
@@ -281,12 +283,11 @@ def test_person_pred_is_used():
 
 @functools.partial(jax.jit, static_argnames=("p",))
 def _structured_parts(xv, x0, y0, th0, c, p):
-    """Coloured-jvp Jacobian, structured normal equations and the jax.jacfwd reference (one compile per setting)."""
+    """Coloured-jvp Jacobian and the jax.jacfwd reference (one compile per setting)."""
     from jaxfollow.follow import planner as pl
 
     K = p.n_poses
     r, J = pl._jacobian(xv, x0, y0, th0, c, p)  # (R, N), (N, n, R)
-    r2, H, g = pl._normal_equations(xv, x0, y0, th0, c, p)
 
     def res_one(x, a, b, t, cb):  # one episode: packed band (n,) -> residuals (R,)
         return pl._residuals(*pl._unpack(x[:, None], a[None], b[None], t[None], K), cb, p)[:, 0]
@@ -294,7 +295,7 @@ def _structured_parts(xv, x0, y0, th0, c, p):
     lane = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a[..., None], -2, 0), c)  # leading episode axis
     J0 = jax.vmap(jax.jacfwd(res_one))(xv.T, x0, y0, th0, lane)  # (N, R, n)
     r0 = jax.vmap(res_one)(xv.T, x0, y0, th0, lane)  # (N, R)
-    return r, J, r2, H, g, J0, r0
+    return r, J, J0, r0
 
 
 @pytest.mark.parametrize("kw", [dict(), dict(free_goal_vel=True), dict(goal_follows_person=False), dict(n_poses=5)])
@@ -315,50 +316,13 @@ def test_structured_jacobian_matches_jacfwd(kw):
                           jax.random.normal(ks[4], (N, 2)), jax.random.normal(ks[5], (N, 2)), pred, jnp.float32)
         X, Y, TH, DT = pl._band_lanes(Plan(poses=poses, dts=dts), jnp.float32)
         xv = pl._pack(X, Y, TH, DT)
-        r, J, r2, H, g, J0, r0 = _structured_parts(xv, X[0], Y[0], TH[0], c, p)
+        r, J, J0, r0 = _structured_parts(xv, X[0], Y[0], TH[0], c, p)
         assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
         np.testing.assert_allclose(np.asarray(jnp.swapaxes(J, 1, 2)), np.asarray(J0), rtol=1e-4,
                                    atol=1e-4 * float(jnp.abs(J0).max()))
         np.testing.assert_allclose(np.asarray(r.T), np.asarray(r0), rtol=1e-5, atol=1e-5)
-        # the solver's normal equations (never forming J) equal the dense J J^T and J r
-        H0, g0 = jnp.einsum("bir,bjr->bij", J, J), jnp.einsum("bir,rb->bi", J, r)
-        assert float(jnp.abs(H0).max()) > 1.0
-        H, g = jnp.transpose(H, (2, 0, 1)), g.T  # lanes -> batch-major
-        np.testing.assert_allclose(np.asarray(H), np.asarray(H0), rtol=1e-4, atol=1e-5 * float(jnp.abs(H0).max()))
-        np.testing.assert_allclose(np.asarray(g), np.asarray(g0), rtol=1e-4, atol=1e-5 * float(jnp.abs(g0).max()))
-        np.testing.assert_allclose(np.asarray(r2), np.asarray(r), rtol=1e-6, atol=1e-6)
     # compiled once per setting and prediction structure (with / without), not once per draw
     assert _structured_parts._cache_size() - before == 2
-
-
-def test_normal_equations_setting():
-    """dense and structured normal equations give the same plan; "auto" is dense for one lane, structured for many."""
-    from jaxfollow.follow import planner as pl
-    from jaxfollow.follow.planner import plan_init_batch, plan_step_batch
-    from jaxfollow.follow.planner.solver import _uses_dense
-
-    base = dict(n_poses=4, iterations=2, line_search=1)
-    assert PlannerParams().normal_equations == "auto"
-    assert _uses_dense(PlannerParams(), 1) and not _uses_dense(PlannerParams(), 4)
-    assert _uses_dense(PlannerParams(normal_equations="dense"), 4)
-    assert not _uses_dense(PlannerParams(normal_equations="structured"), 1)
-    B = 4
-    ks = jax.random.split(jax.random.PRNGKey(5), 4)
-    pose = jnp.concatenate([jnp.zeros((B, 2)), jax.random.uniform(ks[0], (B, 1), minval=-2, maxval=2)], 1)
-    goal = jnp.concatenate([jax.random.uniform(ks[1], (B, 2), minval=-3.0, maxval=3.0), jnp.zeros((B, 1))], 1)
-    person = jax.random.uniform(ks[2], (B, 2), minval=-2.0, maxval=2.0)
-    pvel = jax.random.uniform(ks[3], (B, 2), minval=-0.5, maxval=0.5)
-    plans = plan_init_batch(pose, goal, PlannerParams(**base), person_xy=person)
-    run = jax.jit(plan_step_batch, static_argnames=("params",))
-    out = {m: run(plans, pose, jnp.zeros((B, 2)), goal, person, pvel, params=PlannerParams(**base, normal_equations=m))
-           for m in ("dense", "structured")}
-    assert float(jnp.abs(out["dense"][0]).max()) > 0.05  # a real command
-    np.testing.assert_allclose(np.asarray(out["dense"][0]), np.asarray(out["structured"][0]), atol=1e-4)
-    np.testing.assert_allclose(np.asarray(out["dense"][1].poses), np.asarray(out["structured"][1].poses), atol=1e-3)
-    assert pl.load_planner_params(_CONFIG).normal_equations == "auto"
-    assert PlannerParams.from_dict({"normal_equations": "dense"}).normal_equations == "dense"
-    with pytest.raises(ValueError, match="normal_equations"):
-        PlannerParams.from_dict({"normal_equations": "sparse"})
 
 
 @pytest.mark.parametrize("with_pred", [False, True])
@@ -399,7 +363,7 @@ def test_goal_tolerance_holds_still_only_near_the_goal_of_a_standing_person():
                                       ("far", p_tol, jnp.array([1.0, 1.0, 1.0]), jnp.zeros(2)),
                                       ("walking", p_tol, goal_near, jnp.array([0.0, 0.6]))):
         plan = plan_init(robot[0], goal, params, person, pvel)
-        cmd, _ = plan_step(plan, *robot, goal, person, pvel, params)
+        cmd, _ = _plan_step(plan, *robot, goal, person, pvel, params=params)
         runs[label] = np.abs(np.asarray(cmd)).max()
     assert runs["plain"] > 0.05 and runs["far"] > 0.05 and runs["walking"] > 0.05
     assert runs["hold"] == 0.0

@@ -14,8 +14,9 @@ import jaxfollow
 from jaxfollow import skeleton
 from jaxfollow.data.windows import to_model_frame, windows
 from jaxfollow.predictor import Predictor, check_history, load_predictor, predict
-from jaxfollow.models.preprocess import Preprocessor
-from jaxfollow.training import MotionPipeline, train
+from jaxfollow.training.preprocess import Preprocessor
+from jaxfollow.models import train
+from jaxfollow.training import MotionPipeline
 from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
 from jaxfollow.training.logging import read_metrics_csv
 
@@ -320,8 +321,8 @@ def test_per_layer_weights_give_the_same_predictions():
 
 
 TINY = ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
-        "model.gcn_hidden=16", "train.batch_size=8", "train.eval_every=4", "train.checkpoint_every=4",
-        "train.log_every=2", "data.stride=4"]
+        "model.gcn_hidden=16", "train.batch_size=4", "train.eval_every=2", "train.checkpoint_every=2",
+        "train.log_every=2", "train.val_windows=8", "data.stride=4"]
 
 
 def _script(name):
@@ -333,30 +334,30 @@ def _script(name):
     return mod
 
 
-@pytest.mark.slow
 def test_real_stpotr_train_script_predict_and_evaluate(tmp_path, capsys):
+    """End to end at tiny size: scripts/train_stpotr.py (4 steps), load_predictor + predict, scripts/evaluate_motion.py."""
     cfg_path = _stpotr_small()
     out = tmp_path / "stpotr"
-    argv = ["--config", str(cfg_path), "--data", "synthetic:6", "--steps", "8", "--out", str(out), "--no-progress"]
+    argv = ["--config", str(cfg_path), "--data", "synthetic:6", "--steps", "4", "--out", str(out), "--no-progress"]
     for s in TINY:
         argv += ["--set", s]
     assert _script("train_stpotr").main(argv) == 0
     assert (out / "config.yaml").exists() and (out / "preprocess.json").exists() and (out / "best").is_dir()
-    assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [4, 8]
+    assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [2, 4]
     pred = jaxfollow.load_predictor(out)
     assert pred.config["model"]["d_pose"] == 16
     clips = make_clips(1, 30)
     past, _ = windows(clips, 5, 20, stride=10)
     res = jaxfollow.predict(past, model=pred)
     assert res.joints.shape == (past.shape[0], 20, 17, 3) and np.isfinite(res.joints).all()
-    # the same command again: already done, resumes at 8 and does nothing
+    # the same command again: already done, resumes at 4 and does nothing
     assert _script("train_stpotr").main(argv) == 0
     # unknown override key -> exit code 2 with the message
     assert _script("train_stpotr").main(argv + ["--set", "train.nope=1"]) == 2
     assert "unknown config key 'train.nope'" in capsys.readouterr().err
     ev = tmp_path / "eval"
     rc = _script("evaluate_motion").main(["--checkpoint", f"{out}=Ours", "--checkpoint", f"{out}=Again",
-                                          "--data", "synthetic:6", "--max-windows", "16", "--batch", "8",
+                                          "--data", "synthetic:6", "--max-windows", "8", "--batch", "4",
                                           "--repeats", "2", "--out", str(ev)])
     assert rc == 0
     import json

@@ -496,6 +496,10 @@ def test_data_parallel_two_devices_matches_one(tmp_path, full_run):
     np.testing.assert_allclose(two["params"], _params_flat(one.state), rtol=1e-3, atol=1e-5)
 
 
+#: how long the kill test waits for its worker to reach the pause (a 50-step tiny run takes seconds)
+WORKER_PAUSE_TIMEOUT_S = 240
+
+
 def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
     steps, pause = 120, 50
     over = ["train.checkpoint_every=20", "train.eval_every=50", "train.log_every=10", "train.keep=2"]
@@ -506,8 +510,12 @@ def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
     # the worker stops before batch `pause` and says so: it is killed past checkpoint 40, mid-run
     proc = _run_worker(out, steps, over, wait=False, extra_env={"WORKER_PAUSE_AT": str(pause)})
     paused = out / f"paused_at_{pause}"
+    deadline = time.monotonic() + WORKER_PAUSE_TIMEOUT_S
     try:
         while proc.poll() is None and not paused.exists():
+            if time.monotonic() > deadline:
+                pytest.fail(f"the worker neither paused at batch {pause} nor ended within {WORKER_PAUSE_TIMEOUT_S} s "
+                            f"(no {paused.name} under {out})")
             time.sleep(0.05)  # waits on the worker's progress; the loop ends when it pauses or dies
         assert proc.poll() is None, "worker ended before it could be killed: " + (proc.stderr.read()[-2000:] if proc.stderr else "")
         assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [20, 40]
@@ -534,17 +542,17 @@ if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "worker":
     _worker(sys.argv[2], int(sys.argv[3]), sys.argv[4:])
 
 
-@pytest.mark.slow
 def test_real_stpotr_tiny_trains_and_resumes(tmp_path):
+    """The real STPOTR (tiny sizes, 4 steps) trained in one go and as 2 + 2 steps: the same losses and weights."""
     cfg = load_config("stpotr_small", ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
-                          "model.gcn_hidden=16", "train.batch_size=8", "train.eval_every=3", "train.checkpoint_every=3",
-                          "train.log_every=1", "train.steps=6", "data.stride=4"])
+                          "model.gcn_hidden=16", "train.batch_size=4", "train.eval_every=2", "train.checkpoint_every=2",
+                          "train.log_every=1", "train.steps=4", "train.val_windows=8", "data.stride=4"])
     clips = make_clips(6, 60)
     full = train(cfg, clips[:5], clips[5:], tmp_path / "a", progress=False)
-    assert np.isfinite(full.losses).all() and full.best_step in (3, 6)
-    half = train(cfg, clips[:5], clips[5:], tmp_path / "b", steps=3, progress=False)
+    assert full.losses.shape == (4,) and np.isfinite(full.losses).all() and full.best_step in (2, 4)
+    half = train(cfg, clips[:5], clips[5:], tmp_path / "b", steps=2, progress=False)
     rest = train(cfg, clips[:5], clips[5:], tmp_path / "b", progress=False)
-    assert rest.start_step == 3
+    assert rest.start_step == 2 and rest.step == 4
     np.testing.assert_allclose(np.concatenate([half.losses, rest.losses]), full.losses, rtol=1e-5)
     np.testing.assert_allclose(_params_flat(rest.state), _params_flat(full.state), rtol=1e-5, atol=1e-6)
     assert rest.best_step == full.best_step and rest.best_metric == pytest.approx(full.best_metric, rel=1e-5)
