@@ -306,7 +306,7 @@ def main(argv=None):
     }
     if not args.no_planner:
         modes["goal + optimiser, obs noise"] = world.EnvConfig(action="goal")
-        # a cheaper optimiser setting (5 poses, 2 LM iterations, 2 step sizes; configs/planner.yaml keys)
+        # a cheaper optimiser setting (5 poses, 2 LM iterations, 2 step sizes; PlannerParams fields)
         modes["goal + optimiser K=5 it=2, obs noise"] = world.EnvConfig(
             action="goal", planner=dict(n_poses=5, iterations=2, line_search=2))
     err = check_same_world(modes["velocity (no optimiser), noiseless"])

@@ -21,10 +21,6 @@ def _resolve(name: str):
         from jaxfollow.rl.config import load_config as rl_load
 
         return rl_load(name).to_dict()
-    if name == "planner.yaml":
-        from jaxfollow.follow.planner import load_planner_params
-
-        return load_planner_params(name)
     from jaxfollow.demo import load_demo_config
 
     return load_demo_config(name)

@@ -23,7 +23,7 @@ RANK = {
     "viz": 6, "eval": 6,
     "demo": 7,
 }
-FOLLOW_RANK = {"geometry": 0, "fastmath": 0, "world": 1, "planner": 1, "scenarios": 2, "policies": 3,
+FOLLOW_RANK = {"clock": 0, "geometry": 0, "fastmath": 0, "world": 1, "planner": 1, "scenarios": 2, "policies": 3,
                "evaluation": 4}
 
 

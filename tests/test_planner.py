@@ -7,7 +7,6 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxfollow.configs import config_path
 from jaxfollow.follow.planner import Plan, PlannerParams, load_planner_params, plan_init, plan_step
 from jaxfollow.follow.world.robot import RobotParams, robot_init, robot_step
 
@@ -69,7 +68,6 @@ def track(T, start, vel):
 FIXED = PlannerParams(goal_follows_person=False)
 #: plan_step jitted with its params static: one compile per setting, shared by the tests (not op by op)
 _plan_step = jax.jit(plan_step, static_argnames=("params",))
-_CONFIG = str(config_path("planner.yaml"))
 
 
 def test_shapes_jit_vmap():
@@ -107,16 +105,11 @@ def test_bad_inputs_raise():
 
 
 def test_config_file_loads(tmp_path):
-    import os
-
-    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    p = load_planner_params(os.path.join(root, "configs", "planner.yaml"))
-    assert p == PlannerParams()  # the config spells out the defaults
     f = tmp_path / "p.yaml"
     f.write_text("planner:\n  max_v: 1.0\n  n_poses: 10\n")
     q = load_planner_params(str(f))
     assert q.max_v == 1.0 and q.n_poses == 10
-    with pytest.raises(ValueError, match="no such file"):
+    with pytest.raises(ValueError, match="does not exist"):
         load_planner_params(str(tmp_path / "missing.yaml"))
 
 

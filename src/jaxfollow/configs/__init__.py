@@ -13,7 +13,7 @@ DIR = Path(__file__).resolve().parent
 
 
 def names() -> list[str]:
-    """The shipped config files, e.g. ``["demo.yaml", "planner.yaml", ...]``."""
+    """The shipped config files, e.g. ``["demo.yaml", "dlow.yaml", ...]``."""
     return sorted(p.name for p in DIR.glob("*.yaml"))
 
 

@@ -35,7 +35,7 @@ small, fixed-size, differentiable re-implementation of the same idea
   the robot must be able to brake before ``safety_dist`` from the person).
 
 Settings and YAML: :mod:`.params` (:class:`PlannerParams`,
-``configs/planner.yaml``).  Follow-ahead goals live in the person's frame,
+a YAML of its fields).  Follow-ahead goals live in the person's frame,
 so by default the goal is taken to move with the person
 (``goal_follows_person``); set it False for a fixed world goal.
 

@@ -1,7 +1,7 @@
 """Settings of the trajectory optimiser and its band type (thesis §3.2.2; follow-notes.md).
 
 :class:`PlannerParams` holds the limits, weights and solver settings (YAML:
-``configs/planner.yaml`` via :func:`load_planner_params`); :class:`Plan` is
+a YAML file via :func:`load_planner_params`); :class:`Plan` is
 the time elastic band that is optimised and warm-started from step to step.
 """
 
@@ -11,6 +11,8 @@ from typing import Any, Mapping
 
 import jax
 from flax import struct
+
+from jaxfollow.follow.clock import CONTROL_DT, PREDICTION_DT
 
 GOAL_HEADINGS = ("observed", "bearing")
 
@@ -120,7 +122,7 @@ class PlannerParams:
     max_acc: float = 2.0
     max_ang_acc: float = 3.0
     penalty_eps: float = 0.05
-    ref_dt: float = 0.3
+    ref_dt: float = PREDICTION_DT
     min_dt: float = 0.02
     max_dt: float = 2.0
     min_person_dist: float = 0.8
@@ -144,7 +146,7 @@ class PlannerParams:
     iterations: int = struct.field(pytree_node=False, default=6)
     line_search: int = struct.field(pytree_node=False, default=4)
     lm_lambda: float = 0.1
-    cmd_dt: float = 0.2
+    cmd_dt: float = CONTROL_DT
     cmd_smoothing: float = 1.0
     cmd_smoothing_w: float = 1.0
     goal_tolerance: float = 0.0
@@ -166,7 +168,7 @@ class PlannerParams:
         """Build from a mapping (e.g. the YAML config); unknown keys raise ``ValueError``.
 
         ``None`` gives the defaults; a :class:`PlannerParams` passes through.
-        A nested ``planner:`` key (the layout of ``configs/planner.yaml``) is
+        A nested ``planner:`` key (a planner section of a larger YAML) is
         unwrapped.
         """
         if d is None:
@@ -251,7 +253,7 @@ class PlannerParams:
 
 
 def load_planner_params(path) -> PlannerParams:
-    """Read :class:`PlannerParams` from a YAML file or shipped config name (e.g. ``"planner.yaml"``).
+    """Read :class:`PlannerParams` from a YAML file or shipped config name .
 
     Raises:
       ValueError: no such file, bad YAML, not a mapping, or an invalid setting.

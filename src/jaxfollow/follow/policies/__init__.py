@@ -48,6 +48,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxfollow.follow.clock import CONTROL_DT, PREDICTION_DT
 from jaxfollow.follow.policies import ekf as ekf_lib
 from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.geometry import ahead as _ahead
@@ -143,8 +144,8 @@ def hc_policy(
     horizon: float = 1.0,
     ekf_params: ekf_lib.EKFParams | None = None,
     pred_steps: int = 10,
-    pred_dt: float = 0.3,
-    default_dt: float = 0.2,
+    pred_dt: float = PREDICTION_DT,
+    default_dt: float = CONTROL_DT,
     share_prediction: bool = False,
     calm: bool = False,
     calm_speed_lo: float = 0.25,

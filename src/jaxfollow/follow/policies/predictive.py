@@ -59,6 +59,7 @@ from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.world.reward import angle_reward, distance_reward
 from jaxfollow.models import TASKS
 from jaxfollow.predictor import load_predictor
+from jaxfollow.follow.clock import CONTROL_DT, PREDICTION_DT
 
 __all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_spec", "from_spec", "MODES",
            "robust_goal"]
@@ -95,9 +96,9 @@ class PredictiveSettings:
     min_distance: float = 1.0
     max_distance: float = 2.5
     goal_horizon: float = 0.5
-    world_dt: float = 0.2
+    world_dt: float = CONTROL_DT
     model_dt: float = 1.0 / TARGET_FPS
-    pred_dt: float = 0.3
+    pred_dt: float = PREDICTION_DT
     pred_steps: int = 6
     n_samples: int = 1
     choice: str = "mean"
@@ -230,7 +231,7 @@ def robust_goal(futures: jax.Array, goal_frame: int, s: PredictiveSettings):
 
 def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, side: float = 1.0,
                       speed_gain: float = 1.0, min_distance: float = 1.0, max_distance: float = 2.5,
-                      goal_horizon: float = 0.5, world_dt: float = 0.2, pred_dt: float = 0.3, pred_steps: int = 6,
+                      goal_horizon: float = 0.5, world_dt: float = CONTROL_DT, pred_dt: float = PREDICTION_DT, pred_steps: int = 6,
                       n_samples: int = 1, choice: str = "mean", name: str | None = None) -> Policy:
     """The prediction-driven follow policy (module docstring; thesis §3.3.1).
 

@@ -46,6 +46,7 @@ from jaxfollow.follow.world.obs import (
     HISTORY, Observation, from_relative, history_vector, measure, person_robot_angle, push_history, split_key,
 )
 from jaxfollow.follow.geometry import wrap_angle  # noqa: F401  (world.wrap_angle)
+from jaxfollow.follow.clock import CONTROL_DT
 
 MOTIONS = {
     "straight": (1.0, 0.0, 0.0, 0.0),
@@ -87,7 +88,7 @@ class EnvConfig:
       spawn_distance: robot spawn distance range for generated episodes, m (§3.2.2.4).
     """
 
-    dt: float = 0.2
+    dt: float = CONTROL_DT
     episode_steps: int = 80
     action: str = "goal"
     goal_controller: str = "planner"

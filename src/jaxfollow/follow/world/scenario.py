@@ -17,10 +17,11 @@ import numpy as np
 from flax import struct
 
 from jaxfollow import skeleton
+from jaxfollow.follow.clock import CONTROL_DT
 
 __all__ = ["DT", "Scenario", "robot_start_pose", "make", "pad", "stack"]
 
-DT = 0.2  # s, the world's control step (5 Hz)
+DT = CONTROL_DT  # s, the world's control step (5 Hz)
 
 
 @struct.dataclass
