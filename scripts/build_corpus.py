@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Convert a folder of BVH files into one compact corpus file at 10 Hz (17 joints).
 
-    python scripts/build_corpus.py ../shared/data/bvh src/jaxfollow/assets/corpus/cmu_real.npz
+    python scripts/build_corpus.py BVH_FOLDER src/jaxfollow/assets/corpus/cmu_real.npz
     python scripts/build_corpus.py my_bvh/ corpus.npz --dtype float32
 
 Every ``*.bvh`` / ``*.bvh.gz`` file of IN_DIR (sorted by name) is loaded with
@@ -11,6 +11,10 @@ rig, licence and frames.  With ``--dtype float16`` the hip-relative joints are
 stored in float16; the measured conversion error (metres) is printed and
 stored in the file's metadata.  The work is ``jaxfollow.data.corpus.build_corpus``
 and ``save_corpus``; read the file back with ``jaxfollow.data.corpus.load_corpus``.
+
+No ``--set KEY=VALUE``: the conversion reads no config file; its only
+settings are --dtype and --licence (the 10 Hz rate and the 17-joint skeleton
+are the package's fixed format, ``jaxfollow.skeleton``).
 """
 
 from __future__ import annotations

@@ -14,12 +14,59 @@ learned policy is a folder of ``scripts/train_lbgp.py`` (``label=folder``).
 dynamics mismatch (``jaxfollow.eval.follow.DEFAULT_MISMATCH``, changed by
 ``--mismatch-set``) and writes ``mismatch.json`` / ``mismatch.md``.
 The work is ``jaxfollow.eval.follow.run`` / ``mismatch_run``.
+
+``--set env.FIELD=VALUE`` (repeatable) sets a ``follow.world.EnvConfig`` field
+of the evaluation world over ``--env-config`` (keys named as in
+``scripts/train_lbgp.py``'s ``env.<field>``): ``--set env.noise_joints=0.02``,
+``--set env.robot.delay_steps=1`` (``RobotParams``), ``--set env.planner.n_poses=8``
+(``PlannerParams``).  Values are YAML (``jaxfollow.config.parse_value``); an
+unknown key stops the script before any evaluation, naming the valid keys.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
+
+#: Placeholder for a field the evaluation config leaves at its default.
+_UNSET = "<unset>"
+
+
+def env_overrides(env_config: dict | None, overrides) -> dict | None:
+    """``env_config`` (``EnvConfig`` fields, or None) with ``env.FIELD=VALUE`` overrides applied.
+
+    ``env.robot.<k>`` is a ``RobotParams`` field (or ``preset``) and
+    ``env.planner.<k>`` a ``PlannerParams`` field; only the fields the file
+    or an override sets end up in the result (the others keep their defaults,
+    so a ``robot: {preset: thesis}`` stays a preset).
+
+    Raises:
+      ValueError: a malformed override or an unknown key (the message lists the valid keys at that level).
+    """
+    if not overrides:
+        return env_config
+    from jaxfollow.config import apply_overrides
+    from jaxfollow.follow.planner import PlannerParams
+    from jaxfollow.follow.world import EnvConfig
+    from jaxfollow.follow.world.robot import RobotParams
+
+    given = dict(env_config or {})
+    tree = {**{f.name: _UNSET for f in dataclasses.fields(EnvConfig)}, **given}
+    for sub, names in (("robot", [*RobotParams.__dataclass_fields__, "preset"]),
+                       ("planner", [f.name for f in dataclasses.fields(PlannerParams)])):
+        if tree[sub] is _UNSET or tree[sub] is None or isinstance(tree[sub], dict):
+            tree[sub] = {**{k: _UNSET for k in names}, **(tree[sub] if isinstance(tree[sub], dict) else {})}
+    out = apply_overrides({"env": tree}, overrides)["env"]
+
+    def kept(d):
+        return {k: kept(v) if isinstance(v, dict) else v for k, v in d.items() if not (isinstance(v, str) and v == _UNSET)}
+
+    out = kept(out)
+    for sub in ("robot", "planner"):
+        if out.get(sub) == {} and sub not in given:
+            out.pop(sub)
+    return out
 
 
 def main(argv=None):
@@ -39,18 +86,24 @@ def main(argv=None):
     ap.add_argument("--n-episodes", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--env-config", default=None, help="YAML/JSON file with EnvConfig fields")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="env.FIELD=VALUE",
+                    help="set an EnvConfig field of the evaluation world over --env-config, e.g. --set "
+                         "env.noise_joints=0.02; env.robot.<RobotParams field>, env.planner.<PlannerParams field> "
+                         "(repeatable; an unknown key exits naming the valid ones)")
     ap.add_argument("--mismatch", action="store_true", help="evaluate with and without the robot dynamics mismatch")
     ap.add_argument("--mismatch-set", action="append", default=[], metavar="FIELD=VALUE",
                     help="robot field of the mismatch (RobotParams; default eval.follow.DEFAULT_MISMATCH)")
     ap.add_argument("--out", default="runs/demo/follow_eval")
     args = ap.parse_args(argv)
 
-    import yaml
-
+    from jaxfollow.config import parse_value
     from jaxfollow.eval import follow
+    from jaxfollow.follow.world import EnvConfig
 
     try:
-        cfg = follow.load_env_config(args.env_config)
+        cfg = env_overrides(follow.load_env_config(args.env_config), args.overrides)
+        if cfg is not None:
+            EnvConfig.from_dict(cfg).planner_params()  # checks the values before any evaluation
         suites = follow.suites_with_paths(args.suite, args.paths, args.paths_per_file, args.min_seconds,
                                           args.max_path_steps, bodies=args.bodies, path_speeds=args.path_speed)
         labelled = [follow.policy_label(p) for p in args.policy]  # fail early on a missing folder
@@ -59,7 +112,10 @@ def main(argv=None):
             k, sep, v = item.partition("=")
             if not sep:
                 raise ValueError(f"--mismatch-set {item!r} is not FIELD=VALUE")
-            mm[k.strip()] = yaml.safe_load(v)
+            try:
+                mm[k.strip()] = parse_value(v)
+            except ValueError as e:
+                raise ValueError(f"--mismatch-set {item!r}: {e}") from None
         if args.mismatch:
             follow.mismatch_config(cfg, mm)  # validates the fields
     except ValueError as e:

@@ -41,6 +41,17 @@ the ground plane (``hip_paths_<source>.png``) of the first diverse checkpoint::
 --diverse / --no-diverse forces them on or off (default: on when a checkpoint
 draws several samples).  The work is ``jaxfollow.eval.motion.evaluate_checkpoints``
 and ``jaxfollow.eval.diverse.evaluate_diverse_checkpoints``.
+
+--set data.KEY=VALUE (repeatable) changes how the evaluation data are made
+and split, over the first checkpoint's ``data:`` section: the keys are those
+of ``training.load_data`` (``jaxfollow.training.config.SPLIT_KEYS``), e.g.
+``--set data.synthetic_seed=7 --set data.synthetic_clips=64`` (fresh
+synthetic clips), ``--set data.test_subjects='["32", "37"]'``,
+``--set data.split_seed=1``.  The window keys (data.past, data.future,
+data.stride, data.reference, data.canonical) belong to the trained model and
+cannot be set; the spacing of the test windows is --stride.  Values are YAML
+(``jaxfollow.config.parse_value``); an unknown key stops the script before
+anything is loaded, naming the valid keys.
 """
 
 from __future__ import annotations
@@ -54,6 +65,31 @@ def parse_checkpoint(spec: str) -> tuple[str, str]:
     """``"PATH[=LABEL]"`` -> ``(path, label)``; the label defaults to the folder name."""
     path, _, label = spec.partition("=")
     return path, (label or Path(path).name)
+
+
+#: ``data`` keys that only shape the training clips (not the val/test ones), or are no longer read.
+_TRAIN_ONLY = ("oversample", "time_scales")
+
+
+def data_overrides(overrides) -> dict:
+    """``["data.KEY=VALUE", ...]`` -> ``{KEY: value}``, checked against the split keys of the data section.
+
+    Raises:
+      ValueError: a malformed override or a key that is not a split key (the message lists the valid ones).
+    """
+    from jaxfollow.config import apply_overrides, parse_override
+    from jaxfollow.training.config import DEFAULTS, SPLIT_KEYS
+
+    keys = [k for k in SPLIT_KEYS if k not in _TRAIN_ONLY]
+    for text in overrides:
+        path, _ = parse_override(text)
+        if len(path) == 2 and path[0] == "data" and path[1] in DEFAULTS["data"] and path[1] not in keys:
+            why = ("only shapes the training clips" if path[1] in _TRAIN_ONLY else
+                   "shapes the trained model's windows; --stride spaces the test windows")
+            raise ValueError(f"override {text!r}: data.{path[1]} cannot change at evaluation (it {why}); "
+                             f"keys at data: {', '.join(sorted(keys))}")
+    apply_overrides({"data": {k: DEFAULTS["data"].get(k) for k in keys}}, overrides)
+    return {path[1]: value for path, value in map(parse_override, overrides)}
 
 
 def main(argv=None) -> int:
@@ -73,8 +109,17 @@ def main(argv=None) -> int:
                     help="Tables 2.1/2.2 (default: on when a checkpoint draws several samples)")
     ap.add_argument("--n-samples", type=int, default=10, help="N of the diverse tables")
     ap.add_argument("--diverse-windows", type=int, default=300, help="cap per data set for the diverse tables")
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="data.KEY=VALUE",
+                    help="change a data/split key of the checkpoint's data section, e.g. --set data.synthetic_seed=7 "
+                         "(repeatable; the keys: see above)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
+    try:
+        data_set = data_overrides(args.overrides)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    extra = {"data_overrides": data_set} if data_set else {}
 
     from jaxfollow.data import motion_kind
     from jaxfollow.eval.motion import evaluate_checkpoints, has_real_source
@@ -85,7 +130,7 @@ def main(argv=None) -> int:
         res = evaluate_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out,
                                    split=args.split, stride=args.stride, max_windows=args.max_windows, batch=args.batch,
                                    repeats=args.repeats, figures=not args.no_figures,
-                                   kind_fn=motion_kind if by_kind else None)
+                                   kind_fn=motion_kind if by_kind else None, **extra)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -103,7 +148,7 @@ def main(argv=None) -> int:
             return 2
         evaluate_diverse_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out, split=args.split,
                                      stride=args.stride, max_windows=args.diverse_windows, batch=min(args.batch, 64),
-                                     n_samples=args.n_samples, figures=not args.no_figures, progress=True)
+                                     n_samples=args.n_samples, figures=not args.no_figures, progress=True, **extra)
         print((Path(args.out) / "diverse_tables.md").read_text())
     return 0
 
