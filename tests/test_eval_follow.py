@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jaxfollow.eval import follow
-from jaxfollow.follow import evaluation
+from jaxfollow.follow import episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = {"distance_mean": 1.5, "distance_std": 0.1, "angle_mean": 3.0, "angle_std": 1.0, "reward": 0.9, "in_band": 0.8,
@@ -28,7 +28,7 @@ def _fake_evaluate(calls):
 
 def test_run_writes_results_tables_and_figures(tmp_path, monkeypatch):
     calls = []
-    monkeypatch.setattr(evaluation, "evaluate", _fake_evaluate(calls))
+    monkeypatch.setattr(episodes, "evaluate", _fake_evaluate(calls))
     monkeypatch.setattr(follow, "resolve", lambda p: f"<{p}>")
     lines = []
     run = follow.run(["hc", "heuristic"], {"table3_1": "table3_1", "mine": {"x": None}}, n_episodes=2, seed=3,
@@ -53,7 +53,7 @@ def test_run_writes_results_tables_and_figures(tmp_path, monkeypatch):
 
 
 def test_run_without_out_dir_writes_nothing(tmp_path, monkeypatch):
-    monkeypatch.setattr(evaluation, "evaluate", _fake_evaluate([]))
+    monkeypatch.setattr(episodes, "evaluate", _fake_evaluate([]))
     monkeypatch.setattr(follow, "resolve", lambda p: p)
     monkeypatch.chdir(tmp_path)
     run = follow.run(["hc"], {"a": "a"}, log=None)
@@ -148,7 +148,7 @@ def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, m
         worse = env_config is not None and "robot" in env_config
         return {n: dict(m, reward=m["reward"] - (0.5 if worse else 0.0)) for n, m in res.items()}, rolls
 
-    monkeypatch.setattr(evaluation, "evaluate", evaluate)
+    monkeypatch.setattr(episodes, "evaluate", evaluate)
     monkeypatch.setattr(follow, "resolve", lambda p: p)
     out = follow.mismatch_run(["hc"], {"t": "t"}, {"delay_steps": 1}, n_episodes=1, out_dir=tmp_path, log=None)
     assert [c[4] is None for c in calls] == [True, False] and calls[1][4]["robot"]["delay_steps"] == 1

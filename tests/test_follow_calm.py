@@ -123,7 +123,7 @@ def test_bearing_goal():
 
 def test_summarize_spin_counts_turning_on_the_spot():
     """``spin``: heading change (wrapped) while the robot is slower than SPIN_SPEED; a driven turn is not counted."""
-    from jaxfollow.follow import evaluation
+    from jaxfollow.follow import episodes
 
     n, dt = 10, 0.2
     robot = np.zeros((1, n + 1, 5))
@@ -131,4 +131,4 @@ def test_summarize_spin_counts_turning_on_the_spot():
     robot[0, 6:, 3] = 1.0  # standing for the first 5 steps (v of both ends < 0.1 m/s), then driving
     res = dict(robot=robot, valid=np.ones((1, n)), distance=np.full((1, n), 1.5), angle=np.zeros((1, n)),
                reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
-    assert evaluation.summarize(res, dt)["spin"] == pytest.approx(5 * 0.4, rel=1e-6)
+    assert episodes.summarize(res, dt)["spin"] == pytest.approx(5 * 0.4, rel=1e-6)

@@ -8,7 +8,7 @@ import pytest
 from flax import struct
 
 from jaxfollow.eval.follow import to_markdown
-from jaxfollow.follow import evaluation, policies, scenarios
+from jaxfollow.follow import episodes, policies, scenarios
 from jaxfollow.follow.world import actions
 
 REQUIRED = ("distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "in_band",
@@ -41,7 +41,7 @@ def _straight(start, steps=10, speed=0.6, name=""):
 def test_evaluate_keys_and_values():
     pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros((), jnp.int32))
     sc = {"ahead": _straight((1.5, 0.0)), "side": _straight((1.5, 60.0), steps=8)}
-    res = evaluation.evaluate(pol, sc, n_episodes=2, seed=0, env_config=FAST)
+    res = episodes.evaluate(pol, sc, n_episodes=2, seed=0, env_config=FAST)
     assert set(res) == {"ahead", "side"}
     for m in res.values():
         assert set(REQUIRED) <= set(m)
@@ -58,7 +58,7 @@ def test_evaluate_keys_and_values():
 def test_evaluate_counts_collisions_and_stops_episodes():
     drive = _Policy(act=lambda p, s, o, k: (jnp.array([1.0, 0.0]), s), init_state=lambda k, o: (), action_type="velocity")
     sc = [_straight((1.5, 180.0), steps=20, name="behind")]
-    res, roll = evaluation.evaluate(drive, sc, n_episodes=1, env_config=FAST, return_rollouts=True)
+    res, roll = episodes.evaluate(drive, sc, n_episodes=1, env_config=FAST, return_rollouts=True)
     m = res["behind"]
     assert m["collisions"] == 1.0 and m["steps"] < 20
     r = roll["behind"]
@@ -71,11 +71,11 @@ def test_evaluate_counts_collisions_and_stops_episodes():
 def test_evaluate_rejects_bad_input():
     pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros(()))
     with pytest.raises(ValueError, match="suite"):
-        evaluation.evaluate(pol, "table9")
+        episodes.evaluate(pol, "table9")
     with pytest.raises(ValueError):
-        evaluation.evaluate(pol, {"x": 3})
+        episodes.evaluate(pol, {"x": 3})
     with pytest.raises(ValueError):
-        evaluation.evaluate(object(), "table3_1")
+        episodes.evaluate(object(), "table3_1")
 
 
 def test_named_policies_resolve():
@@ -89,7 +89,7 @@ def test_plot_rollouts_writes_png(tmp_path):
     from jaxfollow.viz.follow import plot_rollouts
 
     pol = _Policy(act=_ahead, init_state=lambda k, o: jnp.zeros((), jnp.int32))
-    _, rolls = evaluation.evaluate(pol, {"a": _straight((1.5, 0.0)), "b": _straight((1.5, 90.0))}, n_episodes=1,
+    _, rolls = episodes.evaluate(pol, {"a": _straight((1.5, 0.0)), "b": _straight((1.5, 90.0))}, n_episodes=1,
                                    env_config=FAST, return_rollouts=True)
     out = plot_rollouts(rolls, str(tmp_path / "fig.png"), suptitle="t")
     with open(out, "rb") as f:
@@ -118,25 +118,25 @@ def test_rollout_compiled_once_and_prediction_handover():
         return _Policy(act=Ahead(1.5), init_state=_zero_state)
 
     sc = {"a": _straight((1.5, 0.0)), "b": _straight((1.5, 30.0), steps=7)}
-    r1 = evaluation.evaluate(mk(), sc, n_episodes=1, env_config=FAST)
-    n = evaluation._run_cached._cache_size()
-    r2 = evaluation.evaluate(mk(), {"c": _straight((1.5, 90.0), steps=10)}, n_episodes=2, env_config=FAST)
-    assert evaluation._run_cached._cache_size() == n  # same padded batch and length: no recompilation
+    r1 = episodes.evaluate(mk(), sc, n_episodes=1, env_config=FAST)
+    n = episodes._run_cached._cache_size()
+    r2 = episodes.evaluate(mk(), {"c": _straight((1.5, 90.0), steps=10)}, n_episodes=2, env_config=FAST)
+    assert episodes._run_cached._cache_size() == n  # same padded batch and length: no recompilation
     assert r1["a"]["steps"] == 10 and r2["c"]["steps"] == 10
     with pytest.raises(ValueError, match="pred"):
-        evaluation.evaluate(mk(), sc, n_episodes=1, env_config=FAST, pass_prediction=True)
+        episodes.evaluate(mk(), sc, n_episodes=1, env_config=FAST, pass_prediction=True)
     # a prediction in the policy state alone does not reach the world (no duck typing of the state)
     pol = _Policy(act=lambda p, s, o, k: (jnp.zeros(2), s), init_state=lambda k, o: _PredState(pred=jnp.zeros((10, 2))))
     with pytest.raises(ValueError, match="GoalAction"):
-        evaluation.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True)
+        episodes.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True)
     # a policy returning a GoalAction is accepted (pursuit mode ignores its prediction); rollouts log the action
     pol = _Policy(act=lambda p, s, o, k: (actions.GoalAction(jnp.full(2, 0.3), jnp.zeros((10, 2))), s),
                   init_state=_zero_state)
-    res, roll = evaluation.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True, return_rollouts=True)
+    res, roll = episodes.evaluate(pol, sc, n_episodes=1, env_config=FAST, pass_prediction=True, return_rollouts=True)
     assert set(res) == {"a", "b"}
     np.testing.assert_allclose(roll["a"]["action"], 0.3)
     with pytest.raises(ValueError, match="no person prediction"):
-        evaluation.evaluate("heuristic", sc, pass_prediction=True)
+        episodes.evaluate("heuristic", sc, pass_prediction=True)
 
 
 def _zero_state(k, o):
@@ -152,9 +152,9 @@ def test_summarize_jerk_is_the_second_difference():
     robot[0, :, 4] = 0.05 * k  # w: linear, second difference 0
     res = dict(robot=robot, valid=np.ones((1, n)), distance=np.full((1, n), 1.5), angle=np.zeros((1, n)),
                reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
-    m = evaluation.summarize(res, dt)
+    m = episodes.summarize(res, dt)
     assert m["jerk"] == pytest.approx(0.02 / dt**2, rel=1e-9)
     assert m["angular_jerk"] == pytest.approx(0.0, abs=1e-9)
     assert m["in_band"] == 1.0 and m["steps"] == n
-    cfg = evaluation.world.EnvConfig(target_distance=2.5)  # the band follows the config
-    assert evaluation.summarize(res, dt, config=cfg)["in_band"] == 0.0
+    cfg = episodes.world.EnvConfig(target_distance=2.5)  # the band follows the config
+    assert episodes.summarize(res, dt, config=cfg)["in_band"] == 0.0

@@ -24,7 +24,7 @@ RANK = {
     "demo": 7,
 }
 FOLLOW_RANK = {"clock": 0, "geometry": 0, "fastmath": 0, "world": 1, "planner": 1, "scenarios": 2, "policies": 3,
-               "evaluation": 4}
+               "episodes": 4}
 
 
 def _modules() -> dict[str, Path]:

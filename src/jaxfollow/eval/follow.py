@@ -3,7 +3,7 @@
 :func:`run` is the job of ``scripts/evaluate_follow.py`` and of the demo's
 ``follow`` stage: every policy on every suite (thesis Table 3.1, §3.2.4) and
 on the longest ETH/UCY tracks (``follow.scenarios.real_path_scenarios``),
-through ``follow.evaluation.evaluate``; with ``out_dir`` it writes
+through ``follow.episodes.evaluate``; with ``out_dir`` it writes
 ``results.json`` (``{policy: {suite: {setting: {metric: value}}}}``),
 ``results.md`` (one table per policy and suite) and a figure per policy and
 suite (robot arrows, person triangles, like thesis Fig. 3.8).
@@ -28,7 +28,7 @@ from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
 from jaxfollow.eval.tables import markdown_table, plus_minus, section
-from jaxfollow.follow import evaluation
+from jaxfollow.follow import episodes
 from jaxfollow.follow.policies import BUILTIN, resolve
 from jaxfollow.follow.policies.predictive import parse_spec
 from jaxfollow.follow.scenarios import bodies as bodies_lib, get_suite, real_path_scenarios
@@ -53,7 +53,7 @@ class FollowRun:
     """What :func:`run` computed.
 
     Attributes:
-      results: ``{policy: {suite: {setting: {metric: value}}}}`` (``follow.evaluation.summarize`` metrics).
+      results: ``{policy: {suite: {setting: {metric: value}}}}`` (``follow.episodes.summarize`` metrics).
       markdown: the ``results.md`` text (a table per policy and suite, figure links when written).
       seconds: ``{policy: {suite: wall seconds of its evaluation}}``.
       figures: the figure paths written (empty without ``out_dir``).
@@ -161,7 +161,7 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
       policies: policy names (``follow.policies.get_policy``), learned-policy folders (``label=folder``
         or a folder; a bare name below ``base_dir``; :func:`policy_label`) or policy objects.
       suites: ``{name: suite name or {setting: Scenario}}`` (:func:`suites_with_paths`).
-      n_episodes, seed: episodes a setting and the PRNG seed of ``follow.evaluation.evaluate``.
+      n_episodes, seed: episodes a setting and the PRNG seed of ``follow.episodes.evaluate``.
       env_config: ``EnvConfig`` fields, or None for the defaults.
       out_dir: folder for ``results.json``, ``results.md`` and ``<policy>_<suite>.png``; None writes nothing.
       log: called with one line per evaluated suite (None: silent).
@@ -181,7 +181,7 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
         policy = resolve(pol)  # one object: suites of one padded size share the compiled rollout
         for sname, suite in suites.items():
             t0 = time.perf_counter()
-            res, rolls = evaluation.evaluate(policy, suite, n_episodes=n_episodes, seed=seed, env_config=env_config,
+            res, rolls = episodes.evaluate(policy, suite, n_episodes=n_episodes, seed=seed, env_config=env_config,
                                              return_rollouts=True)
             dt = time.perf_counter() - t0
             results[name][sname], seconds[name][sname] = res, dt

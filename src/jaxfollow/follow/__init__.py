@@ -16,21 +16,21 @@ Sub-packages, each importing only those above it in this list:
 * ``policies`` — the policy seam, HC (EKF) and the heuristic, learned actors
   (``policies.learned``, :func:`load_policy`) and prediction-driven
   following (``policies.predictive``); one registry (``policies.resolve``);
-* ``evaluation`` — :func:`evaluate`: any policy on any suite through the Env.
+* ``episodes`` — :func:`evaluate`: any policy on any suite, rolled out through the Env.
 """
 
 from jaxfollow.follow import geometry, scenarios, world
 from jaxfollow.follow.world import actions, controller, humans, obs, reward, robot
 from jaxfollow.follow.scenarios import bodies
 from jaxfollow.follow.world.env import FollowAheadEnv
-from jaxfollow.follow.evaluation import evaluate
+from jaxfollow.follow.episodes import evaluate
 from jaxfollow.follow.policies.learned import load_policy
 from jaxfollow.follow.world import EnvConfig
 
 __all__ = [
     "FollowAheadEnv", "EnvConfig", "evaluate", "load_policy", "scenarios",
-    "actions", "bodies", "controller", "geometry", "humans", "obs", "reward", "robot", "world", "env", "evaluation",
+    "actions", "bodies", "controller", "geometry", "humans", "obs", "reward", "robot", "world", "env", "episodes",
 ]
 
-from jaxfollow.follow import evaluation  # noqa: E402
+from jaxfollow.follow import episodes  # noqa: E402
 from jaxfollow.follow.world import env

@@ -196,7 +196,7 @@ def hc_policy(
 # The policies' functions are frozen dataclasses (hashable, equal by their
 # settings) rather than closures: two ``hc_policy()`` / ``get_policy("hc")``
 # calls give equal ``act`` / ``init_state``, so a jitted rollout that takes
-# them as static arguments (``follow.evaluation``) is compiled once and reused.
+# them as static arguments (``follow.episodes``) is compiled once and reused.
 
 
 def _empty_state(key, obs):
