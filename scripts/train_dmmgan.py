@@ -12,8 +12,8 @@ size of its family (``configs/dmmgan.yaml`` for dmmgan | mmgan | hiponly,
 (``--set model.n_samples=K`` for another N).  Without ``--variant`` the
 config's ``model.name`` is trained.  Checkpoints, resume (rerun the same
 command), data sources, sharding, logs, progress and the summary line are
-those of ``scripts/train_stpotr.py`` (``training.train``); the run goes
-through :func:`jaxfollow.models.diverse.train_diverse`, which gives the
+those of ``scripts/train_stpotr.py`` (``models.train``); the run goes
+through :func:`jaxfollow.models.train_diverse`, which gives the
 DMMGAN task the training statistics (its joint loss is in metres).
 """
 
@@ -71,7 +71,7 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    from jaxfollow.models.diverse import train_diverse
+    from jaxfollow.models import train_diverse
     from jaxfollow.training import run_training
 
     return run_training(train_diverse, config, overrides, args.data or ["synthetic"], args.out, steps=args.steps,

@@ -30,7 +30,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     args = ap.parse_args(argv)
 
-    from jaxfollow.training import run_training, train
+    from jaxfollow.models import train
+    from jaxfollow.training import run_training
 
     return run_training(train, args.config, args.overrides, args.data or ["synthetic"], args.out, steps=args.steps,
                         progress=not args.no_progress)

@@ -65,7 +65,7 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
         return SimpleNamespace(out_dir=out_dir, step=steps, start_step=0, losses=[0.5], best_step=steps,
                                best_metric=0.1, samples_per_s=1.0, stopped_early=False)
 
-    monkeypatch.setattr("jaxfollow.training.train", train)
+    monkeypatch.setattr("jaxfollow.models.train", train)
     assert demo.stage_stpotr(ctx)["steps"] == 2000
     assert calls["train"] == ({"fake": "model config"}, ["t1", "t2"], ["v1"], tmp_path / "stpotr", 2000, False)
 

@@ -1,4 +1,4 @@
-"""The demo's LBGP stage (jaxfollow.rl.demo_stage) on the tiny config: trains, exports, resumes, reports."""
+"""The demo's LBGP stage (jaxfollow.eval.lbgp_stage) on the tiny config: trains, exports, resumes, reports."""
 
 import json
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from jaxfollow.demo import Context
-from jaxfollow.rl import demo_stage
+from jaxfollow.eval import lbgp_stage as demo_stage
 
 # one jitted chunk of 4 iterations (16 episodes of 20 steps, pursuit controller, 32x32 networks)
 TINY = {"config": "lbgp_tiny.yaml", "set": ["chunk=4"], "iterations": 4, "max_minutes": 5.0}

@@ -28,8 +28,11 @@ import numpy as np
 import yaml
 
 from jaxfollow.config import read_yaml
+from jaxfollow.follow.policies.learned import save_policy
 from jaxfollow.rl.config import TrainConfig
 from jaxfollow.rl.trainers import make_train
+from jaxfollow.training.checkpoint import abstract_like, RunCheckpoints
+from jaxfollow.training.logging import read_metrics_csv, RunLogger
 
 __all__ = ["train_run", "plot_learning_curve", "curve_from_csv"]
 
@@ -50,9 +53,6 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     Raises:
       ValueError: ``out`` holds a run of another config (resume), or ``seeds < 1``.
     """
-    from jaxfollow.follow.policies.learned import save_policy
-    from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
-    from jaxfollow.training.logging import RunLogger
 
     if int(seeds) < 1:
         raise ValueError(f"train_run: seeds must be >= 1, got {seeds}")
@@ -137,7 +137,6 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
 
 def curve_from_csv(path, seeds: int, metric: str = CURVE_METRIC) -> np.ndarray:
     """``(seeds, iterations)`` values of ``metric`` from a run's metrics CSV (NaN where an iteration had none)."""
-    from jaxfollow.training.logging import read_metrics_csv
 
     rows = [r for r in read_metrics_csv(path) if r["metric"] == metric and r["split"].startswith("seed")]
     n = max((r["step"] for r in read_metrics_csv(path)), default=0)
