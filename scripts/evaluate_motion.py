@@ -119,7 +119,6 @@ def main(argv=None) -> int:
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    extra = {"data_overrides": data_set} if data_set else {}
 
     from jaxfollow.data import motion_kind
     from jaxfollow.eval.motion import evaluate_checkpoints, has_real_source
@@ -130,7 +129,7 @@ def main(argv=None) -> int:
         res = evaluate_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out,
                                    split=args.split, stride=args.stride, max_windows=args.max_windows, batch=args.batch,
                                    repeats=args.repeats, figures=not args.no_figures,
-                                   kind_fn=motion_kind if by_kind else None, **extra)
+                                   kind_fn=motion_kind if by_kind else None, data_overrides=data_set or None)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -148,7 +147,8 @@ def main(argv=None) -> int:
             return 2
         evaluate_diverse_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out, split=args.split,
                                      stride=args.stride, max_windows=args.diverse_windows, batch=min(args.batch, 64),
-                                     n_samples=args.n_samples, figures=not args.no_figures, progress=True, **extra)
+                                     n_samples=args.n_samples, figures=not args.no_figures, progress=True,
+                                     data_overrides=data_set or None)
         print((Path(args.out) / "diverse_tables.md").read_text())
     return 0
 

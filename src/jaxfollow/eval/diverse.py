@@ -214,7 +214,7 @@ def write_tables(result: Mapping, out_dir) -> list:
 def evaluate_diverse_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], out_dir,
                                  split: str = "test", stride: int = 5, max_windows: int = 300, batch: int = 64,
                                  n_samples: int = 10, figures: bool = True, n_figure: int = 3,
-                                 progress: bool = False) -> dict:
+                                 progress: bool = False, data_overrides: Mapping | None = None) -> dict:
     """Tables 2.1/2.2 of trained predictors ``[(run dir, label)]`` and the baselines; writes them (and figures).
 
     The windows are those of :func:`jaxfollow.eval.motion.evaluate_checkpoints`
@@ -229,7 +229,7 @@ def evaluate_diverse_checkpoints(checkpoints: Sequence[tuple[str, str]], data_sp
     from pathlib import Path
 
 
-    predictors, _, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows)
+    predictors, _, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows, data_overrides)
     ref = next(iter(predictors.values()))
     shown = next((k for k, p in predictors.items() if p.max_samples != 1), next(iter(predictors)))
     fig_files = {}

@@ -408,13 +408,16 @@ def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.n
 
 
 def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], split: str = "test",
-                         stride: int = 5, max_windows: int = 2000) -> tuple[dict, dict, dict]:
+                         stride: int = 5, max_windows: int = 2000,
+                         data_overrides: Mapping | None = None) -> tuple[dict, dict, dict]:
     """``(predictors, clips, sets)`` of an evaluation over checkpoints.
 
     ``predictors``: ``{label: jaxfollow.Predictor}`` of ``checkpoints``
     (``(path, label)`` pairs); ``clips``: ``{source: clips}`` of ``split``
     as the first checkpoint's config assigns them (plus ``"all"`` with two
-    or more sources); ``sets``: their :func:`window_sets`.
+    or more sources), its data section updated by ``data_overrides``
+    (``{key: value}``, e.g. ``{"test_subjects": ["86"]}``); ``sets``: their
+    :func:`window_sets`.
 
     Raises:
       ValueError: no checkpoints, or an unknown split.
@@ -427,7 +430,10 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     predictors = {label: jaxfollow.load_predictor(path) for path, label in checkpoints}
     ref = next(iter(predictors.values()))
     idx = {"train": 0, "val": 1, "test": 2}[split]
-    clips = {name: parts[idx] for name, parts in load_data(list(data_specs), ref.config).sources.items()}
+    config = dict(ref.config)
+    if data_overrides:
+        config["data"] = {**dict(config.get("data") or {}), **dict(data_overrides)}
+    clips = {name: parts[idx] for name, parts in load_data(list(data_specs), config).sources.items()}
     if len(clips) > 1:
         clips["all"] = [c for cs in clips.values() for c in cs]
     return predictors, clips, window_sets(clips, ref.past_len, ref.future_len, stride=stride, max_windows=max_windows)
@@ -436,8 +442,11 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], out_dir: str | Path,
                          split: str = "test", stride: int = 5, max_windows: int = 2000, batch: int = 256,
                          repeats: int = 30, figures: bool = True, n_figure: int = 3,
-                         kind_fn: Callable | None = None) -> dict:
+                         kind_fn: Callable | None = None, data_overrides: Mapping | None = None) -> dict:
     """Evaluate trained predictors ``[(run dir, label)]`` and the baselines; write tables (and figures).
+
+    ``data_overrides``: keys of the first checkpoint's data section to change for the split
+    (:func:`load_checkpoint_sets`).
 
     The clips of ``split`` of each data source (and of all together, with 2+
     sources) are those the first checkpoint's config assigns to it
@@ -455,7 +464,7 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     Raises:
       ValueError: no checkpoints, or an unknown split.
     """
-    predictors, clips, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows)
+    predictors, clips, sets = load_checkpoint_sets(checkpoints, data_specs, split, stride, max_windows, data_overrides)
     ref = next(iter(predictors.values()))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
