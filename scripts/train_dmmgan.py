@@ -22,9 +22,10 @@ from __future__ import annotations
 import argparse
 import sys
 
-#: variant -> (family, the family's thesis-size config)
-FAMILIES = {"dmmgan": ("dmmgan", "dmmgan"), "mmgan": ("dmmgan", "dmmgan"), "hiponly": ("dmmgan", "dmmgan"),
-            "dlow": ("dlow", "dlow")}
+from jaxfollow.models.registry import FAMILIES as _REGISTRY
+
+#: variant -> (its Task family, the family's thesis-size config), the diverse families of the registry
+FAMILIES = {name: (f.task, f.config.removesuffix(".yaml")) for name, f in _REGISTRY.items() if f.diverse}
 
 
 def variant_overrides(variant: str | None, config: str | None, overrides: list[str]) -> tuple[str, list[str]]:

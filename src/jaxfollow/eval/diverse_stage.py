@@ -44,12 +44,14 @@ import time
 import numpy as np
 
 from jaxfollow.config import read_yaml
+from jaxfollow.models.registry import FAMILIES
 
 #: The ``dmmgan:`` section of the shipped ``demo.yaml``: every key, with the value a demo config
 #: that leaves it out takes (written once, there).
 DEFAULTS = read_yaml("demo.yaml")["dmmgan"]
-FAMILY = {"dmmgan": "dmmgan", "mmgan": "dmmgan", "hiponly": "dmmgan", "dlow": "dlow"}
-LABELS = {"dmmgan": "DMMGAN", "mmgan": "MMGAN", "hiponly": "HipOnly", "dlow": "Adapted DLow"}
+#: diverse variant -> its Task family (the key of ``dmmgan.configs``) and its table label, from the registry
+FAMILY = {name: f.task for name, f in FAMILIES.items() if f.diverse}
+LABELS = {name: f.label for name, f in FAMILIES.items() if f.diverse}
 OUT = "diverse_eval"
 
 
