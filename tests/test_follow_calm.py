@@ -1,4 +1,4 @@
-"""Calm HC when the person is slow or still, and the optimiser's command filter (issue 15; thesis §3.2.2, §3.2.3).
+"""Calm HC when the person is slow or still, and the optimiser's command filter (thesis §3.2.2, §3.2.3).
 
 Settings under test: ``hc_policy(calm=True)`` (goal holds while the EKF
 heading is not confident), ``PlannerParams.cmd_smoothing`` (first-order

@@ -1,4 +1,4 @@
-"""Prediction-driven following (thesis §3.3.1, issue 16): goal geometry, history resampling, the policy
+"""Prediction-driven following (thesis §3.3.1): goal geometry, history resampling, the policy
 in the world with a predictor whose future is known, and the world's pose-estimator noise."""
 
 from __future__ import annotations
