@@ -10,6 +10,7 @@
   ``null`` -> ``None``).
 * :func:`apply_overrides` applies overrides to a copy of a nested dict and
   rejects a key the dict does not have, naming the keys at that level.
+* :func:`save_config` writes a resolved config (a run folder's ``config.yaml``).
 
 This module is the lowest layer: it imports nothing from ``jaxfollow`` but
 :mod:`jaxfollow.configs`.
@@ -26,7 +27,7 @@ import yaml
 
 from jaxfollow.configs import config_path
 
-__all__ = ["BASE_KEY", "read_yaml", "deep_merge", "parse_override", "parse_value", "apply_overrides"]
+__all__ = ["BASE_KEY", "read_yaml", "save_config", "to_plain", "deep_merge", "parse_override", "parse_value", "apply_overrides"]
 
 #: The key naming the YAML a file is a delta on.
 BASE_KEY = "base"
@@ -156,3 +157,27 @@ def apply_overrides(config: Mapping, overrides: Iterable[str], *, open_keys: Ite
             else:
                 node = node.setdefault(part, {})
     return out
+
+
+def save_config(config: Mapping, path: str | Path) -> Path:
+    """Write ``config`` as YAML (atomically: temp file then rename)."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_name(p.name + ".tmp")
+    tmp.write_text(yaml.safe_dump(to_plain(config), sort_keys=False))
+    tmp.replace(p)
+    return p
+
+
+def to_plain(obj: Any) -> Any:
+    """Nested mappings/sequences of numpy scalars -> plain Python for YAML/JSON."""
+    if isinstance(obj, Mapping):
+        return {str(k): to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_plain(v) for v in obj]
+    if hasattr(obj, "item") and callable(obj.item):
+        try:
+            return obj.item()
+        except (ValueError, TypeError):
+            pass
+    return obj

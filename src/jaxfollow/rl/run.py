@@ -25,9 +25,8 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-import yaml
 
-from jaxfollow.config import read_yaml
+from jaxfollow.config import read_yaml, save_config
 from jaxfollow.follow.policies.learned import save_policy
 from jaxfollow.rl.config import TrainConfig
 from jaxfollow.rl.trainers import make_train
@@ -68,7 +67,7 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
             raise ValueError(f"train_run: {out} holds a run of another config or seed count; use another --out "
                              "or --no-resume")
         start = int(ckpt.latest_step())
-    cfg_file.write_text(yaml.safe_dump(json.loads(json.dumps(meta)), sort_keys=False))
+    save_config(meta, cfg_file)
 
     t = make_train(config)
     keys = _seed_keys(seed, seeds)

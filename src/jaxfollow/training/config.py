@@ -22,9 +22,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Iterable, Mapping
 
-import yaml
-
-from jaxfollow.config import apply_overrides, deep_merge, parse_override, read_yaml  # noqa: F401 (re-exported)
+from jaxfollow.config import apply_overrides, deep_merge, parse_override, read_yaml, save_config, to_plain  # noqa: F401 (re-exported)
 
 #: Defaults of the sections the training infrastructure owns (thesis §2.3.2.3
 #: for the optimiser: AdamW, lr 1e-4, weight decay 1e-5, warm-up, grad-norm
@@ -85,15 +83,11 @@ SPLIT_KEYS: tuple[str, ...] = (
 )
 
 
-def _merge(base: dict, extra: Mapping) -> dict:
-    return deep_merge(base, extra)
-
-
 def with_defaults(config: Mapping) -> dict:
     """Return ``config`` with :data:`DEFAULTS` filled in under what it sets."""
     if not isinstance(config, Mapping):
         raise ValueError(f"config must be a mapping, got {type(config).__name__}")
-    return _merge(DEFAULTS, config)
+    return deep_merge(DEFAULTS, config)
 
 
 def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
@@ -112,30 +106,6 @@ def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
     """
     raw = read_yaml(path) if path is not None else {}
     return apply_overrides(with_defaults(raw), overrides)
-
-
-def save_config(config: Mapping, path: str | Path) -> Path:
-    """Write ``config`` as YAML (atomically: temp file then rename)."""
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    tmp = p.with_name(p.name + ".tmp")
-    tmp.write_text(yaml.safe_dump(to_plain(config), sort_keys=False))
-    tmp.replace(p)
-    return p
-
-
-def to_plain(obj: Any) -> Any:
-    """Nested mappings/sequences of numpy scalars -> plain Python for YAML/JSON."""
-    if isinstance(obj, Mapping):
-        return {str(k): to_plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_plain(v) for v in obj]
-    if hasattr(obj, "item") and callable(obj.item):
-        try:
-            return obj.item()
-        except (ValueError, TypeError):
-            pass
-    return obj
 
 
 def diff_configs(a: Mapping, b: Mapping, prefix: str = "") -> list[str]:
