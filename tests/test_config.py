@@ -149,3 +149,42 @@ def test_demo_stage_defaults_are_demo_yaml():
 
     demo = read_yaml("demo.yaml")
     assert lbgp_stage.DEFAULTS == demo["lbgp"] and diverse_stage.DEFAULTS == demo["dmmgan"]
+
+
+# ----------------------------------------------------------------------------- typed training sections
+
+
+def test_training_yaml_rejects_unknown_keys_and_wrong_types(tmp_path):
+    """A typo in a YAML's optim/train/data section is an error naming the valid keys, not a silent no-op."""
+    cases = {
+        "train:\n  stepz: 5\n": "unknown config key\\(s\\) train.stepz; keys of train: augment, batch_size",
+        "optim:\n  lr: fast\n": "optim.lr must be float, got 'fast'",
+        "train:\n  steps: 2.5\n": "train.steps must be int",
+        "train:\n  batch_size: true\n": "train.batch_size must be int",
+        "data:\n  test_subjects: '32'\n": "data.test_subjects must be list",
+        "train:\n  augment: {yaw: true, flip: true}\n": "train.augment.flip; keys of train.augment: yaw, mirror",
+        "data: [1, 2]\n": "section 'data' must be a mapping",
+    }
+    for i, (text, msg) in enumerate(cases.items()):
+        f = tmp_path / f"bad{i}.yaml"
+        f.write_text("base: stpotr_small.yaml\n" + text)
+        with pytest.raises(ValueError, match=msg):
+            load_config(str(f))
+    ok = tmp_path / "ok.yaml"  # an int where a float is expected, None where the schema allows it
+    ok.write_text("base: stpotr_small.yaml\noptim:\n  lr: 1\ntrain:\n  early_stop_patience: null\n")
+    cfg = load_config(str(ok))
+    assert cfg["optim"]["lr"] == 1 and cfg["train"]["early_stop_patience"] is None
+
+
+def test_training_defaults_are_the_schemas():
+    from jaxfollow.training.config import DEFAULTS, DataSettings, OptimSettings, TrainSettings
+
+    assert DEFAULTS["optim"]["lr"] == OptimSettings().lr == 1.0e-4  # thesis §2.3.2.3
+    assert DEFAULTS["train"]["batch_size"] == TrainSettings().batch_size == 16
+    assert DEFAULTS["data"]["past"] == DataSettings().past == 5 and DEFAULTS["data"]["future"] == 20
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        OptimSettings().lr = 1.0
+    # the defaults are fresh copies: editing one config's lists leaves the next untouched
+    a = load_config(None)
+    a["data"]["test_subjects"].append("x")
+    assert load_config(None)["data"]["test_subjects"] == []

@@ -9,69 +9,136 @@ A config is a plain nested ``dict`` with four sections (see
     data:  {past, future, stride, reference, val_fraction, test_fraction, ...}
 
 The ``optim``, ``train`` and ``data`` sections belong to the shared training
-infrastructure, so their keys always exist: :data:`DEFAULTS` fills in what a
-YAML file leaves out.  The ``model`` section is whatever the YAML says.
-An override may only set a key that exists after the defaults are merged;
-anything else is a typo and raises ``ValueError`` naming the known keys.
+infrastructure: each has a typed, frozen schema (:class:`OptimSettings`,
+:class:`TrainSettings`, :class:`DataSettings`, the one place their defaults
+are written), :data:`DEFAULTS` fills in what a YAML file leaves out, and
+:func:`check_sections` rejects an unknown key or a value of the wrong type
+(:func:`load_config` runs it on the file and on the result).  The ``model``
+section is its Task's own schema (e.g. ``STPOTRConfig``).  An override may
+only set a key that exists after the defaults are merged; anything else is a
+typo and raises ``ValueError`` naming the known keys.
 Overrides and YAML reading are :mod:`jaxfollow.config`'s; override values are parsed as YAML (``1e-4`` -> float, ``true`` -> bool,
 ``[1, 2]`` -> list, ``none``/``null`` -> ``None``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Optional
 
 from jaxfollow.config import apply_overrides, deep_merge, parse_override, read_yaml, save_config, to_plain  # noqa: F401 (re-exported)
 
-#: Defaults of the sections the training infrastructure owns (thesis §2.3.2.3
-#: for the optimiser: AdamW, lr 1e-4, weight decay 1e-5, warm-up, grad-norm
-#: clip 0.1, batch 16).
-DEFAULTS: dict[str, dict[str, Any]] = {
-    "optim": {
-        "lr": 1.0e-4,
-        "weight_decay": 1.0e-5,
-        "b1": 0.9,
-        "b2": 0.999,
-        "warmup_steps": 10000,
-        "clip_norm": 0.1,
-        "schedule": "constant",  # after warm-up: constant | cosine
-    },
-    "train": {
-        "batch_size": 16,
-        "steps": 50000,
-        "eval_every": 1000,
-        "checkpoint_every": 1000,
-        "keep": 3,
-        "log_every": 50,
-        "val_windows": 2048,  # cap on validation windows per evaluation
-        "select_metric": "loss",  # validation metric used to keep the best checkpoint (lower is better)
-        "input_noise_std": 0.0,  # metres, Gaussian noise on the observed joints (thesis §3.3.1)
-        "early_stop_patience": None,  # stop after this many evaluations without improvement
-        "seed": 0,
-        "ema": 0.0,  # Polyak average of the weights for validation and inference (decay; 0 = off)
-        "augment": {"yaw": True, "mirror": True},
-    },
-    "data": {
-        "past": 5,
-        "future": 20,
-        "stride": 1,
-        "reference": "last",
-        "val_fraction": 0.1,
-        "test_fraction": 0.2,
-        "split_by": "subject",
-        "split_seed": 0,
-        "test_clips": [],  # clip names held out for test (overrides the random split of their source)
-        "val_clips": [],  # clip names held out for validation
-        "test_subjects": [],  # subjects of the recorded sources (cmu, bvh) held out for test (a split by subject)
-        "val_subjects": [],  # subjects of the recorded sources held out for validation
-        "synthetic_seed": 0,
-        "synthetic_clips": 32,
-        "synthetic_seconds": 20.0,
-        "canonical": "none",  # model frame yaw: none | facing | velocity (data.windows.canonical_yaw)
-        "oversample": {},  # {source kind: k}: repeat that source's training clips k times (e.g. {cmu: 20}); val/test untouched
-    },
-}
+@dataclasses.dataclass(frozen=True)
+class OptimSettings:
+    """The ``optim`` section (thesis §2.3.2.3: AdamW, lr 1e-4, weight decay 1e-5, warm-up, grad-norm clip 0.1)."""
+
+    lr: float = 1.0e-4
+    weight_decay: float = 1.0e-5
+    b1: float = 0.9
+    b2: float = 0.999
+    warmup_steps: int = 10000
+    clip_norm: float = 0.1
+    schedule: str = "constant"  # after warm-up: constant | cosine
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainSettings:
+    """The ``train`` section: the shared loop's schedule, selection and augmentation."""
+
+    batch_size: int = 16  # thesis §2.3.2.3
+    steps: int = 50000
+    eval_every: int = 1000
+    checkpoint_every: int = 1000
+    keep: int = 3
+    log_every: int = 50
+    val_windows: int = 2048  # cap on validation windows per evaluation
+    select_metric: str = "loss"  # validation metric used to keep the best checkpoint (lower is better)
+    input_noise_std: float = 0.0  # metres, Gaussian noise on the observed joints (thesis §3.3.1)
+    early_stop_patience: Optional[int] = None  # stop after this many evaluations without improvement
+    seed: int = 0
+    ema: float = 0.0  # Polyak average of the weights for validation and inference (decay; 0 = off)
+    augment: dict = dataclasses.field(default_factory=lambda: {"yaw": True, "mirror": True})
+
+
+@dataclasses.dataclass(frozen=True)
+class DataSettings:
+    """The ``data`` section: windows, the model frame and the train/val/test split."""
+
+    past: int = 5
+    future: int = 20
+    stride: int = 1
+    reference: str = "last"
+    val_fraction: float = 0.1
+    test_fraction: float = 0.2
+    split_by: str = "subject"
+    split_seed: int = 0
+    test_clips: list = dataclasses.field(default_factory=list)  # clip names held out for test (overrides the random split)
+    val_clips: list = dataclasses.field(default_factory=list)  # clip names held out for validation
+    test_subjects: list = dataclasses.field(default_factory=list)  # subjects of the recorded sources held out for test
+    val_subjects: list = dataclasses.field(default_factory=list)  # subjects of the recorded sources held out for validation
+    synthetic_seed: int = 0
+    synthetic_clips: int = 32
+    synthetic_seconds: float = 20.0
+    canonical: str = "none"  # model frame yaw: none | facing | velocity (data.windows.canonical_yaw)
+    oversample: dict = dataclasses.field(default_factory=dict)  # {source kind: k}: repeat its training clips k times
+
+
+#: The typed schema of each section the training infrastructure owns (the model section is its Task's).
+SCHEMAS: dict[str, type] = {"optim": OptimSettings, "train": TrainSettings, "data": DataSettings}
+
+#: The defaults of those sections, from :data:`SCHEMAS` (written once there).
+DEFAULTS: dict[str, dict[str, Any]] = {name: dataclasses.asdict(cls()) for name, cls in SCHEMAS.items()}
+
+#: Sub-keys of the nested mappings of a section that the code reads.
+_NESTED = {("train", "augment"): ("yaw", "mirror")}
+
+
+def _type_ok(value: Any, annotation: Any) -> bool:
+    if annotation in ("float", float):
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if annotation in ("int", int):
+        return isinstance(value, int) and not isinstance(value, bool)
+    if annotation in ("str", str):
+        return isinstance(value, str)
+    if annotation in ("bool", bool):
+        return isinstance(value, bool)
+    if annotation in ("list", list):
+        return isinstance(value, (list, tuple))
+    if annotation in ("dict", dict):
+        return isinstance(value, Mapping)
+    if annotation in ("Optional[int]",):
+        return value is None or _type_ok(value, int)
+    return True
+
+
+def check_sections(config: Mapping) -> None:
+    """Check the ``optim``, ``train`` and ``data`` sections against :data:`SCHEMAS`.
+
+    Raises:
+      ValueError: a key the schema does not have (the valid ones listed), or a
+        value of the wrong type (e.g. ``optim.lr: fast``).
+    """
+    for name, cls in SCHEMAS.items():
+        section = config.get(name)
+        if section is None:
+            continue
+        if not isinstance(section, Mapping):
+            raise ValueError(f"config section {name!r} must be a mapping, got {type(section).__name__}")
+        fields = {f.name: f.type for f in dataclasses.fields(cls)}
+        unknown = sorted(set(section) - set(fields))
+        if unknown:
+            raise ValueError(f"unknown config key(s) {', '.join(f'{name}.{k}' for k in unknown)}; "
+                             f"keys of {name}: {', '.join(sorted(fields))}")
+        for key, value in section.items():
+            if not _type_ok(value, fields[key]):
+                raise ValueError(f"config key {name}.{key} must be {fields[key]}, got {value!r}")
+            sub = _NESTED.get((name, key))
+            if sub is not None:
+                bad = sorted(set(value) - set(sub))
+                if bad:
+                    raise ValueError(f"unknown config key(s) {', '.join(f'{name}.{key}.{k}' for k in bad)}; "
+                                     f"keys of {name}.{key}: {', '.join(sub)}")
 
 
 #: The ``data`` keys that define the clips and their train/val/test split (read by
@@ -105,7 +172,10 @@ def load_config(path: str | Path | None, overrides: Iterable[str] = ()) -> dict:
       ValueError: missing or unreadable file, not a mapping, unknown override key.
     """
     raw = read_yaml(path) if path is not None else {}
-    return apply_overrides(with_defaults(raw), overrides)
+    check_sections(raw)
+    config = apply_overrides(with_defaults(raw), overrides)
+    check_sections(config)
+    return config
 
 
 def diff_configs(a: Mapping, b: Mapping, prefix: str = "") -> list[str]:
