@@ -12,7 +12,7 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded data -> runs/demo/
+demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded data -> runs/demo/ (ARGS="--results docs/results.md" also refreshes docs/results.md)
 	$(VENV)/bin/python -m jaxfollow.demo $(ARGS)
 
 test: $(STAMP)   ## the test suite (what CI runs)

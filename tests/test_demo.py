@@ -176,3 +176,18 @@ def test_default_output_is_below_the_working_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert demo.main(["--stage", "report", "--no-progress"]) == 0
     assert (tmp_path / "runs" / "demo" / "report.md").is_file()
+
+
+def test_write_results_copies_the_report_under_a_dated_header(tmp_path):
+    run = tmp_path / "runs" / "demo"
+    run.mkdir(parents=True)
+    (run / "report.md").write_text("# jaxfollow demo report\n\n## Data\n\n| a |\n|---|\n| 1 |\n\n![skeletons](figures/skeletons.png)\n")
+    p = demo.write_results(run / "report.md", tmp_path / "docs" / "results.md", commit="abc1234", date="2026-12-23")
+    text = p.read_text()
+    assert text.startswith("# Results\n")
+    assert "- Date of the run: 2026-12-23" in text and "- Commit of the run: abc1234" in text
+    assert "## Data\n\n| a |\n|---|\n| 1 |" in text  # the tables as the report wrote them
+    assert "# jaxfollow demo report" not in text and "![skeletons]" not in text
+    assert "(figure: `" in text and "figures/skeletons.png`)" in text
+    with pytest.raises(ValueError, match="run the report stage first"):
+        demo.write_results(tmp_path / "missing.md", tmp_path / "r.md")

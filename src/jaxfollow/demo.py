@@ -293,7 +293,9 @@ def _section(module: str, ctx: Context) -> list[str]:
 
 def stage_report(ctx: Context) -> dict:
     """Gather every stage's results into ``report.md``."""
-    lines = ["# jaxfollow demo report", "", f"Config: `{ctx.config.get('_source', 'configs/demo.yaml')}`", ""]
+    source = Path(ctx.config.get("_source", DEFAULT_CONFIG))
+    shown = source.name if source.parent == config_path(DEFAULT_CONFIG).parent else str(source)
+    lines = ["# jaxfollow demo report", "", f"Config: `{shown}`", ""]
     data_res = ctx.load_json("data.json")
     if data_res:
         lines += ["## Data", "", "Embedded synthetic motion (procedural, `jaxfollow.data.synthetic`) and the real "
@@ -321,11 +323,64 @@ def stage_report(ctx: Context) -> dict:
         if ctx.load_json(f"{section}.json") and md.exists():
             text = demote_headings(md.read_text()).replace("](", f"]({section}/")
             lines += [f"## {title}: {', '.join(ctx.load_json(f'{section}.json'))}", "", text, ""]
+    times = ctx.load_json("timings.json")
+    if times:
+        lines += ["## Stage times", "", "Wall seconds of the latest run of each stage on this machine.", ""]
+        lines += [markdown_table([{"stage": k, "seconds": v} for k, v in times.items()], ["stage", "seconds"],
+                                 formats={"seconds": ".1f"}), ""]
     stages_done = [p.stem for p in sorted((ctx.out / "results").glob("*.json"))]
     lines += ["---", f"Stages with results: {', '.join(stages_done)}."]
     ctx.path("report.md").write_text("\n".join(lines) + "\n")
     _log(f"wrote {ctx.out / 'report.md'}")
     return {"report": str(ctx.out / "report.md")}
+
+
+def _commit(where: Path) -> str:
+    """The checkout's commit (``git rev-parse``), or ``"unknown"`` outside a git checkout."""
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=where, capture_output=True, text=True,
+                             timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+
+
+def write_results(report: Path, path: Path, commit: str | None = None, date: str | None = None) -> Path:
+    """Write ``report`` (a run's ``report.md``) as ``path`` under a header naming the run's date and commit.
+
+    Figures stay with the run: an image line becomes its path under the run folder.
+
+    Raises:
+      ValueError: ``report`` does not exist (run the report stage first).
+    """
+    import datetime
+    import re
+
+    report = Path(report)
+    if not report.is_file():
+        raise ValueError(f"{report} does not exist: run the report stage first (--stage report)")
+    commit = commit or _commit(Path.cwd())
+    date = date or datetime.date.today().isoformat()
+    try:
+        run_dir = report.parent.resolve().relative_to(Path.cwd().resolve())
+    except ValueError:
+        run_dir = report.parent
+    body = re.sub(r"^!\[([^\]]*)\]\(([^)]+)\)$", lambda m: f"(figure: `{run_dir}/{m.group(2)}`)",
+                  report.read_text(), flags=re.M)
+    head = ["# Results", "",
+            "The main job's report (`runs/demo/report.md`), copied from one run by "
+            "`python -m jaxfollow.demo --results docs/results.md`: every table below is written by the report "
+            "code from that run's `results/*.json`.", "",
+            f"- Date of the run: {date}", f"- Commit of the run: {commit}", "",
+            "How each option was chosen, and the measurements behind the settings, are in `docs/experiments.md`.",
+            "", "---", ""]
+    body = re.sub(r"^# jaxfollow demo report\n", "", body)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(head) + body)
+    return path
 
 
 STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
@@ -380,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     parser.add_argument("--list", action="store_true", help="list the stages and exit")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--results", type=Path, default=None, metavar="FILE",
+                        help="also write the report as FILE (docs/results.md) with the run's date and commit")
     args = parser.parse_args(argv)
     if args.list:
         for name, (_, what) in STAGES.items():
@@ -404,8 +461,12 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         STAGES[name][0](ctx)
         timings[name] = time.perf_counter() - t0
+        ctx.save_json("timings.json", {**(ctx.load_json("timings.json") or {}), name: timings[name]})
         _log(f"=== stage {name} done in {timings[name]:.1f} s")
     _log("\n" + "\n".join(f"{k:12s} {v:7.1f} s" for k, v in timings.items()))
+    if args.results is not None:
+        p = write_results(ctx.out / "report.md", args.results)
+        _log(f"wrote {p}")
     return 0
 
 
