@@ -322,7 +322,8 @@ def test_per_layer_weights_give_the_same_predictions():
 
 TINY = ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
         "model.gcn_hidden=16", "train.batch_size=4", "train.eval_every=2", "train.checkpoint_every=2",
-        "train.log_every=2", "train.val_windows=8", "data.stride=4"]
+        "train.log_every=2", "train.val_windows=8", "data.stride=4",
+        "optim.warmup_steps=1"]  # 4 steps: the cosine schedule needs more steps than warm-up
 
 
 def _script(name):
