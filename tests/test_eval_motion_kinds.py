@@ -166,7 +166,7 @@ def test_evaluate_checkpoints_adds_kinds_to_recorded_sources_only(tmp_path, monk
     pred = SimpleNamespace(path=tmp_path / "run", step=7, which="best", config={}, past_len=P, future_len=F, max_samples=1,
                            predict=oracle.predict)
     monkeypatch.setattr(jaxfollow, "load_predictor", lambda path: pred)
-    monkeypatch.setattr(jaxfollow.training, "load_data", lambda specs, config: SimpleNamespace(
+    monkeypatch.setattr(motion, "load_data", lambda specs, config: SimpleNamespace(
         sources={"synthetic": ([], [], synth), "cmu": ([], [], clips)}))
     kw = dict(stride=1, repeats=1, figures=False)
     plain = motion.evaluate_checkpoints([("run", "Ours")], ["synthetic,cmu"], tmp_path / "a", **kw)

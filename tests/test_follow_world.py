@@ -7,8 +7,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxfollow.follow import actions, obs as obs_lib, reward, robot, scenarios, world
-from jaxfollow.follow.env import FollowAheadEnv
+from jaxfollow.follow import scenarios, world
+from jaxfollow.follow.world import actions, obs as obs_lib, reward, robot
+from jaxfollow.follow.world.env import FollowAheadEnv
 
 NOISELESS = dict(noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
 

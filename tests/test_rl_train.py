@@ -77,7 +77,7 @@ def test_resume_gives_the_run_of_an_uninterrupted_one(tiny, tmp_path, monkeypatc
 def test_exported_policy_runs_in_evaluate(tiny, two_seeds, tmp_path):
     from jaxfollow.follow import evaluate, load_policy
     from jaxfollow.follow import scenarios
-    from jaxfollow.follow.learned import save_policy
+    from jaxfollow.follow.policies.learned import save_policy
 
     t, rs, _ = two_seeds
     pol = t.policy(jax.tree_util.tree_map(lambda x: x[0], rs.actor))

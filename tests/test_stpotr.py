@@ -14,7 +14,7 @@ from jaxfollow.data.windows import WindowBatch
 from jaxfollow.models import build_task
 from jaxfollow.models import layers as L
 from jaxfollow.models.stpotr import STPOTRConfig, STPOTRTask, param_count, stpotr_loss
-from jaxfollow.models.task import Task, TrainState
+from jaxfollow.training.task import Task, TrainState
 
 CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 P, F = 5, 20
@@ -404,7 +404,7 @@ def test_ground_velocity_residuals_with_zero_head(kind):
 
 
 def test_ema_update_formula_and_warmup():
-    from jaxfollow.models.task import EMATrainState, ema_update
+    from jaxfollow.training.task import EMATrainState, ema_update
 
     import optax
 
