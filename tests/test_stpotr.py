@@ -8,7 +8,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-import yaml
 
 from jaxfollow.data.windows import WindowBatch
 from jaxfollow.models import build_task
@@ -138,13 +137,17 @@ def test_bad_config_raises(bad, match):
 
 
 def test_yaml_configs_parse():
+    from jaxfollow.training import load_config
+
     for name in ("stpotr.yaml", "stpotr_small.yaml"):
-        cfg = yaml.safe_load((CONFIGS / name).read_text())
+        cfg = load_config(name)  # resolved: stpotr_small is a delta on stpotr.yaml
         c = STPOTRConfig.from_config(cfg)
-        assert (c.past, c.future) == (cfg["data"]["past"], cfg["data"]["future"])
+        assert (c.past, c.future) == (cfg["data"]["past"], cfg["data"]["future"]) == (5, 20)
         assert c.shared_attention == "both" and c.end_attention and c.norm == "pre"
-    paper = STPOTRConfig.from_config(yaml.safe_load((CONFIGS / "stpotr.yaml").read_text()))
+    paper = STPOTRConfig.from_config(load_config("stpotr.yaml"))
     assert (paper.d_pose, paper.d_traj, paper.layers, paper.heads, paper.ffn, paper.dropout) == (512, 64, 4, 8, 2048, 0.3)
+    small = STPOTRConfig.from_config(load_config("stpotr_small.yaml"))
+    assert (small.d_pose, small.layers, small.heads) == (128, 2, 4)  # the delta applied over the base
 
 
 # -- layers ---------------------------------------------------------------
@@ -333,7 +336,9 @@ def test_train_step_lowers_loss_and_updates_batch_stats(task, train_step, eval_s
 
 @pytest.mark.slow  # compiles the thesis-size (38.7 M) train step, ~55 s: out of CI (run with -m slow)
 def test_paper_config_trains_two_steps():
-    cfg = yaml.safe_load((CONFIGS / "stpotr.yaml").read_text())
+    from jaxfollow.training import load_config
+
+    cfg = load_config("stpotr.yaml")
     task = build_task(cfg)
     batch = random_batch(jax.random.PRNGKey(0), 2)
     state = jit(task.init)(jax.random.PRNGKey(0), batch)
