@@ -15,7 +15,6 @@ from jaxfollow.models import layers as L
 from jaxfollow.models.stpotr import STPOTRConfig, STPOTRTask, param_count, stpotr_loss
 from jaxfollow.training.task import Task, TrainState
 
-CONFIGS = Path(__file__).resolve().parents[1] / "configs"
 P, F = 5, 20
 # LLVM optimisation dominates XLA:CPU compile time of these graphs; the tiny
 # test models run fine without it (a per-function option, no global state).

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import copy
 import json
-import sys
 import time
 
 import numpy as np

@@ -40,7 +40,7 @@ from jaxfollow.follow.world.env import FollowAheadEnv
 from jaxfollow.rl import losses
 from jaxfollow.rl.collect import Collector, CollectorState, real_training_tracks, ScenarioSampler
 from jaxfollow.rl.config import TrainConfig
-from jaxfollow.rl.networks import Actor, Critic, make_support, q_mean, support_bound
+from jaxfollow.rl.networks import Actor, Critic, make_support, support_bound
 
 __all__ = ["RunnerState", "Trainer"]
 
