@@ -10,6 +10,14 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 
+# LLVM's optimisation passes dominate XLA:CPU compile time, and the suite compiles far more than it runs (tiny
+# models, a few steps): compile everything at backend optimisation level 0, set here before any test imports jax
+# and inherited by the xdist workers and the subprocesses tests start.  The slowest files ran 20-30 % faster
+# (measured A/B on test_stpotr, test_dmmgan_parts, test_rl_train).  JAXFOLLOW_TEST_XLA_OPT=1 keeps XLA's default.
+_FAST_COMPILE_FLAG = "--xla_backend_optimization_level=0"
+if not os.environ.get("JAXFOLLOW_TEST_XLA_OPT") and _FAST_COMPILE_FLAG not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") + " " + _FAST_COMPILE_FLAG).strip()
+
 
 def shared_data_dir() -> Path | None:
     """``../shared/data`` beside the checkout (or ``$JAXFOLLOW_SHARED/data``), if present."""
