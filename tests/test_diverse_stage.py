@@ -108,3 +108,10 @@ def test_evaluate_motion_script_writes_the_diverse_tables(staged, tmp_path, caps
     res = __import__("json").loads((out / "diverse_tables.json").read_text())
     assert res["n_samples"] == 2 and all(s["table"]["DMMGAN"]["samples"] == 2 for s in res["sets"].values())
     assert all((out / f).exists() for files in res["figures"].values() for f in files)
+
+
+def test_shipped_demo_trains_the_diverse_models_in_stpotrs_frame(tmp_path):
+    """demo.yaml pins the facing frame for every diverse variant (their own YAMLs say none; docs/experiments.md)."""
+    ctx = demo.Context(config=demo.load_demo_config("demo.yaml"), out=tmp_path, progress=False)
+    for v in ("dmmgan", "mmgan", "hiponly", "dlow"):
+        assert ds.variant_config(ctx, v)["data"]["canonical"] == "facing" == ctx.model_config()["data"]["canonical"]

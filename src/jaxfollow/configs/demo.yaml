@@ -29,7 +29,8 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   steps_per_variant: {dlow: 400}     # {variant: steps} instead of steps
   dlow_cvae_fraction: 0.5            # DLow: the CVAE for this fraction of its steps, then the mapping
   budget_s: 150                      # variants not started after this many stage seconds are skipped (named in the report); null: none
-  set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125]   # overrides of every variant's model config
+  set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125,   # overrides of every variant's model config
+        data.canonical=facing]       # the facing frame, as STPOTR's (250 steps: docs/experiments.md, frame of the demo's diverse models)
   family_set:                        # {dmmgan | dlow: [overrides]}: settings for a 250-step run
     dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant,
              model.hip_d=8, model.hip_heads=2, model.hip_ffn=16, model.hip_gru_hidden=32,   # a hip module a quarter as wide
