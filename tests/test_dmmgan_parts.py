@@ -109,8 +109,9 @@ def test_best_of_n_picks_the_closest_pose_sample():
     traj = jnp.broadcast_to(jnp.asarray([[0.0, 9.0, 0.0], [1.0, 1.0, 2.0]])[:, :, None, None], (2, 3, 20, 3))
     out = diverse.best_of_n_mse(pose, traj, pose_true, traj_true, traj_weight=0.5)
     np.testing.assert_array_equal(out["index"], [1, 2])  # by pose distance, whatever the hip error
-    assert float(out["pose"]) == pytest.approx((0.1**2 + 0.05**2) / 2, rel=1e-5)
-    assert float(out["traj"]) == pytest.approx((81.0 + 4.0) / 2, rel=1e-5)
+    # float32 means over 960 / 60 entries: a sequential sum is good to about 1e-4 relative
+    assert float(out["pose"]) == pytest.approx((0.1**2 + 0.05**2) / 2, rel=1e-4)
+    assert float(out["traj"]) == pytest.approx((81.0 + 4.0) / 2, rel=1e-4)
     assert float(out["loss"]) == pytest.approx(float(out["pose"]) + 0.5 * float(out["traj"]), rel=1e-6)
     # relaxed: (1 - e) of the winner's loss plus e of the mean over every sample
     relaxed = diverse.best_of_n_mse(pose, traj, pose_true, traj_true, traj_weight=0.5, relax=0.2)

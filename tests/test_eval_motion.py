@@ -163,7 +163,8 @@ def test_evaluate_motion_script_is_a_shim_over_the_package(tmp_path, monkeypatch
                         "--no-figures", "--out", str(tmp_path)]) == 0
     from jaxfollow.data import motion_kind
 
-    kw = {"split": "test", "stride": 2, "max_windows": 2000, "batch": 256, "repeats": 30, "figures": False}
+    kw = {"split": "test", "stride": 2, "max_windows": 2000, "batch": 256, "repeats": 30, "figures": False,
+          "data_overrides": None}
     # a recorded source (cmu): tables by motion kind unless --no-by-kind
     assert calls == [([("runs/a", "Ours"), ("runs/b", "b")], ["cmu"], str(tmp_path), {**kw, "kind_fn": motion_kind})]
     assert "# table" in capsys.readouterr().out
@@ -172,3 +173,6 @@ def test_evaluate_motion_script_is_a_shim_over_the_package(tmp_path, monkeypatch
                           (["--data", "synthetic", "--by-kind"], motion_kind)):
         assert script.main(["--checkpoint", "runs/a", "--out", str(tmp_path), *argv]) == 0
         assert calls.pop()[3]["kind_fn"] is kind_fn, argv
+    # --set data.KEY=VALUE reaches the evaluation as the data section's overrides
+    assert script.main(["--checkpoint", "runs/a", "--out", str(tmp_path), "--set", "data.test_subjects=['86']"]) == 0
+    assert calls.pop()[3]["data_overrides"] == {"test_subjects": ["86"]}
