@@ -547,7 +547,9 @@ def test_real_stpotr_tiny_trains_and_resumes(tmp_path):
     cfg = load_config("stpotr_small", ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
                           "model.gcn_hidden=16", "train.batch_size=4", "train.eval_every=2", "train.checkpoint_every=2",
                           "train.log_every=1", "train.steps=4", "train.val_windows=8", "data.stride=4",
-                          "optim.warmup_steps=1"])  # the cosine schedule needs steps > warm-up
+                          "optim.warmup_steps=1", "optim.schedule=constant"])
+    # a constant rate after warm-up: a call's schedule spans that call's steps (models.train), so the 2-step
+    # call below must not depend on the total for "2 + 2 equals 4" to test resuming and nothing else
     clips = make_clips(6, 60)
     full = train(cfg, clips[:5], clips[5:], tmp_path / "a", progress=False)
     assert full.losses.shape == (4,) and np.isfinite(full.losses).all() and full.best_step in (2, 4)
