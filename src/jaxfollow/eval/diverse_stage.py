@@ -42,8 +42,15 @@ import time
 
 import numpy as np
 
+import jaxfollow
 from jaxfollow.config import read_yaml
+from jaxfollow.configs import config_path
+from jaxfollow.eval.diverse import evaluate_diverse, sample_methods, tables_markdown, write_sample_figures, write_tables
+from jaxfollow.eval.tables import demote_headings, markdown_table
+from jaxfollow.models import train_diverse
 from jaxfollow.models.registry import FAMILIES
+from jaxfollow.training import apply_overrides, load_config, NonFiniteLossError
+from jaxfollow.training.config import SPLIT_KEYS
 
 #: The ``dmmgan:`` section of the shipped ``demo.yaml``: every key, with the value a demo config
 #: that leaves it out takes (written once, there).
@@ -83,9 +90,6 @@ def variant_steps(s: dict, variant: str) -> int:
 
 def variant_config(ctx, variant: str) -> dict:
     """The full training config of ``variant`` (module docstring)."""
-    from jaxfollow.configs import config_path
-    from jaxfollow.training import apply_overrides, load_config
-    from jaxfollow.training.config import SPLIT_KEYS
 
     s = settings(ctx)
     shared = list(ctx.config["data"].get("set") or [])
@@ -105,8 +109,6 @@ def _log(msg: str) -> None:
 
 def stage_dmmgan(ctx) -> dict:
     """Train the ``dmmgan.variants`` into ``ctx.out/<variant>`` (resumes; ``budget_s`` skips the rest)."""
-    from jaxfollow.models import train_diverse
-    from jaxfollow.training import NonFiniteLossError
 
     s = settings(ctx)
     splits = ctx.splits()
@@ -135,7 +137,6 @@ def stage_dmmgan(ctx) -> dict:
 
 def _predictors(ctx, s: dict) -> dict:
     """``{label: Predictor}`` of the trained variants (in ``variants`` order) and STPOTR, those that exist."""
-    import jaxfollow
 
     found = {}
     for variant in s["variants"]:
@@ -149,7 +150,6 @@ def _predictors(ctx, s: dict) -> dict:
 
 def stage_diverse_eval(ctx) -> dict:
     """Tables 2.1/2.2 on every test set -> ``diverse_eval/``, ``results/diverse_eval.json``."""
-    from jaxfollow.eval.diverse import evaluate_diverse, sample_methods, tables_markdown, write_sample_figures, write_tables
 
     s = settings(ctx)
     predictors = _predictors(ctx, s)
@@ -212,7 +212,6 @@ def findings(result: dict) -> list[str]:
 
 def report_section(ctx) -> list[str]:
     """The report's markdown lines for the two stages (empty when neither has run)."""
-    from jaxfollow.eval.tables import demote_headings, markdown_table
 
     train_res, ev = ctx.load_json("dmmgan.json"), ctx.load_json("diverse_eval.json")
     if not train_res and not ev:

@@ -23,6 +23,10 @@ import time
 from pathlib import Path
 
 from jaxfollow.config import read_yaml
+from jaxfollow.eval import follow
+from jaxfollow.eval.tables import markdown_table
+from jaxfollow.rl.config import load_config
+from jaxfollow.rl.run import train_run
 
 __all__ = ["DEFAULTS", "settings", "stage_lbgp", "report_section"]
 
@@ -56,8 +60,6 @@ def _old_summary(folder: Path) -> dict | None:
 
 
 def _train(ctx, s: dict, variant: str, folder: str, iterations: int, minutes: float) -> dict:
-    from jaxfollow.rl.config import load_config
-    from jaxfollow.rl.run import train_run
 
     overrides = list(s["set"] or []) + [f"variant={variant}", f"iterations={int(iterations)}"]
     cfg = load_config(s["config"], overrides)
@@ -90,7 +92,6 @@ def stage_lbgp(ctx) -> dict:
     if float(s["e2e_minutes"]) > 0:
         result["e2e"] = _train(ctx, s, "e2e", "e2e", s["e2e_iterations"], s["e2e_minutes"])
     if s["mismatch"]:
-        from jaxfollow.eval import follow
 
         pols = ["hc", "lbgp"] + (["e2e"] if "e2e" in result else [])
         t0 = time.perf_counter()
@@ -110,7 +111,6 @@ def stage_lbgp(ctx) -> dict:
 
 def report_section(ctx) -> list[str]:
     """Markdown lines for ``report.md`` (empty when the stage has not run): the learning curve, the numbers."""
-    from jaxfollow.eval.tables import markdown_table
 
     res = ctx.load_json(RESULT)
     if not res:

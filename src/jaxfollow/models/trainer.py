@@ -14,8 +14,7 @@ from typing import Mapping
 from jaxfollow.config import read_yaml
 from jaxfollow.models.dmmgan import VARIANTS, DMMGANTask
 from jaxfollow.models.registry import build_task
-from jaxfollow.training import checkpoint as ckpt_lib
-from jaxfollow.training.checkpoint import CHECKPOINTS
+from jaxfollow.training.checkpoint import CHECKPOINTS, CONFIG
 from jaxfollow.training.config import CONFIG_DEFAULT_EXCLUDE, diff_configs, to_plain, with_defaults
 from jaxfollow.training.datasets import MotionPipeline
 from jaxfollow.training.loop import TrainResult, fit
@@ -23,6 +22,17 @@ from jaxfollow.training.preprocess import Preprocessor
 from jaxfollow.training.task import Task
 
 __all__ = ["train", "train_diverse", "training_norm"]
+
+
+def _has_checkpoints(out: Path, resume: bool) -> bool:
+    """Whether a run in ``out`` resumes: ``resume`` and ``out/checkpoints`` not empty."""
+    ck = out / CHECKPOINTS
+    return bool(resume) and ck.is_dir() and any(ck.iterdir())
+
+
+def _with_steps(config: dict, steps: int | None) -> dict:
+    """``config`` with ``train.steps`` this call's ``steps``: a Task's optimiser schedules run over them."""
+    return config if steps is None else {**config, "train": {**config["train"], "steps": int(steps)}}
 
 
 def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: int | None = None,
@@ -49,8 +59,8 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
     config = with_defaults(config)
     out = Path(out_dir)
     pre = None
-    if resume and (out / ckpt_lib.CHECKPOINTS).is_dir() and any((out / ckpt_lib.CHECKPOINTS).iterdir()):
-        saved_path = out / ckpt_lib.CONFIG
+    if _has_checkpoints(out, resume):
+        saved_path = out / CONFIG
         if saved_path.exists():
             saved = read_yaml(saved_path)
             diff = [k for k in diff_configs(saved, to_plain(config)) if k not in CONFIG_DEFAULT_EXCLUDE]
@@ -64,9 +74,7 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
         except FileNotFoundError:
             pre = None
     if task is None:
-        # the optimiser's schedule runs over the steps of this call (``steps`` or train.steps)
-        task_config = config if steps is None else {**config, "train": {**config["train"], "steps": int(steps)}}
-        task = build_task(task_config)
+        task = build_task(_with_steps(config, steps))
     pipeline = MotionPipeline(config, clips_train, clips_val, preprocess=pre)
     return fit(task, pipeline, config, out, steps=steps, progress=progress, resume=resume)
 
@@ -80,8 +88,7 @@ def training_norm(config: dict, clips_train, out_dir, resume: bool = True):
     config (deterministic: the pipeline inside ``train`` computes the same).
     Returns a :class:`~jaxfollow.data.windows.NormStats`.
     """
-    ck = Path(out_dir) / CHECKPOINTS
-    if resume and ck.is_dir() and any(ck.iterdir()):
+    if _has_checkpoints(Path(out_dir), resume):
         try:
             return Preprocessor.load(out_dir, config).norm
         except FileNotFoundError:
@@ -104,7 +111,5 @@ def train_diverse(config: dict, clips_train, clips_val, out_dir, steps: int | No
     full = with_defaults(config)
     task = None
     if (full.get("model") or {}).get("name") in VARIANTS:
-        # the task's optimiser schedules run over this call's steps, as train() does for the registry's task
-        task_config = full if steps is None else {**full, "train": {**full["train"], "steps": int(steps)}}
-        task = DMMGANTask(task_config, norm=training_norm(full, clips_train, out_dir, resume))
+        task = DMMGANTask(_with_steps(full, steps), norm=training_norm(full, clips_train, out_dir, resume))
     return train(config, clips_train, clips_val, out_dir, steps=steps, progress=progress, task=task, resume=resume)

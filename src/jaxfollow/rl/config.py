@@ -12,6 +12,9 @@ import dataclasses
 import os
 from typing import Any
 
+from jaxfollow.config import apply_overrides as strict_overrides, read_yaml
+from jaxfollow.follow.world import EnvConfig
+
 __all__ = ["TrainConfig", "load_config", "apply_overrides", "VARIANTS", "SOURCES", "APG_DEFAULTS", "CURRICULUM_KEYS"]
 
 VARIANTS = ("lbgp", "e2e", "apg")
@@ -212,15 +215,15 @@ _OPEN_ENV = ("env.robot", "env.planner")
 _UNSET = "<unset>"
 
 
-def _env_keys() -> tuple:
-    from jaxfollow.follow.world import EnvConfig
-
-    return tuple(f.name for f in dataclasses.fields(EnvConfig))
+def _nested_sections() -> tuple:
+    """``(name, known keys)`` of the nested sections: ``env`` (EnvConfig fields), ``curriculum``, ``apg``."""
+    return (("env", tuple(f.name for f in dataclasses.fields(EnvConfig))), ("curriculum", CURRICULUM_KEYS),
+            ("apg", tuple(APG_DEFAULTS)))
 
 
 def _check_nested(d: dict) -> None:
     """Unknown keys of the free-form ``env`` / ``curriculum`` / ``apg`` sections -> ``ValueError``."""
-    for name, known in (("env", _env_keys()), ("curriculum", CURRICULUM_KEYS), ("apg", tuple(APG_DEFAULTS))):
+    for name, known in _nested_sections():
         v = d.get(name)
         if v is None:
             continue
@@ -241,17 +244,15 @@ def apply_overrides(d: dict, overrides) -> dict:
     Raises:
       ValueError: a malformed override or an unknown key (listing the valid keys at that level).
     """
-    from jaxfollow.config import apply_overrides as strict
-
     tree = {f.name: d.get(f.name, _UNSET) for f in dataclasses.fields(TrainConfig)}
     tree.update({k: v for k, v in d.items() if k not in tree})  # unknown YAML keys: from_dict names them
-    for name, known in (("env", _env_keys()), ("curriculum", CURRICULUM_KEYS), ("apg", tuple(APG_DEFAULTS))):
+    for name, known in _nested_sections():
         given = d.get(name) if isinstance(d.get(name), dict) else {}
         tree[name] = {**{k: _UNSET for k in known}, **copy.deepcopy(given)}
         for sub in ("robot", "planner"):
             if name == "env" and not isinstance(tree[name].get(sub), dict):
                 tree[name][sub] = {} if tree[name][sub] == _UNSET or tree[name][sub] is None else tree[name][sub]
-    out = strict(tree, overrides, open_keys=_OPEN_ENV)
+    out = strict_overrides(tree, overrides, open_keys=_OPEN_ENV)
     for name in ("env", "curriculum", "apg"):
         given = d.get(name) if isinstance(d.get(name), dict) else {}
         sec = {k: v for k, v in out[name].items() if v != _UNSET}
@@ -273,8 +274,6 @@ def load_config(path: str | os.PathLike | None = None, overrides=(), **kw) -> Tr
       ValueError: no such file, bad YAML, an unknown key in the file or an override
         (the message lists the valid keys), or an invalid setting.
     """
-    from jaxfollow.config import read_yaml
-
     d = read_yaml(path) if path else {}
     d = apply_overrides(d, overrides)
     d.update(kw)

@@ -146,7 +146,7 @@ def check_sections(config: Mapping) -> None:
 #: shape a model's windows.
 SPLIT_KEYS: tuple[str, ...] = (
     "val_fraction", "test_fraction", "split_by", "split_seed", "test_clips", "val_clips", "test_subjects",
-    "val_subjects", "synthetic_seed", "synthetic_clips", "synthetic_seconds", "oversample", "time_scales",
+    "val_subjects", "synthetic_seed", "synthetic_clips", "synthetic_seconds", "oversample",
 )
 
 
