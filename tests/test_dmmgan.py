@@ -4,15 +4,14 @@ The model tests use a tiny version of ``configs/dmmgan_small.yaml`` (N = 3).
 One module-scoped run trains it for 4 steps through ``scripts/train_dmmgan.py``
 (``models.train``, the model registry, checkpoints at steps 2 and 4); the
 training, similarity-gate, resume and ``load_predictor`` tests read that run.
-The tests that need no run (hip residuals, init, weight average, the losses on
-hand-made inputs, the script's variant options) are in ``test_dmmgan_parts.py``,
+The tests that need no run (hip residuals, init, weight average, L_sim without M,
+the losses on hand-made inputs, the script's variant options) are in ``test_dmmgan_parts.py``,
 a file of its own so that the two halves run side by side under ``pytest -n 2``.
 """
 
 from __future__ import annotations
 
 import contextlib
-import copy
 import importlib.util
 import io
 import json
@@ -55,9 +54,11 @@ def _batch(b=2, seed=0):
 
 @pytest.fixture(scope="module")
 def model(trained):
-    """The task of the run and its step-2 state (2 steps from the init: the generators are still apart)."""
+    """The task of the run, its step-2 state (2 steps from the init: the generators are still apart), a batch
+    and the task's jitted ``infer``."""
     cfg, _, _, states = trained
-    return build_task(cfg), states[2], _batch()
+    task = build_task(cfg)
+    return task, states[2], _batch(), _infer(task)  # one jitted infer: each n / layout compiles once for the file
 
 
 def _random_like(tree, seed=0):
@@ -79,8 +80,7 @@ def _flat(tree):
 
 
 def test_infer_shapes_and_samples_differ(model):
-    task, state, batch = model
-    infer = _infer(task)
+    task, state, batch, infer = model
     traj, pose = infer(task.inference_params(state), batch.traj_past, batch.pose_past, jax.random.PRNGKey(1), N)
     assert traj.shape == (2, N, 20, 3) and pose.shape == (2, N, 20, 16, 3)
     assert np.isfinite(np.asarray(pose)).all() and np.isfinite(np.asarray(traj)).all()
@@ -98,19 +98,18 @@ def test_infer_shapes_and_samples_differ(model):
 def test_per_layer_inference_layout_gives_the_same_samples(model):
     from jaxfollow.models import layers as L
 
-    task, state, batch = model
+    task, state, batch, infer = model
     stacked = task.inference_params(state)
     split = task.inference_layout(stacked)
     assert not L.is_per_layer(stacked) and L.is_per_layer(split)
     assert "layers_0" in split["gen"]["pose"]["encoder"] and "layers_0" in split["gen"]["hip"]["hip_encoder"]
-    infer = _infer(task)
     for a, b in zip(infer(stacked, batch.traj_past, batch.pose_past, None, N),
                     infer(split, batch.traj_past, batch.pose_past, None, N)):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-5, atol=1e-6)
 
 
 def test_generators_have_separate_parameters(model):
-    _, state, _ = model
+    _, state, _, _ = model
     leaves = jax.tree.leaves(state.gen["pose"]["generators"])
     assert leaves and all(x.shape[0] == N for x in leaves)  # one leading N axis: one vmapped module
     kernels = [np.asarray(x) for x in leaves if x.ndim == 3]  # (N, in, out) kernels; biases start at zero
@@ -119,7 +118,7 @@ def test_generators_have_separate_parameters(model):
 
 
 def test_variants(model):
-    task, state, batch = model
+    task, state, batch, _ = model
     hip_only = build_task(tiny_config("model.name=hiponly"))  # the registry: model.name is the variant
     assert isinstance(hip_only, DMMGANTask) and hip_only.model_config.variant == "hiponly"
     shapes = jax.eval_shape(hip_only.init, jax.random.PRNGKey(0), batch).gen
@@ -233,25 +232,6 @@ def test_similarity_loss_only_for_the_first_m_steps(trained):
         assert abs(sim) > 1e-3 * abs(m["loss"])  # large enough to be seen in the total
         want = sim if done - 1 < c.sim_steps else 0.0  # L_sim counts before step M, not from M on
         assert m["loss"] - rest == pytest.approx(want, abs=1e-5 * abs(m["loss"])), done
-
-
-def test_similarity_loss_every_step_without_m(trained, model):
-    cfg, out, _, _ = trained
-    _, state, batch = model  # the run's step-2 state: past its M = 2
-    cfg = copy.deepcopy(cfg)
-    cfg["model"]["sim_steps"] = None
-    from jaxfollow.training.preprocess import Preprocessor
-
-    task = DMMGANTask(cfg, norm=Preprocessor.load(out, cfg).norm)
-    c = task.model_config
-    _, m = jax.jit(task.train_step)(state, batch, jax.random.PRNGKey(0))  # one compile, not op by op
-    rest = (c.adv_weight * m["adversarial"] + c.best_weight * m["best"] + c.tf_weight * m["teacher_forcing"]
-            + c.joint_weight * m["joint"])
-    sim = c.sim_weight * m["similarity"]
-    assert abs(float(sim)) > 1e-3 * abs(float(m["loss"]))
-    assert float(m["loss"] - rest) == pytest.approx(float(sim), abs=1e-5 * abs(float(m["loss"])))
-    with pytest.raises(ValueError, match="sim_steps"):
-        DMMGANConfig.from_config(tiny_config("model.sim_steps=-1"))
 
 
 def test_resume_matches_uninterrupted(trained, tmp_path):

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from jaxfollow import skeleton
+from jaxfollow.data.windows import NormStats
 from jaxfollow.models import diverse
 from jaxfollow.models.dmmgan import DMMGANConfig, DMMGANTask
 
@@ -43,20 +44,43 @@ def test_hip_velocity_residual_extrapolates_the_observed_velocity():
 
 
 
-def test_init_has_no_lapack_call_and_orthogonal_recurrent_kernels():
+#: the init, weight-average and similarity-gate tests share one tiny task (the weight average on, a constant
+#: learning rate, L_sim on every step: ``sim_steps: null``; ε = 0 counts every joint, so L_sim != 0), one
+#: compiled init and one compiled train step (DMMGAN's step is the slow compile of these files)
+STEPPED = ["train.ema=0.9", "optim.schedule=constant", "model.sim_steps=null", "model.sim_threshold=0.0",
+           "model.sim_weight=0.01"]
+LATE = 5  #: a step past the M = 2 of test_dmmgan's run: L_sim counts there only because M is null
+
+
+@pytest.fixture(scope="module")
+def stepped():
+    """The task (with training statistics: the joint loss is on), its batch, ``jax.jit(init)``'s lowered text,
+    the initial state, and ``train_step`` from it and from the same state at step ``LATE``: ``(state, metrics)``."""
+    rng = np.random.default_rng(7)
+    norm = NormStats(pose_mean=jnp.asarray(0.1 * rng.normal(size=(16, 3)), jnp.float32),
+                     pose_std=jnp.full((16, 3), 0.3, jnp.float32), traj_mean=jnp.zeros(3), traj_std=jnp.ones(3))
+    task = DMMGANTask(tiny_config(*STEPPED), norm=norm)
+    batch = _batch(b=2, seed=5)
+    lowered = jax.jit(task.init).lower(jax.random.PRNGKey(0), batch)
+    state = lowered.compile()(jax.random.PRNGKey(0), batch)
+    step = jax.jit(task.train_step)  # one compile for both calls: the same shapes
+    first = step(state, batch, jax.random.PRNGKey(1))
+    late = step(state.replace(step=jnp.asarray(LATE, jnp.int32)), batch, jax.random.PRNGKey(1))
+    return task, batch, lowered.as_text(), state, first, late
+
+
+def test_init_has_no_lapack_call_and_orthogonal_recurrent_kernels(stepped):
     """The GRU banks' recurrent kernels are orthogonal without a LAPACK QR (batched QRs in one
     jitted init deadlock XLA:CPU's 2-thread pool, see ``layers.orthogonal``)."""
-    task = DMMGANTask(tiny_config("model.gru_hidden=16"))
-    batch = _batch(b=2, seed=6)
-    text = jax.jit(task.init).lower(jax.random.PRNGKey(0), batch).as_text()
+    task, _, text, state, _, _ = stepped
     assert "lapack" not in text and "geqrf" not in text
-    state = jax.jit(task.init)(jax.random.PRNGKey(0), batch)
+    h = task.model_config.gru_hidden
     gru = state.gen["pose"]["generators"]["rollout"]["step"]["gru"]
     for gate in ("hr", "hz", "hn"):
-        w = np.asarray(gru[gate]["kernel"])  # (N, 16, 16): one per generator
-        assert w.shape == (N, 16, 16)
+        w = np.asarray(gru[gate]["kernel"])  # (N, H, H): one per generator
+        assert w.shape == (N, h, h)
         for q in w:
-            np.testing.assert_allclose(q.T @ q, np.eye(16), atol=1e-4)
+            np.testing.assert_allclose(q.T @ q, np.eye(h), atol=1e-4)
         assert np.abs(w[0] - w[1]).max() > 0.1  # the generators start apart
     with pytest.raises(ValueError, match="2-D"):
         from jaxfollow.models import layers
@@ -64,23 +88,34 @@ def test_init_has_no_lapack_call_and_orthogonal_recurrent_kernels():
         layers.orthogonal()(jax.random.PRNGKey(0), (2, 3, 4))
 
 
-
-def test_generator_weight_average():
+def test_generator_weight_average(stepped):
     """``train.ema``: the state carries a Polyak average of the generator that inference reads."""
-    task = DMMGANTask(tiny_config("train.ema=0.9", "model.joint_weight=0", "optim.schedule=constant"))  # lr > 0 at step 0
-    batch = _batch(b=2, seed=5)
-    state = task.init(jax.random.PRNGKey(0), batch)
-    assert DMMGANTask(tiny_config("train.ema=0")).init(jax.random.PRNGKey(0), batch).gen_ema is None  # off
-    init = state.gen
-    new, _ = jax.jit(task.train_step)(state, batch, jax.random.PRNGKey(1))
+    task, batch, _, state, (new, _), _ = stepped
+    assert task.ema == 0.9 and task.config["optim"]["schedule"] == "constant"  # lr > 0 at step 0
+    off = jax.eval_shape(DMMGANTask(tiny_config("train.ema=0")).init, jax.random.PRNGKey(0), batch)
+    assert off.gen_ema is None and state.gen_ema is not None  # off / on
     d = min(0.9, 2.0 / 11.0)  # the warm-up decay after one update
-    want = jax.tree.map(lambda e, p: d * e + (1 - d) * p, init, new.gen)
+    want = jax.tree.map(lambda e, p: d * e + (1 - d) * p, state.gen, new.gen)
     np.testing.assert_allclose(_flat(new.gen_ema), _flat(want), rtol=1e-5, atol=1e-7)
     assert np.abs(_flat(new.gen_ema) - _flat(new.gen)).max() > 0
     np.testing.assert_array_equal(_flat(task.inference_params(new)["gen"]), _flat(new.gen_ema))
     with pytest.raises(ValueError, match="train.ema"):
         DMMGANTask(tiny_config("train.ema=1.5"))
 
+
+def test_similarity_loss_every_step_without_m(stepped):
+    """``sim_steps: null``: L_sim is in the total at a step past any M (the run's M = 2 gate is
+    ``test_dmmgan.test_similarity_loss_only_for_the_first_m_steps``)."""
+    task, _, _, _, _, (late, m) = stepped
+    c = task.model_config
+    assert c.sim_steps is None and int(late.step) == LATE + 1 and c.joint_weight > 0
+    rest = (c.adv_weight * m["adversarial"] + c.best_weight * m["best"] + c.tf_weight * m["teacher_forcing"]
+            + c.joint_weight * m["joint"])
+    sim = c.sim_weight * m["similarity"]
+    assert abs(float(sim)) > 1e-3 * abs(float(m["loss"]))
+    assert float(m["loss"] - rest) == pytest.approx(float(sim), abs=1e-5 * abs(float(m["loss"])))
+    with pytest.raises(ValueError, match="sim_steps"):
+        DMMGANConfig.from_config(tiny_config("model.sim_steps=-1"))
 
 
 def test_gradient_penalty_of_a_linear_critic():
