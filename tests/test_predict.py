@@ -322,8 +322,10 @@ def test_per_layer_weights_give_the_same_predictions():
 
 TINY = ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
         "model.gcn_hidden=16", "train.batch_size=4", "train.eval_every=2", "train.checkpoint_every=2",
-        "train.log_every=2", "train.val_windows=8", "data.stride=4",
-        "optim.warmup_steps=1"]  # 4 steps: the cosine schedule needs more steps than warm-up
+        "train.log_every=1", "train.val_windows=8", "data.stride=4",
+        "optim.warmup_steps=1", "optim.schedule=constant"]
+# a constant rate after warm-up: a call's schedule spans that call's steps (models.train), so a 2-step call
+# then a resumed 4-step one must not depend on the total for "2 + 2 equals 4" to test resuming and nothing else
 
 
 def _script(name):
@@ -335,16 +337,41 @@ def _script(name):
     return mod
 
 
-def test_real_stpotr_train_script_predict_and_evaluate(tmp_path, capsys):
-    """End to end at tiny size: scripts/train_stpotr.py (4 steps), load_predictor + predict, scripts/evaluate_motion.py."""
+def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys):
+    """End to end at tiny size: scripts/train_stpotr.py for 2 steps, then resumed to 4, equals 4 steps in one go
+    (losses, validation, weights); load_predictor + predict; scripts/evaluate_motion.py."""
+    from jaxfollow.training.logging import read_metrics_csv
+
     cfg_path = _stpotr_small()
-    out = tmp_path / "stpotr"
-    argv = ["--config", str(cfg_path), "--data", "synthetic:6", "--steps", "4", "--out", str(out), "--no-progress"]
-    for s in TINY:
-        argv += ["--set", s]
-    assert _script("train_stpotr").main(argv) == 0
+    out, full = tmp_path / "stpotr", tmp_path / "full"
+
+    def argv_for(where, steps):
+        argv = ["--config", str(cfg_path), "--data", "synthetic:6", "--steps", str(steps), "--out", str(where), "--no-progress"]
+        for s in TINY:
+            argv += ["--set", s]
+        return argv
+
+    argv = argv_for(out, 4)
+    assert _script("train_stpotr").main(argv_for(out, 2)) == 0
+    assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [2]
+    assert _script("train_stpotr").main(argv) == 0  # resumes at 2
+    assert _script("train_stpotr").main(argv_for(full, 4)) == 0
     assert (out / "config.yaml").exists() and (out / "preprocess.json").exists() and (out / "best").is_dir()
     assert sorted(int(p.name) for p in (out / "checkpoints").iterdir() if p.name.isdigit()) == [2, 4]
+
+    def curve(where, split):
+        rows = read_metrics_csv(where / "metrics.csv")
+        return {r["step"]: r["value"] for r in rows if r["split"] == split and r["metric"] == "loss"}
+
+    resumed, once = curve(out, "train"), curve(full, "train")
+    assert sorted(once) == [1, 2, 3, 4] and sorted(resumed) == [1, 2, 3, 4] and np.isfinite(list(once.values())).all()
+    np.testing.assert_allclose([resumed[k] for k in once], list(once.values()), rtol=1e-5)
+    np.testing.assert_allclose(list(curve(out, "val").values()), list(curve(full, "val").values()), rtol=1e-5)
+    a, b = (jaxfollow.load_predictor(d, which="latest").variables for d in (out, full))
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-5, atol=1e-6)
+    assert sorted(p.name for p in (out / "best").iterdir() if p.name.isdigit()) == \
+        sorted(p.name for p in (full / "best").iterdir() if p.name.isdigit())
     pred = jaxfollow.load_predictor(out)
     assert pred.config["model"]["d_pose"] == 16
     clips = make_clips(1, 30)

@@ -7,6 +7,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 
 from jaxfollow.data.windows import WindowBatch
@@ -99,11 +100,6 @@ def eval_step(task):
 @pytest.fixture(scope="module")
 def predict(task):
     return jit(task.predict)
-
-
-@pytest.fixture(scope="module")
-def train_step(task):
-    return jit(task.train_step)
 
 
 # -- config ---------------------------------------------------------------
@@ -223,28 +219,43 @@ def test_predict_shapes_and_input_errors(task, state, predict):
     # the seam's inference: a samples axis of 1 over the same prediction; deterministic
     variables = task.inference_params(state)
     assert set(variables) == {"params", "batch_stats"} and task.max_samples == 1
-    ti, pi = task.infer(variables, batch.traj_past, batch.pose_past, jax.random.PRNGKey(0), 1)
+    infer = jax.jit(task.infer, static_argnums=4)
+    ti, pi = infer(variables, batch.traj_past, batch.pose_past, jax.random.PRNGKey(0), 1)
     assert ti.shape == (4, 1, F, 3) and pi.shape == (4, 1, F, 16, 3)
     np.testing.assert_allclose(ti[:, 0], traj, atol=1e-5)
     np.testing.assert_allclose(pi[:, 0], pose, atol=1e-5)
     with pytest.raises(ValueError, match="deterministic.*at most 1"):
-        task.infer(variables, batch.traj_past, batch.pose_past, jax.random.PRNGKey(0), 2)
+        infer(variables, batch.traj_past, batch.pose_past, jax.random.PRNGKey(0), 2)
 
 
-def test_task_owns_optimiser_and_names_select_metric():
+def test_task_owns_optimiser_and_names_select_metric(state):
     cfg = tiny_config()
     cfg["optim"] = {"lr": 1e-3, "warmup_steps": 3, "clip_norm": 0.1, "schedule": "cosine"}
     cfg["train"] = {"steps": 10, "select_metric": "traj_loss_last"}
     task = build_task(cfg)
     assert task.select_metric == "traj_loss_last"
     assert build_task(tiny_config()).select_metric == "loss"
-    state = jax.jit(task.init)(jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
-    assert int(state.step) == 0 and jax.tree_util.tree_leaves(state.opt_state)
-    # the schedule is the config's: warm-up from 0, so the first update is zero
+    # the optimiser task.init puts in the state (a static field, so tracing init gives the real one), run on
+    # the module's initial weights (the same model): no second compile of the model
+    built = jax.eval_shape(task.init, jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
+    assert jax.tree_util.tree_leaves(built.opt_state)
     grads = jax.tree_util.tree_map(jnp.ones_like, state.params)
-    moved = jax.jit(lambda st, g: st.apply_gradients(grads=g))(state, grads)
-    assert all(float(jnp.abs(a - b).max()) == 0.0 for a, b in zip(jax.tree_util.tree_leaves(moved.params),
-                                                                     jax.tree_util.tree_leaves(state.params)))
+
+    @jax.jit
+    def two_updates(params):
+        opt = built.tx.init(params)
+        out = []
+        for _ in range(2):
+            upd, opt = built.tx.update(grads, opt, params)
+            params = optax.apply_updates(params, upd)
+            out.append(params)
+        return out
+
+    first, second = two_updates(state.params)
+    # the schedule is the config's: warm-up from 0, so the first update is zero, the second not
+    leaves = jax.tree_util.tree_leaves
+    assert all(float(jnp.abs(a - b).max()) == 0.0 for a, b in zip(leaves(first), leaves(state.params)))
+    assert max(float(jnp.abs(a - b).max()) for a, b in zip(leaves(second), leaves(first))) > 0.0
     cfg["train"]["steps"] = 2  # cosine over fewer steps than the warm-up: the config's error
     with pytest.raises(ValueError, match="cosine"):
         jax.eval_shape(build_task(cfg).init, jax.random.PRNGKey(0), random_batch(jax.random.PRNGKey(1), 2))
@@ -311,15 +322,22 @@ def test_loss_weights():
 # -- training -------------------------------------------------------------
 
 
-def test_train_step_lowers_loss_and_updates_batch_stats(task, train_step, eval_step):
+def test_train_step_lowers_loss_updates_batch_stats_and_the_weight_average():
+    """40 AdamW steps with train.ema 0.9 (one compiled step serves both checks): the loss falls, batch-norm
+    statistics move, and the weight average is what validation and inference read."""
+    cfg = tiny_config()
+    cfg["train"] = {"ema": 0.9}
+    task = build_task(cfg)
     batch = sinusoid_batch(4)
     state = jit(task.init)(jax.random.PRNGKey(0), batch)
-    eval_before = float(eval_step(state, batch, jax.random.PRNGKey(0))["loss"])
+    evaluate = jit(task.eval_step)
+    eval_before = float(evaluate(state, batch, jax.random.PRNGKey(0))["loss"])
     stats0 = state.batch_stats
+    step = jit(task.train_step)
     key = jax.random.PRNGKey(7)
     losses = []
     for i in range(40):
-        state, m = train_step(state, batch, key)
+        state, m = step(state, batch, key)
         losses.append(float(m["loss"]))
         if i == 0:
             # batch norm running statistics moved after one step
@@ -329,8 +347,18 @@ def test_train_step_lowers_loss_and_updates_batch_stats(task, train_step, eval_s
     assert int(state.step) == 40
     assert np.isfinite(losses).all()
     assert np.mean(losses[-5:]) < 0.6 * np.mean(losses[:5]), losses
-    eval_after = float(eval_step(state, batch, jax.random.PRNGKey(0))["loss"])
+    eval_after = float(evaluate(state, batch, jax.random.PRNGKey(0))["loss"])
     assert eval_after < 0.6 * eval_before, (eval_before, eval_after)
+    # the weight average lags the raw weights, and validation and inference read it
+    ema, raw = state.ema_params, state.params
+    diff = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: float(jnp.abs(a - b).max()), ema, raw))
+    assert max(diff) > 1e-5
+    inf = task.inference_params(state)
+    assert all(jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: bool((a == b).all()), inf["params"], ema)))
+    raw_loss = float(evaluate(state.replace(ema_params=raw), batch)["loss"])
+    assert eval_after != raw_loss
+    with pytest.raises(ValueError, match="train.ema"):
+        build_task({**cfg, "train": {"ema": 1.0}})
 
 
 @pytest.mark.slow  # compiles the thesis-size (38.7 M) train step, ~55 s: out of CI (run with -m slow)
@@ -365,13 +393,14 @@ def test_gcn_embedding_eval_is_per_frame():
     np.testing.assert_allclose(full[:, -1:], last, rtol=1e-5, atol=1e-6)
 
 
-def test_velocity_residual_zero_head_is_constant_velocity():
-    """traj_residual=velocity: with a zero trajectory head the hip follows the last observed velocity."""
+def test_velocity_residual_zero_head_is_constant_velocity(state):
+    """traj_residual=velocity: with a zero trajectory head the hip follows the last observed velocity.
+    (The option adds no weights: the module's initial weights serve.)"""
     t = build_task(tiny_config(traj_residual="velocity"))
     batch = random_batch(jax.random.PRNGKey(7), 3)
-    st = t.init(jax.random.PRNGKey(0), batch)
+    st = state
     params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
-    traj, _ = t.predict(params, st.batch_stats, batch.traj_past, batch.pose_past)
+    traj, _ = jit(t.predict)(params, st.batch_stats, batch.traj_past, batch.pose_past)
     last, prev = np.asarray(batch.traj_past[:, -1]), np.asarray(batch.traj_past[:, -2])
     want = last[:, None] + np.arange(1, F + 1)[None, :, None] * (last - prev)[:, None]
     np.testing.assert_allclose(np.asarray(traj), want, atol=1e-5)
@@ -387,14 +416,15 @@ def test_retired_option_left_at_its_default_still_loads():
 
 
 @pytest.mark.parametrize("kind", ["mean_velocity", "mixed_velocity"])
-def test_ground_velocity_residuals_with_zero_head(kind):
+def test_ground_velocity_residuals_with_zero_head(kind, state):
     """mean_velocity / mixed_velocity (at its initial uniform mix): with a zero trajectory
-    head the hip moves on at the average ground-plane velocity, its height held."""
+    head the hip moves on at the average ground-plane velocity, its height held.  mean_velocity adds
+    no weights (the module's initial weights serve); mixed_velocity adds its mix and is initialised."""
     t = build_task(tiny_config(traj_residual=kind))
     batch = random_batch(jax.random.PRNGKey(8), 3)
-    st = t.init(jax.random.PRNGKey(0), batch)
+    st = state if kind == "mean_velocity" else jit(t.init)(jax.random.PRNGKey(0), batch)
     params = {**st.params, "traj_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["traj_head"])}
-    traj, _ = t.predict(params, st.batch_stats, batch.traj_past, batch.pose_past)
+    traj, _ = jit(t.predict)(params, st.batch_stats, batch.traj_past, batch.pose_past)
     h = np.asarray(batch.traj_past)
     if kind == "mean_velocity":
         vel = (h[:, -1] - h[:, 0]) / (P - 1)
@@ -417,27 +447,6 @@ def test_ema_update_formula_and_warmup():
     np.testing.assert_allclose(ema_update(st, 0.99).ema_params["w"], 0.9, rtol=1e-6)
     late = st.replace(step=jnp.asarray(10_000))
     np.testing.assert_allclose(ema_update(late, 0.99).ema_params["w"], 0.01, rtol=1e-4)
-
-
-def test_ema_weights_are_what_validation_and_inference_use():
-    cfg = tiny_config()
-    cfg["train"] = {"ema": 0.9}
-    task = build_task(cfg)
-    batch = sinusoid_batch(4)
-    state = jit(task.init)(jax.random.PRNGKey(0), batch)
-    step = jit(task.train_step)
-    for _ in range(5):
-        state, _ = step(state, batch, jax.random.PRNGKey(1))
-    ema, raw = state.ema_params, state.params
-    diff = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: float(jnp.abs(a - b).max()), ema, raw))
-    assert max(diff) > 1e-5  # the average lags the raw weights
-    inf = task.inference_params(state)
-    assert all(jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda a, b: bool((a == b).all()), inf["params"], ema)))
-    with_ema = float(task.eval_step(state, batch)["loss"])
-    raw_loss = float(task.eval_step(state.replace(ema_params=raw), batch)["loss"])
-    assert with_ema != raw_loss
-    with pytest.raises(ValueError, match="train.ema"):
-        build_task({**cfg, "train": {"ema": 1.0}})
 
 
 def test_predict_last_layer_only_equals_last_of_all_layers(task, state, apply_eval, predict):

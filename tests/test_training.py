@@ -1,8 +1,8 @@
 """Tests of the shared training infrastructure (jaxfollow.training).
 
 Most tests use a tiny stand-in Task defined here (an MLP from the observed
-window to the future, with dropout) so they test the loop, not a model; one
-test at the end trains the real STPOTR small config at tiny sizes.
+window to the future, with dropout) so they test the loop, not a model; the real
+STPOTR trained, resumed and evaluated at tiny size is tests/test_predict.py's end-to-end test.
 
 The file doubles as a worker script for the subprocess tests:
 ``python tests/test_training.py worker OUT STEPS [key=value ...]``.
@@ -540,25 +540,6 @@ def test_kill_9_then_rerun_matches_uninterrupted(tmp_path):
 
 if __name__ == "__main__" and len(sys.argv) > 1 and sys.argv[1] == "worker":
     _worker(sys.argv[2], int(sys.argv[3]), sys.argv[4:])
-
-
-def test_real_stpotr_tiny_trains_and_resumes(tmp_path):
-    """The real STPOTR (tiny sizes, 4 steps) trained in one go and as 2 + 2 steps: the same losses and weights."""
-    cfg = load_config("stpotr_small", ["model.d_pose=16", "model.d_traj=8", "model.ffn=16", "model.layers=1", "model.heads=2",
-                          "model.gcn_hidden=16", "train.batch_size=4", "train.eval_every=2", "train.checkpoint_every=2",
-                          "train.log_every=1", "train.steps=4", "train.val_windows=8", "data.stride=4",
-                          "optim.warmup_steps=1", "optim.schedule=constant"])
-    # a constant rate after warm-up: a call's schedule spans that call's steps (models.train), so the 2-step
-    # call below must not depend on the total for "2 + 2 equals 4" to test resuming and nothing else
-    clips = make_clips(6, 60)
-    full = train(cfg, clips[:5], clips[5:], tmp_path / "a", progress=False)
-    assert full.losses.shape == (4,) and np.isfinite(full.losses).all() and full.best_step in (2, 4)
-    half = train(cfg, clips[:5], clips[5:], tmp_path / "b", steps=2, progress=False)
-    rest = train(cfg, clips[:5], clips[5:], tmp_path / "b", progress=False)
-    assert rest.start_step == 2 and rest.step == 4
-    np.testing.assert_allclose(np.concatenate([half.losses, rest.losses]), full.losses, rtol=1e-5)
-    np.testing.assert_allclose(_params_flat(rest.state), _params_flat(full.state), rtol=1e-5, atol=1e-6)
-    assert rest.best_step == full.best_step and rest.best_metric == pytest.approx(full.best_metric, rel=1e-5)
 
 
 def test_early_stopping_and_rerun_stays_stopped(tmp_path):
