@@ -148,6 +148,75 @@ def test_real_corpus_is_up_to_date():
         assert np.abs(a.joints - b.joints).max() <= carried.meta["max_error_m"] + 1e-7
 
 
+BANDAI1_STYLES = {"active", "angry", "childish", "chimpira", "feminine", "giant", "happy", "masculinity",
+                  "musical", "normal", "not-confident", "old", "proud", "sad", "tired"}
+
+
+def test_bandai1_corpus_is_carried():
+    """The Bandai-Namco dataset 1 corpus loads from the package alone, labelled and licensed per clip."""
+    carried = C.carried_corpus("bandai1")
+    clips = data.real_corpus(source="bandai1")
+    assert len(clips) == len(carried.clips) == 105
+    assert {c.subject for c in clips} == {f"bandai1/{s}" for s in BANDAI1_STYLES}
+    assert carried.licences == (C.BANDAI1_LICENCE,) * 105
+    assert "Bandai-Namco-Research-Motiondataset, Bandai Namco Research Inc." in C.BANDAI1_LICENCE
+    assert "CC BY-NC 4.0" in C.BANDAI1_LICENCE and set(carried.rigs) == {"unity"}
+    actions = [c.action for c in clips]
+    assert {a: actions.count(a) for a in set(actions)} == {
+        "walk": 30, "walk-back": 15, "walk-left": 15, "walk-right": 15, "run": 15, "dash": 15}
+    assert sum(c.seconds for c in clips) == pytest.approx(610.0, rel=0.03)
+    assert all(c.fps == 10.0 and c.joints.shape[1:] == (17, 3) for c in clips)
+    assert carried.meta["dtype"] == "float16" and carried.meta["max_error_m"] < 1e-3
+    assert {C.clip_source(c) for c in clips} == {"bandai1"}
+    assert {C.clip_source(c) for c in data.real_corpus()} == {"cmu"}
+    old = data.real_corpus(["bandai1/old"], source="bandai1")
+    assert len(old) == 7 and all(c.name.startswith("dataset-1_") and "_old_" in c.name for c in old)
+    # the notice and licence text travel with the file
+    assets = importlib.resources.files("jaxfollow").joinpath("assets", "corpus")
+    assert "https://creativecommons.org/licenses/by-nc/4.0/" in assets.joinpath("BANDAI1_NOTICE.md").read_text()
+    assert assets.joinpath("BANDAI1_LICENSE.txt").read_text().startswith("Attribution-NonCommercial 4.0")
+
+
+def test_carried_sources_and_clip_labels():
+    assert set(C.CARRIED) == {"cmu", "bandai1"} and C.REAL_CORPUS == C.CARRIED["cmu"]
+    with pytest.raises(ValueError, match=r"unknown corpus source 'lafan'; the package carries \['bandai1', 'cmu'\]"):
+        data.real_corpus(source="lafan")
+    with pytest.raises(ValueError, match=r"unknown subjects \['old'\] in the real corpus 'bandai1'"):
+        data.real_corpus(["old"], source="bandai1")
+    assert C.file_labels("dataset-1_walk-back_not-confident_001") == ("bandai1", "bandai1/not-confident", "walk-back")
+    assert C.file_labels("/x/cmu_35_01_cgspeed") == ("cmu", None, None)
+    assert C.file_labels("my_walk") is None and C.clip_source("my_walk") is None
+    assert C.clip_source("dataset-1_run_old_001") == "bandai1"
+
+
+def test_bandai1_file_names_get_labels_and_licence(tmp_path):
+    """build_corpus labels a dataset-1_* file by its name and gives it the CC BY-NC attribution by itself."""
+    mix = _body(MIXAMO)
+    paths = [_save(tmp_path, "dataset-1_walk-left_old_001.bvh.gz", mix, _walk_frames(mix, n=31), gz=True),
+             _save(tmp_path, "cmu_002_01_iclone.bvh", mix, _walk_frames(mix, n=31))]
+    corpus = C.build_corpus(paths)
+    assert [(c.subject, c.action) for c in corpus.clips] == [("bandai1/old", "walk-left"), ("2", "walk")]
+    assert corpus.licences == (C.BANDAI1_LICENCE, C.CMU_LICENCE)
+    assert C.build_corpus(paths[:1], subject="me").clips[0].subject == "me"  # a label asked for wins
+    assert C.build_corpus(paths[:1], licence="mine").licences == ("mine",)
+
+
+def test_bandai1_corpus_matches_its_source_files(shared_data):
+    """Carried clips equal load_bvh of the dataset's files within the stored error."""
+    folder = shared_data / "bvh" / "bandai1"
+    if not folder.is_dir():
+        pytest.skip("../shared/data/bvh/bandai1 absent")
+    files = sorted(folder.glob("*.bvh.gz"))
+    carried = C.carried_corpus("bandai1")
+    assert [c.name for c in carried.clips] == [f.name[: -len(".bvh.gz")] for f in files]
+    by_name = {c.name: c for c in carried.clips}
+    for name in ("dataset-1_walk_normal_001", "dataset-1_dash_giant_001"):
+        fresh = data.load_bvh(folder / f"{name}.bvh.gz")
+        a = by_name[name]
+        assert a.num_frames == fresh.num_frames
+        assert np.abs(a.joints - fresh.joints).max() <= carried.meta["max_error_m"] + 1e-7
+
+
 # ---------------------------------------------------------------------------
 # motion kinds on synthetic hip paths
 

@@ -3,9 +3,23 @@
 :func:`build_corpus` loads BVH files (:func:`~jaxfollow.data.bvh.load_bvh`,
 any rig it maps; leading T-pose dropped), :func:`save_corpus` writes them to
 one ``.npz`` file and :func:`load_corpus` reads them back as
-:class:`~jaxfollow.data.clip.MotionClip` s.  The package carries the corpus
-built from CMU motion-capture BVH clips (:data:`REAL_CORPUS`), read
-by :func:`real_corpus` without any file outside the package.
+:class:`~jaxfollow.data.clip.MotionClip` s.  The package carries one corpus
+per capture source (:data:`CARRIED`, read by :func:`real_corpus` without any
+file outside the package):
+
+* ``"cmu"``: CMU Graphics Lab motion-capture BVH clips
+  (:data:`REAL_CORPUS`, licence :data:`CMU_LICENCE`), ``subject`` the CMU
+  subject number (``"35"``);
+* ``"bandai1"``: the locomotion clips of the Bandai-Namco Research Motion
+  Dataset 1 (walk, walk-back, walk-left, walk-right, run, dash in 15
+  styles), licence :data:`BANDAI1_LICENCE` (CC BY-NC 4.0, non-commercial
+  use only; ``assets/corpus/BANDAI1_NOTICE.md``), ``subject``
+  ``"bandai1/<style>"``, ``action`` the content (``"walk-back"``).
+
+:func:`clip_source` names the capture source of a clip from its name; the
+rules that name a file's source, subject and action are :func:`file_labels`
+(applied to a clip by :func:`labelled`, as :func:`build_corpus` and the
+``bvh:DIR`` training source do), the licence :data:`LICENCES`.
 
 File layout (``numpy.savez_compressed``, no pickled objects), ``N`` frames of
 all clips end to end, ``C`` clips:
@@ -29,6 +43,7 @@ import dataclasses
 import importlib.resources
 import io
 import json
+import re
 from pathlib import Path
 from typing import Callable, Sequence
 
@@ -42,8 +57,25 @@ from jaxfollow.data.clip import TARGET_FPS, MotionClip
 #: Licence string of the CMU Graphics Lab clips (``mocap.cs.cmu.edu``).
 CMU_LICENCE: str = "CMU Graphics Lab Motion Capture Database, mocap.cs.cmu.edu; free for research use"
 
-#: The corpus the package carries (built by ``scripts/build_corpus.py`` from a folder of CMU BVH clips).
-REAL_CORPUS: str = "corpus/cmu_real.npz"
+#: Licence string of the Bandai-Namco Research Motion Dataset 1 clips (attribution the licence asks for).
+BANDAI1_LICENCE: str = (
+    "Bandai-Namco-Research-Motiondataset, Bandai Namco Research Inc.; "
+    "CC BY-NC 4.0 (https://creativecommons.org/licenses/by-nc/4.0/), non-commercial use only; "
+    "converted to 17 joints at 10 Hz"
+)
+
+#: The corpora the package carries, by capture source: file under ``jaxfollow/assets``
+#: (each built by ``scripts/build_corpus.py`` from a folder of that source's BVH clips).
+CARRIED: dict[str, str] = {"cmu": "corpus/cmu_real.npz", "bandai1": "corpus/bandai1.npz"}
+
+#: Licence of each source's clips (the keys of :data:`CARRIED`).
+LICENCES: dict[str, str] = {"cmu": CMU_LICENCE, "bandai1": BANDAI1_LICENCE}
+
+#: The CMU corpus the package carries (``CARRIED["cmu"]``).
+REAL_CORPUS: str = CARRIED["cmu"]
+
+#: Bandai-Namco dataset 1 file stems: ``dataset-1_<content>_<style>_<id>`` (``dataset-1_walk-back_not-confident_001``).
+_BANDAI1_NAME = re.compile(r"^dataset-1_(?P<content>[a-z-]+)_(?P<style>[a-z-]+)_(?P<id>\d+)$", re.IGNORECASE)
 
 FORMAT_VERSION = 1
 _DTYPES = ("float16", "float32")
@@ -56,7 +88,7 @@ class Corpus:
 
     Attributes:
       clips: the clips, joints ``(T, 17, 3)`` float32 metres z-up at 10 Hz,
-        ``subject`` set (:func:`~jaxfollow.data.bvh.cmu_subject`).
+        ``subject`` set (:func:`~jaxfollow.data.bvh.cmu_subject`, :func:`file_labels`).
       rigs: per clip, the source rig (:func:`jaxfollow.data.bvh.rig_name`).
       licences: per clip, the licence string.
       meta: ``dtype``, ``fps``, ``max_error_m``, ``mean_error_m`` (see the module docstring).
@@ -74,6 +106,45 @@ class Corpus:
              "seconds": c.seconds, "kind": motion_kind(c)}
             for c, r, lic in zip(self.clips, self.rigs, self.licences)
         ]
+
+
+def file_labels(stem: str) -> tuple[str, str | None, str | None] | None:
+    """Capture source, subject and action of a clip from its file stem, for the sources of :data:`CARRIED`.
+
+    * CMU (``cmu_<subject>_<trial>...``): ``("cmu", None, None)``, the
+      loader's labels stand (:func:`~jaxfollow.data.bvh.cmu_subject`);
+    * Bandai-Namco dataset 1 (``dataset-1_<content>_<style>_<id>``):
+      ``("bandai1", "bandai1/<style>", "<content>")``, so a split by subject
+      holds out whole styles;
+    * anything else: None.
+    """
+    stem = Path(stem).name
+    if cmu_trial(stem) is not None:
+        return "cmu", None, None
+    m = _BANDAI1_NAME.match(stem)
+    if m:
+        return "bandai1", f"bandai1/{m['style'].lower()}", m["content"].lower()
+    return None
+
+
+def labelled(clip: MotionClip) -> MotionClip:
+    """``clip`` with the subject and action :func:`file_labels` gives its name (unchanged when it gives none)."""
+    labels = file_labels(clip.name)
+    if labels is None:
+        return clip
+    relabel = {k: v for k, v in zip(("subject", "action"), labels[1:]) if v is not None}
+    return clip.replace(**relabel) if relabel else clip
+
+
+def clip_source(clip: MotionClip | str) -> str | None:
+    """The capture source (a key of :data:`CARRIED`) of a clip or clip name, from the name; None when unknown.
+
+    ``clip_source("cmu_35_01_cgspeed") == "cmu"``,
+    ``clip_source("dataset-1_run_old_001") == "bandai1"``; a clip loaded from
+    a user's folder under its source's file name gets that source too.
+    """
+    labels = file_labels(clip if isinstance(clip, str) else clip.name)
+    return None if labels is None else labels[0]
 
 
 def _quantise(joints: np.ndarray, dtype: str) -> tuple[np.ndarray, np.ndarray]:
@@ -102,8 +173,12 @@ def build_corpus(
     Args:
       paths: BVH files (``.bvh`` / ``.bvh.gz``), any rig :func:`load_bvh` maps.
       dtype: ``"float16"`` or ``"float32"``, storage of the hip-relative joints.
-      licence: licence string for every clip; when None, :data:`CMU_LICENCE`
-        for CMU file names (``cmu_<subject>_<trial>...``) and ``"unknown"`` for others.
+      licence: licence string for every clip; when None, each clip's is that
+        of its source (:data:`LICENCES` of :func:`clip_source`: CMU file names
+        ``cmu_<subject>_<trial>...``, Bandai-Namco ``dataset-1_...``) and
+        ``"unknown"`` for others.  Subject and action of Bandai-Namco clips
+        come from the file name (:func:`labelled`) unless ``load_kwargs``
+        names a subject or an action.
       progress: called as ``progress(done, total, name)`` after each file.
       load_kwargs: passed to :func:`load_bvh` (``min_frames``, ``units``, ...).
     Raises:
@@ -118,11 +193,12 @@ def build_corpus(
     clips, rigs, licences = [], [], []
     for k, path in enumerate(paths):
         clip = load_bvh(path, **load_kwargs)  # subject: bvh.cmu_subject of the file name
+        if "subject" not in load_kwargs and "action" not in load_kwargs:
+            clip = labelled(clip)
         clips.append(clip)
         rigs.append(bvh_info(path, **{a: load_kwargs[a] for a in ("mapping", "up_axis", "units")
                                       if a in load_kwargs})["rig"])
-        is_cmu = cmu_trial(clip.name) is not None
-        licences.append(licence if licence is not None else (CMU_LICENCE if is_cmu else "unknown"))
+        licences.append(licence if licence is not None else LICENCES.get(clip_source(clip), "unknown"))
         if progress is not None:
             progress(k + 1, len(paths), clip.name)
     names = [c.name for c in clips]
@@ -216,28 +292,53 @@ def load_corpus(source: str | Path | bytes) -> list[MotionClip]:
     return list(read_corpus(source).clips)
 
 
-def real_corpus(subjects: Sequence[str] | None = None) -> list[MotionClip]:
-    """Every real motion-capture clip the package carries (:data:`REAL_CORPUS`), 10 Hz.
+def _check_source(source: str) -> str:
+    if source not in CARRIED:
+        raise ValueError(f"unknown corpus source {source!r}; the package carries {sorted(CARRIED)}")
+    return source
 
-    The carried CMU clips in every rig (T-pose dropped),
-    ``subject`` the CMU subject number as text (``"35"``), licence
-    :data:`CMU_LICENCE`; needs no file outside the package.  The data was
-    obtained from mocap.cs.cmu.edu (created with funding from NSF EIA-0196217).
+
+def carried_corpus(source: str = "cmu") -> Corpus:
+    """The whole carried corpus of one capture source (:data:`CARRIED`), clips with rigs, licences and meta.
+
+    Raises:
+      ValueError naming the known sources for an unknown ``source``.
+    """
+    path = CARRIED[_check_source(source)]
+    return read_corpus(importlib.resources.files("jaxfollow").joinpath("assets", *path.split("/")).read_bytes())
+
+
+def real_corpus(subjects: Sequence[str] | None = None, source: str = "cmu") -> list[MotionClip]:
+    """The real motion-capture clips the package carries of one capture source (:data:`CARRIED`), 10 Hz.
+
+    * ``source="cmu"`` (the default): the carried CMU clips in every rig
+      (T-pose dropped), ``subject`` the CMU subject number as text
+      (``"35"``), licence :data:`CMU_LICENCE`.  The data was obtained from
+      mocap.cs.cmu.edu (created with funding from NSF EIA-0196217).
+    * ``source="bandai1"``: 105 Bandai-Namco Research Motion Dataset 1
+      locomotion clips (610 s), ``subject`` ``"bandai1/<style>"`` (15
+      styles), ``action`` the content (``"walk"``, ``"walk-back"``,
+      ``"walk-left"``, ``"walk-right"``, ``"run"``, ``"dash"``), licence
+      :data:`BANDAI1_LICENCE`: CC BY-NC 4.0, non-commercial use only, with
+      attribution "Bandai-Namco-Research-Motiondataset, Bandai Namco Research Inc.".
+
+    Needs no file outside the package.
 
     Args:
-      subjects: keep only these subjects (``["35", "83"]``); all when None.
+      subjects: keep only these subjects (``["35", "83"]``, ``["bandai1/old"]``); all when None.
+      source: which carried corpus, a key of :data:`CARRIED`.
     Raises:
-      ValueError naming unknown subjects.
+      ValueError naming the known sources for an unknown ``source``, or
+      naming unknown subjects.
     """
-    res = importlib.resources.files("jaxfollow").joinpath("assets", *REAL_CORPUS.split("/"))
-    clips = load_corpus(res.read_bytes())
+    clips = list(carried_corpus(source).clips)
     if subjects is None:
         return clips
     wanted = [str(s) for s in subjects]
     have = sorted({c.subject for c in clips}, key=lambda s: (len(s), s))
     unknown = [s for s in wanted if s not in have]
     if unknown:
-        raise ValueError(f"unknown subjects {unknown} in the real corpus; it has {have}")
+        raise ValueError(f"unknown subjects {unknown} in the real corpus {source!r}; it has {have}")
     return [c for c in clips if c.subject in wanted]
 
 

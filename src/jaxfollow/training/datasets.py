@@ -4,25 +4,33 @@ Specs (combine with commas or repeat the flag)::
 
     synthetic            the embedded procedural generator, data.synthetic_clips clips
     synthetic:N          N synthetic clips
-    cmu                  the real motion corpus the project carries (data.real_corpus: 44 CMU
+    cmu                  the CMU motion corpus the project carries (data.real_corpus: 44 CMU
                          clips, 19 subjects, 260 s)
+    bandai1              the Bandai-Namco Research Motion Dataset 1 corpus the project carries
+                         (data.real_corpus(source="bandai1"): 105 locomotion clips, 610 s,
+                         subjects "bandai1/<style>", 15 styles; CC BY-NC 4.0, non-commercial)
     h36m:PATH            a Human3.6M positions file: S1 S5 S6 S7 S8 train, S9 S11 test
                          (thesis §2.3.2.1); validation clips are drawn from the train subjects
-    bvh:DIR              every BVH file in DIR
+    bvh:DIR              every BVH file in DIR (files named as a carried source names them,
+                         cmu_<subject>_<trial> or dataset-1_<content>_<style>_<id>, get its
+                         subject labels: data.corpus.labelled)
 
-Recorded sources (``cmu``, ``bvh:DIR``) are split by the subjects the config
-names, ``data.test_subjects`` / ``data.val_subjects``
-(:func:`jaxfollow.data.split_by_subjects`: no subject in two splits; a named
-subject missing from the source is an error), when it names any.  Otherwise
-a source holding clips named in ``data.test_clips`` / ``data.val_clips`` is
-split by those names, and any other source (H36M aside) with
-:func:`jaxfollow.data.split_clips` (``data.val_fraction``,
-``data.test_fraction``, ``data.split_by``, ``data.split_seed``).  Splits are
-per source, so that a test split is the same whatever other sources are
-combined with it.  ``data.oversample`` (``{kind: k}``)
-repeats a source's training clips k times, so a small real set is not
-drowned by a large synthetic one.  Validation and test clips are never
-repeated.  Everything here is deterministic.
+Recorded sources (``cmu``, ``bandai1``, ``bvh:DIR``) are split by the
+subjects the config names, ``data.test_subjects`` / ``data.val_subjects``
+(:func:`jaxfollow.data.split_by_subjects`: no subject in two splits), when it
+names any: every named subject must be held by at least one of the recorded
+sources loaded (an error names it otherwise), and each source is split by
+the named subjects it holds (``"32"`` splits ``cmu``, ``"bandai1/old"``
+``bandai1``).  A source holding none of them, and every source when the
+config names no subjects, falls back to its own rule: a source holding clips
+named in ``data.test_clips`` / ``data.val_clips`` is split by those names,
+and any other source (H36M aside) with :func:`jaxfollow.data.split_clips`
+(``data.val_fraction``, ``data.test_fraction``, ``data.split_by``,
+``data.split_seed``).  Splits are per source, so that a test split is the
+same whatever other sources are combined with it.  ``data.oversample``
+(``{kind: k}``) repeats a source's training clips k times, so a small real
+set is not drowned by a large synthetic one.  Validation and test clips are
+never repeated.  Everything here is deterministic.
 """
 
 from __future__ import annotations
@@ -36,12 +44,15 @@ import numpy as np
 
 from jaxfollow import data as jdata
 from jaxfollow.data.clip import MotionClip
+from jaxfollow.data.corpus import CARRIED, labelled
 from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, windows
 from jaxfollow.training.preprocess import Preprocessor
 
-KINDS = ("synthetic", "cmu", "h36m", "bvh")
+#: The carried real corpora (``--data cmu``, ``--data bandai1``), one per key of :data:`jaxfollow.data.corpus.CARRIED`.
+CARRIED_KINDS: tuple[str, ...] = tuple(CARRIED)
+KINDS = ("synthetic", *CARRIED_KINDS, "h36m", "bvh")
 #: Sources of recorded people, split by ``data.test_subjects`` / ``data.val_subjects`` when the config names any.
-RECORDED = ("cmu", "bvh")
+RECORDED = (*CARRIED_KINDS, "bvh")
 
 
 def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]:
@@ -62,11 +73,12 @@ def parse_data_specs(specs: str | Iterable[str]) -> list[tuple[str, str | None]]
             kind = kind.strip().lower()
             arg = arg.strip() or None
             if kind not in KINDS:
-                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, cmu, h36m:PATH, bvh:DIR")
+                raise ValueError(f"unknown data source {spec!r}; use one of synthetic, synthetic:N, "
+                                 f"{', '.join(CARRIED_KINDS)}, h36m:PATH, bvh:DIR")
             if kind in ("h36m", "bvh") and arg is None:
                 raise ValueError(f"data source {spec!r} needs a path: {kind}:PATH")
-            if kind == "cmu" and arg is not None:
-                raise ValueError(f"data source {spec!r}: 'cmu' takes no argument (use bvh:DIR for a folder)")
+            if kind in CARRIED_KINDS and arg is not None:
+                raise ValueError(f"data source {spec!r}: {kind!r} takes no argument (use bvh:DIR for a folder)")
             if kind == "synthetic" and arg is not None:
                 try:
                     n = int(arg)
@@ -94,11 +106,21 @@ class DataSplits:
         return "clips train/val/test — " + "; ".join(parts)
 
 
-def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, list, list]:
+def _subject_lists(data_cfg: Mapping) -> tuple[list[str], list[str]]:
+    """``data.test_subjects`` / ``data.val_subjects`` as text, checked to name no subject twice."""
+    test_s = [str(x) for x in data_cfg.get("test_subjects") or ()]
+    val_s = [str(x) for x in data_cfg.get("val_subjects") or ()]
+    both = sorted(set(test_s) & set(val_s))
+    if both:
+        raise ValueError(f"subjects {both} are named for both test and validation "
+                         "(data.test_subjects / data.val_subjects)")
+    return test_s, val_s
+
+
+def _load_clips(kind: str, arg: str | None, data_cfg: Mapping) -> list[MotionClip] | tuple[list, list, list]:
+    """The clips of one source; for ``h36m``, its fixed (train, val, test) split."""
     val_f = float(data_cfg.get("val_fraction", 0.1))
-    test_f = float(data_cfg.get("test_fraction", 0.2))
     seed = int(data_cfg.get("split_seed", 0))
-    by = data_cfg.get("split_by", "subject")
     if kind == "h36m":
         train_s, test_s = tuple(jdata.H36M_TRAIN_SUBJECTS), tuple(jdata.H36M_TEST_SUBJECTS)
         clips = jdata.load_h36m(arg, subjects=train_s + test_s)
@@ -114,15 +136,19 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
     if kind == "synthetic":
         n = int(arg) if arg else int(data_cfg.get("synthetic_clips", 32))
         clips = jdata.synthetic(n_clips=n, seconds=float(data_cfg.get("synthetic_seconds", 20.0)), seed=int(data_cfg.get("synthetic_seed", 0)))
-    elif kind == "cmu":
-        clips = jdata.real_corpus()
-    else:  # bvh
-        clips = jdata.load_bvh_folder(arg)
+    elif kind in CARRIED_KINDS:
+        clips = jdata.real_corpus(source=kind)
+    else:  # bvh; files of a carried source's naming get its labels (Bandai-Namco styles as subjects)
+        clips = [labelled(c) for c in jdata.load_bvh_folder(arg)]
     clips = list(clips)
-    name = kind + (f":{arg}" if arg else "")
     if not clips:
-        raise ValueError(f"data source {name} yielded no clips")
-    test_s, val_s = list(data_cfg.get("test_subjects") or ()), list(data_cfg.get("val_subjects") or ())
+        raise ValueError(f"data source {kind}{f':{arg}' if arg else ''} yielded no clips")
+    return clips
+
+
+def _split_source(kind: str, name: str, clips: list[MotionClip], data_cfg: Mapping,
+                  test_s: Sequence[str] = (), val_s: Sequence[str] = ()) -> tuple[list, list, list]:
+    """Split one source's clips: by the named subjects ``test_s`` / ``val_s`` it holds when any, else by its own rule."""
     named_test = set(data_cfg.get("test_clips") or ())
     named_val = set(data_cfg.get("val_clips") or ())
     named = any(c.name in named_test | named_val for c in clips)
@@ -140,7 +166,31 @@ def _load_source(kind: str, arg: str | None, data_cfg: Mapping) -> tuple[list, l
         val = [c for c in clips if c.name in named_val and c.name not in named_test]
         train = [c for c in clips if c.name not in named_test | named_val]
         return train, val, test
-    return tuple(jdata.split_clips(clips, val_f, test_f, seed, by=by))
+    val_f = float(data_cfg.get("val_fraction", 0.1))
+    test_f = float(data_cfg.get("test_fraction", 0.2))
+    seed = int(data_cfg.get("split_seed", 0))
+    return tuple(jdata.split_clips(clips, val_f, test_f, seed, by=data_cfg.get("split_by", "subject")))
+
+
+def _subjects_text(subjects: set[str]) -> list[str]:
+    return sorted(subjects, key=lambda x: (len(x), x))
+
+
+def _check_named_subjects(recorded: Mapping[str, list[MotionClip]], test_s: Sequence[str], val_s: Sequence[str]) -> None:
+    """Every named subject must be held by at least one recorded source; the error names the missing ones."""
+    held = {name: {c.subject for c in clips} for name, clips in recorded.items()}
+    everyone = set().union(*held.values())
+    missing = [x for x in list(test_s) + list(val_s) if x not in everyone]
+    if not missing:
+        return
+    if len(held) == 1:
+        (name, have), = held.items()
+        where = f"data source {name}; its subjects: {_subjects_text(have)}"
+    else:
+        where = (f"any of the data sources {', '.join(held)}; their subjects: "
+                 + "; ".join(f"{name}: {_subjects_text(have)}" for name, have in held.items()))
+    raise ValueError(f"named subjects {missing} are not in {where} "
+                     "(data.test_subjects / data.val_subjects; set them to [] for a random split)")
 
 
 def _oversample(spec: Mapping | None) -> dict[str, int]:
@@ -162,10 +212,22 @@ def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
     if data_cfg.get("time_scales"):
         raise ValueError("data.time_scales is no longer supported (removed: no gain on the real validation "
                          "subjects, see docs/experiments.md); drop it")
-    train, val, test, sources = [], [], [], {}
+    test_s, val_s = _subject_lists(data_cfg)
+    loaded = []
     for kind, arg in parse_data_specs(specs):
         name = kind if arg is None else f"{kind}:{arg}"
-        a, b, c = _load_source(kind, arg, data_cfg)
+        loaded.append((kind, name, _load_clips(kind, arg, data_cfg)))
+    recorded = {name: clips for kind, name, clips in loaded if kind in RECORDED}
+    if recorded and (test_s or val_s):
+        _check_named_subjects(recorded, test_s, val_s)
+    train, val, test, sources = [], [], [], {}
+    for kind, name, clips in loaded:
+        if kind == "h36m":
+            a, b, c = clips
+        else:
+            have = {x.subject for x in clips}
+            a, b, c = _split_source(kind, name, clips, data_cfg,
+                                    [x for x in test_s if x in have], [x for x in val_s if x in have])
         sources[name] = (list(a), list(b), list(c))
         train += list(a) * oversample.get(kind, 1)
         val += b
