@@ -76,6 +76,9 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     if start > 0:
         abstract = abstract_like(jax.eval_shape(jax.vmap(t.init), keys))
         rs, _ = ckpt.restore(abstract)
+        # restored arrays are committed to a device, a fresh init's are not: uncommitted copies, so the resumed
+        # run reuses the chunk a fresh run of this config compiled in this process
+        rs = jax.tree_util.tree_map(lambda x: jax.numpy.asarray(np.asarray(x)), rs)
         log(f"resumed {out} at iteration {start}")
     else:
         if not resume and ckpt.latest_step() is not None:

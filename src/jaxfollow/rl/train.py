@@ -176,6 +176,9 @@ class Trainer:
         cs = self.collector.init(k_env, probs, c.n_step - 1)
         buf = self.buffer.init({"obs": jnp.zeros(self.obs_dim), "action": jnp.zeros(2), "reward": jnp.zeros(()),
                                 "discount": jnp.zeros(()), "next_obs": jnp.zeros(self.obs_dim)})
+        # flashbax's write index is weak-typed, a restored checkpoint's is not: strong types, so a resumed run
+        # reuses the compiled chunk instead of compiling it again
+        buf = jax.tree_util.tree_map(lambda x: jnp.asarray(x, x.dtype), buf)
         if c.n_step > 1:  # the first n_step - 1 steps: the pending window of the first iteration
             cs, traj, _ = self.collector.unroll(cs, lambda o: self.act(actor, o), k_warm, c.n_step - 1, probs)
             cs = cs.replace(pending=traj)
