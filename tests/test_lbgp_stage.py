@@ -8,8 +8,11 @@ import pytest
 from jaxfollow.demo import Context
 from jaxfollow.eval import lbgp_stage as demo_stage
 
-# one jitted chunk of 4 iterations (16 episodes of 20 steps, pursuit controller, 32x32 networks)
-TINY = {"config": "lbgp_tiny.yaml", "set": ["chunk=4"], "iterations": 4, "max_minutes": 5.0}
+# one jitted chunk of 4 iterations (16 episodes of 20 steps, pursuit controller); noise-free observations and
+# 8-unit networks without layer norm and 11 atoms: the stage's plumbing is under test, and these compile a third faster
+TINY = {"config": "lbgp_tiny.yaml", "iterations": 4, "max_minutes": 5.0,
+        "set": ["chunk=4", "env.noise_pos=0", "env.noise_heading=0", "env.noise_vel=0", "layer_norm=false",
+                "num_atoms=11", "hidden=[8]"]}
 
 
 def test_stage_trains_exports_reports_and_reuses_a_finished_run(tmp_path):

@@ -1,5 +1,10 @@
 """D4PG training (tiny configs): train vmaps over seeds, a run resumes to the same numbers, the curriculum
-advances, a short training raises the return, the exported policy runs in follow.evaluate."""
+advances, a short training raises the return, the exported policy runs in follow.evaluate.
+
+Compiling dominates these tests, so one D4PG run (the module fixture ``learned``) serves them all: ``train``
+as ``train_run`` runs it, ``Trainer.jitted("init")`` then ``jitted("run", chunk)`` chunks, vmapped over two
+seeds; the resume test's ``train_run`` reuses those compiled programs and is compared against this run.
+"""
 
 import jax
 import jax.numpy as jnp
@@ -10,6 +15,14 @@ from jaxfollow.rl import load_config, make_train
 from jaxfollow.rl.config import TrainConfig
 
 TINY = "configs/lbgp_tiny.yaml"
+SEEDS = 2
+# goal mode with the pursuit controller and straight walks only (four identical curriculum levels, so the
+# schedule still advances the level without changing the task); the untrained actor puts the goal on the
+# person (about 0), so learning has to move it ahead.  Two chunks of 30 iterations; the first iteration
+# fills the buffer below min_replay (no updates).
+LEARN = ["iterations=60", "chunk=30", "num_envs=32", "updates_per_iter=16", "batch_size=64", "hidden=[64,64]",
+         "curriculum.levels=[[1,0,0,0,0],[1,0,0,0,0],[1,0,0,0,0],[1,0,0,0,0]]", "curriculum.schedule=[40,120,250]",
+         "env.episode_steps=40", "min_replay=512", "sigma=0.15", "actor_lr=0.0003", "critic_lr=0.001", "tau=0.01"]
 
 
 @pytest.fixture(scope="module")
@@ -17,37 +30,50 @@ def tiny():
     return load_config(TINY)
 
 
+def _chunked_run(c, seeds):
+    """The uninterrupted run of ``c`` as ``train_run`` computes it: ``(trainer, rs, {metric: (seeds, iterations)})``."""
+    t = make_train(c)
+    rs = t.jitted("init")(jax.random.split(jax.random.PRNGKey(0), seeds))
+    ms = []
+    for _ in range(c.iterations // c.chunk):
+        rs, m = t.jitted("run", c.chunk)(rs)
+        ms.append(jax.tree_util.tree_map(np.asarray, m))
+    return t, rs, {k: np.concatenate([m[k] for m in ms], axis=1) for k in ms[0]}
+
+
 @pytest.fixture(scope="module")
-def two_seeds(tiny):
-    t = make_train(tiny)
-    rs, m = jax.jit(jax.vmap(t.train))(jax.random.split(jax.random.PRNGKey(0), 2))
-    return t, rs, jax.tree_util.tree_map(np.asarray, m)
+def learned():
+    c = load_config(TINY, LEARN)
+    assert c.iterations % c.chunk == 0 and c.iterations // c.chunk >= 2
+    return (c,) + _chunked_run(c, SEEDS)
 
 
-def test_train_vmaps_over_seeds(tiny, two_seeds):
-    t, rs, m = two_seeds
-    n = tiny.iterations
-    assert m["exploit_return"].shape == (2, n) and m["critic_loss"].shape == (2, n)
-    per_iter = tiny.num_envs * tiny.unroll
-    np.testing.assert_array_equal(m["env_steps"][0], tiny.num_envs * (tiny.n_step - 1) + per_iter * np.arange(1, n + 1))
+def test_train_vmaps_over_seeds(learned):
+    c, t, rs, m = learned
+    n = c.iterations
+    assert m["exploit_return"].shape == (SEEDS, n) and m["critic_loss"].shape == (SEEDS, n)
+    per_iter = c.num_envs * c.unroll
+    np.testing.assert_array_equal(m["env_steps"][0], c.num_envs * (c.n_step - 1) + per_iter * np.arange(1, n + 1))
     # learning starts once the buffer holds min_replay transitions, then updates_per_iter a step
-    started = m["env_steps"][0] - tiny.num_envs * (tiny.n_step - 1) >= tiny.min_replay
+    started = m["env_steps"][0] - c.num_envs * (c.n_step - 1) >= c.min_replay
+    assert started.any() and not started.all()
     assert np.isfinite(m["critic_loss"][0][started]).all() and np.isnan(m["critic_loss"][0][~started]).all()
-    assert m["updates"][0, -1] == tiny.updates_per_iter * started.sum()
+    assert m["updates"][0, -1] == c.updates_per_iter * started.sum()
     w = rs.actor["params"]["out"]["kernel"]
-    assert w.shape[0] == 2 and not np.allclose(w[0], w[1])  # the seeds are different runs
+    assert w.shape[0] == SEEDS and not np.allclose(w[0], w[1])  # the seeds are different runs
     # the curriculum's schedule: level i until schedule[i] episodes have ended
-    sched = np.array(dict(tiny.curriculum)["schedule"])
+    sched = np.array(dict(c.curriculum)["schedule"])
     ep = m["episodes"][0]
     np.testing.assert_array_equal(m["level"][0][1:], np.minimum((ep[:-1, None] >= sched).sum(1), 3))
+    assert len(np.unique(m["level"][0])) == 4  # every level was reached within the run
 
 
-def test_resume_gives_the_run_of_an_uninterrupted_one(tiny, tmp_path, monkeypatch):
+def test_resume_gives_the_run_of_an_uninterrupted_one(learned, tmp_path, monkeypatch):
     from jaxfollow.follow import load_policy
-    from jaxfollow.rl.run import curve_from_csv, train_run
+    from jaxfollow.rl.run import CURVE_METRIC, curve_from_csv, train_run
     from jaxfollow.training.checkpoint import RunCheckpoints
 
-    train_run(tiny, tmp_path / "a", seeds=1, progress=False, log=lambda s: None)
+    c, t, rs, m = learned  # the uninterrupted run: the same compiled chunks, the same seed keys
     original = RunCheckpoints.save_latest
     calls = []
 
@@ -58,28 +84,34 @@ def test_resume_gives_the_run_of_an_uninterrupted_one(tiny, tmp_path, monkeypatc
 
     monkeypatch.setattr(RunCheckpoints, "save_latest", interrupt_after_first)
     with pytest.raises(KeyboardInterrupt):
-        train_run(tiny, tmp_path / "b", seeds=1, progress=False, log=lambda s: None)
+        train_run(c, tmp_path / "b", seeds=SEEDS, progress=False, log=lambda s: None)
     monkeypatch.setattr(RunCheckpoints, "save_latest", original)
-    assert calls == [tiny.chunk]
+    assert calls == [c.chunk]
     lines = []
-    train_run(tiny, tmp_path / "b", seeds=1, progress=False, log=lines.append)
-    assert lines == [f"resumed {tmp_path / 'b'} at iteration {tiny.chunk}"]
-    pa, pb = load_policy(tmp_path / "a"), load_policy(tmp_path / "b")
-    for x, y in zip(jax.tree_util.tree_leaves(pa.params), jax.tree_util.tree_leaves(pb.params)):
+    summary = train_run(c, tmp_path / "b", seeds=SEEDS, progress=False, log=lines.append)
+    assert lines == [f"resumed {tmp_path / 'b'} at iteration {c.chunk}"]
+    for s in range(SEEDS):
+        pa = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda x: x[s], rs.actor))
+        pb = jax.tree_util.tree_leaves(load_policy(tmp_path / "b" / f"seed{s}").params)
+        assert len(pa) == len(pb)
+        for x, y in zip(pa, pb):
+            np.testing.assert_array_equal(x, y)
+    best = jax.tree_util.tree_leaves(load_policy(tmp_path / "b" / f"seed{summary['policy_seed']}").params)
+    for x, y in zip(best, jax.tree_util.tree_leaves(load_policy(tmp_path / "b").params)):
         np.testing.assert_array_equal(x, y)
-    ca, cb = curve_from_csv(tmp_path / "a" / "metrics.csv", 1), curve_from_csv(tmp_path / "b" / "metrics.csv", 1)
-    np.testing.assert_array_equal(ca, cb)
+    cb = curve_from_csv(tmp_path / "b" / "metrics.csv", SEEDS)
+    np.testing.assert_array_equal(m[CURVE_METRIC].astype(np.float64), cb)  # the CSV holds exact float reprs
     assert (tmp_path / "b" / "learning_curve.png").is_file()
     with pytest.raises(ValueError, match="another config"):
-        train_run(tiny.replace(sigma=0.2), tmp_path / "b", seeds=1, progress=False)
+        train_run(c.replace(sigma=0.2), tmp_path / "b", seeds=SEEDS, progress=False)
 
 
-def test_exported_policy_runs_in_evaluate(tiny, two_seeds, tmp_path):
+def test_exported_policy_runs_in_evaluate(learned, tmp_path):
     from jaxfollow.follow import evaluate, load_policy
     from jaxfollow.follow import scenarios
     from jaxfollow.follow.policies.learned import save_policy
 
-    t, rs, _ = two_seeds
+    _, t, rs, _ = learned
     pol = t.policy(jax.tree_util.tree_map(lambda x: x[0], rs.actor))
     save_policy(tmp_path / "p", pol)
     loaded = load_policy(tmp_path / "p")
@@ -93,17 +125,13 @@ def test_exported_policy_runs_in_evaluate(tiny, two_seeds, tmp_path):
         load_policy(tmp_path / "nothing")
 
 
-def test_short_training_raises_the_return():
-    # goal mode with the pursuit controller, straight walks, three seeds at once; the untrained actor puts
-    # the goal on the person (about 0), so learning has to move it ahead
-    c = load_config(TINY, ["iterations=100", "num_envs=32", "updates_per_iter=16", "batch_size=64",
-                           "hidden=[64,64]", "curriculum.mode=none", "curriculum.levels=[[1,0,0,0,0]]",
-                           "env.episode_steps=40", "min_replay=256", "sigma=0.15", "actor_lr=0.0003",
-                           "critic_lr=0.001", "tau=0.01"])
-    t = make_train(c)
-    _, m = jax.jit(jax.vmap(t.train))(jax.random.split(jax.random.PRNGKey(0), 3))
-    r = np.nanmean(np.asarray(m["step_reward"]), axis=0)  # exploiting episodes' reward per step, mean of seeds
-    first, last = np.nanmean(r[:20]), np.nanmean(r[-20:])
+def test_short_training_raises_the_return(learned):
+    # the fixture's run: exploiting episodes' reward per step, mean of the seeds, first vs last quarter
+    # (with actor_lr=0 the two quarters agree within 0.01)
+    c, _, _, m = learned
+    r = np.nanmean(m["step_reward"], axis=0)
+    k = c.iterations // 4
+    first, last = np.nanmean(r[:k]), np.nanmean(r[-k:])
     assert last > first + 0.05, (first, last)
 
 
