@@ -8,8 +8,17 @@
 
 For each data source (and all together) the test clips are those the
 checkpoint's config leaves out of training (same split seed/fractions as
-``train_stpotr.py``).  Rows: each checkpoint, zero-velocity and
-constant-velocity (thesis §2.2.3, §2.3.2.4).  Columns (metres, thesis form,
+``train_stpotr.py``); ``--split all`` takes every clip of each source, for a
+source the checkpoint never trained on (leave-one-source-out)::
+
+    python scripts/evaluate_motion.py --checkpoint runs/demo/stpotr --data bandai1 --split all --out runs/bandai1
+
+Rows: each checkpoint, zero-velocity, constant-velocity (thesis §2.2.3,
+§2.3.2.4) and smoothed constant-velocity (the hip's least-squares ground
+velocity over the observed frames).  Below each table: the number of
+steady-walker windows (``jaxfollow.metrics.steady_walker_windows``) and each
+method's predicted / true 2 s hip displacement on them (median and mean;
+below 1 a method under-predicts how far a walker goes).  Columns (metres, thesis form,
 ``jaxfollow.metrics``): ADE/FDE of the 48-D pose, ADE/FDE of the hip
 trajectory, MPJPE (hip-relative, per joint), and inference time per call for
 one history (ms, median, on this machine's default JAX device).
@@ -97,7 +106,8 @@ def main(argv=None) -> int:
     ap.add_argument("--checkpoint", action="append", required=True, metavar="PATH[=LABEL]",
                     help="run directory of a trained predictor (repeat for an ablation table)")
     ap.add_argument("--data", action="append", default=None, help="data sources (default: synthetic)")
-    ap.add_argument("--split", default="test", choices=("test", "val", "train"))
+    ap.add_argument("--split", default="test", choices=("test", "val", "train", "all"),
+                    help="clips to evaluate: a split of the checkpoint's config, or all (every clip of each source, for one never trained on)")
     ap.add_argument("--stride", type=int, default=5, help="frames between test windows")
     ap.add_argument("--max-windows", type=int, default=2000, help="cap per data set (evenly spaced)")
     ap.add_argument("--batch", type=int, default=256)

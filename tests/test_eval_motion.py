@@ -44,7 +44,7 @@ def test_rows_gain_and_baselines_of_fake_predictors():
     preds = {"Oracle": Oracle(past, future), "Shifted": Oracle(past, future, offset=0.1)}
     entry, out = motion.evaluate_set(motion.methods_for(preds, F), past, future, main="Oracle", batch=4, repeats=1)
     rows = entry["table"]
-    assert list(rows) == ["Oracle", "Shifted", "zero-velocity", "constant-velocity"]
+    assert list(rows) == ["Oracle", "Shifted", "zero-velocity", "constant-velocity", "smoothed-constant-velocity"]
     assert rows["Oracle"]["ade_pose"] == pytest.approx(0.0, abs=1e-6)
     assert rows["Oracle"]["ade_traj"] == pytest.approx(0.0, abs=1e-6)
     # a rigid shift of every joint by (0.1, 0.1, 0.1) m: the hip-relative pose is exact, the hip is off by 0.1*sqrt(3)
@@ -176,3 +176,31 @@ def test_evaluate_motion_script_is_a_shim_over_the_package(tmp_path, monkeypatch
     # --set data.KEY=VALUE reaches the evaluation as the data section's overrides
     assert script.main(["--checkpoint", "runs/a", "--out", str(tmp_path), "--set", "data.test_subjects=['86']"]) == 0
     assert calls.pop()[3]["data_overrides"] == {"test_subjects": ["86"]}
+
+
+def test_steady_walkers_get_each_methods_displacement_ratio():
+    """Three 1 m/s straight walks (2 m in 20 frames) and three jittery windows: only the walks are steady.
+
+    The oracle goes exactly as far (1.0), zero velocity nowhere (0.0), both constant velocities the whole way
+    on a straight line; a predictor that goes half as far gives 0.5."""
+    F2 = 20
+    walk = walking_joints(P + F2, speed=1.0)
+    still, _ = _windows(3, seed=4)
+    past = np.concatenate([np.repeat(walk[None, :P], 3, 0), still]).astype(np.float32)
+    future = np.concatenate([np.repeat(walk[None, P:], 3, 0), np.repeat(still[:, -1:], F2, 1)]).astype(np.float32)
+    half = future.copy()
+    half[..., :2] = past[:, -1:, :1, :2] + 0.5 * (future[..., :2] - past[:, -1:, :1, :2])
+    preds = {"Oracle": Oracle(past, future), "Half": Oracle(past, half)}
+    entry, _ = motion.evaluate_set(motion.methods_for(preds, F2), past, future, main="Oracle", batch=8, repeats=1)
+    st = entry["steady"]
+    assert st["windows"] == 3
+    assert st["ratio"]["Oracle"] == pytest.approx({"median": 1.0, "mean": 1.0})
+    assert st["ratio"]["Half"] == pytest.approx({"median": 0.5, "mean": 0.5})
+    assert st["ratio"]["zero-velocity"] == pytest.approx({"median": 0.0, "mean": 0.0}, abs=1e-6)
+    assert st["ratio"]["smoothed-constant-velocity"] == pytest.approx({"median": 1.0, "mean": 1.0}, rel=1e-5)
+    line = motion.steady_markdown(st)
+    assert line.startswith("Steady walkers (3 windows), predicted / true 2 s hip displacement, median (mean): "
+                           "Oracle 1.00 (1.00), Half 0.50 (0.50), zero-velocity 0.00 (0.00),")
+    none, _ = motion.evaluate_set(motion.methods_for(preds, F2), past[3:], future[3:], main="Oracle", batch=8, repeats=1)
+    assert none["steady"]["windows"] == 0 and none["steady"]["ratio"]["Oracle"] == {"median": None, "mean": None}
+    assert motion.steady_markdown(none["steady"]) == "Steady walkers: no window.\n"

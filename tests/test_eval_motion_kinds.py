@@ -13,7 +13,7 @@ from jaxfollow.data.clip import MotionClip
 from jaxfollow.eval import motion
 
 P, F = 5, 10
-KEYS = ["windows", "clips", "table", "per_horizon", "improvement"]
+KEYS = ["windows", "clips", "table", "per_horizon", "improvement", "steady"]
 
 
 class Oracle:
@@ -76,8 +76,8 @@ def test_evaluate_by_kind_counts_windows_per_group_with_the_baselines(capsys):
     assert (walk["windows"], walk["clips"]) == ((30 - P - F + 1) + (25 - P - F + 1), 2)
     assert (still["windows"], still["clips"]) == (20 - P - F + 1, 1)
     for e in res.values():
-        assert list(e)[:5] == KEYS and "per_frame" in e
-        assert list(e["table"]) == ["Ours", "zero-velocity", "constant-velocity"]
+        assert list(e)[:6] == KEYS and "per_frame" in e
+        assert list(e["table"]) == ["Ours", "zero-velocity", "constant-velocity", "smoothed-constant-velocity"]
         assert e["table"]["Ours"]["ade_traj"] == pytest.approx(0.0, abs=1e-6)
         assert all(r["inference_ms"] == 1.0 for r in e["table"].values())  # timed already: not again
     assert oracle.calls == 2  # one batched call a group
@@ -143,8 +143,9 @@ def test_markdown_names_the_subjects_and_tables_the_kinds_of_the_real_source():
     assert md.count("subjects:") == 1 and md.count("by motion kind") == 1  # the synthetic set has neither
     kinds = cmu[cmu.index("#### cmu by motion kind"):]
     assert ("| motion kind | windows | clips | ADE pose Ours | ADE pose zero-velocity | ADE pose constant-velocity "
-            "| ADE traj Ours | ADE traj zero-velocity | ADE traj constant-velocity | pose Ours / best baseline "
-            "| traj Ours / best baseline |") in kinds
+            "| ADE pose smoothed-constant-velocity | ADE traj Ours | ADE traj zero-velocity | ADE traj constant-velocity "
+            "| ADE traj smoothed-constant-velocity | pose Ours / best baseline | traj Ours / best baseline "
+            "| steady windows | steady Ours displacement ratio |") in kinds
     assert "| straight walk | 27 | 2 | 0.000 |" in kinds and "| other | 6 | 1 | 0.000 |" in kinds
     # the oracle's ADE is 0 x the best baseline's; no ratio where the best baseline is exact (standing still)
     assert "| straight walk | 27 | 2 |" in kinds and kinds.count("| 0.00 | 0.00 |") == 1
@@ -201,5 +202,31 @@ def test_horizon_figure_of_every_frame_is_written(tmp_path, monkeypatch):
     paths = motion.write_figures(tmp_path, "cmu", past, future, preds, "Ours", entry["per_horizon"], n=1,
                                  per_frame=entry["per_frame"])
     assert (tmp_path / "horizon_cmu.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and len(paths) == 2
-    assert list(seen[0]) == ["Ours", "zero-velocity", "constant-velocity"]
+    assert list(seen[0]) == ["Ours", "zero-velocity", "constant-velocity", "smoothed-constant-velocity"]
     assert sorted(seen[0]["zero-velocity"]) == pytest.approx([0.1 * (t + 1) for t in range(F)])
+
+
+def test_split_all_takes_every_clip_of_a_source_without_the_named_subjects(tmp_path, monkeypatch):
+    import jaxfollow
+
+    clips = _clips()
+    pred = SimpleNamespace(path=tmp_path, step=1, which="best", past_len=P, future_len=F, max_samples=1,
+                           config={"data": {"test_subjects": ["32"], "val_subjects": ["10"], "oversample": {"cmu": 20},
+                                            "split_seed": 3}})
+    monkeypatch.setattr(jaxfollow, "load_predictor", lambda path: pred)
+    seen = []
+
+    def load_data(specs, config):
+        seen.append(config["data"])
+        return SimpleNamespace(sources={"bandai1": (clips[:1], clips[1:2], clips[2:])})
+
+    monkeypatch.setattr(motion, "load_data", load_data)
+    _, got, sets = motion.load_checkpoint_sets([("run", "Ours")], ["bandai1"], split="all", stride=1)
+    assert [c.name for c in got["bandai1"]] == [c.name for c in clips]  # train + val + test
+    assert seen[-1] == {"test_subjects": [], "val_subjects": [], "oversample": None, "split_seed": 3}
+    assert sets["bandai1"][0].shape[0] == (30 - P - F + 1) + (20 - P - F + 1) + (25 - P - F + 1)
+    _, got, _ = motion.load_checkpoint_sets([("run", "Ours")], ["bandai1"], split="test", stride=1)
+    assert [c.name for c in got["bandai1"]] == [c.name for c in clips[2:]]
+    assert seen[-1]["test_subjects"] == ["32"] and seen[-1]["oversample"] == {"cmu": 20}
+    with pytest.raises(ValueError, match="all"):
+        motion.load_checkpoint_sets([("run", "Ours")], ["bandai1"], split="every")

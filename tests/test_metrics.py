@@ -5,7 +5,7 @@ import pytest
 
 from jaxfollow import metrics as M
 from jaxfollow import skeleton as sk
-from jaxfollow.models.baselines import BaselinePredictor, constant_velocity, zero_velocity
+from jaxfollow.models.baselines import BaselinePredictor, constant_velocity, smoothed_constant_velocity, zero_velocity
 from conftest import walking_joints
 
 
@@ -133,3 +133,71 @@ def test_baselines_on_constant_walk():
         zero_velocity(np.full((5, 17, 3), np.nan))
     with pytest.raises(ValueError, match="unknown baseline"):
         BaselinePredictor("nope").predict(j[:5])
+
+
+def _hip_path(xy):
+    """World joints ``(T, 17, 3)``: the walking pose with its hip at the horizontal points ``xy`` ``(T, 2)``."""
+    j = walking_joints(len(xy), speed=0.0)
+    j[..., :2] += np.asarray(xy, np.float32)[:, None, :] - j[:, :1, :2]
+    return j
+
+
+def _walk(angle_deg=0.0, speed=1.0, stop=False, P=5, F=20):
+    """5 observed frames along +x at 1 m/s, then 20 future frames at ``speed`` heading ``angle_deg`` (10 Hz)."""
+    past = np.stack([0.1 * np.arange(P), np.zeros(P)], -1)
+    a = np.radians(angle_deg)
+    step = 0.0 if stop else speed / 10.0
+    fut = past[-1] + step * np.arange(1, F + 1)[:, None] * np.array([np.cos(a), np.sin(a)])
+    return _hip_path(past), _hip_path(fut)
+
+
+def test_steady_walker_windows_keep_a_straight_walk_only():
+    cases = {"straight 1 m/s": _walk(), "stop": _walk(stop=True), "turn 30 deg": _walk(30.0),
+             "turn 15 deg": _walk(15.0), "slow 0.45 m/s": _walk(speed=0.45)}
+    past = np.stack([c[0] for c in cases.values()])
+    fut = np.stack([c[1] for c in cases.values()])
+    # straight: 2 m in 2 s at 1 m/s, heading 0; the stop moves 0 m; 30 deg > 20 deg; 15 deg passes;
+    # 0.45 m/s goes 0.9 m (< 1 m, < 0.6 m/s)
+    assert M.steady_walker_windows(past, fut).tolist() == [True, False, False, True, False]
+    # a walker who starts from standing (observed hip still): no observed heading, not steady
+    start = past[:1].copy()
+    start[:, :] = past[:1, -1:]
+    assert M.steady_walker_windows(start, fut[:1]).tolist() == [False]
+    with pytest.raises(ValueError, match="2 past frames"):
+        M.steady_walker_windows(past[:, -1:], fut)
+
+
+def test_displacement_ratio_half_the_distance_is_half():
+    past, fut = _walk()
+    past, fut = past[None], fut[None]
+    half = fut.copy()
+    half[..., :2] = past[:, -1:, :1, :2] + 0.5 * (fut[..., :2] - past[:, -1:, :1, :2])
+    r = M.displacement_ratio(half, past, fut)
+    assert r == pytest.approx({"median": 0.5, "mean": 0.5, "windows": 1})
+    assert M.displacement_ratio(fut, past, fut)["median"] == pytest.approx(1.0)
+    # windows: a straight walk predicted at half, another at 1.5x, and a stop (not counted)
+    spast, sfut = _walk(stop=True)
+    longer = fut.copy()
+    longer[..., :2] = past[:, -1:, :1, :2] + 1.5 * (fut[..., :2] - past[:, -1:, :1, :2])
+    pred = np.concatenate([half, longer, sfut[None]])
+    r = M.displacement_ratio(pred, np.concatenate([past, past, spast[None]]), np.concatenate([fut, fut, sfut[None]]))
+    assert r == pytest.approx({"median": 1.0, "mean": 1.0, "windows": 2})
+    assert M.displacement_ratio(sfut[None], spast[None], sfut[None]) == {"median": None, "mean": None, "windows": 0}
+
+
+def test_smoothed_constant_velocity_fits_a_line_through_the_swaying_hips():
+    # the hip goes 0.1 m a frame along x and sways 2 cm left and right: the least-squares slope of y over
+    # t = -2..2 is (-1 * 0.02 + 1 * 0.02) / 10 = 0, of x 0.1 m a frame; the last difference would give y -0.02
+    xy = np.stack([0.1 * np.arange(5), [0.0, 0.02, 0.0, 0.02, 0.0]], -1)
+    past = _hip_path(xy)
+    past[:, 0, 2] += np.array([0.0, 0.03, 0.0, 0.03, 0.0])  # the hip bobs: the height is kept, not extrapolated
+    out = smoothed_constant_velocity(past, 3)
+    assert out.shape == (1, 3, 17, 3)
+    for k in (1, 2, 3):
+        np.testing.assert_allclose(out[0, k - 1] - past[-1], np.broadcast_to([0.1 * k, 0.0, 0.0], (17, 3)), atol=1e-6)
+    cv = constant_velocity(past, 3, pose="zero")
+    assert cv[0, 0, 0, 1] == pytest.approx(-0.02, abs=1e-6)  # the plain baseline follows the last sway
+    # two frames: the last difference (on the ground)
+    two = smoothed_constant_velocity(past[3:], 1)
+    np.testing.assert_allclose(two[0, 0, 0], past[-1, 0] + np.array([0.1, -0.02, 0.0]), atol=1e-6)
+    assert BaselinePredictor("smoothed_constant_velocity", future_len=3).predict(past).joints.shape == (1, 3, 17, 3)

@@ -227,3 +227,86 @@ def summary(pred: Any, true: Any) -> dict[str, float]:
         "fde_traj": float(fde_traj(pred, true)),
         "mpjpe": float(mpjpe(pred, true)),
     }
+
+
+# --------------------------------------------------------------------------- steady walkers
+
+#: Steady-walker windows (:func:`steady_walker_windows`): a person walking on at a walking pace, the case a
+#: follow-ahead robot must lead.  0.6 m/s mean future speed is the slow end of a normal walk (people walk
+#: 1.0-1.5 m/s; below 0.6 m/s a window is mostly a start, a stop or a shuffle).
+STEADY_MIN_SPEED: float = 0.6
+#: ... and at least 1 m from the last observed hip to the last future one (in a 2 s future), so a window
+#: that walks fast but comes back, or sways in place, is not counted.
+STEADY_MIN_DISPLACEMENT: float = 1.0
+#: ... and the future heading (last observed hip -> last future hip) within 20 degrees of the observed one
+#: (first -> last observed hip): a straight walk, not a turn, and a direction a predictor can read off the past.
+STEADY_MAX_TURN_DEG: float = 20.0
+#: The observed hip must move at least 5 cm over the history for its heading to be defined (below, the sway
+#: of a standing person's hip sets the direction): such windows (starts from standing) are not steady.
+STEADY_MIN_OBSERVED: float = 0.05
+
+
+def _ground(x: Any) -> np.ndarray:
+    """Horizontal (x, y) hip positions ``(..., T, 2)`` of world joints ``(..., T, 17, 3)`` (z is up)."""
+    x = np.asarray(x, dtype=np.float64)
+    return x[..., skeleton.ROOT, :2]
+
+
+def steady_walker_windows(past: Any, future: Any, fps: float = 10.0) -> np.ndarray:
+    """Which windows show a steady straight walker, from the true hip path; ``(W,)`` bool.
+
+    Args:
+      past: ``(W, P, 17, 3)`` observed world joints, metres, z up, P >= 2.
+      future: ``(W, F, 17, 3)`` true future joints at ``fps``.
+    A window is steady when all hold (the named constants give the reasons):
+
+    * mean horizontal hip speed over the future (path length from the last
+      observed hip through the F future hips, over ``F / fps`` s) >= :data:`STEADY_MIN_SPEED`;
+    * horizontal displacement last observed -> last future hip >= :data:`STEADY_MIN_DISPLACEMENT`;
+    * that displacement's heading within :data:`STEADY_MAX_TURN_DEG` of the observed
+      heading (first -> last observed hip, which must move >= :data:`STEADY_MIN_OBSERVED`).
+    """
+    past, future = np.asarray(past), np.asarray(future)
+    if past.ndim != 4 or future.ndim != 4 or past.shape[0] != future.shape[0]:
+        raise ValueError(f"expected past (W, P, 17, 3) and future (W, F, 17, 3), got {past.shape} and {future.shape}")
+    if past.shape[1] < 2:
+        raise ValueError(f"the observed heading needs at least 2 past frames, got {past.shape[1]}")
+    hp, hf = _ground(past), _ground(future)
+    last = hp[:, -1]
+    path = np.concatenate([last[:, None], hf], axis=1)
+    speed = np.linalg.norm(np.diff(path, axis=1), axis=-1).sum(-1) / (hf.shape[1] / fps)
+    disp = hf[:, -1] - last
+    seen = last - hp[:, 0]
+    dist, seen_dist = np.linalg.norm(disp, axis=-1), np.linalg.norm(seen, axis=-1)
+    cos = (disp * seen).sum(-1) / np.maximum(dist * seen_dist, 1e-12)
+    straight = cos >= np.cos(np.radians(STEADY_MAX_TURN_DEG))
+    return ((speed >= STEADY_MIN_SPEED) & (dist >= STEADY_MIN_DISPLACEMENT)
+            & (seen_dist >= STEADY_MIN_OBSERVED) & straight)
+
+
+def displacement_ratio(pred: Any, past: Any, future: Any, select: Any | None = None) -> dict[str, Any]:
+    """Predicted over true horizontal hip displacement at the last future frame.
+
+    ``|H(pred_F) - H(past_P)| / |H(future_F) - H(past_P)|`` (horizontal) per
+    window: 1 is the right distance, 0.5 half of it.
+
+    Args:
+      pred, future: ``(W, F, 17, 3)``; past: ``(W, P, 17, 3)``; world, metres, z up.
+      select: ``(W,)`` bool, the windows to count (default
+        :func:`steady_walker_windows`); windows that do not move (true
+        displacement under 1 mm) are never counted.
+    Returns:
+      ``{"median": float | None, "mean": float | None, "windows": int}`` over
+      the counted windows (None when there are none).
+    """
+    _check_pair(np.asarray(pred), np.asarray(future))
+    if select is None:
+        select = steady_walker_windows(past, future)
+    last = _ground(past)[:, -1]
+    true = np.linalg.norm(_ground(future)[:, -1] - last, axis=-1)
+    guess = np.linalg.norm(_ground(pred)[:, -1] - last, axis=-1)
+    keep = np.asarray(select, bool) & (true > 1e-3)
+    if not keep.any():
+        return {"median": None, "mean": None, "windows": 0}
+    r = guess[keep] / true[keep]
+    return {"median": float(np.median(r)), "mean": float(np.mean(r)), "windows": int(keep.sum())}

@@ -8,7 +8,8 @@ The computing functions are pure: they take predictors (or any functions
 evaluate, write).
 
 Rows: each predictor, zero-velocity and constant-velocity (thesis §2.2.3,
-§2.3.2.4).  Columns (metres, ``jaxfollow.metrics``): ADE/FDE of the 48-D pose,
+§2.3.2.4) and smoothed constant-velocity (the hip's least-squares velocity over
+the history).  Columns (metres, ``jaxfollow.metrics``): ADE/FDE of the 48-D pose,
 ADE/FDE of the hip trajectory, MPJPE (hip-relative, per joint), and inference
 time per call for one history (ms, median, on the default JAX device).
 
@@ -19,6 +20,16 @@ the baselines in every group; :func:`per_frame_errors` gives the error at
 every predicted frame (horizon 0.1 s .. F / 10 s).  ``evaluate_checkpoints(...,
 kind_fn=...)`` adds both to the report of every recorded (not procedural)
 source, with the subjects its clips come from.
+
+Steady walkers: every entry's ``"steady"`` holds, over the windows whose true
+hip path is a steady straight walk (:func:`jaxfollow.metrics.steady_walker_windows`),
+their number and each method's predicted over true 2 s hip displacement
+(:func:`jaxfollow.metrics.displacement_ratio`, median and mean): below 1 a
+method predicts the walker goes less far than they do.
+
+Split ``"all"`` (:func:`load_checkpoint_sets`): every clip of each source, for a
+source the checkpoint never trained on (its named test/validation subjects and
+oversampling are dropped for the evaluation).
 """
 
 from __future__ import annotations
@@ -36,14 +47,19 @@ import jaxfollow
 from jaxfollow import metrics, viz
 from jaxfollow.data import MOTION_KINDS, windows
 from jaxfollow.eval.tables import markdown_table, section
-from jaxfollow.models.baselines import constant_velocity, zero_velocity
+from jaxfollow.models.baselines import constant_velocity, smoothed_constant_velocity, zero_velocity
 from jaxfollow.training import load_data
 
 COLUMNS = ("ade_pose", "fde_pose", "ade_traj", "fde_traj", "mpjpe", "inference_ms")
 HEADERS = {"ade_pose": "ADE pose", "fde_pose": "FDE pose", "ade_traj": "ADE traj", "fde_traj": "FDE traj",
            "mpjpe": "MPJPE", "inference_ms": "inference (ms)"}
-#: The baseline rows every table carries, beside the predictors.
-BASELINES = ("zero-velocity", "constant-velocity")
+#: The baseline rows every table carries, beside the predictors (:func:`methods_for`); the best of those present
+#: is the one a predictor's gain is measured against.
+BASELINES = ("zero-velocity", "constant-velocity", "smoothed-constant-velocity")
+#: The baselines :func:`evaluate_set` requires among its methods.
+REQUIRED_BASELINES = ("zero-velocity", "constant-velocity")
+#: Splits of :func:`load_checkpoint_sets`: ``"all"`` is every clip of a source.
+SPLITS = ("train", "val", "test", "all")
 UNITS = "metres (inference: ms per call, batch 1)"
 #: Source kinds (the part of a set name before ``:``) of procedural motion; every other source is recorded people.
 SYNTHETIC_SOURCES = ("synthetic", "paths")
@@ -80,11 +96,12 @@ def time_ms(fn: Method, history: np.ndarray, repeats: int) -> float:
 
 
 def methods_for(predictors: Mapping[str, object], future_len: int) -> dict[str, Method]:
-    """``{label: fn}``: each predictor's ``predict(h).joints``, then zero- and constant-velocity."""
+    """``{label: fn}``: each predictor's ``predict(h).joints``, then the :data:`BASELINES`."""
 
     methods: dict[str, Method] = {label: (lambda h, p=p: p.predict(h).joints) for label, p in predictors.items()}
     methods["zero-velocity"] = lambda h: zero_velocity(h, future_len)
     methods["constant-velocity"] = lambda h: constant_velocity(h, future_len)
+    methods["smoothed-constant-velocity"] = lambda h: smoothed_constant_velocity(h, future_len)
     return methods
 
 
@@ -137,24 +154,54 @@ def _gain(value: float, best: float) -> float | None:
     return 1 - value / best if best > 0 else None
 
 
+def steady_entry(preds: Mapping[str, np.ndarray], past: np.ndarray, future: np.ndarray) -> dict:
+    """Steady-walker windows and each method's displacement ratio on them.
+
+    Args:
+      preds: ``{label: (W, F, 17, 3)}``; past ``(W, P, 17, 3)``; future ``(W, F, 17, 3)``; world, metres.
+    Returns:
+      ``{"windows": n, "ratio": {label: {"median", "mean"}}}``: n windows pass
+      :func:`jaxfollow.metrics.steady_walker_windows`; the ratios are
+      :func:`jaxfollow.metrics.displacement_ratio` on them (None when n is 0).
+    """
+    sel = metrics.steady_walker_windows(past, future)
+    ratio = {}
+    for label, pred in preds.items():
+        r = metrics.displacement_ratio(pred, past, future, select=sel)
+        ratio[label] = {"median": r["median"], "mean": r["mean"]}
+    n = metrics.displacement_ratio(future, past, future, select=sel)["windows"]
+    return {"windows": int(n), "ratio": ratio}
+
+
+def steady_markdown(steady: Mapping) -> str:
+    """One line per set: the steady windows and each method's median (mean) predicted / true displacement."""
+    if not steady.get("windows"):
+        return "Steady walkers: no window.\n"
+    parts = [f"{m} {r['median']:.2f} ({r['mean']:.2f})" for m, r in steady["ratio"].items()]
+    return (f"Steady walkers ({steady['windows']} windows), predicted / true 2 s hip displacement, "
+            f"median (mean): {', '.join(parts)}.\n")
+
+
 def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.ndarray, main: str, batch: int = 256,
                  repeats: int = 30, timing: dict[str, float] | None = None,
                  per_frame: bool = False) -> tuple[dict, dict[str, np.ndarray]]:
     """One set's table, horizon curves and improvement of ``main`` over the best baseline.
 
     Args:
-      methods: ``{label: fn}`` with the :data:`BASELINES` among them (:func:`methods_for`).
+      methods: ``{label: fn}`` with the :data:`REQUIRED_BASELINES` among them (:func:`methods_for`: all
+        :data:`BASELINES`); the best baseline is the best of the :data:`BASELINES` present.
       past, future: ``(W, P, 17, 3)``, ``(W, F, 17, 3)`` world windows, metres.
       main: the label whose gain over the best baseline is reported.
       timing: ``{label: ms}`` already measured; labels missing from it are timed and added (in place).
       per_frame: add ``entry["per_frame"]`` (:func:`per_frame_errors`).
     Returns:
-      ``(entry, predictions)``: entry ``{"windows", "table", "per_horizon", "improvement"}`` (and
-      ``"per_frame"``), predictions ``{label: (W, F, 17, 3)}``.  An improvement is None where the
-      best baseline's error is 0 (a person standing exactly still).
+      ``(entry, predictions)``: entry ``{"windows", "table", "per_horizon", "improvement", "steady"}``
+      (and ``"per_frame"``), predictions ``{label: (W, F, 17, 3)}``.  An improvement is None where the
+      best baseline's error is 0 (a person standing exactly still).  ``"steady"``: ``{"windows": n,
+      "ratio": {label: {"median", "mean"}}}`` (:func:`steady_entry`).
     """
 
-    missing = [b for b in (main, *BASELINES) if b not in methods]
+    missing = [b for b in (main, *REQUIRED_BASELINES) if b not in methods]
     if missing:
         raise ValueError(f"evaluate_set: no method {missing[0]!r} (have {', '.join(methods)})")
     timing = {} if timing is None else timing
@@ -167,8 +214,8 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
         rows[label] = {**metrics.summary(pred, future), "inference_ms": timing[label]}
         pose[label] = metrics.per_horizon(pred, future, "pose")
         traj[label] = metrics.per_horizon(pred, future, "traj")
-    best_pose = min(rows[b]["ade_pose"] for b in BASELINES)
-    best_traj = min(rows[b]["ade_traj"] for b in BASELINES)
+    best_pose = min(rows[b]["ade_pose"] for b in BASELINES if b in rows)
+    best_traj = min(rows[b]["ade_traj"] for b in BASELINES if b in rows)
     entry = {
         "windows": int(past.shape[0]),
         "table": rows,
@@ -176,6 +223,7 @@ def evaluate_set(methods: Mapping[str, Method], past: np.ndarray, future: np.nda
                         "traj": {k: {str(h): v for h, v in c.items()} for k, c in traj.items()}},
         "improvement": {"ade_pose_vs_best_baseline": _gain(rows[main]["ade_pose"], best_pose),
                         "ade_traj_vs_best_baseline": _gain(rows[main]["ade_traj"], best_traj)},
+        "steady": steady_entry(preds, past, future),
     }
     if per_frame:
         entry["per_frame"] = per_frame_errors(preds, future)
@@ -287,7 +335,8 @@ def kind_table_markdown(by_kind: Mapping[str, Mapping], main: str, title: str) -
     Columns: kind, windows, clips, ADE pose of each method (the baselines
     among them), ADE traj of each method, and ``main``'s ADE over the best
     baseline's for pose and trajectory (below 1: ``main`` is better; ``—``
-    where the best baseline's error is 0).
+    where the best baseline's error is 0), the kind's steady-walker windows and
+    ``main``'s median displacement ratio on them (:func:`steady_entry`; ``—`` without any).
     """
     if not by_kind:
         return section(title, "No motion kind has a whole window.", level=4)
@@ -298,14 +347,18 @@ def kind_table_markdown(by_kind: Mapping[str, Mapping], main: str, title: str) -
         rows.append({"kind": kind, "windows": e["windows"], "clips": e["clips"],
                      **{f"pose:{m}": t[m]["ade_pose"] for m in labels}, **{f"traj:{m}": t[m]["ade_traj"] for m in labels},
                      **{f"ratio_{k}": None if g[f"ade_{k}_vs_best_baseline"] is None else 1 - g[f"ade_{k}_vs_best_baseline"]
-                        for k in ("pose", "traj")}})
+                        for k in ("pose", "traj")},
+                     "steady": (e.get("steady") or {}).get("windows"),
+                     "steady_ratio": ((e.get("steady") or {}).get("ratio") or {}).get(main, {}).get("median")})
     value_cols = [f"pose:{m}" for m in labels] + [f"traj:{m}" for m in labels] + ["ratio_pose", "ratio_traj"]
     headers = {"kind": "motion kind", **{f"pose:{m}": f"ADE pose {m}" for m in labels},
                **{f"traj:{m}": f"ADE traj {m}" for m in labels},
-               "ratio_pose": f"pose {main} / best baseline", "ratio_traj": f"traj {main} / best baseline"}
-    body = markdown_table(rows, ["kind", "windows", "clips", *value_cols], headers=headers,
-                          formats={"ratio_pose": ".2f", "ratio_traj": ".2f", **{c: ".3f" for c in value_cols[:-2]}},
-                          missing="—", align=["left", "right", "right"] + ["right"] * len(value_cols))
+               "ratio_pose": f"pose {main} / best baseline", "ratio_traj": f"traj {main} / best baseline",
+               "steady": "steady windows", "steady_ratio": f"steady {main} displacement ratio"}
+    body = markdown_table(rows, ["kind", "windows", "clips", *value_cols, "steady", "steady_ratio"], headers=headers,
+                          formats={"ratio_pose": ".2f", "ratio_traj": ".2f", "steady_ratio": ".2f",
+                                   **{c: ".3f" for c in value_cols[:-2]}},
+                          missing="—", align=["left", "right", "right"] + ["right"] * (len(value_cols) + 2))
     return section(title, f"ADE (m) on the windows of the clips of each motion kind.\n\n{body}", level=4)
 
 
@@ -327,6 +380,8 @@ def motion_markdown(result: dict, past_len: int, future_len: int) -> str:
         md.append(table_markdown(s["table"], f"{name}: {s['windows']} windows from {s['clips']} clips", note=note))
         pose, traj = (_percent(s["improvement"][f"ade_{k}_vs_best_baseline"]) for k in ("pose", "traj"))
         md.append(f"{main}: ADE pose {pose}, ADE traj {traj} lower than the best baseline.\n")
+        if "steady" in s:
+            md.append(steady_markdown(s["steady"]))
         if "by_kind" in s:
             md.append(kind_table_markdown(s["by_kind"], main, f"{name} by motion kind"))
     return "\n".join(md)
@@ -414,7 +469,9 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 
     ``predictors``: ``{label: jaxfollow.Predictor}`` of ``checkpoints``
     (``(path, label)`` pairs); ``clips``: ``{source: clips}`` of ``split``
-    as the first checkpoint's config assigns them (plus ``"all"`` with two
+    (one of :data:`SPLITS`; ``"all"``: train, val and test together, with the
+    config's named test/validation subjects and oversampling dropped, so that
+    a source the model never saw can be loaded whole) as the first checkpoint's config assigns them (plus ``"all"`` with two
     or more sources), its data section updated by ``data_overrides``
     (``{key: value}``, e.g. ``{"test_subjects": ["86"]}``); ``sets``: their
     :func:`window_sets`.
@@ -425,15 +482,21 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 
     if not checkpoints:
         raise ValueError("give at least one --checkpoint")
-    if split not in ("train", "val", "test"):
-        raise ValueError(f"split must be 'train', 'val' or 'test', got {split!r}")
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
     predictors = {label: jaxfollow.load_predictor(path) for path, label in checkpoints}
     ref = next(iter(predictors.values()))
-    idx = {"train": 0, "val": 1, "test": 2}[split]
     config = dict(ref.config)
-    if data_overrides:
-        config["data"] = {**dict(config.get("data") or {}), **dict(data_overrides)}
-    clips = {name: parts[idx] for name, parts in load_data(list(data_specs), config).sources.items()}
+    data = dict(config.get("data") or {})
+    if split == "all":
+        data.update(test_subjects=[], val_subjects=[], oversample=None)
+    config["data"] = {**data, **dict(data_overrides or {})}
+    sources = load_data(list(data_specs), config).sources
+    if split == "all":
+        clips = {name: [c for part in parts for c in part] for name, parts in sources.items()}
+    else:
+        idx = {"train": 0, "val": 1, "test": 2}[split]
+        clips = {name: parts[idx] for name, parts in sources.items()}
     if len(clips) > 1:
         clips["all"] = [c for cs in clips.values() for c in cs]
     return predictors, clips, window_sets(clips, ref.past_len, ref.future_len, stride=stride, max_windows=max_windows)
@@ -494,7 +557,7 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     return result
 
 
-__all__ = ["BASELINES", "COLUMNS", "HEADERS", "SYNTHETIC_SOURCES", "ablation", "evaluate", "evaluate_by_kind",
+__all__ = ["BASELINES", "COLUMNS", "HEADERS", "REQUIRED_BASELINES", "SPLITS", "SYNTHETIC_SOURCES", "ablation", "evaluate", "evaluate_by_kind",
            "evaluate_checkpoints", "evaluate_set", "load_checkpoint_sets", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
            "kind_table_markdown", "methods_for", "motion_markdown", "per_frame_errors", "run_batched", "slug",
-           "subjects_of", "table_markdown", "time_ms", "window_sets", "write_figures", "write_tables"]
+           "steady_entry", "steady_markdown", "subjects_of", "table_markdown", "time_ms", "window_sets", "write_figures", "write_tables"]

@@ -1,4 +1,4 @@
-"""Zero-velocity and constant-velocity predictors (thesis §2.2.3, §2.3.2.4).
+"""Zero-velocity, constant-velocity (thesis §2.2.3, §2.3.2.4) and smoothed constant-velocity predictors.
 
 They appear in every motion table: a learned model is only worth its
 compute if it beats them.  Both take world joints and return world joints,
@@ -80,6 +80,30 @@ def constant_velocity(past, future_len: int = FUTURE, pose: str = "constant") ->
     return past[:, -1:] + steps * vel[:, None]
 
 
+def smoothed_constant_velocity(past, future_len: int = FUTURE) -> np.ndarray:
+    """Move the last observed pose rigidly at the hip's least-squares ground velocity.
+
+    The hip's horizontal velocity is the slope of a least-squares line through
+    all P observed hips (x and y against the frame index), so one step's sway
+    does not set it as it does :func:`constant_velocity`'s last difference;
+    the height is kept.  With P = 2 it is the last difference.
+
+    Args:
+      past: ``(B, P, 17, 3)`` world joints at a fixed rate, z up.
+      future_len: frames to predict.
+    Returns:
+      ``(B, future_len, 17, 3)``: ``past[:, -1] + t * (vx, vy, 0)``, t = 1..future_len.
+    """
+    past = _check_history(past)
+    t = np.arange(past.shape[1], dtype=np.float32)
+    t = t - t.mean()
+    hip = past[:, :, skeleton.ROOT, :2]  # (B, P, 2)
+    slope = np.einsum("p,bpc->bc", t, hip - hip.mean(1, keepdims=True)) / (t**2).sum()  # metres a frame
+    vel = np.concatenate([slope, np.zeros_like(slope[:, :1])], axis=-1)  # (B, 3)
+    steps = np.arange(1, future_len + 1, dtype=np.float32)[None, :, None, None]
+    return past[:, -1:] + steps * vel[:, None, None, :]
+
+
 @dataclasses.dataclass(frozen=True)
 class BaselinePredictor:
     """A named baseline with the predictor interface: ``predict(history, n_samples=None) -> Prediction``.
@@ -102,4 +126,5 @@ class BaselinePredictor:
         return Prediction.from_joints(joints if n_samples is None else joints[:, None])
 
 
-BASELINES = {"zero_velocity": zero_velocity, "constant_velocity": constant_velocity}
+BASELINES = {"zero_velocity": zero_velocity, "constant_velocity": constant_velocity,
+             "smoothed_constant_velocity": smoothed_constant_velocity}
