@@ -113,3 +113,51 @@ def pytest_unconfigure(config):
     folder = getattr(config, "_jaxfollow_cache_dir", None)
     if folder:
         shutil.rmtree(folder, ignore_errors=True)
+
+
+# -- where the suite's time goes (opt-in) -------------------------------------------------------------
+# JAXFOLLOW_TEST_COMPILE_STATS=DIR: each process (xdist worker) writes DIR/<worker>.json, per test file the
+# process CPU seconds of its tests and JAX's tracing / lowering / XLA compile seconds and counts (JAX's
+# monitoring events), e.g. `make test ARGS=` with the variable set, then `python -m tests.compile_stats DIR`.
+_STATS_ENV = "JAXFOLLOW_TEST_COMPILE_STATS"
+_stats: dict = {}
+_stats_file = {"name": "?"}
+
+
+def _on_duration(event: str, duration: float, **_):
+    if event.startswith("/jax/core/compile/"):
+        row = _stats.setdefault(_stats_file["name"], {})
+        name = event.rsplit("/", 1)[-1].removesuffix("_duration")
+        row[name] = row.get(name, 0.0) + duration
+        row["n_" + name] = row.get("n_" + name, 0) + 1
+
+
+def pytest_sessionstart(session):
+    if os.environ.get(_STATS_ENV):
+        import jax
+
+        jax.monitoring.register_event_duration_secs_listener(_on_duration)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    if not os.environ.get(_STATS_ENV):
+        yield
+        return
+    import time
+
+    _stats_file["name"] = item.location[0]
+    t = time.process_time()
+    yield
+    row = _stats.setdefault(item.location[0], {})
+    row["cpu_s"] = row.get("cpu_s", 0.0) + time.process_time() - t
+
+
+def pytest_sessionfinish(session):
+    folder = os.environ.get(_STATS_ENV)
+    if folder and _stats:
+        import json
+
+        Path(folder).mkdir(parents=True, exist_ok=True)
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        (Path(folder) / f"{worker}.json").write_text(json.dumps(_stats, indent=1))
