@@ -69,24 +69,27 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     assert demo.stage_stpotr(ctx)["steps"] == 2000
     assert calls["train"] == ({"fake": "model config"}, ["t1", "t2"], ["v1"], tmp_path / "stpotr", 2000, False)
 
-    def evaluate_checkpoints(checkpoints, specs, out, stride, kind_fn):
-        calls["motion"] = (checkpoints, specs, out, stride, kind_fn)
+    def evaluate_checkpoints(checkpoints, specs, out, stride, kind_fn, split="test"):
+        calls.setdefault("motion", []).append((checkpoints, specs, out, stride, kind_fn, split))
         out.mkdir(parents=True, exist_ok=True)
         (out / "motion_table.md").write_text("# table\n")
-        return {"sets": {"cmu": {"windows": 3}}}
+        return {"sets": {specs[-1]: {"windows": 3}}}
 
     monkeypatch.setattr(motion, "evaluate_checkpoints", evaluate_checkpoints)
     with pytest.raises(RuntimeError, match="run the stpotr stage first"):
         demo.stage_motion_eval(ctx)
     (tmp_path / "stpotr" / "config.yaml").parent.mkdir(parents=True)
     (tmp_path / "stpotr" / "config.yaml").write_text("{}")
-    assert demo.stage_motion_eval(ctx) == {"sets": {"cmu": {"windows": 3}}}
+    want = {"sets": {"cmu": {"windows": 3}}, "held_out": {"sets": {"bandai1": {"windows": 3}}}}
+    assert demo.stage_motion_eval(ctx) == want
     from jaxfollow.data import motion_kind
 
-    # per source and per motion kind (the real source's table then names its test subjects)
-    assert calls["motion"] == ([(str(tmp_path / "stpotr"), "STPOTR")], ["synthetic:160", "cmu"], tmp_path / "motion_eval", 1,
-                               motion_kind)
-    assert ctx.load_json("motion_eval.json") == {"sets": {"cmu": {"windows": 3}}}
+    # per source and per motion kind (the real source's table then names its test subjects); then every clip of
+    # each source the main job never trains on (data.held_out), into motion_eval/held_out
+    ck = [(str(tmp_path / "stpotr"), "STPOTR")]
+    assert calls["motion"] == [(ck, ["synthetic:160", "cmu"], tmp_path / "motion_eval", 1, motion_kind, "test"),
+                               (ck, ["bandai1"], tmp_path / "motion_eval" / "held_out", 1, motion_kind, "all")]
+    assert ctx.load_json("motion_eval.json") == want
 
     from jaxfollow.eval import follow
 
@@ -148,9 +151,10 @@ def _fake_results(out: Path) -> None:
     (out / "results" / "data.json").write_text(json.dumps({"rows": [row]}))
     metrics = {"ade_pose": 0.5, "fde_pose": 0.6, "ade_traj": 1.0, "fde_traj": 2.0, "mpjpe": 0.1}
     (out / "results" / "baselines.json").write_text(json.dumps({"cmu": {"zero_velocity": metrics}}))
-    (out / "results" / "motion_eval.json").write_text(json.dumps({"sets": {}}))
-    (out / "motion_eval").mkdir()
+    (out / "results" / "motion_eval.json").write_text(json.dumps({"sets": {}, "held_out": {"sets": {"bandai1": {}}}}))
+    (out / "motion_eval" / "held_out").mkdir(parents=True)
     (out / "motion_eval" / "motion_table.md").write_text("# Motion prediction\n\n### cmu: 3 windows\n")
+    (out / "motion_eval" / "held_out" / "motion_table.md").write_text("# Motion prediction\n\n### bandai1: 9 windows\n")
     (out / "motion_eval" / "horizon_cmu.png").write_bytes(b"png")
     (out / "results" / "follow.json").write_text(json.dumps({"hc": {}}))
     (out / "follow").mkdir()
@@ -168,6 +172,8 @@ def test_report_gathers_fake_results(tmp_path):
             "| zero_velocity | 0.500 | 0.600 | 1.000 | 2.000 | 0.100 |") in text
     assert "\n### Motion prediction\n\n##### cmu: 3 windows\n" in text  # headings nested under the report's
     assert "![horizon_cmu](motion_eval/horizon_cmu.png)" in text
+    held = text.index("## STPOTR on sources it never trained on")  # after the trained sources' section
+    assert held > text.index("##### cmu: 3 windows") and "\n##### bandai1: 9 windows\n" in text[held:]
     assert "### Follow-ahead evaluation" in text and "![hc t](follow/hc_t.png)" in text  # links into follow/
     assert text.endswith("Stages with results: baselines, data, follow, motion_eval.\n")
 

@@ -31,6 +31,8 @@ from jaxfollow.eval.tables import demote_headings, markdown_table
 
 #: The demo's config: a shipped config name (``jaxfollow.configs``) or a YAML path.
 DEFAULT_CONFIG = "demo.yaml"
+#: motion_eval's folder of the sources never trained on (``data.held_out``)
+HELD_OUT = "held_out"
 #: Columns of the data statistics table (``results/data.json`` rows).
 DATA_COLUMNS = ["source", "split", "clips", "seconds", "windows", "speed_median", "speed_p95", "height_median"]
 #: Metric columns of the baseline tables.
@@ -219,6 +221,11 @@ def stage_motion_eval(ctx: Context) -> dict:
     if not result["sets"]:
         raise RuntimeError("motion evaluation found no test windows")
     _log((out / "motion_table.md").read_text())
+    held = [s for s in (ctx.config["data"].get("held_out") or []) if s not in ctx.config["data"]["specs"]]
+    if held:  # sources the main job never trains on: every clip is a test window
+        result["held_out"] = evaluate_checkpoints([(str(ck), "STPOTR")], held, out / HELD_OUT, split="all",
+                                                  stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind)
+        _log((out / HELD_OUT / "motion_table.md").read_text())
     ctx.save_json("motion_eval.json", result)
     return result
 
@@ -314,6 +321,11 @@ def stage_report(ctx: Context) -> dict:
         lines += ["## STPOTR against the baselines", "", f"Checkpoint: `stpotr/` (trained by the stpotr stage).", ""]
         lines += [demote_headings(motion_md.read_text()), ""]
         lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
+        held_md = ctx.out / "motion_eval" / HELD_OUT / "motion_table.md"
+        if (ctx.load_json("motion_eval.json") or {}).get("held_out") and held_md.exists():
+            lines += ["## STPOTR on sources it never trained on", "",
+                      "Every clip of each source named in `data.held_out` (none of them in `data.specs`).", ""]
+            lines += [demote_headings(held_md.read_text()), ""]
     if ctx.load_json("diverse_eval.json") or ctx.load_json("dmmgan.json"):
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
     if ctx.load_json("lbgp.json"):

@@ -3,6 +3,7 @@
 out: runs/demo
 data:
   specs: [synthetic:160, cmu]        # training.load_data specs: the embedded synthetic set and the carried real corpus
+  held_out: [bandai1]                # sources never trained on: motion_eval tests the model on every clip of each
   set:                               # overrides of the model config's data section, shared by every stage
     - data.synthetic_seconds=20.0    # real test / validation subjects: data.test_subjects / val_subjects of the model config
     - "data.oversample={cmu: 20}"
