@@ -119,13 +119,71 @@ def _prediction_cls():
     return Prediction
 
 
-def check_history(history: Any, past_len: int) -> np.ndarray:
+def fill_history(history: Any, valid: Any) -> np.ndarray:
+    """A history with missing joints -> the completed history ``(B, P, 17, 3)`` float32.
+
+    Args:
+      history: ``(P, 17, 3)`` or ``(B, P, 17, 3)`` world joints, metres; any
+        value (NaN included) where a joint is missing.
+      valid: ``(P, 17)`` (the same mask for every window) or ``(B, P, 17)``
+        booleans, ``False`` where a joint is missing.
+    Returns:
+      the joints completed by :func:`jaxfollow.data.tracker.fill_missing`
+      (hip from the hip joints or the nearest frame, the others moved with the
+      hip from their nearest valid frame, never-seen joints from a standing pose
+      turned to the body's facing); valid joints unchanged.
+    Raises:
+      ValueError: a mask that is not booleans or of the wrong shape, NaN/inf at
+        a valid joint (window, frame and joint named), a frame with no valid
+        joint, or no frame where the hip can be placed (hip, and one of the
+        left/right hip joints, missing in every frame).
+    """
+    from jaxfollow.data.tracker import fill_missing
+
+    h = np.asarray(history, dtype=np.float32)
+    if h.ndim == 3:
+        h = h[None]
+    if h.ndim != 4 or h.shape[-2:] != (skeleton.NUM_JOINTS, 3):
+        raise ValueError(f"history must have shape (P, 17, 3) or (B, P, 17, 3), got {tuple(np.shape(history))}")
+    v = np.asarray(valid)
+    if v.dtype != np.bool_:
+        raise ValueError(f"valid must be booleans (False where a joint is missing), got dtype {v.dtype}")
+    b, p = h.shape[:2]
+    if v.shape == (p, skeleton.NUM_JOINTS):
+        v = np.broadcast_to(v, (b, p, skeleton.NUM_JOINTS))
+    if v.shape != (b, p, skeleton.NUM_JOINTS):
+        raise ValueError(f"valid must have shape ({p}, {skeleton.NUM_JOINTS}) or ({b}, {p}, {skeleton.NUM_JOINTS}) "
+                         f"for a history of shape {tuple(np.shape(history))}, got {tuple(v.shape)}")
+    bad = ~np.isfinite(h).all(-1) & v
+    if bad.any():
+        w, t, j = (int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"history has NaN/inf at a valid joint: window {w}, frame {t}, joint {j} "
+                         f"({skeleton.JOINT_NAMES[j]}); {int(bad.sum())} in all; mark them False in valid")
+    empty = ~v.any(-1)
+    if empty.any():
+        w, t = (int(i) for i in np.argwhere(empty)[0])
+        raise ValueError(f"frame {t} of window {w} has no valid joint (valid is all False there); "
+                         "a frame needs at least one tracked joint")
+    hip_ok = v[..., skeleton.ROOT] | (v[..., skeleton.LEFT_HIP] & v[..., skeleton.RIGHT_HIP])
+    lost = ~hip_ok.any(-1)
+    if lost.any():
+        raise ValueError(f"window {int(np.argmax(lost))}: the hip cannot be placed in any frame (the hip, and the left "
+                         "or right hip joint, missing in every frame)")
+    return np.asarray(fill_missing(h, v))
+
+
+def check_history(history: Any, past_len: int, valid: Any = None) -> np.ndarray:
     """Validate a history and return it as ``(B, past_len, 17, 3)`` float32.
+
+    With ``valid`` (``(past_len, 17)`` or ``(B, past_len, 17)`` booleans,
+    ``False`` where a joint is missing) the missing joints are completed first
+    (:func:`fill_history`) and the completed history is checked and returned.
 
     Raises:
       ValueError: not an array of numbers, wrong rank/shape, joint count other
         than 17, frame count other than ``past_len``, empty batch, NaN/inf,
-        or values that look like millimetres/centimetres.
+        or values that look like millimetres/centimetres; with ``valid``, also
+        the errors of :func:`fill_history`.
     """
     try:
         h = np.asarray(history, dtype=np.float32)
@@ -147,6 +205,8 @@ def check_history(history: Any, past_len: int) -> np.ndarray:
         raise ValueError(f"history has {h.shape[1]} frames, the model observes {past_len} (0.1 s apart)")
     if h.shape[0] == 0:
         raise ValueError("history batch is empty")
+    if valid is not None:
+        h = fill_history(h, valid)
     bad = ~np.isfinite(h)
     if bad.any():
         raise ValueError(f"history contains {int(bad.sum())} NaN/inf values (in windows {np.unique(np.nonzero(bad)[0]).tolist()[:10]})")
@@ -258,7 +318,7 @@ class Predictor:
             self._compiled[cache_key] = fn
         return fn
 
-    def predict(self, history, n_samples: int | None = None, key: jax.Array | None = None) -> Any:
+    def predict(self, history, n_samples: int | None = None, key: jax.Array | None = None, valid: Any = None) -> Any:
         """World history ``(P, 17, 3)`` / ``(B, P, 17, 3)`` m -> ``Prediction``.
 
         ``n_samples=None``: ``.joints (B, F, 17, 3)``, ``.trajectory (B, F, 3)``,
@@ -266,16 +326,19 @@ class Predictor:
         ``(B, k, F, 3)``, ``(B, k, F, 16, 3)``, drawn with ``key`` (default
         ``PRNGKey(0)``).  A thin wrapper: one check of the history on the host,
         one call of the compiled :meth:`joints_fn` (:meth:`compiled`), one
-        copy of the joints back to numpy.
+        copy of the joints back to numpy.  ``valid`` (``(P, 17)`` or ``(B, P, 17)``
+        booleans, ``False`` at a joint the tracker lost; NaN allowed there) has
+        the missing joints completed on the host before the model
+        (:func:`fill_history`); ``None`` runs exactly what it did without.
 
         Raises:
-          ValueError: a bad history (:func:`check_history`), or ``n_samples``
+          ValueError: a bad history or mask (:func:`check_history`), or ``n_samples``
             above the model's :attr:`max_samples`.
         """
         from jaxfollow.training.task import check_n_samples
 
         n = check_n_samples(n_samples, self.max_samples, f"model {self.config.get('model', {}).get('name', '?')!r}")
-        h = check_history(history, self.past_len)
+        h = check_history(history, self.past_len, valid)
         if key is None:  # made once: a new PRNGKey per call is a dispatched op on the host's critical path
             if self._default_key is None:
                 self._default_key = jax.random.PRNGKey(0)
@@ -402,7 +465,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
 
 
 def predict(history, model: Predictor | str | Path | None = None, n_samples: int | None = None,
-            key: jax.Array | None = None) -> Any:
+            key: jax.Array | None = None, valid: Any = None) -> Any:
     """Predict 2 s of motion from 0.5 s of observed joints.
 
     Args:
@@ -413,20 +476,27 @@ def predict(history, model: Predictor | str | Path | None = None, n_samples: int
       n_samples: ``None`` for one prediction per history; ``k`` for ``k``
         samples on a new axis 1 (a deterministic model allows ``k = 1`` only).
       key: PRNG key of the samples (default ``PRNGKey(0)``).
+      valid: ``(5, 17)`` or ``(B, 5, 17)`` booleans, ``False`` where the body
+        tracker lost a joint (NaN allowed in ``history`` there and only there);
+        the missing joints are completed before the model by one rule
+        (:func:`jaxfollow.data.tracker.fill_missing`, the rule training's
+        ``train.augment.missing`` uses).  ``None``: every joint is valid.
     Returns:
       ``Prediction`` with ``.joints (B, 20, 17, 3)`` world frame,
       ``.trajectory (B, 20, 3)`` world hip path, ``.pose (B, 20, 16, 3)``
       hip-relative joints (numpy, metres); with ``n_samples=k``
       ``(B, k, 20, 17, 3)``, ``(B, k, 20, 3)``, ``(B, k, 20, 16, 3)``.
     Raises:
-      ValueError: no model, a bad history, or ``n_samples`` above the model's maximum.
+      ValueError: no model, a bad history or mask, or ``n_samples`` above the model's maximum.
     """
     if model is None:
         raise ValueError("predict needs model= (a predictor from load_predictor, or a checkpoint directory)")
     if not isinstance(model, Predictor):
         if hasattr(model, "predict") and not isinstance(model, (str, Path)):
+            if valid is not None:
+                history = fill_history(history, valid)
             if n_samples is None:
                 return model.predict(history)  # e.g. a baseline predictor
             return model.predict(history, n_samples=n_samples, key=key)
         model = load_predictor(model)
-    return model.predict(history, n_samples=n_samples, key=key)
+    return model.predict(history, n_samples=n_samples, key=key, valid=valid)

@@ -37,6 +37,7 @@ from jaxfollow.data.corpus import (
     real_corpus,
     save_corpus,
 )
+from jaxfollow.data.tracker import STANDING_OFFSETS, fill_missing, tracker_faults
 from jaxfollow.data.windows import (
     NormStats,
     WindowBatch,
@@ -56,5 +57,5 @@ __all__ = [
     "augment", "split_clips", "split_by_subjects", "NormStats", "WindowBatch", "WindowIterator",
     "real_corpus", "build_corpus", "save_corpus", "load_corpus", "motion_kind", "MOTION_KINDS",
     "CMU_LICENCE", "cmu_subject", "BANDAI1_LICENCE", "CARRIED", "carried_corpus", "clip_source",
-    "labelled",
+    "labelled", "fill_missing", "tracker_faults", "STANDING_OFFSETS",
 ]
