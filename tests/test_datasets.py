@@ -187,3 +187,97 @@ def test_bandai1_spec():
     tr, va, te = load_data(["bandai1"], load_config(CONFIG, ["data.test_subjects=[]", "data.val_subjects=[]"])).sources["bandai1"]
     parts = [{c.subject for c in p} for p in (tr, va, te)]
     assert te and va and not (parts[0] & parts[1] or parts[0] & parts[2] or parts[1] & parts[2])
+
+
+# ----------------------------------------------------------------------------- body-tracker faults (train.augment)
+
+
+def _walks(n: int, seed: int = 0):
+    """``n`` windows (past (n, 5, 17, 3), future (n, 20, 17, 3)) of walking-like clips whose joints wobble per frame."""
+    from test_training import make_clips
+
+    from jaxfollow.data.windows import windows
+
+    past, future = windows(make_clips(4, 60, seed=seed), 5, 20, stride=1)
+    idx = np.random.default_rng(seed).integers(0, past.shape[0], n)
+    wobble = np.random.default_rng(seed + 1).normal(0, 0.01, (n, 5, 17, 3)).astype(np.float32)
+    return past[idx] + wobble, future[idx]
+
+
+def test_tracker_jitter_and_missing_joints_on_the_past_only():
+    import jax
+
+    from jaxfollow.data.tracker import tracker_faults
+    from jaxfollow.data.windows import augment
+
+    past, future = _walks(2048)
+    key = jax.random.PRNGKey(3)
+    p0, f0 = augment(past, future, key, yaw=False, mirror=False)
+    np.testing.assert_allclose(p0, past, atol=1e-6)  # off: the windows (moved to the hip and back)
+    p0, f0 = np.asarray(p0), np.asarray(f0)
+    pj, fj = augment(past, future, key, yaw=False, mirror=False, jitter_m=0.03)
+    np.testing.assert_array_equal(fj, f0)  # the future untouched
+    noise = np.asarray(pj) - p0
+    assert abs(noise.std() / 0.03 - 1) < 0.1 and abs(noise.mean()) < 1e-3  # 2048 * 255 draws
+    pm, fm = augment(past, future, key, yaw=False, mirror=False, missing=0.2)
+    np.testing.assert_array_equal(fm, f0)
+    changed = (np.asarray(pm) != p0).any(-1)  # the wobble makes every filled joint differ from the true one
+    assert abs(changed.mean() - 0.2) < 0.01
+    # the mask the fill saw, and the fill's rule: what predict(valid=) would have made of those joints
+    faulty, valid = tracker_faults(p0, jax.random.fold_in(key, 1), 0.0, 0.2)
+    np.testing.assert_array_equal(faulty, pm)
+    np.testing.assert_array_equal(~np.asarray(valid), changed)
+    # with yaw and mirror: the same batch as before the faults existed when they are off
+    base = augment(past, future, key)
+    both = augment(past, future, key, jitter_m=0.0, missing=0.0)
+    for a, b in zip(base, both):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path):
+    import jax
+
+    from test_config import _restated
+    from test_training import make_clips, tiny_config
+
+    from jaxfollow.config import read_yaml
+    from jaxfollow.training import MotionPipeline, load_config
+    from jaxfollow.training.config import DEFAULTS
+
+    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0}
+    # off by default: the same training batches as with the keys written out at 0
+    clips = make_clips(4, 60)
+    quiet = {"train.input_noise_std": 0}
+    p0 = MotionPipeline(tiny_config(**quiet), clips)
+    p1 = MotionPipeline(tiny_config(**quiet, **{"train.augment.jitter_m": 0.0, "train.augment.missing": 0}), clips)
+    pf = MotionPipeline(tiny_config(**quiet, **{"train.augment.jitter_m": 0.03, "train.augment.missing": 0.2}),
+                        clips, norm_stats=p0.norm_stats)
+    hb, key = p0.host_batch(0), jax.random.PRNGKey(1)
+    b0, b1, bf = (jax.jit(p.prepare)(hb, key) for p in (p0, p1, pf))
+    for name in ("traj_past", "pose_past", "traj_future", "pose_future"):
+        np.testing.assert_array_equal(getattr(b0, name), getattr(b1, name))
+    np.testing.assert_array_equal(bf.pose_future, b0.pose_future)
+    assert not np.allclose(bf.pose_past, b0.pose_past)
+    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2}
+    # every key validated: out of range, wrong type, unknown; one noise knob at a time
+    for over, msg in [("train.augment.jitter_m=-0.01", r"train.augment.jitter_m must be >= 0"),
+                      ("train.augment.missing=-0.1", r"train.augment.missing must be a probability in \[0, 1\)"),
+                      ("train.augment.missing=1.0", r"train.augment.missing must be a probability"),
+                      ("train.augment.jitter_m=yes", r"train.augment.jitter_m must be float"),
+                      ("train.augment.yaw=1", r"train.augment.yaw must be bool")]:
+        with pytest.raises(ValueError, match=msg):
+            load_config(CONFIG, [over])
+    f = tmp_path / "bad.yaml"
+    f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {jitter: 0.02}\n")
+    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing"):
+        load_config(str(f))
+    with pytest.raises(ValueError, match=r"train.augment.jitter_m must be >= 0"):
+        MotionPipeline({**tiny_config(), "train": {**tiny_config()["train"], "augment": {"jitter_m": -1.0}}}, clips)
+    with pytest.raises(ValueError, match="input_noise_std and train.augment.jitter_m"):
+        MotionPipeline(tiny_config(**{"train.augment.jitter_m": 0.02}), clips)  # tiny_config has input noise 0.01
+    # a shipped YAML restating a default of the new keys is what the config test catches
+    f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {missing: 0.0, jitter_m: 0.02}\n")
+    own = read_yaml(str(f), resolve_base=False)
+    own.pop("base")
+    given = {s: {**DEFAULTS[s], **read_yaml("stpotr_small").get(s, {})} for s in DEFAULTS}
+    assert _restated(own, given) == ["train.augment.missing"]

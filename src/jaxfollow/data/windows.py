@@ -28,6 +28,7 @@ from flax import struct
 
 from jaxfollow import skeleton
 from jaxfollow.data.clip import MotionClip
+from jaxfollow.data.tracker import tracker_faults
 
 PAST: int = 5
 FUTURE: int = 20
@@ -240,17 +241,26 @@ def from_model_frame(trajectory, pose, origin, yaw=None):
     return skeleton.merge_hip(trajectory + origin[..., None, :], pose)
 
 
-def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True, reference: str = "last"):
-    """Random rotation about z and left/right mirroring, about the reference hip.
+def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True, reference: str = "last",
+            jitter_m: float = 0.0, missing: float = 0.0):
+    """Random rotation about z and left/right mirroring, about the reference hip; body-tracker faults on the past.
 
-    Both keep the motion physically valid (the published STPOTR mirrored;
-    random yaw removes any preferred walking direction in the data).
+    Rotation and mirroring keep the motion physically valid (the published
+    STPOTR mirrored; random yaw removes any preferred walking direction in the
+    data).  Then, on the observed ``past`` only (the future the model must
+    predict stays true), :func:`jaxfollow.data.tracker.tracker_faults`: Gaussian
+    jitter of ``jitter_m`` metres on every joint, and each joint of each frame
+    missing with probability ``missing``, filled by the rule
+    :func:`jaxfollow.predict` uses for a tracker's missing joints.  With both 0
+    the result is bit-for-bit that of yaw and mirror alone.
 
     Args:
       past: ``(B, P, 17, 3)``; future: ``(B, F, 17, 3)``; world frame.
       key: PRNG key.
       yaw: rotate each window by an angle uniform in [-pi, pi).
       mirror: mirror half the windows (y -> -y with left/right swap).
+      jitter_m: std of the joint noise on the past, metres (``train.augment.jitter_m``).
+      missing: probability a joint of a past frame is missing (``train.augment.missing``).
     Returns:
       (past, future) with the same shapes, jax arrays.
     """
@@ -269,7 +279,10 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
         angle = jax.random.uniform(k_yaw, (b,), minval=-jnp.pi, maxval=jnp.pi)[:, None, None]
         p = skeleton.rotate_yaw(p, angle)
         f = skeleton.rotate_yaw(f, angle)
-    return p + center, f + center
+    p, f = p + center, f + center
+    if jitter_m or missing:
+        p, _ = tracker_faults(p, jax.random.fold_in(key, 1), jitter_m, missing)
+    return p, f
 
 
 @struct.dataclass

@@ -43,6 +43,28 @@ class OptimSettings:
 
 
 @dataclasses.dataclass(frozen=True)
+class AugmentSettings:
+    """The ``train.augment`` section: training-only changes of the windows (``data.windows.augment``).
+
+    ``yaw``/``mirror`` turn and mirror whole windows; ``jitter_m`` (metres,
+    Gaussian std) and ``missing`` (probability per joint and frame) are
+    body-tracker faults on the observed past only, the missing joints filled
+    by the rule :func:`jaxfollow.predict` uses (:mod:`jaxfollow.data.tracker`).
+    """
+
+    yaw: bool = True
+    mirror: bool = True
+    jitter_m: float = 0.0
+    missing: float = 0.0
+
+    def __post_init__(self):
+        if self.jitter_m < 0:
+            raise ValueError(f"config key train.augment.jitter_m must be >= 0 (metres), got {self.jitter_m!r}")
+        if not 0 <= self.missing < 1:
+            raise ValueError(f"config key train.augment.missing must be a probability in [0, 1), got {self.missing!r}")
+
+
+@dataclasses.dataclass(frozen=True)
 class TrainSettings:
     """The ``train`` section: the shared loop's schedule, selection and augmentation."""
 
@@ -58,7 +80,7 @@ class TrainSettings:
     early_stop_patience: Optional[int] = None  # stop after this many evaluations without improvement
     seed: int = 0
     ema: float = 0.0  # Polyak average of the weights for validation and inference (decay; 0 = off)
-    augment: dict = dataclasses.field(default_factory=lambda: {"yaw": True, "mirror": True})
+    augment: dict = dataclasses.field(default_factory=lambda: dataclasses.asdict(AugmentSettings()))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,8 +112,8 @@ SCHEMAS: dict[str, type] = {"optim": OptimSettings, "train": TrainSettings, "dat
 #: The defaults of those sections, from :data:`SCHEMAS` (written once there).
 DEFAULTS: dict[str, dict[str, Any]] = {name: dataclasses.asdict(cls()) for name, cls in SCHEMAS.items()}
 
-#: Sub-keys of the nested mappings of a section that the code reads.
-_NESTED = {("train", "augment"): ("yaw", "mirror")}
+#: The typed schemas of the nested mappings of a section.
+_NESTED = {("train", "augment"): AugmentSettings}
 
 
 def _type_ok(value: Any, annotation: Any) -> bool:
@@ -116,8 +138,9 @@ def check_sections(config: Mapping) -> None:
     """Check the ``optim``, ``train`` and ``data`` sections against :data:`SCHEMAS`.
 
     Raises:
-      ValueError: a key the schema does not have (the valid ones listed), or a
-        value of the wrong type (e.g. ``optim.lr: fast``).
+      ValueError: a key the schema does not have (the valid ones listed), a
+        value of the wrong type (e.g. ``optim.lr: fast``), or a ``train.augment``
+        value out of range (:class:`AugmentSettings`).
     """
     for name, cls in SCHEMAS.items():
         section = config.get(name)
@@ -133,12 +156,17 @@ def check_sections(config: Mapping) -> None:
         for key, value in section.items():
             if not _type_ok(value, fields[key]):
                 raise ValueError(f"config key {name}.{key} must be {fields[key]}, got {value!r}")
-            sub = _NESTED.get((name, key))
-            if sub is not None:
+            sub_cls = _NESTED.get((name, key))
+            if sub_cls is not None:
+                sub = {f.name: f.type for f in dataclasses.fields(sub_cls)}
                 bad = sorted(set(value) - set(sub))
                 if bad:
                     raise ValueError(f"unknown config key(s) {', '.join(f'{name}.{key}.{k}' for k in bad)}; "
                                      f"keys of {name}.{key}: {', '.join(sub)}")
+                for k, v in value.items():
+                    if not _type_ok(v, sub[k]):
+                        raise ValueError(f"config key {name}.{key}.{k} must be {sub[k]}, got {v!r}")
+                sub_cls(**value)  # the value ranges (ValueError naming the key)
 
 
 #: The ``data`` keys that define the clips and their train/val/test split (read by

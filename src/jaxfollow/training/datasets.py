@@ -46,6 +46,7 @@ from jaxfollow import data as jdata
 from jaxfollow.data.clip import MotionClip
 from jaxfollow.data.corpus import CARRIED, labelled
 from jaxfollow.data.windows import CANONICAL, NormStats, WindowBatch, WindowIterator, augment, windows
+from jaxfollow.training.config import AugmentSettings
 from jaxfollow.training.preprocess import Preprocessor
 
 #: The carried real corpora (``--data cmu``, ``--data bandai1``), one per key of :data:`jaxfollow.data.corpus.CARRIED`.
@@ -245,7 +246,9 @@ class MotionPipeline:
 
     Host side: :class:`WindowIterator` batches (deterministic in the step).
     Device side, inside the jitted step (:meth:`prepare`): augmentation
-    (``train.augment``: random yaw, mirroring), Gaussian noise of
+    (``train.augment``: random yaw, mirroring; body-tracker faults on the
+    observed past, ``jitter_m`` metres of joint noise and joints ``missing``
+    with that probability, filled by the rule ``predict(valid=)`` uses), Gaussian noise of
     ``train.input_noise_std`` metres on the observed joints (robustness to
     pose-estimator noise, thesis §3.3.1), the model frame
     (``data.reference``; ``data.canonical`` turns each window so the person's
@@ -254,8 +257,9 @@ class MotionPipeline:
     The model frame and normalisation are one
     :class:`~jaxfollow.training.preprocess.Preprocessor` (``self.preprocess``),
     saved as ``preprocess.json`` and used again by :func:`jaxfollow.predict`.
-    Its statistics come from the training windows only (augmented once with
-    a fixed key when augmentation is on, so they match what the model sees);
+    Its statistics come from the training windows only (yawed and mirrored once with
+    a fixed key when that augmentation is on, so they match what the model sees;
+    the tracker faults do not enter them);
     pass ``preprocess`` (or just ``norm_stats``) to reuse saved ones.
 
     Args:
@@ -278,9 +282,15 @@ class MotionPipeline:
         self.batch_size = int(t["batch_size"])
         aug = t.get("augment") or {}
         self.yaw, self.mirror = bool(aug.get("yaw", False)), bool(aug.get("mirror", False))
+        # tracker faults on the observed past (train.augment.jitter_m / .missing; ranges checked by the schema)
+        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0))
+        self.jitter_m, self.missing = float(faults.jitter_m), float(faults.missing)
         self.noise_std = float(t.get("input_noise_std", 0.0) or 0.0)
         if self.noise_std < 0:
             raise ValueError(f"train.input_noise_std must be >= 0, got {self.noise_std}")
+        if self.noise_std > 0 and self.jitter_m > 0:
+            raise ValueError("train.input_noise_std and train.augment.jitter_m both add Gaussian noise to the observed "
+                             "joints; set one (jitter_m is applied before train.augment.missing fills lost joints)")
         seed = int(t.get("seed", 0))
         stride = int(d.get("stride", 1))
         if not clips_train:
@@ -328,12 +338,14 @@ class MotionPipeline:
         return self._val
 
     def prepare(self, host_batch, key: jax.Array) -> WindowBatch:
-        """Training batch: augment, add input noise, model frame, normalise (pure, jittable)."""
+        """Training batch: augment (yaw, mirror, tracker jitter and missing joints on the past), add input
+        noise, model frame, normalise (pure, jittable)."""
         past, future = host_batch
         past, future = jnp.asarray(past), jnp.asarray(future)
         k_aug, k_noise = jax.random.split(key)
-        if self.yaw or self.mirror:
-            past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference)
+        if self.yaw or self.mirror or self.jitter_m or self.missing:
+            past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference,
+                                   self.jitter_m, self.missing)
         if self.noise_std > 0:
             past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
         return self.preprocess.to_model(past, future)
@@ -358,5 +370,6 @@ class MotionPipeline:
 
     def describe(self) -> dict[str, Any]:
         return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,
-                "augment": {"yaw": self.yaw, "mirror": self.mirror}, "input_noise_std": self.noise_std,
+                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing},
+                "input_noise_std": self.noise_std,
                 "canonical": self.canonical}
