@@ -392,7 +392,7 @@ def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys):
 
     table = json.loads((ev / "motion_table.json").read_text())
     rows = table["sets"]["synthetic:6"]["table"]
-    assert set(rows) == {"Ours", "Again", "zero-velocity", "constant-velocity"}
+    assert set(rows) == {"Ours", "Again", "zero-velocity", "constant-velocity", "smoothed-constant-velocity"}
     assert rows["Ours"]["ade_pose"] == pytest.approx(rows["Again"]["ade_pose"])
     assert all(rows[m]["ade_traj"] > 0 and rows[m]["inference_ms"] > 0 for m in rows)
     assert (ev / "ablation_table.md").exists() and (ev / "motion_table.md").read_text().count("|") > 20
