@@ -161,6 +161,11 @@ def test_a_named_subject_in_no_loaded_source_is_an_error(monkeypatch):
         load_data(["bandai1"], load_config(CONFIG, ["data.test_subjects=[1]", "data.val_subjects=[1]"]))
     # no recorded source loaded: the named subjects concern none of them
     assert len(load_data(["synthetic:4"], load_config(CONFIG, ["data.test_subjects=[99]"])).train) > 0
+    # evaluating one source of a two-source model: the other's subjects are passed over, the split is training's
+    two = load_config(CONFIG, ["data.test_subjects=[1, bandai1/a]", "data.val_subjects=[2]"])
+    one = load_data(["bandai1"], two, strict_subjects=False).sources["bandai1"]
+    assert _names(one) == _names(load_data(["cmu", "bandai1"], two).sources["bandai1"])
+    assert {c.subject for c in one[2]} == {"bandai1/a"}
 
 
 def test_bandai1_spec():
@@ -244,7 +249,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
     from jaxfollow.training import MotionPipeline, load_config
     from jaxfollow.training.config import DEFAULTS
 
-    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0}
+    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0, "scale": 0.0}
     # off by default: the same training batches as with the keys written out at 0
     clips = make_clips(4, 60)
     quiet = {"train.input_noise_std": 0}
@@ -258,7 +263,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
         np.testing.assert_array_equal(getattr(b0, name), getattr(b1, name))
     np.testing.assert_array_equal(bf.pose_future, b0.pose_future)
     assert not np.allclose(bf.pose_past, b0.pose_past)
-    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2}
+    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2, "scale": 0.0}
     # every key validated: out of range, wrong type, unknown; one noise knob at a time
     for over, msg in [("train.augment.jitter_m=-0.01", r"train.augment.jitter_m must be >= 0"),
                       ("train.augment.missing=-0.1", r"train.augment.missing must be a probability in \[0, 1\)"),

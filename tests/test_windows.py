@@ -127,6 +127,25 @@ def test_augment_keeps_reference_hip_bones_and_relative_motion():
     assert np.all(same | mirrored) and same.any() and mirrored.any()
 
 
+def test_augment_scale_scales_the_whole_body_about_the_reference_ground_point():
+    """scale: every coordinate about the reference hip's ground point (x, y, 0) times s, s in [0.8, 1.2], one s a window."""
+    past, fut = windows([clip(60)], stride=4)
+    ref = past[:, -1:, :1, :]
+    p0, f0 = (np.asarray(a) for a in augment(past, fut, jax.random.key(3), yaw=False, mirror=False))
+    np.testing.assert_allclose(p0, past, atol=1e-6)  # everything off: unchanged
+    pc, fc = (np.asarray(a) for a in augment(past, fut, jax.random.key(4), yaw=False, mirror=False, scale=0.2))
+    s = pc[:, 0, 0, 2] / past[:, 0, 0, 2]  # the hip height (about the floor z = 0)
+    assert np.all((s > 0.8 - 1e-5) & (s < 1.2 + 1e-5)) and np.ptp(s) > 0.1
+    np.testing.assert_allclose(sk.bone_lengths(fc), sk.bone_lengths(fut) * s[:, None, None], rtol=1e-4)
+    ground = ref * np.array([1, 1, 0], np.float32)
+    np.testing.assert_allclose(fc - ground, (fut - ground) * s[:, None, None, None], rtol=1e-4, atol=1e-5)
+    np.testing.assert_allclose(pc - ground, (past - ground) * s[:, None, None, None], rtol=1e-4, atol=1e-5)
+    from jaxfollow.training.config import AugmentSettings
+
+    with pytest.raises(ValueError, match="augment.scale"):
+        AugmentSettings(scale=1.0)
+
+
 def test_norm_stats_train_only_roundtrip_and_errors(tmp_path):
     past, fut = windows([clip(60)], stride=2)
     b = to_model_frame(past, fut)

@@ -242,7 +242,7 @@ def from_model_frame(trajectory, pose, origin, yaw=None):
 
 
 def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True, reference: str = "last",
-            jitter_m: float = 0.0, missing: float = 0.0):
+            jitter_m: float = 0.0, missing: float = 0.0, scale: float = 0.0):
     """Random rotation about z and left/right mirroring, about the reference hip; body-tracker faults on the past.
 
     Rotation and mirroring keep the motion physically valid (the published
@@ -252,7 +252,11 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
     jitter of ``jitter_m`` metres on every joint, and each joint of each frame
     missing with probability ``missing``, filled by the rule
     :func:`jaxfollow.predict` uses for a tracker's missing joints.  With both 0
-    the result is bit-for-bit that of yaw and mirror alone.
+    the result is bit-for-bit that of yaw and mirror alone.  Before all of
+    these, ``scale`` (off at 0, then bit-for-bit as without): the whole window,
+    past and future, is scaled about the reference hip's ground point
+    ``(x, y, 0)`` by a factor uniform in ``[1-scale, 1+scale]`` (the same
+    motion by a smaller or larger body).
 
     Args:
       past: ``(B, P, 17, 3)``; future: ``(B, F, 17, 3)``; world frame.
@@ -261,6 +265,7 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
       mirror: mirror half the windows (y -> -y with left/right swap).
       jitter_m: std of the joint noise on the past, metres (``train.augment.jitter_m``).
       missing: probability a joint of a past frame is missing (``train.augment.missing``).
+      scale: largest relative change of the body's size (``train.augment.scale``).
     Returns:
       (past, future) with the same shapes, jax arrays.
     """
@@ -271,6 +276,10 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
     center = past[:, ref, skeleton.ROOT][:, None, None, :]  # (B, 1, 1, 3)
     k_yaw, k_mir = jax.random.split(key)
     p, f = past - center, future - center
+    if scale:
+        s = jax.random.uniform(jax.random.fold_in(key, 3), (b,), minval=1 - scale, maxval=1 + scale)[:, None, None, None]
+        up = jnp.array([0.0, 0.0, 1.0], p.dtype) * center  # the ground point (x, y, 0) is the centre of scaling
+        p, f = s * (p + up) - up, s * (f + up) - up
     if mirror:
         flip = jax.random.bernoulli(k_mir, 0.5, (b,))[:, None, None, None]
         p = jnp.where(flip, skeleton.mirror(p), p)

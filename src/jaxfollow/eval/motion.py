@@ -491,7 +491,7 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     if split == "all":
         data.update(test_subjects=[], val_subjects=[], oversample=None)
     config["data"] = {**data, **dict(data_overrides or {})}
-    sources = load_data(list(data_specs), config).sources
+    sources = load_data(list(data_specs), config, strict_subjects=False).sources
     if split == "all":
         clips = {name: [c for part in parts for c in part] for name, parts in sources.items()}
     else:

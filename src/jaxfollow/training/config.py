@@ -50,18 +50,23 @@ class AugmentSettings:
     Gaussian std) and ``missing`` (probability per joint and frame) are
     body-tracker faults on the observed past only, the missing joints filled
     by the rule :func:`jaxfollow.predict` uses (:mod:`jaxfollow.data.tracker`).
+    ``scale`` scales the whole window about the reference hip's ground point
+    by a factor uniform in ``[1-scale, 1+scale]`` (a smaller or larger body).
     """
 
     yaw: bool = True
     mirror: bool = True
     jitter_m: float = 0.0
     missing: float = 0.0
+    scale: float = 0.0
 
     def __post_init__(self):
         if self.jitter_m < 0:
             raise ValueError(f"config key train.augment.jitter_m must be >= 0 (metres), got {self.jitter_m!r}")
         if not 0 <= self.missing < 1:
             raise ValueError(f"config key train.augment.missing must be a probability in [0, 1), got {self.missing!r}")
+        if not 0 <= self.scale < 1:
+            raise ValueError(f"config key train.augment.scale must be in [0, 1) (factors 1 +- scale), got {self.scale!r}")
 
 
 @dataclasses.dataclass(frozen=True)

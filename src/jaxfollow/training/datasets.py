@@ -206,8 +206,13 @@ def _oversample(spec: Mapping | None) -> dict[str, int]:
     return out
 
 
-def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
-    """Load and split every source named in ``specs`` (see module docstring)."""
+def load_data(specs: str | Iterable[str], config: Mapping, strict_subjects: bool = True) -> DataSplits:
+    """Load and split every source named in ``specs`` (see module docstring).
+
+    ``strict_subjects=False`` (evaluation of some of a model's sources): named
+    test / validation subjects that no loaded source holds are passed over
+    instead of an error; each loaded source is split as it was in training.
+    """
     data_cfg = config.get("data", {})
     oversample = _oversample(data_cfg.get("oversample"))
     if data_cfg.get("time_scales"):
@@ -219,7 +224,7 @@ def load_data(specs: str | Iterable[str], config: Mapping) -> DataSplits:
         name = kind if arg is None else f"{kind}:{arg}"
         loaded.append((kind, name, _load_clips(kind, arg, data_cfg)))
     recorded = {name: clips for kind, name, clips in loaded if kind in RECORDED}
-    if recorded and (test_s or val_s):
+    if recorded and (test_s or val_s) and strict_subjects:
         _check_named_subjects(recorded, test_s, val_s)
     train, val, test, sources = [], [], [], {}
     for kind, name, clips in loaded:
@@ -283,8 +288,10 @@ class MotionPipeline:
         aug = t.get("augment") or {}
         self.yaw, self.mirror = bool(aug.get("yaw", False)), bool(aug.get("mirror", False))
         # tracker faults on the observed past (train.augment.jitter_m / .missing; ranges checked by the schema)
-        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0))
+        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0),
+                                 scale=aug.get("scale", 0.0))
         self.jitter_m, self.missing = float(faults.jitter_m), float(faults.missing)
+        self.scale = float(faults.scale)
         self.noise_std = float(t.get("input_noise_std", 0.0) or 0.0)
         if self.noise_std < 0:
             raise ValueError(f"train.input_noise_std must be >= 0, got {self.noise_std}")
@@ -343,9 +350,9 @@ class MotionPipeline:
         past, future = host_batch
         past, future = jnp.asarray(past), jnp.asarray(future)
         k_aug, k_noise = jax.random.split(key)
-        if self.yaw or self.mirror or self.jitter_m or self.missing:
+        if self.yaw or self.mirror or self.jitter_m or self.missing or self.scale:
             past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference,
-                                   self.jitter_m, self.missing)
+                                   self.jitter_m, self.missing, self.scale)
         if self.noise_std > 0:
             past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
         return self.preprocess.to_model(past, future)
@@ -370,6 +377,7 @@ class MotionPipeline:
 
     def describe(self) -> dict[str, Any]:
         return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,
-                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing},
+                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing,
+                            "scale": self.scale},
                 "input_noise_std": self.noise_std,
                 "canonical": self.canonical}
