@@ -14,8 +14,8 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_stages_in_run_order_and_listed(capsys):
-    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "dmmgan", "diverse_eval", "lbgp", "follow", "predictive",
-                                 "report"]
+    assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "loso", "dmmgan", "diverse_eval", "lbgp", "follow",
+                                 "predictive", "report"]
     assert demo.main(["--list"]) == 0
     listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
     assert listed == list(demo.STAGES)
@@ -27,9 +27,12 @@ def test_demo_config_overrides_reach_the_model_config(path):
     assert cfg["stpotr"]["steps"] == 7 and Path(cfg["_source"]).name == "demo.yaml"
     ctx = demo.Context(config=cfg, out=Path("/nonexistent"), progress=False)
     m = ctx.model_config()  # raises on any override that is not key.sub=value or names no known key
-    assert m["data"]["oversample"] == {"cmu": 20}
-    assert m["data"]["test_subjects"] == ["32", "37", "38", "45", "46", "83"]  # real people never trained on
-    assert m["data"]["val_subjects"] == ["10", "16"] and m["data"]["test_clips"] == []
+    assert m["data"]["oversample"] == {"cmu": 20, "bandai1": 8}
+    # real people never trained on: CMU subjects and Bandai-1 styles
+    assert m["data"]["test_subjects"] == ["32", "37", "38", "45", "46", "83", "bandai1/giant", "bandai1/happy", "bandai1/normal"]
+    assert m["data"]["val_subjects"] == ["10", "16", "bandai1/old", "bandai1/active"] and m["data"]["test_clips"] == []
+    assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1"]
+    assert m["train"]["augment"]["scale"] == 0.15
     assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"
     assert m["model"]["layers"] == 2  # stpotr_small.yaml, the shipped config demo.yaml names
@@ -80,16 +83,34 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
         demo.stage_motion_eval(ctx)
     (tmp_path / "stpotr" / "config.yaml").parent.mkdir(parents=True)
     (tmp_path / "stpotr" / "config.yaml").write_text("{}")
-    want = {"sets": {"cmu": {"windows": 3}}, "held_out": {"sets": {"bandai1": {"windows": 3}}}}
+    want = {"sets": {"bandai1": {"windows": 3}}}
     assert demo.stage_motion_eval(ctx) == want
     from jaxfollow.data import motion_kind
 
-    # per source and per motion kind (the real source's table then names its test subjects); then every clip of
-    # each source the main job never trains on (data.held_out), into motion_eval/held_out
+    # per source and per motion kind (the real sources' tables then name their test subjects)
     ck = [(str(tmp_path / "stpotr"), "STPOTR")]
-    assert calls["motion"] == [(ck, ["synthetic:160", "cmu"], tmp_path / "motion_eval", 1, motion_kind, "test"),
-                               (ck, ["bandai1"], tmp_path / "motion_eval" / "held_out", 1, motion_kind, "all")]
+    assert calls["motion"] == [(ck, ["synthetic:160", "cmu", "bandai1"], tmp_path / "motion_eval", 1, motion_kind, "test")]
     assert ctx.load_json("motion_eval.json") == want
+
+    # leave one source out: trained as stpotr/ (same config, steps) on the other sources only, their splits as
+    # the stpotr stage's; then every clip of the left-out source
+    loaded = {}
+
+    def load_data(specs, config, strict_subjects=True):
+        loaded["args"] = (specs, config, strict_subjects)
+        return SimpleNamespace(train=["t1"], val=["v1"], describe=lambda: "1 train, 1 val")
+
+    monkeypatch.setattr("jaxfollow.training.load_data", load_data)
+    res = demo.stage_loso(ctx)
+    assert loaded["args"] == (["synthetic:160", "cmu"], {"fake": "model config"}, False)
+    assert calls["train"] == ({"fake": "model config"}, ["t1"], ["v1"], tmp_path / "loso" / "bandai1", 2000, False)
+    assert calls["motion"][-1] == ([(str(tmp_path / "loso" / "bandai1"), "STPOTR")], ["bandai1"],
+                                   tmp_path / "loso" / "bandai1" / "eval", 1, motion_kind, "all")
+    assert res["bandai1"]["trained_on"] == ["synthetic:160", "cmu"] and res["bandai1"]["sets"] == {"bandai1": {"windows": 3}}
+    assert ctx.load_json("loso.json") == json.loads(json.dumps(res))
+    ctx.config["loso"]["sources"] = ["h36m"]
+    with pytest.raises(RuntimeError, match=r"loso.sources \['h36m'\] are not in data.specs"):
+        demo.stage_loso(ctx)
 
     from jaxfollow.eval import follow
 
@@ -151,10 +172,12 @@ def _fake_results(out: Path) -> None:
     (out / "results" / "data.json").write_text(json.dumps({"rows": [row]}))
     metrics = {"ade_pose": 0.5, "fde_pose": 0.6, "ade_traj": 1.0, "fde_traj": 2.0, "mpjpe": 0.1}
     (out / "results" / "baselines.json").write_text(json.dumps({"cmu": {"zero_velocity": metrics}}))
-    (out / "results" / "motion_eval.json").write_text(json.dumps({"sets": {}, "held_out": {"sets": {"bandai1": {}}}}))
-    (out / "motion_eval" / "held_out").mkdir(parents=True)
+    (out / "results" / "motion_eval.json").write_text(json.dumps({"sets": {}}))
+    (out / "results" / "loso.json").write_text(json.dumps({"bandai1": {"trained_on": ["synthetic:8", "cmu"], "sets": {}}}))
+    (out / "loso" / "bandai1" / "eval").mkdir(parents=True)
+    (out / "motion_eval").mkdir(parents=True)
     (out / "motion_eval" / "motion_table.md").write_text("# Motion prediction\n\n### cmu: 3 windows\n")
-    (out / "motion_eval" / "held_out" / "motion_table.md").write_text("# Motion prediction\n\n### bandai1: 9 windows\n")
+    (out / "loso" / "bandai1" / "eval" / "motion_table.md").write_text("# Motion prediction\n\n### bandai1: 9 windows\n")
     (out / "motion_eval" / "horizon_cmu.png").write_bytes(b"png")
     (out / "results" / "follow.json").write_text(json.dumps({"hc": {}}))
     (out / "follow").mkdir()
@@ -172,10 +195,11 @@ def test_report_gathers_fake_results(tmp_path):
             "| zero_velocity | 0.500 | 0.600 | 1.000 | 2.000 | 0.100 |") in text
     assert "\n### Motion prediction\n\n##### cmu: 3 windows\n" in text  # headings nested under the report's
     assert "![horizon_cmu](motion_eval/horizon_cmu.png)" in text
-    held = text.index("## STPOTR on sources it never trained on")  # after the trained sources' section
+    held = text.index("## STPOTR on a source it never trained on: bandai1")  # after the trained sources' section
     assert held > text.index("##### cmu: 3 windows") and "\n##### bandai1: 9 windows\n" in text[held:]
+    assert "trained as `stpotr/` on `synthetic:8`, `cmu` only" in text[held:]
     assert "### Follow-ahead evaluation" in text and "![hc t](follow/hc_t.png)" in text  # links into follow/
-    assert text.endswith("Stages with results: baselines, data, follow, motion_eval.\n")
+    assert text.endswith("Stages with results: baselines, data, follow, loso, motion_eval.\n")
 
 
 def test_default_output_is_below_the_working_directory(tmp_path, monkeypatch):

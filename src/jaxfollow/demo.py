@@ -31,8 +31,8 @@ from jaxfollow.eval.tables import demote_headings, markdown_table
 
 #: The demo's config: a shipped config name (``jaxfollow.configs``) or a YAML path.
 DEFAULT_CONFIG = "demo.yaml"
-#: motion_eval's folder of the sources never trained on (``data.held_out``)
-HELD_OUT = "held_out"
+#: The loso stage's folder: one model per left-out source (``loso.sources``)
+LOSO = "loso"
 #: Columns of the data statistics table (``results/data.json`` rows).
 DATA_COLUMNS = ["source", "split", "clips", "seconds", "windows", "speed_median", "speed_p95", "height_median"]
 #: Metric columns of the baseline tables.
@@ -221,12 +221,43 @@ def stage_motion_eval(ctx: Context) -> dict:
     if not result["sets"]:
         raise RuntimeError("motion evaluation found no test windows")
     _log((out / "motion_table.md").read_text())
-    held = [s for s in (ctx.config["data"].get("held_out") or []) if s not in ctx.config["data"]["specs"]]
-    if held:  # sources the main job never trains on: every clip is a test window
-        result["held_out"] = evaluate_checkpoints([(str(ck), "STPOTR")], held, out / HELD_OUT, split="all",
-                                                  stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind)
-        _log((out / HELD_OUT / "motion_table.md").read_text())
     ctx.save_json("motion_eval.json", result)
+    return result
+
+
+def stage_loso(ctx: Context) -> dict:
+    """Leave one source out: for each source of ``loso.sources``, STPOTR trained as by the stpotr stage (same
+    config and steps) on the other sources of ``data.specs`` only, then tested on every clip of the source it never
+    saw -> ``loso/<source>/`` (the model, resumable) and ``loso/<source>/eval/`` (tables per motion kind)."""
+    from jaxfollow.data import motion_kind
+    from jaxfollow.eval.motion import evaluate_checkpoints
+    from jaxfollow.models import train
+    from jaxfollow.training import NonFiniteLossError, load_data
+
+    specs = list(ctx.config["data"]["specs"])
+    sources = list((ctx.config.get("loso") or {}).get("sources") or [])
+    unknown = [s for s in sources if s not in specs]
+    if unknown:
+        raise RuntimeError(f"loso.sources {unknown} are not in data.specs {specs}")
+    steps = int(ctx.config["stpotr"]["steps"])
+    result = {}
+    for source in sources:
+        rest = [s for s in specs if s != source]
+        # the other sources split as the stpotr stage splits them (the left-out source's named subjects pass over)
+        splits = load_data(rest, ctx.model_config(), strict_subjects=False)
+        print(f"leave out {source}: " + splits.describe(), file=sys.stderr)
+        out = ctx.out / LOSO / source
+        t0 = time.perf_counter()
+        try:
+            res = train(ctx.model_config(), splits.train, splits.val, out, steps=steps, progress=ctx.progress)
+        except (NonFiniteLossError, ValueError) as e:
+            raise RuntimeError(f"STPOTR training without {source} failed: {e}") from e
+        trained = time.perf_counter() - t0
+        table = evaluate_checkpoints([(str(out), "STPOTR")], [source], out / "eval", split="all",
+                                     stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind)
+        _log((out / "eval" / "motion_table.md").read_text())
+        result[source] = {"trained_on": rest, "steps": res.step, "train_seconds": trained, **table}
+    ctx.save_json("loso.json", result)
     return result
 
 
@@ -306,7 +337,8 @@ def stage_report(ctx: Context) -> dict:
     data_res = ctx.load_json("data.json")
     if data_res:
         lines += ["## Data", "", "Embedded synthetic motion (procedural, `jaxfollow.data.synthetic`) and the real "
-                  "motion corpus the project carries (CMU motion capture, `jaxfollow.data.real_corpus`), split by subject.", ""]
+                  "motion corpora the project carries (CMU and Bandai-Namco motion capture, `jaxfollow.data.real_corpus`), "
+                  "split by subject (a Bandai-1 style counts as one).", ""]
         lines += [markdown_table(data_res["rows"], DATA_COLUMNS), ""]
         lines += ["![skeletons](figures/skeletons.png)", "", "![hip paths](figures/hip_paths.png)", ""]
     base = ctx.load_json("baselines.json")
@@ -321,11 +353,14 @@ def stage_report(ctx: Context) -> dict:
         lines += ["## STPOTR against the baselines", "", f"Checkpoint: `stpotr/` (trained by the stpotr stage).", ""]
         lines += [demote_headings(motion_md.read_text()), ""]
         lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
-        held_md = ctx.out / "motion_eval" / HELD_OUT / "motion_table.md"
-        if (ctx.load_json("motion_eval.json") or {}).get("held_out") and held_md.exists():
-            lines += ["## STPOTR on sources it never trained on", "",
-                      "Every clip of each source named in `data.held_out` (none of them in `data.specs`).", ""]
-            lines += [demote_headings(held_md.read_text()), ""]
+    loso = ctx.load_json("loso.json") or {}
+    for source, res in loso.items():
+        md = ctx.out / LOSO / source / "eval" / "motion_table.md"
+        if md.exists():
+            lines += [f"## STPOTR on a source it never trained on: {source}", "",
+                      f"Every clip of `{source}`; the model (`{LOSO}/{source}/`) trained as `stpotr/` on "
+                      f"{', '.join(f'`{s}`' for s in res['trained_on'])} only.", ""]
+            lines += [demote_headings(md.read_text()), ""]
     if ctx.load_json("diverse_eval.json") or ctx.load_json("dmmgan.json"):
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
     if ctx.load_json("lbgp.json"):
@@ -400,6 +435,7 @@ STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "baselines": (stage_baselines, "zero/constant velocity on synthetic test + real test subjects -> results/baselines.json"),
     "stpotr": (stage_stpotr, "train STPOTR (small config) -> stpotr/ (checkpoints, norm stats, logs)"),
     "motion_eval": (stage_motion_eval, "STPOTR vs baselines per source and motion kind -> motion_eval/ (tables, figures)"),
+    "loso": (stage_loso, "STPOTR trained without each source of loso.sources, tested on all its clips -> loso/<source>/"),
     "dmmgan": (stage_dmmgan, "train small DMMGAN (and the variants the config names) -> dmmgan/ ..."),
     "diverse_eval": (stage_diverse_eval, "Tables 2.1/2.2: diverse predictors vs STPOTR and baselines -> diverse_eval/"),
     "lbgp": (stage_lbgp, "train a small LBGP (D4PG goal policy) -> lbgp/"),

@@ -2,11 +2,15 @@
 # Override any key: make demo ARGS="--set stpotr.steps=300 --set data.specs=[synthetic:40,cmu]"
 out: runs/demo
 data:
-  specs: [synthetic:160, cmu]        # training.load_data specs: the embedded synthetic set and the carried real corpus
-  held_out: [bandai1]                # sources never trained on: motion_eval tests the model on every clip of each
+  specs: [synthetic:160, cmu, bandai1]   # training.load_data specs: the embedded synthetic set and the two carried real corpora
   set:                               # overrides of the model config's data section, shared by every stage
-    - data.synthetic_seconds=20.0    # real test / validation subjects: data.test_subjects / val_subjects of the model config
-    - "data.oversample={cmu: 20}"
+    - data.synthetic_seconds=20.0
+    - "data.oversample={cmu: 20, bandai1: 8}"   # about 3400 s of CMU and 3200 s of Bandai-1 training windows a pass
+    # held-out people: the small config's CMU subjects and three Bandai-1 styles (test), two more of each (validation)
+    - 'data.test_subjects=["32", "37", "38", "45", "46", "83", "bandai1/giant", "bandai1/happy", "bandai1/normal"]'
+    - 'data.val_subjects=["10", "16", "bandai1/old", "bandai1/active"]'
+loso:                                # leave one source out: STPOTR trained as the stpotr stage without each of these
+  sources: [bandai1]                 # sources, then tested on every clip of it (the generalisation figure)
 windows:
   stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:
