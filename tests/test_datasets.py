@@ -274,7 +274,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
             load_config(CONFIG, [over])
     f = tmp_path / "bad.yaml"
     f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {jitter: 0.02}\n")
-    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing"):
+    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing, scale"):
         load_config(str(f))
     with pytest.raises(ValueError, match=r"train.augment.jitter_m must be >= 0"):
         MotionPipeline({**tiny_config(), "train": {**tiny_config()["train"], "augment": {"jitter_m": -1.0}}}, clips)
@@ -284,5 +284,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
     f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {missing: 0.0, jitter_m: 0.02}\n")
     own = read_yaml(str(f), resolve_base=False)
     own.pop("base")
-    given = {s: {**DEFAULTS[s], **read_yaml("stpotr_small").get(s, {})} for s in DEFAULTS}
+    from jaxfollow.config import deep_merge
+
+    given = deep_merge(DEFAULTS, {s: read_yaml("stpotr_small").get(s, {}) for s in DEFAULTS})
     assert _restated(own, given) == ["train.augment.missing"]

@@ -167,7 +167,7 @@ def test_evaluate_checkpoints_adds_kinds_to_recorded_sources_only(tmp_path, monk
     pred = SimpleNamespace(path=tmp_path / "run", step=7, which="best", config={}, past_len=P, future_len=F, max_samples=1,
                            predict=oracle.predict)
     monkeypatch.setattr(jaxfollow, "load_predictor", lambda path: pred)
-    monkeypatch.setattr(motion, "load_data", lambda specs, config: SimpleNamespace(
+    monkeypatch.setattr(motion, "load_data", lambda specs, config, strict_subjects: SimpleNamespace(
         sources={"synthetic": ([], [], synth), "cmu": ([], [], clips)}))
     kw = dict(stride=1, repeats=1, figures=False)
     plain = motion.evaluate_checkpoints([("run", "Ours")], ["synthetic,cmu"], tmp_path / "a", **kw)
@@ -216,7 +216,8 @@ def test_split_all_takes_every_clip_of_a_source_without_the_named_subjects(tmp_p
     monkeypatch.setattr(jaxfollow, "load_predictor", lambda path: pred)
     seen = []
 
-    def load_data(specs, config):
+    def load_data(specs, config, strict_subjects):
+        assert not strict_subjects  # a model's other sources are not loaded here
         seen.append(config["data"])
         return SimpleNamespace(sources={"bandai1": (clips[:1], clips[1:2], clips[2:])})
 
