@@ -35,6 +35,13 @@ walk, turn, start/stop, run, other) with the baselines in every row; the JSON
 gains the error at every predicted frame, which the horizon figures plot.
 --no-by-kind turns it off.
 
+--faults (on by default): below each set's table, the pose and trajectory ADE
+of every method with a body tracker's faults on the history: 2 cm and 5 cm of
+joint jitter, 10 % of the joints missing (the model gets NaN there and the
+mask, ``predict(history, valid=mask)``; the baselines the history completed
+by the same rule; ``jaxfollow.eval.motion.evaluate_faults``).  --no-faults
+turns it off.
+
 Diverse checkpoints (DMMGAN, MMGAN, HipOnly, adapted DLow: models that draw
 several samples) also get the thesis's Tables 2.1 (3D pose) and 2.2 (full
 motion) in ``diverse_tables.md`` / ``.json``: APD, best-of-N ADE/FDE and
@@ -115,6 +122,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-figures", action="store_true")
     ap.add_argument("--by-kind", action=argparse.BooleanOptionalAction, default=None,
                     help="tables per motion kind of each recorded source (default: on when --data names one)")
+    ap.add_argument("--faults", action=argparse.BooleanOptionalAction, default=True,
+                    help="ADEs with 2 / 5 cm joint jitter and 10 %% missing joints on the history (default: on)")
     ap.add_argument("--diverse", action=argparse.BooleanOptionalAction, default=None,
                     help="Tables 2.1/2.2 (default: on when a checkpoint draws several samples)")
     ap.add_argument("--n-samples", type=int, default=10, help="N of the diverse tables")
@@ -131,7 +140,7 @@ def main(argv=None) -> int:
         return 2
 
     from jaxfollow.data import motion_kind
-    from jaxfollow.eval.motion import evaluate_checkpoints, has_real_source
+    from jaxfollow.eval.motion import FAULTS, evaluate_checkpoints, has_real_source
 
     data = args.data or ["synthetic"]
     by_kind = has_real_source(data) if args.by_kind is None else args.by_kind
@@ -139,7 +148,8 @@ def main(argv=None) -> int:
         res = evaluate_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out,
                                    split=args.split, stride=args.stride, max_windows=args.max_windows, batch=args.batch,
                                    repeats=args.repeats, figures=not args.no_figures,
-                                   kind_fn=motion_kind if by_kind else None, data_overrides=data_set or None)
+                                   kind_fn=motion_kind if by_kind else None, data_overrides=data_set or None,
+                                   faults=FAULTS if args.faults else None)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -72,7 +72,8 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     assert demo.stage_stpotr(ctx)["steps"] == 2000
     assert calls["train"] == ({"fake": "model config"}, ["t1", "t2"], ["v1"], tmp_path / "stpotr", 2000, False)
 
-    def evaluate_checkpoints(checkpoints, specs, out, stride, kind_fn, split="test"):
+    def evaluate_checkpoints(checkpoints, specs, out, stride, kind_fn, faults, split="test"):
+        assert faults is motion.FAULTS  # every table also with tracker jitter and missing joints
         calls.setdefault("motion", []).append((checkpoints, specs, out, stride, kind_fn, split))
         out.mkdir(parents=True, exist_ok=True)
         (out / "motion_table.md").write_text("# table\n")

@@ -164,7 +164,7 @@ def test_evaluate_motion_script_is_a_shim_over_the_package(tmp_path, monkeypatch
     from jaxfollow.data import motion_kind
 
     kw = {"split": "test", "stride": 2, "max_windows": 2000, "batch": 256, "repeats": 30, "figures": False,
-          "data_overrides": None}
+          "data_overrides": None, "faults": motion.FAULTS}
     # a recorded source (cmu): tables by motion kind unless --no-by-kind
     assert calls == [([("runs/a", "Ours"), ("runs/b", "b")], ["cmu"], str(tmp_path), {**kw, "kind_fn": motion_kind})]
     assert "# table" in capsys.readouterr().out
@@ -176,6 +176,9 @@ def test_evaluate_motion_script_is_a_shim_over_the_package(tmp_path, monkeypatch
     # --set data.KEY=VALUE reaches the evaluation as the data section's overrides
     assert script.main(["--checkpoint", "runs/a", "--out", str(tmp_path), "--set", "data.test_subjects=['86']"]) == 0
     assert calls.pop()[3]["data_overrides"] == {"test_subjects": ["86"]}
+    # the tracker-fault tables are on unless --no-faults
+    assert script.main(["--checkpoint", "runs/a", "--out", str(tmp_path), "--no-faults"]) == 0
+    assert calls.pop()[3]["faults"] is None
 
 
 def test_steady_walkers_get_each_methods_displacement_ratio():

@@ -231,3 +231,44 @@ def test_split_all_takes_every_clip_of_a_source_without_the_named_subjects(tmp_p
     assert seen[-1]["test_subjects"] == ["32"] and seen[-1]["oversample"] == {"cmu": 20}
     with pytest.raises(ValueError, match="all"):
         motion.load_checkpoint_sets([("run", "Ours")], ["bandai1"], split="every")
+
+
+def test_tracker_faults_table_gives_the_model_nan_and_its_mask_and_the_baselines_the_filled_history():
+    """evaluate_faults: clean = the plain ADEs; one draw per condition for every method; the predictor sees NaN
+    exactly where the mask is False (10 % of the joints), the baselines fill_missing's completion of the same."""
+    from jaxfollow.data.tracker import fill_missing
+    from jaxfollow.models.baselines import constant_velocity, zero_velocity
+
+    past, future = windows([MotionClip(_walk(40), name="w", subject="16")], P, F, stride=1, skip_short=True)
+    seen = []
+
+    class Recorder:
+        def predict(self, h, valid=None):
+            seen.append((np.asarray(h).copy(), None if valid is None else np.asarray(valid).copy()))
+            return SimpleNamespace(joints=zero_velocity(np.nan_to_num(h), F))
+
+    res = motion.evaluate_faults({"rec": Recorder()}, past, future, batch=8)
+    assert list(res) == ["clean", "jitter 2 cm", "jitter 5 cm", "10 % missing"]
+    assert set(res["clean"]) == {"rec", "zero-velocity", "constant-velocity", "smoothed-constant-velocity"}
+    assert res["clean"]["constant-velocity"]["ade_traj"] == pytest.approx(float(metrics.ade_traj(constant_velocity(past, F), future)))
+    assert res["clean"]["rec"] == pytest.approx(res["clean"]["zero-velocity"])  # no fault: the same history
+    n, per = past.shape[0], -(-past.shape[0] // 8)  # calls of batch 8 per condition (the last one padded)
+    assert len(seen) == 4 * per
+    calls = [np.concatenate([h for h, _ in seen[i:i + per]])[:n] for i in range(0, len(seen), per)]
+    masks = [np.concatenate([v for _, v in seen[i:i + per]])[:n] for i in range(0, len(seen), per)]
+    clean, j2, j5, miss = calls
+    np.testing.assert_array_equal(clean, past)
+    assert masks[0].all() and masks[1].all() and masks[2].all()
+    for h, sd in ((j2, 0.02), (j5, 0.05)):  # jitter of about sd metres on every joint, nothing missing
+        assert abs(float(np.std(h - past)) - sd) < 0.2 * sd and not np.isnan(h).any()
+    lost = ~masks[3]
+    assert 0.05 < lost.mean() < 0.15 and np.array_equal(np.isnan(miss).any(-1), lost)  # NaN exactly where missing
+    np.testing.assert_array_equal(miss[~lost], past[~lost])  # valid joints as given
+    # the baselines get the same draw, completed by the fill rule
+    filled = np.asarray(fill_missing(np.where(lost[..., None], 0.0, past).astype(np.float32), ~lost))
+    assert res["10 % missing"]["zero-velocity"]["ade_pose"] == pytest.approx(
+        float(metrics.ade_pose(zero_velocity(filled, F), future)), rel=1e-5)
+    assert res["jitter 5 cm"]["zero-velocity"]["ade_pose"] > res["jitter 2 cm"]["zero-velocity"]["ade_pose"] > \
+        res["clean"]["zero-velocity"]["ade_pose"]
+    md = motion.faults_markdown(res, "walk")
+    assert md.startswith("### walk\n\n| method | clean pose | clean traj | jitter 2 cm pose |") and "| rec |" in md

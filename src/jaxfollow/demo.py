@@ -210,14 +210,14 @@ def stage_motion_eval(ctx: Context) -> dict:
     The real source's table names its test subjects (``data.test_subjects``).
     """
     from jaxfollow.data import motion_kind
-    from jaxfollow.eval.motion import evaluate_checkpoints
+    from jaxfollow.eval.motion import FAULTS, evaluate_checkpoints
 
     ck = ctx.out / "stpotr"
     if not (ck / "config.yaml").exists():
         raise RuntimeError(f"no trained STPOTR in {ck}: run the stpotr stage first")
     out = ctx.out / "motion_eval"
     result = evaluate_checkpoints([(str(ck), "STPOTR")], list(ctx.config["data"]["specs"]), out,
-                                  stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind)
+                                  stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind, faults=FAULTS)
     if not result["sets"]:
         raise RuntimeError("motion evaluation found no test windows")
     _log((out / "motion_table.md").read_text())
@@ -230,7 +230,7 @@ def stage_loso(ctx: Context) -> dict:
     config and steps) on the other sources of ``data.specs`` only, then tested on every clip of the source it never
     saw -> ``loso/<source>/`` (the model, resumable) and ``loso/<source>/eval/`` (tables per motion kind)."""
     from jaxfollow.data import motion_kind
-    from jaxfollow.eval.motion import evaluate_checkpoints
+    from jaxfollow.eval.motion import FAULTS, evaluate_checkpoints
     from jaxfollow.models import train
     from jaxfollow.training import NonFiniteLossError, load_data
 
@@ -254,7 +254,7 @@ def stage_loso(ctx: Context) -> dict:
             raise RuntimeError(f"STPOTR training without {source} failed: {e}") from e
         trained = time.perf_counter() - t0
         table = evaluate_checkpoints([(str(out), "STPOTR")], [source], out / "eval", split="all",
-                                     stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind)
+                                     stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind, faults=FAULTS)
         _log((out / "eval" / "motion_table.md").read_text())
         result[source] = {"trained_on": rest, "steps": res.step, "train_seconds": trained, **table}
     ctx.save_json("loso.json", result)

@@ -70,17 +70,20 @@ Method = Callable[[np.ndarray], np.ndarray]
 # --------------------------------------------------------------------------- computing
 
 
-def run_batched(fn: Method, past: np.ndarray, batch: int) -> np.ndarray:
-    """``fn`` over ``past`` ``(W, P, 17, 3)`` in chunks of ``batch`` (the last one padded: one compile)."""
+def run_batched(fn: Method, past: np.ndarray, batch: int, *extra: np.ndarray) -> np.ndarray:
+    """``fn`` over ``past`` ``(W, P, 17, 3)`` in chunks of ``batch`` (the last one padded: one compile).
+
+    ``extra``: arrays with the same first axis, chunked alongside (``fn(chunk, *extra_chunks)``).
+    """
     if batch < 1:
         raise ValueError(f"batch must be >= 1, got {batch}")
     out = []
     for i in range(0, past.shape[0], batch):
-        chunk = past[i:i + batch]
-        n = chunk.shape[0]
+        chunks = [a[i:i + batch] for a in (past, *extra)]
+        n = chunks[0].shape[0]
         if n < batch and past.shape[0] > batch:
-            chunk = np.concatenate([chunk, np.repeat(chunk[-1:], batch - n, axis=0)])
-        out.append(np.asarray(fn(chunk))[:n])
+            chunks = [np.concatenate([c, np.repeat(c[-1:], batch - n, axis=0)]) for c in chunks]
+        out.append(np.asarray(fn(*chunks))[:n])
     return np.concatenate(out)
 
 
@@ -251,6 +254,63 @@ def evaluate(methods: Mapping[str, Method], sets: Mapping[str, tuple[np.ndarray,
     return out
 
 
+#: Body-tracker conditions of :func:`evaluate_faults` (``tracker_faults`` keywords): 2 cm and 5 cm of joint
+#: jitter, 10 % of the joints missing.
+FAULTS: dict[str, dict[str, float]] = {"jitter 2 cm": {"jitter_m": 0.02}, "jitter 5 cm": {"jitter_m": 0.05},
+                                        "10 % missing": {"missing": 0.1}}
+
+
+def evaluate_faults(predictors: Mapping[str, object], past: np.ndarray, future: np.ndarray,
+                    faults: Mapping[str, Mapping[str, float]] = FAULTS, batch: int = 256, seed: int = 0) -> dict:
+    """Pose and trajectory ADE of every predictor and baseline with a body tracker's faults on the history.
+
+    Each condition (``{name: tracker_faults keywords}``, :data:`FAULTS`) is drawn
+    once with a fixed key (``seed``, folded with the condition's index), the
+    same draw for every method: Gaussian joint jitter of ``jitter_m`` metres,
+    and joints missing with probability ``missing``.  A predictor gets the
+    history as a tracker gives it, NaN at the missing joints, with the mask
+    (``predict(history, valid=mask)``); a baseline gets the history completed
+    by the same rule (:func:`jaxfollow.data.tracker.fill_missing`).
+
+    Args:
+      predictors: ``{label: jaxfollow.Predictor}``.
+      past, future: ``(W, P, 17, 3)``, ``(W, F, 17, 3)`` world windows, metres.
+    Returns:
+      ``{"clean" | condition: {method: {"ade_pose", "ade_traj"}}}`` (metres).
+    """
+    import jax
+
+    from jaxfollow.data.tracker import tracker_faults
+
+    future_len = future.shape[1]
+    baselines = methods_for({}, future_len)
+    out = {}
+    for i, (cond, kw) in enumerate({"clean": {}, **dict(faults)}.items()):
+        filled, valid = tracker_faults(past, jax.random.fold_in(jax.random.PRNGKey(seed), i), **kw)
+        filled, valid = np.asarray(filled), np.asarray(valid)
+        seen = np.where(valid[..., None], filled, np.nan).astype(past.dtype)
+        rows = {}
+        for label, p in predictors.items():
+            pred = run_batched(lambda h, v, p=p: p.predict(h, valid=v).joints, seen, batch, valid)
+            rows[label] = {"ade_pose": float(metrics.ade_pose(pred, future)), "ade_traj": float(metrics.ade_traj(pred, future))}
+        for label, fn in baselines.items():
+            pred = run_batched(fn, filled, batch)
+            rows[label] = {"ade_pose": float(metrics.ade_pose(pred, future)), "ade_traj": float(metrics.ade_traj(pred, future))}
+        out[cond] = rows
+    return out
+
+
+def faults_markdown(faults: Mapping[str, Mapping], title: str) -> str:
+    """One set's :func:`evaluate_faults` as a table: a row per method, pose and trajectory ADE per condition."""
+    conds = list(faults)
+    methods = list(next(iter(faults.values())))
+    rows = [{"method": m, **{f"{c} {k}": faults[c][m][f"ade_{k}"] for c in conds for k in ("pose", "traj")}}
+            for m in methods]
+    cols = ["method"] + [f"{c} {k}" for c in conds for k in ("pose", "traj")]
+    return section(title, markdown_table(rows, cols, formats={c: ".3f" for c in cols[1:]},
+                                         align=["left"] + ["right"] * (len(cols) - 1)))
+
+
 def is_real_source(name: str) -> bool:
     """Whether a set name is one recorded source: not procedural (:data:`SYNTHETIC_SOURCES`), not the union ``"all"``.
 
@@ -384,6 +444,8 @@ def motion_markdown(result: dict, past_len: int, future_len: int) -> str:
             md.append(steady_markdown(s["steady"]))
         if "by_kind" in s:
             md.append(kind_table_markdown(s["by_kind"], main, f"{name} by motion kind"))
+        if "faults" in s:
+            md.append(faults_markdown(s["faults"], f"{name} with body-tracker faults on the history (ADE, m)"))
     return "\n".join(md)
 
 
@@ -505,7 +567,8 @@ def load_checkpoint_sets(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
 def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Sequence[str], out_dir: str | Path,
                          split: str = "test", stride: int = 5, max_windows: int = 2000, batch: int = 256,
                          repeats: int = 30, figures: bool = True, n_figure: int = 3,
-                         kind_fn: Callable | None = None, data_overrides: Mapping | None = None) -> dict:
+                         kind_fn: Callable | None = None, data_overrides: Mapping | None = None,
+                         faults: Mapping[str, Mapping[str, float]] | None = None) -> dict:
     """Evaluate trained predictors ``[(run dir, label)]`` and the baselines; write tables (and figures).
 
     ``data_overrides``: keys of the first checkpoint's data section to change for the split
@@ -522,7 +585,10 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
     figures then plot every predicted frame), and every recorded source
     (:func:`is_real_source`) ``"subjects"`` (:func:`subjects_of` its clips,
     when they carry any) and ``"by_kind"`` (:func:`evaluate_by_kind`), which
-    ``motion_table.md`` shows.  Without it the result is as above.
+    ``motion_table.md`` shows.  Without it the result is as above.  With
+    ``faults`` (e.g. :data:`FAULTS`) every set also gets ``"faults"``
+    (:func:`evaluate_faults`: the ADEs with a body tracker's jitter and missing
+    joints on the history), shown below its table.
 
     Raises:
       ValueError: no checkpoints, or an unknown split.
@@ -553,11 +619,14 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
             entry["by_kind"] = evaluate_by_kind(methods, clips[name], kind_fn, ref.past_len, ref.future_len, main,
                                                 stride=stride, max_windows=max_windows, batch=batch, repeats=repeats,
                                                 timing=timing)
+    if faults:
+        for name, (past, future, _) in sets.items():
+            result["sets"][name]["faults"] = evaluate_faults(predictors, past, future, faults, batch=batch)
     write_tables(result, out, ref.past_len, ref.future_len)
     return result
 
 
-__all__ = ["BASELINES", "COLUMNS", "HEADERS", "REQUIRED_BASELINES", "SPLITS", "SYNTHETIC_SOURCES", "ablation", "evaluate", "evaluate_by_kind",
-           "evaluate_checkpoints", "evaluate_set", "load_checkpoint_sets", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
+__all__ = ["BASELINES", "COLUMNS", "FAULTS", "HEADERS", "REQUIRED_BASELINES", "SPLITS", "SYNTHETIC_SOURCES", "ablation", "evaluate",
+           "evaluate_by_kind", "evaluate_checkpoints", "evaluate_faults", "faults_markdown", "evaluate_set", "load_checkpoint_sets", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
            "kind_table_markdown", "methods_for", "motion_markdown", "per_frame_errors", "run_batched", "slug",
            "steady_entry", "steady_markdown", "subjects_of", "table_markdown", "time_ms", "window_sets", "write_figures", "write_tables"]
