@@ -249,7 +249,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
     from jaxfollow.training import MotionPipeline, load_config
     from jaxfollow.training.config import DEFAULTS
 
-    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0, "scale": 0.0}
+    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0}
     # off by default: the same training batches as with the keys written out at 0
     clips = make_clips(4, 60)
     quiet = {"train.input_noise_std": 0}
@@ -263,7 +263,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
         np.testing.assert_array_equal(getattr(b0, name), getattr(b1, name))
     np.testing.assert_array_equal(bf.pose_future, b0.pose_future)
     assert not np.allclose(bf.pose_past, b0.pose_past)
-    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2, "scale": 0.0}
+    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2}
     # every key validated: out of range, wrong type, unknown; one noise knob at a time
     for over, msg in [("train.augment.jitter_m=-0.01", r"train.augment.jitter_m must be >= 0"),
                       ("train.augment.missing=-0.1", r"train.augment.missing must be a probability in \[0, 1\)"),
@@ -274,7 +274,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
             load_config(CONFIG, [over])
     f = tmp_path / "bad.yaml"
     f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {jitter: 0.02}\n")
-    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing, scale"):
+    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing"):
         load_config(str(f))
     with pytest.raises(ValueError, match=r"train.augment.jitter_m must be >= 0"):
         MotionPipeline({**tiny_config(), "train": {**tiny_config()["train"], "augment": {"jitter_m": -1.0}}}, clips)

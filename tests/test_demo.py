@@ -31,8 +31,8 @@ def test_demo_config_overrides_reach_the_model_config(path):
     # real people never trained on: CMU subjects and Bandai-1 styles
     assert m["data"]["test_subjects"] == ["32", "37", "38", "45", "46", "83", "bandai1/giant", "bandai1/happy", "bandai1/normal"]
     assert m["data"]["val_subjects"] == ["10", "16", "bandai1/old", "bandai1/active"] and m["data"]["test_clips"] == []
-    assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1"]
-    assert m["train"]["augment"]["scale"] == 0.15
+    assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1", "cmu"]
+    assert m["data"]["body_scale"] == "legs"
     assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"
     assert m["model"]["layers"] == 2  # stpotr_small.yaml, the shipped config demo.yaml names
@@ -95,19 +95,26 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
 
     # leave one source out: trained as stpotr/ (same config, steps) on the other sources only, their splits as
     # the stpotr stage's; then every clip of the left-out source
-    loaded = {}
+    loaded, trained = [], []
 
     def load_data(specs, config, strict_subjects=True):
-        loaded["args"] = (specs, config, strict_subjects)
-        return SimpleNamespace(train=["t1"], val=["v1"], describe=lambda: "1 train, 1 val")
+        loaded.append((specs, config, strict_subjects))
+        return SimpleNamespace(train=[f"t-{specs[-1]}"], val=["v1"], describe=lambda: "1 train, 1 val")
+
+    def train_loso(config, train, val, out_dir, steps, progress):
+        trained.append((train, out_dir, steps))
+        return SimpleNamespace(step=steps)
 
     monkeypatch.setattr("jaxfollow.training.load_data", load_data)
+    monkeypatch.setattr("jaxfollow.models.train", train_loso)
     res = demo.stage_loso(ctx)
-    assert loaded["args"] == (["synthetic:160", "cmu"], {"fake": "model config"}, False)
-    assert calls["train"] == ({"fake": "model config"}, ["t1"], ["v1"], tmp_path / "loso" / "bandai1", 2000, False)
-    assert calls["motion"][-1] == ([(str(tmp_path / "loso" / "bandai1"), "STPOTR")], ["bandai1"],
-                                   tmp_path / "loso" / "bandai1" / "eval", 1, motion_kind, "all")
-    assert res["bandai1"]["trained_on"] == ["synthetic:160", "cmu"] and res["bandai1"]["sets"] == {"bandai1": {"windows": 3}}
+    assert loaded == [(["synthetic:160", "cmu"], {"fake": "model config"}, False),
+                      (["synthetic:160", "bandai1"], {"fake": "model config"}, False)]
+    assert trained == [(["t-cmu"], tmp_path / "loso" / "bandai1", 2000), (["t-bandai1"], tmp_path / "loso" / "cmu", 2000)]
+    assert calls["motion"][-2:] == [([(str(tmp_path / "loso" / s), "STPOTR")], [s], tmp_path / "loso" / s / "eval", 1,
+                                     motion_kind, "all") for s in ("bandai1", "cmu")]
+    assert res["bandai1"]["trained_on"] == ["synthetic:160", "cmu"] and res["cmu"]["trained_on"] == ["synthetic:160", "bandai1"]
+    assert res["bandai1"]["sets"] == {"bandai1": {"windows": 3}} and res["cmu"]["sets"] == {"cmu": {"windows": 3}}
     assert ctx.load_json("loso.json") == json.loads(json.dumps(res))
     ctx.config["loso"]["sources"] = ["h36m"]
     with pytest.raises(RuntimeError, match=r"loso.sources \['h36m'\] are not in data.specs"):

@@ -211,19 +211,30 @@ def test_the_frame_and_the_models_fixed_part_are_scale_equivariant(tiny):
         assert gap < 1e-4, (s, gap)
 
 
-@pytest.mark.xfail(strict=True, reason="predictions are not scale-equivariant: the network sees metres (identity or "
-                   "trained normalisation), so a body 15 % smaller or larger is another input, not a scaled one; "
-                   "measured with random weights of a trained model's size (kernels N(0, 0.2^2), the network's part "
-                   "of the pose about 0.2 m): 4.2 cm (0.85) and 4.1 cm (1.15), 1.9 % of the predicted motion. "
-                   "The preprocessing is left as trained.")
-def test_prediction_is_scale_equivariant(tiny):
+def _strong(p):
+    """``p`` with random weights of a trained model's size (kernels N(0, 0.2^2): the network's part of the pose about
+    0.2 m), the same shapes (no new compile)."""
     import dataclasses
 
     from jaxfollow.predictor import random_variables
 
-    p, h = tiny
     abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), p.variables)
-    strong = dataclasses.replace(p, variables=random_variables(abstract, 0, kernel_std=0.2),
-                                 _inference_variables=None, _compiled=p._compiled)  # same shapes: no new compile
-    gaps = {s: _scale_gap(strong, h, s) for s in (0.85, 1.15)}
-    assert all(rel < 1e-3 for _, rel in gaps.values()), f"scale gap (max m, relative to the motion): {gaps}"
+    return dataclasses.replace(p, variables=random_variables(abstract, 0, kernel_std=0.2),
+                               _inference_variables=None, _compiled=p._compiled)
+
+
+def test_a_model_in_metres_is_not_scale_equivariant_one_in_leg_lengths_is(tiny):
+    """data.body_scale: none (metres) sees a body 15 % smaller or larger as another input: with trained-size
+    weights its prediction is centimetres off the scaled one (measured 4.2 / 4.1 cm at s = 0.85 / 1.15).
+    data.body_scale: legs divides the model frame by the observed leg length and multiplies the output back:
+    the same motion by a scaled body is the same input, and the prediction scales exactly."""
+    from test_predict import _stpotr_tiny
+
+    p, h = tiny
+    assert p.preprocess.body_scale == "legs"  # the small config's
+    metres = _strong(load_predictor(config=_stpotr_tiny(**{"data.body_scale": "none"}), random_init=True, seed=0))
+    gaps = {s: _scale_gap(metres, h, s) for s in (0.85, 1.15)}
+    assert all(gap > 0.01 for gap, _ in gaps.values()), gaps
+    legs = _strong(p)
+    gaps = {s: _scale_gap(legs, h, s) for s in (0.85, 1.15)}
+    assert all(rel < 1e-4 for _, rel in gaps.values()), f"scale gap (max m, relative to the motion): {gaps}"

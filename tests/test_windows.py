@@ -127,25 +127,6 @@ def test_augment_keeps_reference_hip_bones_and_relative_motion():
     assert np.all(same | mirrored) and same.any() and mirrored.any()
 
 
-def test_augment_scale_scales_the_whole_body_about_the_reference_ground_point():
-    """scale: every coordinate about the reference hip's ground point (x, y, 0) times s, s in [0.8, 1.2], one s a window."""
-    past, fut = windows([clip(60)], stride=4)
-    ref = past[:, -1:, :1, :]
-    p0, f0 = (np.asarray(a) for a in augment(past, fut, jax.random.key(3), yaw=False, mirror=False))
-    np.testing.assert_allclose(p0, past, atol=1e-6)  # everything off: unchanged
-    pc, fc = (np.asarray(a) for a in augment(past, fut, jax.random.key(4), yaw=False, mirror=False, scale=0.2))
-    s = pc[:, 0, 0, 2] / past[:, 0, 0, 2]  # the hip height (about the floor z = 0)
-    assert np.all((s > 0.8 - 1e-5) & (s < 1.2 + 1e-5)) and np.ptp(s) > 0.1
-    np.testing.assert_allclose(sk.bone_lengths(fc), sk.bone_lengths(fut) * s[:, None, None], rtol=1e-4)
-    ground = ref * np.array([1, 1, 0], np.float32)
-    np.testing.assert_allclose(fc - ground, (fut - ground) * s[:, None, None, None], rtol=1e-4, atol=1e-5)
-    np.testing.assert_allclose(pc - ground, (past - ground) * s[:, None, None, None], rtol=1e-4, atol=1e-5)
-    from jaxfollow.training.config import AugmentSettings
-
-    with pytest.raises(ValueError, match="augment.scale"):
-        AugmentSettings(scale=1.0)
-
-
 def test_norm_stats_train_only_roundtrip_and_errors(tmp_path):
     past, fut = windows([clip(60)], stride=2)
     b = to_model_frame(past, fut)
@@ -224,3 +205,50 @@ def test_count_windows_matches_cut_windows():
     for stride in (1, 2, 5):
         assert count_windows(clips, stride=stride) == windows(clips, stride=stride, skip_short=True)[0].shape[0]
     assert count_windows([clip(24)]) == 0
+
+
+def test_body_scale_is_the_mean_leg_length_over_the_reference_and_the_model_frame_divides_by_it():
+    """body_scale("legs"): mean over frames and both legs of |hip-knee| + |knee-foot|, over 0.85 m; x s -> s times.
+    to_model_frame(body="legs") divides every model coordinate by it, from_model_frame multiplies back."""
+    from jaxfollow.data.windows import LEG_REFERENCE_M, body_scale
+
+    past, fut = windows([clip(60)], stride=4)
+    j = past[0, 0]
+    legs = (np.linalg.norm(j[sk.LEFT_KNEE] - j[sk.LEFT_HIP]) + np.linalg.norm(j[sk.LEFT_FOOT] - j[sk.LEFT_KNEE])
+            + np.linalg.norm(j[sk.RIGHT_KNEE] - j[sk.RIGHT_HIP]) + np.linalg.norm(j[sk.RIGHT_FOOT] - j[sk.RIGHT_KNEE])) / 2
+    b = np.asarray(body_scale(past))
+    np.testing.assert_allclose(b, legs / LEG_REFERENCE_M, rtol=1e-5)  # a rigid body: the same in every frame
+    np.testing.assert_allclose(np.asarray(body_scale(1.3 * past + 2.0)), 1.3 * b, rtol=1e-5)
+    np.testing.assert_array_equal(np.asarray(body_scale(past, "none")), 1.0)
+    with pytest.raises(ValueError, match="data.body_scale"):
+        body_scale(past, "height")
+    m, legs_b = to_model_frame(past, fut, canonical="facing"), to_model_frame(past, fut, canonical="facing", body="legs")
+    assert m.scale is None
+    np.testing.assert_allclose(np.asarray(legs_b.scale), b, rtol=1e-6)
+    np.testing.assert_allclose(np.asarray(legs_b.pose_future) * b[:, None, None, None], m.pose_future, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(legs_b.traj_past) * b[:, None, None], m.traj_past, atol=1e-5)
+    back = from_model_frame(legs_b.traj_future, legs_b.pose_future, legs_b.origin, legs_b.yaw, legs_b.scale)
+    np.testing.assert_allclose(np.asarray(back), fut, atol=1e-4)
+
+
+def test_preprocessor_keeps_its_body_scale_and_older_files_are_in_metres(tmp_path):
+    import json
+
+    from jaxfollow.training import load_config
+    from jaxfollow.training.preprocess import Preprocessor
+
+    past, fut = windows([clip(60)], stride=4)
+    cfg = load_config("stpotr_small")
+    pre = Preprocessor.fit(cfg, past, fut)
+    assert pre.body_scale == "legs"
+    loaded = Preprocessor.load(pre.save(tmp_path).parent, cfg)
+    assert loaded.body_scale == "legs"
+    np.testing.assert_allclose(np.asarray(loaded.to_model(past).pose_past), np.asarray(pre.to_model(past).pose_past))
+    d = json.loads((tmp_path / "preprocess.json").read_text())
+    d.pop("body_scale")  # a run saved before the key existed was in metres
+    (tmp_path / "preprocess.json").write_text(json.dumps(d))
+    with pytest.raises(ValueError, match="data.body_scale: 'none' vs 'legs'"):
+        Preprocessor.load(tmp_path, cfg)
+    assert Preprocessor.load(tmp_path).body_scale == "none"
+    with pytest.raises(ValueError, match="data.body_scale must be one of"):
+        Preprocessor.from_config({"data": {"body_scale": "height"}}, pre.norm)

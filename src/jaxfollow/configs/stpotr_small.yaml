@@ -22,10 +22,9 @@ train:
   eval_every: 250
   checkpoint_every: 500
   ema: 0.995                   # Polyak average of the weights for validation and inference (0 = off)
-  augment:
-    scale: 0.15                # bodies 0.85-1.15x the recorded size: halves the gap of pred(s x) / s to pred(x)
 data:
   stride: 2
+  body_scale: legs             # model frame divided by the observed leg length: a smaller or larger body doing the same motion gets the same prediction, scaled (paper: none, metres)
   canonical: facing            # model-frame heading: none (world axes, paper) | facing (each window turned so the hip line's normal at the reference frame is +x; defined at rest) | velocity (observed hip motion along +x)
   # recorded sources (cmu = the carried real corpus, bvh:DIR) are split by subject: these never train;
   # test: 4 straight walks, 2 turns, 3 start/stops and a run, 20 % of the corpus seconds

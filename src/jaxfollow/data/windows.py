@@ -109,6 +109,8 @@ class WindowBatch:
         ``-origin`` and then rotated about z by ``-yaw`` (the heading of the
         canonical frame, see :func:`canonical_yaw`; zeros for
         ``canonical="none"``).  ``None`` in hand-built batches means 0.
+      scale: ``(B,)`` body sizes the model-frame coordinates were divided by
+        (:func:`body_scale`; ``None``: 1, metres).
     """
 
     traj_past: jax.Array
@@ -117,6 +119,7 @@ class WindowBatch:
     pose_future: jax.Array
     origin: jax.Array
     yaw: jax.Array | None = None
+    scale: jax.Array | None = None
 
     @property
     def batch_size(self) -> int:
@@ -129,6 +132,14 @@ class WindowBatch:
 #: horizontal displacement over the observed frames to +x, falling back
 #: smoothly to the facing direction when the person barely moves.
 CANONICAL = ("none", "facing", "velocity")
+
+#: Body sizes of the model frame (``data.body_scale``): ``none`` keeps metres;
+#: ``legs`` divides every model-frame coordinate by the observed leg length over
+#: :data:`LEG_REFERENCE_M` (:func:`body_scale`), so that the same motion by a
+#: smaller or larger body is the same input and its prediction scales exactly.
+BODY_SCALES = ("none", "legs")
+#: Leg length (hip joint -> knee -> foot, metres) of body scale 1.
+LEG_REFERENCE_M = 0.85
 
 #: ``velocity`` canonical frame: below this hip displacement over the history
 #: (metres) the facing direction dominates the heading.
@@ -173,6 +184,28 @@ def canonical_yaw(past, canonical: str = "none", reference: str = "last"):
     return xp.arctan2(hy, hx)
 
 
+def body_scale(past, mode: str = "legs"):
+    """Body size of each history, ``(..., P, 17, 3) -> (...)``: 1 for ``mode="none"``; for ``"legs"`` the mean
+    over the observed frames and both legs of thigh + shank length, over :data:`LEG_REFERENCE_M`.
+
+    Homogeneous of degree 1: a history scaled by ``s`` about any point gets ``s`` times the size.
+
+    Raises:
+      ValueError: unknown ``mode``.
+    """
+    xp = skeleton._namespace(past)
+    if mode == "none":
+        return xp.ones(past.shape[:-3], past.dtype)
+    if mode not in BODY_SCALES:
+        raise ValueError(f"data.body_scale must be one of {BODY_SCALES}, got {mode!r}")
+    legs = 0.0
+    for hip, knee, foot in ((skeleton.LEFT_HIP, skeleton.LEFT_KNEE, skeleton.LEFT_FOOT),
+                            (skeleton.RIGHT_HIP, skeleton.RIGHT_KNEE, skeleton.RIGHT_FOOT)):
+        legs = legs + xp.linalg.norm(past[..., knee, :] - past[..., hip, :], axis=-1) \
+            + xp.linalg.norm(past[..., foot, :] - past[..., knee, :], axis=-1)
+    return (legs / 2).mean(-1) / LEG_REFERENCE_M
+
+
 def _rotate(points, yaw, xp):
     """Rotate ``(B, ..., 3)`` points about z by ``yaw (B,)`` radians."""
     c, s = xp.cos(yaw), xp.sin(yaw)
@@ -182,7 +215,8 @@ def _rotate(points, yaw, xp):
     return xp.stack([c * x - s * y, s * x + c * y, points[..., 2]], axis=-1)
 
 
-def to_model_frame(past, future=None, reference: str = "last", canonical: str = "none") -> WindowBatch:
+def to_model_frame(past, future=None, reference: str = "last", canonical: str = "none",
+                   body: str = "none") -> WindowBatch:
     """World joints -> :class:`WindowBatch` relative to the reference hip.
 
     Args:
@@ -197,6 +231,9 @@ def to_model_frame(past, future=None, reference: str = "last", canonical: str = 
         heading is +x (:func:`canonical_yaw`), which removes the walking
         direction from what the network has to learn.  The angle is stored
         in ``WindowBatch.yaw`` for :func:`from_model_frame`.
+      body: body size of the model frame (:data:`BODY_SCALES`): ``"legs"``
+        divides every coordinate by :func:`body_scale` of the history (stored
+        in ``WindowBatch.scale``); ``"none"`` keeps metres (``scale`` None).
     """
     xp = skeleton._namespace(past)
     ref = _reference_index(reference, past.shape[-3])
@@ -215,6 +252,11 @@ def to_model_frame(past, future=None, reference: str = "last", canonical: str = 
         traj_p, pose_p = _rotate(traj_p, -yaw, xp), _rotate(pose_p, -yaw, xp)
         if future is not None:
             traj_f, pose_f = _rotate(traj_f, -yaw, xp), _rotate(pose_f, -yaw, xp)
+    scale = None
+    if body != "none":
+        scale = body_scale(past, body)
+        a, b = scale[..., None, None], scale[..., None, None, None]
+        traj_p, pose_p, traj_f, pose_f = traj_p / a, pose_p / b, traj_f / a, pose_f / b
     return WindowBatch(
         traj_past=traj_p,
         pose_past=pose_p,
@@ -222,18 +264,23 @@ def to_model_frame(past, future=None, reference: str = "last", canonical: str = 
         pose_future=pose_f,
         origin=origin,
         yaw=yaw,
+        scale=scale,
     )
 
 
-def from_model_frame(trajectory, pose, origin, yaw=None):
+def from_model_frame(trajectory, pose, origin, yaw=None, scale=None):
     """Model-frame trajectory ``(..., T, 3)`` and pose ``(..., T, 16, 3)`` -> world joints.
 
     ``origin`` ``(..., 3)`` is the reference hip the batch was made relative
-    to and ``yaw`` ``(...)`` (radians, ``None`` = 0) the heading of its
-    canonical frame (``WindowBatch.origin`` / ``.yaw``); extra sample axes
+    to, ``yaw`` ``(...)`` (radians, ``None`` = 0) the heading of its
+    canonical frame and ``scale`` ``(...)`` (``None`` = 1) its body size
+    (``WindowBatch.origin`` / ``.yaw`` / ``.scale``); extra sample axes
     between batch and time broadcast (``(B, N, T, ...)`` with origin
-    ``(B, 1, 3)`` and yaw ``(B, 1)``).
+    ``(B, 1, 3)``, yaw and scale ``(B, 1)``).
     """
+    if scale is not None:
+        trajectory = trajectory * scale[..., None, None]
+        pose = pose * scale[..., None, None, None]
     if yaw is not None:
         xp = skeleton._namespace(pose)
         trajectory = _rotate(trajectory, yaw, xp)
@@ -242,7 +289,7 @@ def from_model_frame(trajectory, pose, origin, yaw=None):
 
 
 def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True, reference: str = "last",
-            jitter_m: float = 0.0, missing: float = 0.0, scale: float = 0.0):
+            jitter_m: float = 0.0, missing: float = 0.0):
     """Random rotation about z and left/right mirroring, about the reference hip; body-tracker faults on the past.
 
     Rotation and mirroring keep the motion physically valid (the published
@@ -252,11 +299,7 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
     jitter of ``jitter_m`` metres on every joint, and each joint of each frame
     missing with probability ``missing``, filled by the rule
     :func:`jaxfollow.predict` uses for a tracker's missing joints.  With both 0
-    the result is bit-for-bit that of yaw and mirror alone.  Before all of
-    these, ``scale`` (off at 0, then bit-for-bit as without): the whole window,
-    past and future, is scaled about the reference hip's ground point
-    ``(x, y, 0)`` by a factor uniform in ``[1-scale, 1+scale]`` (the same
-    motion by a smaller or larger body).
+    the result is bit-for-bit that of yaw and mirror alone.
 
     Args:
       past: ``(B, P, 17, 3)``; future: ``(B, F, 17, 3)``; world frame.
@@ -265,7 +308,6 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
       mirror: mirror half the windows (y -> -y with left/right swap).
       jitter_m: std of the joint noise on the past, metres (``train.augment.jitter_m``).
       missing: probability a joint of a past frame is missing (``train.augment.missing``).
-      scale: largest relative change of the body's size (``train.augment.scale``).
     Returns:
       (past, future) with the same shapes, jax arrays.
     """
@@ -276,10 +318,6 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
     center = past[:, ref, skeleton.ROOT][:, None, None, :]  # (B, 1, 1, 3)
     k_yaw, k_mir = jax.random.split(key)
     p, f = past - center, future - center
-    if scale:
-        s = jax.random.uniform(jax.random.fold_in(key, 3), (b,), minval=1 - scale, maxval=1 + scale)[:, None, None, None]
-        up = jnp.array([0.0, 0.0, 1.0], p.dtype) * center  # the ground point (x, y, 0) is the centre of scaling
-        p, f = s * (p + up) - up, s * (f + up) - up
     if mirror:
         flip = jax.random.bernoulli(k_mir, 0.5, (b,))[:, None, None, None]
         p = jnp.where(flip, skeleton.mirror(p), p)

@@ -50,23 +50,18 @@ class AugmentSettings:
     Gaussian std) and ``missing`` (probability per joint and frame) are
     body-tracker faults on the observed past only, the missing joints filled
     by the rule :func:`jaxfollow.predict` uses (:mod:`jaxfollow.data.tracker`).
-    ``scale`` scales the whole window about the reference hip's ground point
-    by a factor uniform in ``[1-scale, 1+scale]`` (a smaller or larger body).
     """
 
     yaw: bool = True
     mirror: bool = True
     jitter_m: float = 0.0
     missing: float = 0.0
-    scale: float = 0.0
 
     def __post_init__(self):
         if self.jitter_m < 0:
             raise ValueError(f"config key train.augment.jitter_m must be >= 0 (metres), got {self.jitter_m!r}")
         if not 0 <= self.missing < 1:
             raise ValueError(f"config key train.augment.missing must be a probability in [0, 1), got {self.missing!r}")
-        if not 0 <= self.scale < 1:
-            raise ValueError(f"config key train.augment.scale must be in [0, 1) (factors 1 +- scale), got {self.scale!r}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -108,6 +103,7 @@ class DataSettings:
     synthetic_clips: int = 32
     synthetic_seconds: float = 20.0
     canonical: str = "none"  # model frame yaw: none | facing | velocity (data.windows.canonical_yaw)
+    body_scale: str = "none"  # model frame size: none (metres) | legs (over the observed leg length, data.windows.body_scale)
     oversample: dict = dataclasses.field(default_factory=dict)  # {source kind: k}: repeat its training clips k times
 
 

@@ -288,10 +288,8 @@ class MotionPipeline:
         aug = t.get("augment") or {}
         self.yaw, self.mirror = bool(aug.get("yaw", False)), bool(aug.get("mirror", False))
         # tracker faults on the observed past (train.augment.jitter_m / .missing; ranges checked by the schema)
-        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0),
-                                 scale=aug.get("scale", 0.0))
+        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0))
         self.jitter_m, self.missing = float(faults.jitter_m), float(faults.missing)
-        self.scale = float(faults.scale)
         self.noise_std = float(t.get("input_noise_std", 0.0) or 0.0)
         if self.noise_std < 0:
             raise ValueError(f"train.input_noise_std must be >= 0, got {self.noise_std}")
@@ -350,9 +348,9 @@ class MotionPipeline:
         past, future = host_batch
         past, future = jnp.asarray(past), jnp.asarray(future)
         k_aug, k_noise = jax.random.split(key)
-        if self.yaw or self.mirror or self.jitter_m or self.missing or self.scale:
+        if self.yaw or self.mirror or self.jitter_m or self.missing:
             past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference,
-                                   self.jitter_m, self.missing, self.scale)
+                                   self.jitter_m, self.missing)
         if self.noise_std > 0:
             past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
         return self.preprocess.to_model(past, future)
@@ -377,7 +375,6 @@ class MotionPipeline:
 
     def describe(self) -> dict[str, Any]:
         return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,
-                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing,
-                            "scale": self.scale},
+                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing},
                 "input_noise_std": self.noise_std,
                 "canonical": self.canonical}

@@ -3,7 +3,9 @@
 One object holds the whole map (thesis §2.3.1): the reference hip
 (``data.reference``: last or first observed frame), the canonical frame
 (``data.canonical``: world axes, or turned so the person's heading is +x,
-:func:`jaxfollow.data.windows.canonical_yaw`) and the normalisation
+:func:`jaxfollow.data.windows.canonical_yaw`), the body size
+(``data.body_scale``: metres, or divided by the observed leg length,
+:func:`jaxfollow.data.windows.body_scale`) and the normalisation
 statistics of the training windows.  The training pipeline
 (:class:`jaxfollow.training.MotionPipeline`) and :func:`jaxfollow.predict`
 use the same object; it is saved as ``preprocess.json`` in the run directory.
@@ -27,7 +29,8 @@ import numpy as np
 from flax import struct
 
 from jaxfollow import skeleton
-from jaxfollow.data.windows import _reference_index, CANONICAL, from_model_frame, NormStats, to_model_frame, WindowBatch
+from jaxfollow.data.windows import (_reference_index, BODY_SCALES, CANONICAL, from_model_frame, NormStats, to_model_frame,
+                                    WindowBatch)
 from jaxfollow.training.config import DEFAULTS
 
 FILENAME = "preprocess.json"
@@ -42,12 +45,14 @@ class Preprocessor:
       norm: :class:`~jaxfollow.data.windows.NormStats` of the training windows (model frame).
       reference: ``"last"`` or ``"first"`` observed frame's hip is the origin (static).
       canonical: one of :data:`~jaxfollow.data.windows.CANONICAL` (static).
+      body_scale: one of :data:`~jaxfollow.data.windows.BODY_SCALES` (static).
       past, future: window lengths in frames (static).
     """
 
     norm: NormStats
     reference: str = struct.field(pytree_node=False, default="last")
     canonical: str = struct.field(pytree_node=False, default="none")
+    body_scale: str = struct.field(pytree_node=False, default="none")
     past: int = struct.field(pytree_node=False, default=5)
     future: int = struct.field(pytree_node=False, default=20)
 
@@ -57,6 +62,8 @@ class Preprocessor:
         _reference_index(self.reference, max(int(self.past), 1))  # ValueError naming a bad reference
         if self.canonical not in CANONICAL:
             raise ValueError(f"data.canonical must be one of {CANONICAL}, got {self.canonical!r}")
+        if self.body_scale not in BODY_SCALES:
+            raise ValueError(f"data.body_scale must be one of {BODY_SCALES}, got {self.body_scale!r}")
         for name in ("past", "future"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -65,11 +72,11 @@ class Preprocessor:
     # -- building -------------------------------------------------------------
     @staticmethod
     def frame_settings(config: Mapping) -> dict:
-        """``{reference, canonical, past, future}`` from a config's ``data`` section (training defaults)."""
+        """``{reference, canonical, body_scale, past, future}`` from a config's ``data`` section (training defaults)."""
 
         d = {**DEFAULTS["data"], **dict(config.get("data") or {})}
         return {"reference": d["reference"] or "last", "canonical": d["canonical"] or "none",
-                "past": int(d["past"]), "future": int(d["future"])}
+                "body_scale": d["body_scale"] or "none", "past": int(d["past"]), "future": int(d["future"])}
 
     @classmethod
     def from_config(cls, config: Mapping, norm: NormStats) -> "Preprocessor":
@@ -89,26 +96,27 @@ class Preprocessor:
     def fit(cls, config: Mapping, past: np.ndarray, future: np.ndarray) -> "Preprocessor":
         """Statistics of world windows ``past (W, P, 17, 3)``, ``future (W, F, 17, 3)`` in the config's frame."""
         s = cls.frame_settings(config)
-        batch = to_model_frame(np.asarray(past), np.asarray(future), s["reference"], s["canonical"])
+        batch = to_model_frame(np.asarray(past), np.asarray(future), s["reference"], s["canonical"], s["body_scale"])
         return cls(norm=NormStats.from_batch(batch), **s)
 
     # -- the map --------------------------------------------------------------------
     def to_model(self, past, future=None) -> WindowBatch:
         """World ``past (B, P, 17, 3)`` [, ``future (B, F, 17, 3)``] -> normalised model-frame batch (pure)."""
-        return self.norm.normalize(to_model_frame(past, future, self.reference, self.canonical))
+        return self.norm.normalize(to_model_frame(past, future, self.reference, self.canonical, self.body_scale))
 
     def to_world(self, traj, pose, batch: WindowBatch):
         """Normalised model output -> world joints.
 
         Args:
           traj: ``(B, N, T, 3)``; pose: ``(B, N, T, 16, 3)`` (``N`` samples).
-          batch: the :meth:`to_model` batch of the history (its ``origin`` and ``yaw``).
+          batch: the :meth:`to_model` batch of the history (its ``origin``, ``yaw`` and ``scale``).
         Returns:
           ``(B, N, T, 17, 3)`` world frame, metres.
         """
         yaw = None if batch.yaw is None else batch.yaw[:, None]
+        scale = None if batch.scale is None else batch.scale[:, None]
         return from_model_frame(self.norm.denormalize_traj(traj), self.norm.denormalize_pose(pose),
-                                batch.origin[:, None], yaw)
+                                batch.origin[:, None], yaw, scale)
 
     def check_config(self, config: Mapping, where: str = "the config") -> None:
         """``ValueError`` unless ``config["data"]`` describes this frame."""
@@ -120,7 +128,7 @@ class Preprocessor:
     # -- saving -----------------------------------------------------------------------
     def to_dict(self) -> dict:
         return {"version": _VERSION, "reference": self.reference, "canonical": self.canonical,
-                "past": int(self.past), "future": int(self.future), "norm": self.norm.to_dict()}
+                "body_scale": self.body_scale, "past": int(self.past), "future": int(self.future), "norm": self.norm.to_dict()}
 
     @classmethod
     def from_dict(cls, d: Mapping) -> "Preprocessor":
@@ -128,7 +136,7 @@ class Preprocessor:
             if d.get("version") != _VERSION:
                 raise ValueError(f"unknown version {d.get('version')!r} (this code reads {_VERSION})")
             return cls(norm=NormStats.from_dict(d["norm"]), reference=d["reference"], canonical=d["canonical"],
-                       past=d["past"], future=d["future"])
+                       body_scale=d.get("body_scale", "none"), past=d["past"], future=d["future"])
         except (KeyError, TypeError, AttributeError) as e:
             raise ValueError(f"preprocessor is malformed: missing or bad {e}") from None
 
