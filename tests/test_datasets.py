@@ -281,7 +281,7 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
     with pytest.raises(ValueError, match="input_noise_std and train.augment.jitter_m"):
         MotionPipeline(tiny_config(**{"train.augment.jitter_m": 0.02}), clips)  # tiny_config has input noise 0.01
     # a shipped YAML restating a default of the new keys is what the config test catches
-    f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {missing: 0.0, jitter_m: 0.02}\n")
+    f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {missing: 0.1, jitter_m: 0.03}\n")  # the base's missing
     own = read_yaml(str(f), resolve_base=False)
     own.pop("base")
     from jaxfollow.config import deep_merge

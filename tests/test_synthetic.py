@@ -319,3 +319,20 @@ def test_axis_rotation_right_handed_any_shape_and_the_yaw_matrix():
     np.testing.assert_array_equal(axis_rotation(2, a), sk.yaw_matrix(a))  # the procedural body's yaw
     with pytest.raises(ValueError, match="rotation axis"):
         axis_rotation(3, q)
+
+
+def test_style_widens_the_gait_style_draws_about_their_centres_and_1_is_the_default():
+    """draw_body(rng, style): each style range's draw moves from its centre by style times as much (the same
+    uniform draws); style 1 is bit-for-bit the default; synthetic(style=) reaches the bodies."""
+    from jaxfollow.data.procedural.body import draw_body
+
+    narrow, wide = draw_body(np.random.default_rng(5)), draw_body(np.random.default_rng(5), 3.0)
+    assert draw_body(np.random.default_rng(5), 1.0) == narrow
+    for key, centre in (("step_scale", 1.0), ("arm_gain", 1.0), ("lean0", 0.03)):
+        assert wide[key] - centre == pytest.approx(3.0 * (narrow[key] - centre)), key
+    assert wide["H"] == narrow["H"] and wide["thigh"] == narrow["thigh"]  # the body's size is not a style
+    a = synthetic(n_clips=2, seconds=3.0, seed=1)
+    b = synthetic(n_clips=2, seconds=3.0, seed=1, style=1.0)
+    c = synthetic(n_clips=2, seconds=3.0, seed=1, style=3.0)
+    assert all(np.array_equal(x.joints, y.joints) for x, y in zip(a, b))
+    assert not np.array_equal(a[0].joints, c[0].joints)

@@ -22,8 +22,12 @@ train:
   eval_every: 250
   checkpoint_every: 500
   ema: 0.995                   # Polyak average of the weights for validation and inference (0 = off)
+  augment:                     # a body tracker's faults on the observed past (paper: none)
+    jitter_m: 0.02             # 2 cm Gaussian joint jitter
+    missing: 0.1               # 10 % of the joints lost, filled as predict(valid=) fills them
 data:
   stride: 2
+  synthetic_style: 3.0         # synthetic walkers' gait styles three times as spread as the generator's default
   body_scale: legs             # model frame divided by the observed leg length: a smaller or larger body doing the same motion gets the same prediction, scaled (paper: none, metres)
   canonical: facing            # model-frame heading: none (world axes, paper) | facing (each window turned so the hip line's normal at the reference frame is +x; defined at rest) | velocity (observed hip motion along +x)
   # recorded sources (cmu = the carried real corpus, bvh:DIR) are split by subject: these never train;

@@ -27,13 +27,22 @@ def _vec(x, y, z):
 
 
 
-def draw_body(rng) -> dict:
-    """Stature and segment lengths of one person (fractions of stature ``H``).
+def draw_body(rng, style: float = 1.0) -> dict:
+    """Stature and segment lengths of one person (fractions of stature ``H``), and their gait style.
 
     Proportions follow the usual anthropometric fractions of stature (ankle
     0.039 H, knee 0.285 H, hip joint 0.53 H, shoulder 0.82 H), scaled per
-    group (legs, trunk, arms, widths) by a few percent.
+    group (legs, trunk, arms, widths) by a few percent.  ``style`` widens the
+    ranges of the gait style about their centres (the same draws): step
+    length at a given speed (``step_scale``, 0.93-1.07 at 1), half step width,
+    lateral sway, arm swing and forward lean; 1 gives exactly the default bodies.
     """
+    def span(lo, hi):
+        if style == 1.0:
+            return lo, hi
+        c, h = (lo + hi) / 2, (hi - lo) / 2 * style
+        return c - h, c + h
+
     H = float(np.clip(rng.normal(1.73, 0.09), 1.62, 1.95))
     g = np.clip(1.0 + 0.03 * rng.standard_normal(5), 0.94, 1.06)  # legs, trunk, arms, widths, head
     return dict(
@@ -53,11 +62,11 @@ def draw_body(rng) -> dict:
         sho_d=0.020 * H,
         upper=0.170 * H * g[2],
         fore=0.145 * H * g[2],
-        foot_w=0.045 * H * g[3] * rng.uniform(0.85, 1.15),  # half step width
-        step_scale=rng.uniform(0.93, 1.07),
-        sway=rng.uniform(0.018, 0.032),
-        arm_gain=rng.uniform(0.8, 1.2),
-        lean0=rng.uniform(0.0, 0.06),
+        foot_w=0.045 * H * g[3] * max(rng.uniform(*span(0.85, 1.15)), 0.3),  # half step width
+        step_scale=rng.uniform(*span(0.93, 1.07)),
+        sway=max(rng.uniform(*span(0.018, 0.032)), 0.0),
+        arm_gain=max(rng.uniform(*span(0.8, 1.2)), 0.0),
+        lean0=rng.uniform(*span(0.0, 0.06)),
         chair_h=rng.uniform(0.42, 0.48),
         stagger_r=rng.uniform(-0.04, 0.06),
         stagger_l=rng.uniform(-0.04, 0.06),

@@ -26,6 +26,7 @@ def synthetic(
     seed: int = 0,
     kinds: Sequence[str] | str | None = None,
     fps: float = TARGET_FPS,
+    style: float = 1.0,
 ) -> list[MotionClip]:
     """Generate ``n_clips`` procedural motion clips (the embedded default dataset).
 
@@ -39,13 +40,16 @@ def synthetic(
         ``i`` gets ``KINDS[i % 10]``), or a name / sequence of names to
         restrict to (cycled the same way).
       fps: output frame rate (10 Hz in jaxfollow).
+      style: spread of the gait styles about their centres (``draw_body``): 1
+        the default bodies; larger, step length, step width, sway, arm swing
+        and lean vary more from walker to walker at a given speed.
 
     Returns:
       ``list[MotionClip]``: joints ``(T, 17, 3)`` float32 metres z-up, ``fps``,
       ``name=f"synthetic_{i:04d}_{kind}"``, ``subject=f"synthetic_{i:04d}"``,
       ``action=kind``.
     """
-    clips, _ = synthetic_with_info(n_clips=n_clips, seconds=seconds, seed=seed, kinds=kinds, fps=fps)
+    clips, _ = synthetic_with_info(n_clips=n_clips, seconds=seconds, seed=seed, kinds=kinds, fps=fps, style=style)
     return clips
 
 
@@ -55,6 +59,7 @@ def synthetic_with_info(
     seed: int = 0,
     kinds: Sequence[str] | str | None = None,
     fps: float = TARGET_FPS,
+    style: float = 1.0,
 ) -> tuple[list[MotionClip], list[dict]]:
     """:func:`synthetic`, also returning what was drawn for each clip.
 
@@ -71,7 +76,7 @@ def synthetic_with_info(
     controls, fidgets, bodies, info = [], [], [], []
     for i, kind in enumerate(clip_kinds):
         rng = np.random.default_rng([seed, i, KINDS.index(kind)])
-        body = draw_body(rng)
+        body = draw_body(rng, style)
         ctrl = CONTROLS[kind](rng, grid.t, grid.duration)
         fidget = fidget_signals(rng, grid.t[grid.out_idx])  # at the output frames only
         ctrl["start_xy"] = rng.uniform(-5.0, 5.0, size=2)
