@@ -33,7 +33,7 @@ def test_demo_config_overrides_reach_the_model_config(path):
     assert m["data"]["val_subjects"] == ["10", "16", "bandai1/old", "bandai1/active"] and m["data"]["test_clips"] == []
     assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1", "cmu"]
     assert m["data"]["body_scale"] == "legs" and m["data"]["synthetic_style"] == 3.0
-    assert m["train"]["augment"]["jitter_m"] == 0.02 and m["train"]["augment"]["missing"] == 0.1
+    assert m["train"]["augment"]["jitter_m"] == 0.01 and m["train"]["augment"]["missing"] == 0.1
     assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"
     assert m["model"]["layers"] == 2  # stpotr_small.yaml, the shipped config demo.yaml names

@@ -23,7 +23,7 @@ train:
   checkpoint_every: 500
   ema: 0.995                   # Polyak average of the weights for validation and inference (0 = off)
   augment:                     # a body tracker's faults on the observed past (paper: none)
-    jitter_m: 0.02             # 2 cm Gaussian joint jitter
+    jitter_m: 0.01             # 1 cm Gaussian joint jitter (2 cm: more robust to jitter, 4.6 cm worse clean pose on CMU left out)
     missing: 0.1               # 10 % of the joints lost, filled as predict(valid=) fills them
 data:
   stride: 2
