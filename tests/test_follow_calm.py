@@ -129,6 +129,6 @@ def test_summarize_spin_counts_turning_on_the_spot():
     robot = np.zeros((1, n + 1, 5))
     robot[0, :, 2] = np.angle(np.exp(1j * 0.4 * np.arange(n + 1)))  # 0.4 rad a step, wrapped
     robot[0, 6:, 3] = 1.0  # standing for the first 5 steps (v of both ends < 0.1 m/s), then driving
-    res = dict(robot=robot, valid=np.ones((1, n)), distance=np.full((1, n), 1.5), angle=np.zeros((1, n)),
-               reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
+    res = dict(robot=robot, person=np.zeros((1, n + 1, 5)), valid=np.ones((1, n)), distance=np.full((1, n), 1.5),
+               angle=np.zeros((1, n)), reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
     assert episodes.summarize(res, dt)["spin"] == pytest.approx(5 * 0.4, rel=1e-6)

@@ -150,11 +150,46 @@ def test_summarize_jerk_is_the_second_difference():
     robot = np.zeros((1, n + 1, 5))
     robot[0, :, 3] = 0.01 * k**2  # v: constant second difference 0.02 m/s
     robot[0, :, 4] = 0.05 * k  # w: linear, second difference 0
-    res = dict(robot=robot, valid=np.ones((1, n)), distance=np.full((1, n), 1.5), angle=np.zeros((1, n)),
-               reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
+    person = np.zeros((1, n + 1, 5))
+    person[0, :, 0] = 1.5 + robot[0, :, 0]  # 1.5 m ahead, standing
+    res = dict(robot=robot, person=person, valid=np.ones((1, n)), distance=np.full((1, n), 1.5),
+               angle=np.zeros((1, n)), reward=np.zeros((1, n)), collision=np.zeros((1, n)), lost=np.zeros((1, n)))
     m = episodes.summarize(res, dt)
     assert m["jerk"] == pytest.approx(0.02 / dt**2, rel=1e-9)
     assert m["angular_jerk"] == pytest.approx(0.0, abs=1e-9)
     assert m["in_band"] == 1.0 and m["steps"] == n
     cfg = episodes.world.EnvConfig(target_distance=2.5)  # the band follows the config
     assert episodes.summarize(res, dt, config=cfg)["in_band"] == 0.0
+
+
+def test_time_to_collision_by_hand():
+    """Constant velocities until the two are 0.5 m apart; 0 inside; the cap when they never close in."""
+    P = lambda x, y, h, v: np.array([x, y, h, v, 0.0])  # noqa: E731
+    ttc = episodes.time_to_collision
+    assert ttc(P(2, 0, 0, 0), P(0, 0, 0, 1.0)) == pytest.approx(1.5)  # 2 m -> 0.5 m at 1 m/s
+    assert ttc(P(3, 0, np.pi, 1.0), P(0, 0, 0, 0.5)) == pytest.approx(2.5 / 1.5)  # head-on at 1.5 m/s
+    assert ttc(P(2, 0, 0, 1.0), P(0, 0, 0, 1.0)) == episodes.TTC_CAP_S  # same velocity: never closer
+    assert ttc(P(2, 0, 0, 0), P(0, 0, np.pi, 1.0)) == episodes.TTC_CAP_S  # driving away
+    assert ttc(P(2, 1.0, 0, 0), P(0, 0, 0, 1.0)) == episodes.TTC_CAP_S  # passes 1 m to the side
+    assert ttc(P(2, 0.3, 0, 0), P(0, 0, 0, 1.0)) == pytest.approx(2 - np.sqrt(0.25 - 0.09))  # grazes at 0.3 m
+    assert ttc(P(0.3, 0, 0, 0), P(0, 0, 0, 1.0)) == 0.0  # already within 0.5 m
+    assert ttc(P(30, 0, 0, 0), P(0, 0, 0, 1.0)) == episodes.TTC_CAP_S  # 29.5 s away: capped
+    # batched, as summarize calls it
+    np.testing.assert_allclose(ttc(np.stack([P(2, 0, 0, 0), P(0.3, 0, 0, 0)]), np.stack([P(0, 0, 0, 1.0)] * 2)), [1.5, 0.0])
+
+
+def test_summarize_gives_the_proxemic_shares_and_the_smallest_time_to_collision():
+    """Distances 0.4 / 1.0 / 1.5 m on 1 / 3 / 6 of 10 steps: intimate 0.1, personal 0.4; min TTC per episode, meaned."""
+    n, dt = 10, 0.2
+    d = np.array([[0.4] + [1.0] * 3 + [1.5] * 6, [1.5] * 10])
+    robot = np.zeros((2, n + 1, 5))
+    robot[0, 3, 3] = 1.0  # episode 0: after step 2 the robot drives at 1 m/s towards a person 2 m ahead
+    person = np.zeros((2, n + 1, 5))
+    person[:, :, 0] = 2.0
+    res = dict(robot=robot, person=person, valid=np.ones((2, n)), distance=d, angle=np.zeros((2, n)),
+               reward=np.zeros((2, n)), collision=np.zeros((2, n)), lost=np.zeros((2, n)))
+    m = episodes.summarize(res, dt)
+    assert m["intimate"] == pytest.approx(1 / 20) and m["personal"] == pytest.approx(4 / 20)
+    assert m["min_ttc"] == pytest.approx((1.5 + episodes.TTC_CAP_S) / 2)
+    md = to_markdown({"s": m})
+    assert "| < 0.45 m | < 1.2 m | min TTC (s) |" in md and "| 0.05 | 0.20 | 5.75 |" in md

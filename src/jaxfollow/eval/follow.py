@@ -211,7 +211,8 @@ def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
          "in band": m["in_band"], "collisions": m["collisions"], "lost": m["lost"],
          "min dist (m)": m["min_distance"], "jerk (m/s³)": m["jerk"],
          "ang. jerk (rad/s³)": m.get("angular_jerk", float("nan")), "path (m)": m.get("path_length", float("nan")),
-         "spin (rad)": m.get("spin", float("nan"))}
+         "spin (rad)": m.get("spin", float("nan")), "< 0.45 m": m.get("intimate", float("nan")),
+         "< 1.2 m": m.get("personal", float("nan")), "min TTC (s)": m.get("min_ttc", float("nan"))}
         for k, m in results.items()
     ]
     table = markdown_table(rows, _MD_COLUMNS, formats={c: ".2f" for c in _MD_COLUMNS[3:]})
@@ -219,7 +220,7 @@ def to_markdown(results: dict[str, dict[str, float]], title: str = "") -> str:
 
 
 _MD_COLUMNS = ["setting", "distance (m)", "angle (deg)", "reward", "in band", "collisions", "lost", "min dist (m)",
-               "jerk (m/s³)", "ang. jerk (rad/s³)", "path (m)", "spin (rad)"]
+               "jerk (m/s³)", "ang. jerk (rad/s³)", "path (m)", "spin (rad)", "< 0.45 m", "< 1.2 m", "min TTC (s)"]
 
 
 def comparison_table(results: Mapping, suite: str, metrics: Sequence[str] = ("reward", "collisions")) -> str:

@@ -20,7 +20,14 @@ episode ended; angles in degrees, distances in m):
   difference of the robot's velocities over dt²;
 * ``path_length`` (robot, m), ``steps`` (mean episode length);
 * ``spin`` — turning on the spot: the robot's heading change while it moves
-  slower than 0.1 m/s, summed over the episode (mean over episodes), rad.
+  slower than 0.1 m/s, summed over the episode (mean over episodes), rad;
+* the social-navigation figures: ``intimate`` and ``personal`` — fractions of
+  steps with the robot within :data:`INTIMATE_M` (0.45 m) and
+  :data:`PERSONAL_M` (1.2 m) of the person (Hall's proxemic zones);
+  ``min_ttc`` — mean over episodes of the smallest time to collision, s: at
+  each step, the time until the two would come within :data:`TTC_RADIUS_M`
+  (0.5 m, the collision distance) moving on at their present velocities (0
+  when already within it), capped at :data:`TTC_CAP_S` (10 s: never closing).
 """
 
 from __future__ import annotations
@@ -40,9 +47,35 @@ from jaxfollow.follow.world.env import FollowAheadEnv
 METRICS = (
     "distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "discounted_reward", "in_band",
     "collisions", "lost", "timeout", "min_distance", "jerk", "angular_jerk", "path_length", "steps",
-    "spin",
+    "spin", "intimate", "personal", "min_ttc",
 )
 SPIN_SPEED = 0.1  # m/s: below it a heading change counts as turning on the spot (``spin``)
+INTIMATE_M = 0.45  # m: intimate space (``intimate``)
+PERSONAL_M = 1.2  # m: personal space (``personal``)
+TTC_RADIUS_M = 0.5  # m: the distance a time to collision runs to (the world's collision distance)
+TTC_CAP_S = 10.0  # s: the time to collision of two who never close in (``min_ttc``)
+
+
+def time_to_collision(person: np.ndarray, robot: np.ndarray, radius: float = TTC_RADIUS_M,
+                      cap: float = TTC_CAP_S) -> np.ndarray:
+    """Time (s) until person and robot come within ``radius`` m at their present velocities.
+
+    Args:
+      person: ``(..., 5)`` rows ``[x, y, heading, v, w]``; robot: ``(..., 5)`` ``[x, y, theta, v, omega]``
+        (m, rad, m/s, rad/s): each moves at speed ``v`` along its heading.
+    Returns:
+      ``(...)``: 0 where they are already within ``radius``; ``cap`` where they never come that close
+      (or later than ``cap``).
+    """
+    p = person[..., :2] - robot[..., :2]
+    v = (person[..., 3:4] * np.stack([np.cos(person[..., 2]), np.sin(person[..., 2])], -1)
+         - robot[..., 3:4] * np.stack([np.cos(robot[..., 2]), np.sin(robot[..., 2])], -1))
+    a, b, c = (v * v).sum(-1), 2.0 * (p * v).sum(-1), (p * p).sum(-1) - radius**2
+    disc = b * b - 4.0 * a * c
+    closing = (b < 0) & (disc >= 0) & (a > 0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(closing, (-b - np.sqrt(np.maximum(disc, 0.0))) / (2.0 * np.where(a > 0, a, 1.0)), cap)
+    return np.where(c <= 0, 0.0, np.minimum(t, cap))
 
 
 def resolve_scenarios(suite_or_scenarios) -> dict[str, Scenario]:
@@ -210,12 +243,14 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
     ended_coll = res["collision"].max(1) > 0
     ended_lost = res["lost"].max(1) > 0
     band = reward_lib.in_band(d, a, config)
-    jl, ja, pl, md, sp = [], [], [], [], []
+    jl, ja, pl, md, sp, ttc = [], [], [], [], [], []
     for i in range(n_ep):
         n = int(steps[i])
         r = res["robot"][i, : n + 1]
         pl.append(float(np.linalg.norm(np.diff(r[:, :2], axis=0), axis=1).sum()))
         md.append(float(res["distance"][i, :n].min()) if n else np.nan)
+        if n:  # the states after each valid step
+            ttc.append(float(time_to_collision(res["person"][i, 1:n + 1], r[1:]).min()))
         slow = np.abs(0.5 * (r[1:, 3] + r[:-1, 3])) < SPIN_SPEED
         sp.append(float((np.abs(np.angle(np.exp(1j * np.diff(r[:, 2])))) * slow).sum()))
         if n >= 3:
@@ -238,6 +273,9 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
         "path_length": float(np.mean(pl)),
         "steps": float(steps.mean()),
         "spin": float(np.mean(sp)),
+        "intimate": float((d < INTIMATE_M).mean()),
+        "personal": float((d < PERSONAL_M).mean()),
+        "min_ttc": float(np.mean(ttc)) if ttc else float("nan"),
     }
 
 
