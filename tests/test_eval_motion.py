@@ -11,7 +11,7 @@ import pytest
 from conftest import walking_joints
 from jaxfollow import metrics
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.eval import motion
+from jaxfollow.eval import motion, motion_figures
 from jaxfollow.models.baselines import zero_velocity
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,7 +135,7 @@ def test_figures_are_written(tmp_path):
     past, future = _windows(3)
     methods = motion.methods_for({"Ours": Oracle(past, future)}, F)
     entry, preds = motion.evaluate_set(methods, past, future, main="Ours", repeats=1)
-    paths = motion.write_figures(tmp_path, "synthetic:6", past, future, preds, "Ours", entry["per_horizon"], n=2)
+    paths = motion_figures.write_figures(tmp_path, "synthetic:6", past, future, preds, "Ours", entry["per_horizon"], n=2)
     assert [p.name for p in paths] == ["predictions_synthetic_6.png", "horizon_synthetic_6.png"]
     for p in paths:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

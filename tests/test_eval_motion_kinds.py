@@ -10,7 +10,7 @@ from conftest import walking_joints
 from jaxfollow import metrics
 from jaxfollow.data import windows
 from jaxfollow.data.clip import MotionClip
-from jaxfollow.eval import motion
+from jaxfollow.eval import motion, motion_figures
 
 P, F = 5, 10
 KEYS = ["windows", "clips", "table", "per_horizon", "improvement", "steady"]
@@ -108,8 +108,8 @@ def test_per_frame_errors_at_every_predicted_frame():
 def test_horizon_curves_every_frame_or_the_table_horizons():
     per_horizon = {"pose": {"A": {"0.5": 1.0, "1.0": 2.0}}, "traj": {"A": {"0.5": 3.0, "1.0": 4.0}}}
     per_frame = {"horizon_s": [0.1, 0.2, 0.3], "pose": {"A": [1.0, 2.0, 3.0]}, "traj": {"A": [4.0, 5.0, 6.0]}}
-    assert motion.horizon_curves(per_horizon) == ({"A": {0.5: 1.0, 1.0: 2.0}}, {"A": {0.5: 3.0, 1.0: 4.0}})
-    assert motion.horizon_curves(per_horizon, per_frame) == ({"A": {0.1: 1.0, 0.2: 2.0, 0.3: 3.0}},
+    assert motion_figures.horizon_curves(per_horizon) == ({"A": {0.5: 1.0, 1.0: 2.0}}, {"A": {0.5: 3.0, 1.0: 4.0}})
+    assert motion_figures.horizon_curves(per_horizon, per_frame) == ({"A": {0.1: 1.0, 0.2: 2.0, 0.3: 3.0}},
                                                             {"A": {0.1: 4.0, 0.2: 5.0, 0.3: 6.0}})
 
 
@@ -199,7 +199,7 @@ def test_horizon_figure_of_every_frame_is_written(tmp_path, monkeypatch):
     seen = []
     real = viz.plot_horizon_pair
     monkeypatch.setattr(viz, "plot_horizon_pair", lambda pose, traj, title="": seen.append(pose) or real(pose, traj, title))
-    paths = motion.write_figures(tmp_path, "cmu", past, future, preds, "Ours", entry["per_horizon"], n=1,
+    paths = motion_figures.write_figures(tmp_path, "cmu", past, future, preds, "Ours", entry["per_horizon"], n=1,
                                  per_frame=entry["per_frame"])
     assert (tmp_path / "horizon_cmu.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and len(paths) == 2
     assert list(seen[0]) == ["Ours", "zero-velocity", "constant-velocity", "smoothed-constant-velocity"]
@@ -272,3 +272,9 @@ def test_tracker_faults_table_gives_the_model_nan_and_its_mask_and_the_baselines
         res["clean"]["zero-velocity"]["ade_pose"]
     md = motion.faults_markdown(res, "walk")
     assert md.startswith("### walk\n\n| method | clean pose | clean traj | jitter 2 cm pose |") and "| rec |" in md
+    # a clean table already measured is taken as it is: the clean history is not predicted again
+    seen.clear()
+    table = {m: {"ade_pose": 1.0, "ade_traj": 2.0, "mpjpe": 3.0} for m in res["clean"]}
+    again = motion.evaluate_faults({"rec": Recorder()}, past, future, batch=8, clean=table)
+    assert again["clean"] == {m: {"ade_pose": 1.0, "ade_traj": 2.0} for m in res["clean"]} and len(seen) == 3 * per
+    assert {c: again[c] for c in list(res)[1:]} == {c: res[c] for c in list(res)[1:]}  # the same draws

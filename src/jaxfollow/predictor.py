@@ -39,6 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxfollow import skeleton
+from jaxfollow.data.tracker import fill_missing
 
 #: Coordinates beyond this many metres, or a median bone longer than
 #: ``_MAX_MEDIAN_BONE_M``, mean the input is not in metres (mm or cm).
@@ -138,8 +139,6 @@ def fill_history(history: Any, valid: Any) -> np.ndarray:
         joint, or no frame where the hip can be placed (hip, and one of the
         left/right hip joints, missing in every frame).
     """
-    from jaxfollow.data.tracker import fill_missing
-
     h = np.asarray(history, dtype=np.float32)
     if h.ndim == 3:
         h = h[None]

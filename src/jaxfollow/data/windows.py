@@ -140,6 +140,9 @@ CANONICAL = ("none", "facing", "velocity")
 BODY_SCALES = ("none", "legs")
 #: Leg length (hip joint -> knee -> foot, metres) of body scale 1.
 LEG_REFERENCE_M = 0.85
+#: Indices into :data:`jaxfollow.skeleton.BONES` of the thighs and shanks (the bones ending at a knee or a foot).
+_LEG_BONES = tuple(i for i, (child, _) in enumerate(skeleton.BONES)
+                   if child in (skeleton.LEFT_KNEE, skeleton.LEFT_FOOT, skeleton.RIGHT_KNEE, skeleton.RIGHT_FOOT))
 
 #: ``velocity`` canonical frame: below this hip displacement over the history
 #: (metres) the facing direction dominates the heading.
@@ -198,12 +201,8 @@ def body_scale(past, mode: str = "legs"):
         return xp.ones(past.shape[:-3], past.dtype)
     if mode not in BODY_SCALES:
         raise ValueError(f"data.body_scale must be one of {BODY_SCALES}, got {mode!r}")
-    legs = 0.0
-    for hip, knee, foot in ((skeleton.LEFT_HIP, skeleton.LEFT_KNEE, skeleton.LEFT_FOOT),
-                            (skeleton.RIGHT_HIP, skeleton.RIGHT_KNEE, skeleton.RIGHT_FOOT)):
-        legs = legs + xp.linalg.norm(past[..., knee, :] - past[..., hip, :], axis=-1) \
-            + xp.linalg.norm(past[..., foot, :] - past[..., knee, :], axis=-1)
-    return (legs / 2).mean(-1) / LEG_REFERENCE_M
+    legs = skeleton.bone_lengths(past)[..., list(_LEG_BONES)].sum(-1) / 2  # (..., P) metres a leg
+    return legs.mean(-1) / LEG_REFERENCE_M
 
 
 def _rotate(points, yaw, xp):

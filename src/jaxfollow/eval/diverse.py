@@ -30,7 +30,8 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from jaxfollow import metrics, skeleton
-from jaxfollow.eval.motion import load_checkpoint_sets, run_batched, slug
+from jaxfollow.eval.motion import load_checkpoint_sets, run_batched
+from jaxfollow.eval.motion_figures import slug
 from jaxfollow.eval.tables import markdown_table, section
 from jaxfollow.models.baselines import constant_velocity, zero_velocity
 from jaxfollow.viz.motion import plot_end_poses, plot_sample_paths

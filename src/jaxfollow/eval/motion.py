@@ -41,11 +41,14 @@ import time
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+import jax
 import numpy as np
 
 import jaxfollow
-from jaxfollow import metrics, viz
+from jaxfollow import metrics
 from jaxfollow.data import MOTION_KINDS, windows
+from jaxfollow.data.tracker import tracker_faults
+from jaxfollow.eval.motion_figures import write_figures
 from jaxfollow.eval.tables import markdown_table, section
 from jaxfollow.models.baselines import constant_velocity, smoothed_constant_velocity, zero_velocity
 from jaxfollow.training import load_data
@@ -168,11 +171,10 @@ def steady_entry(preds: Mapping[str, np.ndarray], past: np.ndarray, future: np.n
       :func:`jaxfollow.metrics.displacement_ratio` on them (None when n is 0).
     """
     sel = metrics.steady_walker_windows(past, future)
-    ratio = {}
+    ratio, n = {}, 0
     for label, pred in preds.items():
         r = metrics.displacement_ratio(pred, past, future, select=sel)
-        ratio[label] = {"median": r["median"], "mean": r["mean"]}
-    n = metrics.displacement_ratio(future, past, future, select=sel)["windows"]
+        ratio[label], n = {"median": r["median"], "mean": r["mean"]}, r["windows"]  # n: the same windows for all
     return {"windows": int(n), "ratio": ratio}
 
 
@@ -260,8 +262,13 @@ FAULTS: dict[str, dict[str, float]] = {"jitter 2 cm": {"jitter_m": 0.02}, "jitte
                                         "10 % missing": {"missing": 0.1}}
 
 
+def _ades(pred: np.ndarray, future: np.ndarray) -> dict[str, float]:
+    return {"ade_pose": float(metrics.ade_pose(pred, future)), "ade_traj": float(metrics.ade_traj(pred, future))}
+
+
 def evaluate_faults(predictors: Mapping[str, object], past: np.ndarray, future: np.ndarray,
-                    faults: Mapping[str, Mapping[str, float]] = FAULTS, batch: int = 256, seed: int = 0) -> dict:
+                    faults: Mapping[str, Mapping[str, float]] = FAULTS, batch: int = 256, seed: int = 0,
+                    clean: Mapping[str, Mapping[str, float]] | None = None) -> dict:
     """Pose and trajectory ADE of every predictor and baseline with a body tracker's faults on the history.
 
     Each condition (``{name: tracker_faults keywords}``, :data:`FAULTS`) is drawn
@@ -275,27 +282,25 @@ def evaluate_faults(predictors: Mapping[str, object], past: np.ndarray, future: 
     Args:
       predictors: ``{label: jaxfollow.Predictor}``.
       past, future: ``(W, P, 17, 3)``, ``(W, F, 17, 3)`` world windows, metres.
+      clean: the ADEs on the fault-free history already measured (``{method: {"ade_pose", "ade_traj", ...}}``,
+        an :func:`evaluate_set` table): the clean row is taken from it instead of predicting again.
     Returns:
       ``{"clean" | condition: {method: {"ade_pose", "ade_traj"}}}`` (metres).
     """
-    import jax
-
-    from jaxfollow.data.tracker import tracker_faults
-
-    future_len = future.shape[1]
-    baselines = methods_for({}, future_len)
+    baselines = methods_for({}, future.shape[1])
+    conditions = {"clean": {}, **dict(faults)}
     out = {}
-    for i, (cond, kw) in enumerate({"clean": {}, **dict(faults)}.items()):
+    if clean is not None:
+        out["clean"] = {m: {k: float(clean[m][k]) for k in ("ade_pose", "ade_traj")} for m in (*predictors, *baselines)}
+    for i, (cond, kw) in enumerate(conditions.items()):
+        if cond in out:
+            continue
         filled, valid = tracker_faults(past, jax.random.fold_in(jax.random.PRNGKey(seed), i), **kw)
         filled, valid = np.asarray(filled), np.asarray(valid)
         seen = np.where(valid[..., None], filled, np.nan).astype(past.dtype)
-        rows = {}
-        for label, p in predictors.items():
-            pred = run_batched(lambda h, v, p=p: p.predict(h, valid=v).joints, seen, batch, valid)
-            rows[label] = {"ade_pose": float(metrics.ade_pose(pred, future)), "ade_traj": float(metrics.ade_traj(pred, future))}
-        for label, fn in baselines.items():
-            pred = run_batched(fn, filled, batch)
-            rows[label] = {"ade_pose": float(metrics.ade_pose(pred, future)), "ade_traj": float(metrics.ade_traj(pred, future))}
+        rows = {label: _ades(run_batched(lambda h, v, p=p: p.predict(h, valid=v).joints, seen, batch, valid), future)
+                for label, p in predictors.items()}
+        rows.update({label: _ades(run_batched(fn, filled, batch), future) for label, fn in baselines.items()})
         out[cond] = rows
     return out
 
@@ -478,49 +483,6 @@ def write_tables(result: dict, out_dir: str | Path, past_len: int, future_len: i
     return written
 
 
-# --------------------------------------------------------------------------- figures
-
-
-def slug(name: str) -> str:
-    """A file-name form of a set name: ``"synthetic:160"`` -> ``"synthetic_160"``."""
-    return re.sub(r"[^A-Za-z0-9]+", "_", name).strip("_") or "all"
-
-
-def horizon_curves(per_horizon: Mapping, per_frame: Mapping | None = None) -> tuple[dict, dict]:
-    """``(pose, traj)`` curves ``{label: {horizon_s: error}}`` for :func:`jaxfollow.viz.plot_horizon_pair`.
-
-    From ``per_frame`` (:func:`per_frame_errors`: every predicted frame, 0.1 s
-    apart) when given, else from ``per_horizon`` (the ``metrics.HORIZONS_S``
-    of an :func:`evaluate_set` entry, keys as text or numbers).
-    """
-    if per_frame is not None:
-        hs = [float(h) for h in per_frame["horizon_s"]]
-        return tuple({k: dict(zip(hs, map(float, v))) for k, v in per_frame[kind].items()} for kind in ("pose", "traj"))
-    return tuple({k: {float(h): v for h, v in c.items()} for k, c in per_horizon[kind].items()} for kind in ("pose", "traj"))
-
-
-def write_figures(out_dir: str | Path, name: str, past: np.ndarray, future: np.ndarray,
-                  preds: Mapping[str, np.ndarray], main: str, per_horizon: Mapping, n: int = 3,
-                  per_frame: Mapping | None = None) -> list[Path]:
-    """``predictions_<set>.png`` (thesis Fig. 2.15: ``n`` windows of ``main``) and ``horizon_<set>.png``.
-
-    The horizon figure (pose and trajectory panels, every method) plots
-    :func:`horizon_curves`: every predicted frame when ``per_frame`` is given.
-    """
-
-    out = Path(out_dir)
-    pick = np.linspace(0, past.shape[0] - 1, min(n, past.shape[0])).astype(int)
-    ade = metrics.ade_pose(preds[main][pick], future[pick], reduce=False)
-    fig = viz.plot_windows([past[i] for i in pick], [future[i] for i in pick], [preds[main][i] for i in pick],
-                           titles=[f"{name} #{i}: ADE pose {a:.3f} m" for i, a in zip(pick, np.asarray(ade))])
-    paths = [out / f"predictions_{slug(name)}.png", out / f"horizon_{slug(name)}.png"]
-    fig.savefig(paths[0], dpi=110)
-    pose, traj = horizon_curves(per_horizon, per_frame)
-    fig = viz.plot_horizon_pair(pose, traj, title=name)
-    fig.savefig(paths[1], dpi=110)
-    return paths
-
-
 # --------------------------------------------------------------------------- the whole job
 
 
@@ -621,12 +583,13 @@ def evaluate_checkpoints(checkpoints: Sequence[tuple[str, str]], data_specs: Seq
                                                 timing=timing)
     if faults:
         for name, (past, future, _) in sets.items():
-            result["sets"][name]["faults"] = evaluate_faults(predictors, past, future, faults, batch=batch)
+            result["sets"][name]["faults"] = evaluate_faults(predictors, past, future, faults, batch=batch,
+                                                             clean=result["sets"][name]["table"])
     write_tables(result, out, ref.past_len, ref.future_len)
     return result
 
 
 __all__ = ["BASELINES", "COLUMNS", "FAULTS", "HEADERS", "REQUIRED_BASELINES", "SPLITS", "SYNTHETIC_SOURCES", "ablation", "evaluate",
-           "evaluate_by_kind", "evaluate_checkpoints", "evaluate_faults", "faults_markdown", "evaluate_set", "load_checkpoint_sets", "group_clips", "has_real_source", "horizon_curves", "is_real_source",
-           "kind_table_markdown", "methods_for", "motion_markdown", "per_frame_errors", "run_batched", "slug",
-           "steady_entry", "steady_markdown", "subjects_of", "table_markdown", "time_ms", "window_sets", "write_figures", "write_tables"]
+           "evaluate_by_kind", "evaluate_checkpoints", "evaluate_faults", "faults_markdown", "evaluate_set", "load_checkpoint_sets", "group_clips", "has_real_source", "is_real_source",
+           "kind_table_markdown", "methods_for", "motion_markdown", "per_frame_errors", "run_batched",
+           "steady_entry", "steady_markdown", "subjects_of", "table_markdown", "time_ms", "window_sets", "write_tables"]
