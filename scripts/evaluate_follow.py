@@ -12,8 +12,15 @@ per suite in the thesis Table 3.1 form) and a figure per policy and suite
 learned policy is a folder of ``scripts/train_lbgp.py`` (``label=folder``).
 ``--mismatch`` instead evaluates every policy with and without the robot
 dynamics mismatch (``jaxfollow.eval.follow.DEFAULT_MISMATCH``, changed by
-``--mismatch-set``) and writes ``mismatch.json`` / ``mismatch.md``.
-The work is ``jaxfollow.eval.follow.run`` / ``mismatch_run``.
+``--mismatch-set``) and writes ``mismatch.json`` / ``mismatch.md``; any of
+``--drop``, ``--jitter``, ``--delay``, ``--jump`` (person-tracker faults,
+``jaxfollow.follow.world.faults``; ``--faults`` for the default set) evaluates
+every policy with a clean and with that faulty tracker and writes
+``faults.json`` / ``faults.md``.
+The work is ``jaxfollow.eval.follow.run`` / ``mismatch_run`` / ``faults_run``.
+
+    .venv/bin/python scripts/evaluate_follow.py --policy hc lbgp=runs/demo/lbgp --suite table3_1 \
+        --drop 0.2 --jitter 0.03 --delay 0.2 --jump 0.02 --out runs/faults
 
 ``--set env.FIELD=VALUE`` (repeatable) sets a ``follow.world.EnvConfig`` field
 of the evaluation world over ``--env-config`` (keys named as in
@@ -93,6 +100,13 @@ def main(argv=None):
     ap.add_argument("--mismatch", action="store_true", help="evaluate with and without the robot dynamics mismatch")
     ap.add_argument("--mismatch-set", action="append", default=[], metavar="FIELD=VALUE",
                     help="robot field of the mismatch (RobotParams; default eval.follow.DEFAULT_MISMATCH)")
+    ap.add_argument("--faults", action="store_true",
+                    help="compare a clean and a faulty person tracker (eval.follow.DEFAULT_FAULTS unless set below)")
+    ap.add_argument("--drop", type=float, default=None, help="tracker fault: share of steps lost, in bursts up to 1 s")
+    ap.add_argument("--jitter", type=float, default=None, help="tracker fault: position/joint noise std, m")
+    ap.add_argument("--delay", type=float, default=None, help="tracker fault: latency, s")
+    ap.add_argument("--jump", type=float, default=None,
+                    help="tracker fault: share of steps the track sits on a nearby pedestrian (identity jumps)")
     ap.add_argument("--out", default="runs/demo/follow_eval")
     args = ap.parse_args(argv)
 
@@ -118,6 +132,14 @@ def main(argv=None):
                 raise ValueError(f"--mismatch-set {item!r}: {e}") from None
         if args.mismatch:
             follow.mismatch_config(cfg, mm)  # validates the fields
+        given = {k: getattr(args, k) for k in ("drop", "jitter", "delay", "jump") if getattr(args, k) is not None}
+        faults = None
+        if given or args.faults:
+            from jaxfollow.follow.world.faults import Faults
+
+            faults = Faults.from_dict(given or follow.DEFAULT_FAULTS).as_dict()  # validates the levels
+            if args.mismatch:
+                raise ValueError("--mismatch and tracker faults are two comparisons: run them one at a time")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -127,6 +149,12 @@ def main(argv=None):
                                   out_dir=args.out)
         print(res["markdown"])
         print(f"wrote {args.out}/mismatch.json, mismatch.md")
+        return 0
+    if faults is not None:
+        res = follow.faults_run(pols, suites, faults, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg,
+                                out_dir=args.out)
+        print(res["markdown"])
+        print(f"wrote {args.out}/faults.json, faults.md")
         return 0
     run = follow.run(pols, suites, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg, out_dir=args.out)
     print(run.markdown[run.markdown.find("### All policies"):] if len(pols) > 1 else "")

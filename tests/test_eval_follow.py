@@ -158,3 +158,43 @@ def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, m
     assert md.startswith("### Dynamics mismatch (delay_steps 1;") and "| hc | t | mismatch | 0.40 |" in md
     saved = json.loads((tmp_path / "mismatch.json").read_text())
     assert saved["mismatch"] == {"delay_steps": 1} and set(saved["results"]) == {"nominal", "mismatch"}
+
+
+def test_faults_run_compares_a_clean_and_a_faulty_tracker(tmp_path, monkeypatch):
+    calls = []
+    base = _fake_evaluate(calls)
+
+    def evaluate(policy, suite, n_episodes, seed, env_config, return_rollouts):
+        res, rolls = base(policy, suite, n_episodes, seed, env_config, return_rollouts)
+        hurt = env_config is not None and "faults" in env_config
+        extra = {"intimate": 0.0, "blind_steps": 8.0 if hurt else 0.0, "blind_max_s": 1.0 if hurt else 0.0}
+        return {n: dict(m, reward=m["reward"] - (0.3 if hurt else 0.0), **extra) for n, m in res.items()}, rolls
+
+    monkeypatch.setattr(episodes, "evaluate", evaluate)
+    monkeypatch.setattr(follow, "resolve", lambda p: p)
+    out = follow.faults_run(["hc"], {"t": "t"}, {"drop": 0.2, "delay": 0.2}, n_episodes=1, out_dir=tmp_path,
+                            env_config={"dt": 0.2}, log=None)
+    assert calls[0][4] == {"dt": 0.2} and calls[1][4]["dt"] == 0.2
+    assert calls[1][4]["faults"].drop == 0.2 and calls[1][4]["faults"].delay == 0.2 and calls[1][4]["faults"].jump == 0
+    assert [(r["condition"], r["blind_steps"], r["reward_change"]) for r in out["summary"]] == [
+        ("clean", 0.0, 0.0), ("faults", 8.0, pytest.approx(-0.3))]
+    md = (tmp_path / "faults.md").read_text()
+    assert md.startswith("### Tracker faults (drop 0.2, delay 0.2, max_burst 1.0;") and "| hc | t | faults | 0.60 |" in md
+    saved = json.loads((tmp_path / "faults.json").read_text())
+    assert saved["faults"]["drop"] == 0.2 and set(saved["results"]) == {"clean", "faults"}
+
+
+def test_evaluate_follow_script_fault_flags(tmp_path, monkeypatch, capsys):
+    calls = []
+    monkeypatch.setattr(follow, "faults_run", lambda *a, **k: calls.append((a, k)) or {"markdown": "md"})
+    spec = importlib.util.spec_from_file_location("test_script_evaluate_follow2", ROOT / "scripts" / "evaluate_follow.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.main(["--policy", "hc", "--suite", "table3_1", "--drop", "0.3", "--delay", "0.4", "--out",
+                        str(tmp_path)]) == 0
+    faults = calls[0][0][2]
+    assert (faults["drop"], faults["delay"], faults["jitter"], faults["jump"]) == (0.3, 0.4, 0.0, 0.0)
+    assert script.main(["--policy", "hc", "--suite", "table3_1", "--faults", "--out", str(tmp_path)]) == 0
+    assert calls[1][0][2]["jump"] == follow.DEFAULT_FAULTS["jump"]
+    assert script.main(["--policy", "hc", "--drop", "1.5"]) == 2
+    assert "drop and jump" in capsys.readouterr().err

@@ -283,6 +283,9 @@ def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict
         _log(f"{section}: no trained {missing} under {ctx.out} (run their stages first); evaluating {policies}")
     run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / section, base_dir=ctx.out)
     ctx.save_json(f"{section}.json", run.results)
+    if cfg.get("faults"):  # the same episodes through a faulty person tracker -> <section>/faults.md
+        follow.faults_run(policies, suites, dict(cfg["faults"]), n_episodes=int(cfg["n_episodes"]),
+                          out_dir=ctx.out / section, base_dir=ctx.out, clean=run.results)
     return run.results
 
 
@@ -370,6 +373,9 @@ def stage_report(ctx: Context) -> dict:
         if ctx.load_json(f"{section}.json") and md.exists():
             text = demote_headings(md.read_text()).replace("](", f"]({section}/")
             lines += [f"## {title}: {', '.join(ctx.load_json(f'{section}.json'))}", "", text, ""]
+            faults_md = ctx.out / section / "faults.md"
+            if faults_md.exists():
+                lines += [demote_headings(faults_md.read_text()), ""]
     times = ctx.load_json("timings.json")
     if times:
         lines += ["## Stage times", "", "Wall seconds of the latest run of each stage on this machine.", ""]

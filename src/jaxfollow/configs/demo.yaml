@@ -22,11 +22,13 @@ follow:
   suites: [table3_1, table3_2_4]
   paths_per_file: 2                  # longest tracks of each carried ETH/UCY file
   n_episodes: 4
+  faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02}   # the same episodes through a faulty person tracker -> follow/faults.md
 predictive:                          # §3.3.1 prediction-driven following (jaxfollow.follow.policies.predictive), people with a body
   policies: [hc, lbgp, "stpotr:stpotr", "dmmgan:dmmgan"]   # <model>:<folder> = that stage's model driving the goal
   suites: [table3_5, sit_stand]      # + the carried ETH/UCY paths, walked by the procedural body
   paths_per_file: 2
   n_episodes: 4
+  faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02}   # -> predictive/faults.md (lost bursts, jitter m, latency s, identity jumps)
 dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (jaxfollow.eval.diverse_stage)
   variants: [dmmgan, dlow, mmgan, hiponly]   # trained in this order into <out>/<variant>
   configs: {dmmgan: dmmgan_small.yaml, dlow: dlow_small.yaml}   # each family's model config

@@ -13,9 +13,11 @@ A learned policy is named by the folder ``scripts/train_lbgp.py`` wrote
 name that is no built-in policy is looked up as a folder below ``base_dir``
 (the demo passes its output folder, so ``lbgp`` means ``runs/demo/lbgp``).
 :func:`comparison_table` puts the policies side by side (thesis Table 3.1
-form) and :func:`mismatch_run` evaluates them with and without a robot
+form); :func:`mismatch_run` evaluates them with and without a robot
 dynamics mismatch (actuation delay, acceleration limits, velocity noise;
-thesis §3.2.4's sim-to-real finding).
+thesis §3.2.4's sim-to-real finding) and :func:`faults_run` with and without
+person-tracker faults (:mod:`jaxfollow.follow.world.faults`), both through
+:func:`conditions_run`.
 """
 
 from __future__ import annotations
@@ -267,44 +269,89 @@ def mismatch_config(env_config: dict | None = None, mismatch: Mapping | None = N
     return d
 
 
+def conditions_run(policies: Sequence, suites: Mapping, conditions: Mapping[str, dict | None], title: str,
+                   keys: Sequence[str] = ("reward", "in_band", "collisions", "lost", "jerk"), n_episodes: int = 4,
+                   seed: int = 0, out_dir: str | os.PathLike | None = None, stem: str = "conditions",
+                   log: Callable[[str], None] | None = _print, base_dir: str | os.PathLike | None = None,
+                   extra: Mapping | None = None, known: Mapping | None = None) -> dict:
+    """Every policy on every suite under each of ``conditions`` (``{name: EnvConfig fields}``, the first the reference).
+
+    Returns ``{"results": {condition: FollowRun.results}, "summary": rows, "markdown": text}``: a row per
+    policy, suite and condition with the means of ``keys`` over the settings and ``reward_change``,
+    the reward minus the first condition's; ``extra`` entries are added (to the JSON too);
+    ``known``: ``{condition: FollowRun.results}`` already evaluated (not run again).  With
+    ``out_dir``: ``<stem>.json`` and ``<stem>.md``.
+    """
+    import numpy as np
+
+    known = dict(known or {})
+    results = {c: known[c] if c in known else run(policies, suites, n_episodes=n_episodes, seed=seed, env_config=cfg,
+                                                  out_dir=None, log=log, base_dir=base_dir).results
+               for c, cfg in conditions.items()}
+    ref = next(iter(conditions))
+    rows = []
+    for pol in results[ref]:
+        for suite in results[ref][pol]:
+            means = {c: {k: float(np.mean([m[k] for m in results[c][pol][suite].values()])) for k in keys}
+                     for c in conditions}
+            for c in conditions:
+                rows.append({"policy": pol, "suite": suite, "condition": c, **means[c],
+                             "reward_change": means[c]["reward"] - means[ref]["reward"]})
+    md = (f"### {title} ({n_episodes} episodes a setting, means over the settings)\n\n"
+          + markdown_table(rows, ["policy", "suite", "condition", *keys, "reward_change"],
+                           formats={k: ".2f" for k in (*keys, "reward_change")}) + "\n")
+    out = {**dict(extra or {}), "results": results, "summary": rows, "markdown": md}
+    if out_dir is not None:
+        o = Path(out_dir)
+        o.mkdir(parents=True, exist_ok=True)
+        (o / f"{stem}.json").write_text(json.dumps({k: v for k, v in out.items() if k != "markdown"}, indent=2))
+        (o / f"{stem}.md").write_text(md)
+    return out
+
+
 def mismatch_run(policies: Sequence, suites: Mapping, mismatch: Mapping | None = None, n_episodes: int = 4,
                  seed: int = 0, env_config: dict | None = None, out_dir: str | os.PathLike | None = None,
                  log: Callable[[str], None] | None = _print, base_dir: str | os.PathLike | None = None) -> dict:
     """Every policy on every suite, nominal and with the robot ``mismatch`` (:func:`mismatch_config`).
 
-    Returns ``{"mismatch": fields, "results": {condition: FollowRun.results}, "summary": rows, "markdown": text}``;
-    a summary row per policy, suite and condition averages the settings (reward, in band, collisions,
-    lost, jerk) and ``reward_change`` is the mismatched minus the nominal reward.  With ``out_dir``:
-    ``mismatch.json`` and ``mismatch.md``.
+    :func:`conditions_run` with the conditions ``nominal`` and ``mismatch`` (reward, in band,
+    collisions, lost, jerk), plus ``"mismatch"``: the fields; with ``out_dir``: ``mismatch.json`` / ``mismatch.md``.
     """
-
-
-    import numpy as np
-
     mm = dict(DEFAULT_MISMATCH if mismatch is None else mismatch)
     conds = {"nominal": env_config, "mismatch": mismatch_config(env_config, mm)}
-    results = {c: run(policies, suites, n_episodes=n_episodes, seed=seed, env_config=cfg, out_dir=None, log=log,
-                      base_dir=base_dir).results for c, cfg in conds.items()}
-    keys = ("reward", "in_band", "collisions", "lost", "jerk")
-    rows = []
-    for pol in results["nominal"]:
-        for suite in results["nominal"][pol]:
-            means = {c: {k: float(np.mean([m[k] for m in results[c][pol][suite].values()])) for k in keys}
-                     for c in conds}
-            for c in conds:
-                rows.append({"policy": pol, "suite": suite, "condition": c, **means[c],
-                             "reward_change": means[c]["reward"] - means["nominal"]["reward"]})
-    title = ", ".join(f"{k} {v}" for k, v in mm.items())
-    md = (f"### Dynamics mismatch ({title}; planner keeps the nominal limits; {n_episodes} episodes a setting, "
-          "means over the settings)\n\n" + markdown_table(rows, ["policy", "suite", "condition", *keys, "reward_change"],
-                                                           formats={k: ".2f" for k in (*keys, "reward_change")}) + "\n")
-    out = {"mismatch": mm, "results": results, "summary": rows, "markdown": md}
-    if out_dir is not None:
-        o = Path(out_dir)
-        o.mkdir(parents=True, exist_ok=True)
-        (o / "mismatch.json").write_text(json.dumps({k: v for k, v in out.items() if k != "markdown"}, indent=2))
-        (o / "mismatch.md").write_text(md)
-    return out
+    title = "Dynamics mismatch (" + ", ".join(f"{k} {v}" for k, v in mm.items()) + "; planner keeps the nominal limits)"
+    return conditions_run(policies, suites, conds, title, n_episodes=n_episodes, seed=seed, out_dir=out_dir,
+                          stem="mismatch", log=log, base_dir=base_dir, extra={"mismatch": mm})
+
+
+#: The tracker faults of :func:`faults_run` (``follow.world.faults.Faults`` fields): a fifth of the
+#: steps lost in bursts up to 1 s, 3 cm jitter, 0.2 s latency, 2 % of the steps on a nearby pedestrian.
+DEFAULT_FAULTS = {"drop": 0.2, "jitter": 0.03, "delay": 0.2, "jump": 0.02}
+#: What the fault tables show.
+FAULT_KEYS = ("reward", "in_band", "collisions", "min_distance", "intimate", "blind_steps", "blind_max_s")
+
+
+def faults_run(policies: Sequence, suites: Mapping, faults: Mapping | None = None, n_episodes: int = 4,
+               seed: int = 0, env_config: dict | None = None, out_dir: str | os.PathLike | None = None,
+               log: Callable[[str], None] | None = _print, base_dir: str | os.PathLike | None = None,
+               stem: str = "faults", clean: Mapping | None = None) -> dict:
+    """Every policy on every suite with a clean tracker and with ``faults`` (:data:`DEFAULT_FAULTS` when None).
+
+    :func:`conditions_run` with the conditions ``clean`` and ``faults`` (:data:`FAULT_KEYS`: reward,
+    in band, collisions, min distance, intimate share, steps without a fresh detection and the
+    longest such stretch), plus ``"faults"``: the fields; with ``out_dir``: ``<stem>.json`` / ``<stem>.md``.
+    ``clean``: the clean condition's ``FollowRun.results`` when already evaluated (same policies,
+    suites, episodes and seed).
+    """
+    from jaxfollow.follow.world.faults import Faults
+
+    ft = Faults.from_dict(dict(DEFAULT_FAULTS if faults is None else faults))
+    conds = {"clean": env_config, "faults": {**dict(env_config or {}), "faults": ft}}
+    title = ("Tracker faults (" + ", ".join(f"{k} {v}" for k, v in ft.as_dict().items() if v) +
+             "; `blind`: steps without a fresh detection)")
+    return conditions_run(policies, suites, conds, title, keys=FAULT_KEYS, n_episodes=n_episodes, seed=seed,
+                          out_dir=out_dir, stem=stem, log=log, base_dir=base_dir, extra={"faults": ft.as_dict()},
+                          known=None if clean is None else {"clean": clean})
 
 
 def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
@@ -318,4 +365,4 @@ def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
 
 
 __all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATHS", "comparison_table", "load_env_config",
-           "mismatch_config", "mismatch_run", "policy_label", "run", "suites_with_paths", "write"]
+           "mismatch_config", "mismatch_run", "conditions_run", "faults_run", "DEFAULT_FAULTS", "policy_label", "run", "suites_with_paths", "write"]

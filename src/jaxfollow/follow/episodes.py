@@ -27,7 +27,11 @@ episode ended; angles in degrees, distances in m):
   ``min_ttc`` — mean over episodes of the smallest time to collision, s: at
   each step, the time until the two would come within :data:`TTC_RADIUS_M`
   (0.5 m, the collision distance) moving on at their present velocities (0
-  when already within it), capped at :data:`TTC_CAP_S` (10 s: never closing).
+  when already within it), capped at :data:`TTC_CAP_S` (10 s: never closing);
+* ``blind_steps`` — mean over episodes of the steps the policy acted without a
+  fresh detection of the person (tracker faults, ``faults=``;
+  :mod:`jaxfollow.follow.world.faults`), and ``blind_max_s`` — the longest such
+  stretch, s (mean over episodes).
 """
 
 from __future__ import annotations
@@ -47,7 +51,7 @@ from jaxfollow.follow.world.env import FollowAheadEnv
 METRICS = (
     "distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "discounted_reward", "in_band",
     "collisions", "lost", "timeout", "min_distance", "jerk", "angular_jerk", "path_length", "steps",
-    "spin", "intimate", "personal", "min_ttc",
+    "spin", "intimate", "personal", "min_ttc", "blind_steps", "blind_max_s",
 )
 SPIN_SPEED = 0.1  # m/s: below it a heading change counts as turning on the spot (``spin``)
 INTIMATE_M = 0.45  # m: intimate space (``intimate``)
@@ -135,7 +139,8 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
       ``person`` ``(B, steps + 1, 5)``, ``distance``, ``angle``, ``reward``,
       ``valid`` ``(B, steps)`` (1 where the step happened before the episode
-      ended), ``collision``, ``lost`` ``(B, steps)``, ``action`` ``(B, steps, 2)``; and ``pred``
+      ended), ``collision``, ``lost``, ``age`` ``(B, steps)`` (s since the fresh detection the
+      policy's observation at that step came from), ``action`` ``(B, steps, 2)``; and ``pred``
       ``(B, steps, H, 2)`` (world, m) when the policy hands a person prediction
       over (a :class:`~jaxfollow.follow.world.actions.GoalAction` with ``person_pred``:
       STPOTR's predicted hips, HC's EKF path with ``share_prediction``).
@@ -186,6 +191,7 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
         st, ps = carry
         ws = st.pipeline_state
         alive = 1.0 - ws.done
+        age = ws.obs.person_age * alive  # what the policy acts on now
         acts, ps = jax.vmap(lambda p, o, kk: act(params, p, o, kk))(ps, ws.obs, jax.random.split(k, B))
         env_action = _handover(acts, pass_prediction)
         nst = jax.vmap(env.step)(st, env_action)
@@ -201,7 +207,7 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
             robot=jnp.concatenate([nws.robot.pose, nws.robot.vel], -1),
             person=nws.scenario.person[jnp.arange(B), nws.t],
             distance=m.distance, angle=m.angle, reward=nws.reward * alive, valid=alive,
-            collision=m.collision * alive, lost=m.lost * alive,
+            collision=m.collision * alive, lost=m.lost * alive, age=jnp.broadcast_to(age, (B,)),
             action=acts.action if isinstance(acts, GoalAction) else acts,
         )
         if isinstance(acts, GoalAction) and acts.person_pred is not None:
@@ -243,6 +249,9 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
     ended_coll = res["collision"].max(1) > 0
     ended_lost = res["lost"].max(1) > 0
     band = reward_lib.in_band(d, a, config)
+    age = res["age"] if "age" in res else np.zeros_like(res["distance"])
+    blind = ((age > 0) & valid).sum(1)
+    blind_max = np.where(valid, age, 0.0).max(1)
     jl, ja, pl, md, sp, ttc = [], [], [], [], [], []
     for i in range(n_ep):
         n = int(steps[i])
@@ -276,6 +285,8 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
         "intimate": float((d < INTIMATE_M).mean()),
         "personal": float((d < PERSONAL_M).mean()),
         "min_ttc": float(np.mean(ttc)) if ttc else float("nan"),
+        "blind_steps": float(blind.mean()),
+        "blind_max_s": float(blind_max.mean()),
     }
 
 
@@ -288,6 +299,7 @@ def evaluate(
     return_rollouts: bool = False,
     suite: Any = None,
     pass_prediction: bool | None = None,
+    faults=None,
 ):
     """Evaluate ``policy`` on every setting of a suite.
 
@@ -307,6 +319,9 @@ def evaluate(
         as the policy returns it, ``False`` never, ``True`` required (a
         policy name is then built with ``share_prediction=True``, e.g. HC's
         EKF prediction); :func:`rollout`.
+      faults: tracker faults, a :class:`~jaxfollow.follow.world.faults.Faults` or a dict such as
+        ``{"drop": 0.2, "jitter": 0.03, "delay": 0.2, "jump": 0.02}`` (shares of steps, m, s, share);
+        replaces ``env_config``'s.
 
     Returns:
       ``{setting_name: {metric: value}}`` (and the rollouts when asked).
@@ -318,6 +333,8 @@ def evaluate(
     policy = policies.resolve(policy, share_prediction=bool(pass_prediction))
     scen = resolve_scenarios(suite_or_scenarios)
     cfg = _config(env_config, policy)
+    if faults is not None:
+        cfg = cfg.replace(faults=world.Faults.from_dict(faults))
     names = list(scen)
     steps = max(s.num_steps for s in scen.values())
     flat = [scen[k] for k in names for _ in range(n_episodes)]

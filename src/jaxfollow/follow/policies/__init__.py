@@ -173,7 +173,8 @@ def hc_policy(
         calm mode's settings (:class:`CalmSettings`; m/s, m/s, rad, per step).
 
     The EKF is updated with ``obs.person_xy`` (and ``obs.person_heading``)
-    at each call with ``dt = obs.t - t_prev``.  The goal's heading is the
+    at each call with ``dt = obs.t - t_prev``; while the tracker has lost the
+    person (``obs.person_age > 0``) it only predicts.  The goal's heading is the
     observed heading by the world's goal-action convention.
     """
     if not distance > 0:
@@ -254,7 +255,10 @@ class _HCAct:
         t = jnp.asarray(obs.t, jnp.float32)
         dt = t - state.t_prev
         dt = jnp.where(dt > 1e-6, dt, self.default_dt)
-        e = ekf_lib.ekf_step(state.ekf, obs.person_xy, dt, self.ep, obs.person_heading)
+        e = ekf_lib.ekf_predict(state.ekf, dt, self.ep)
+        seen = ekf_lib.ekf_update(e, obs.person_xy, self.ep, obs.person_heading)
+        # a repeated (lost) detection is no measurement: the filter only predicts through it
+        e = jax.tree_util.tree_map(lambda a, b: jnp.where(obs.person_age > 0, b, a), seen, e)
         if self.calm is None:
             g = _hc_goal(e, self.distance, self.horizon)
             ref, confident = e.mean[2], jnp.asarray(True)

@@ -37,6 +37,11 @@ poses on the goal frame, and the best worst case wins; the optimiser's
 obstacle path is then, at each of its times, the sample nearest that goal
 (the planner takes one path).
 
+While the tracker has lost the person (``obs.person_age > 0``: the world
+repeats its last detection) the frame the last prediction gave for now takes
+the observation's place, so the model rolls its own forecast on through an
+occlusion instead of seeing the person freeze.
+
 A scenario without a body (zeros) gives the model a
 meaningless history: give paths a body first (``follow.bodies``).
 """
@@ -137,6 +142,7 @@ class _Geometry:
     past_w: np.ndarray   # (P, K): model history from the kept frames
     pred_w: np.ndarray   # (pred_steps, F): the planner's person_pred from the predicted frames
     goal_frame: int      # index of the predicted frame the goal uses
+    now_frame: int       # index of the predicted frame one world step after the prediction
 
 
 def _geometry(past: int, future: int, s: PredictiveSettings) -> _Geometry:
@@ -147,7 +153,8 @@ def _geometry(past: int, future: int, s: PredictiveSettings) -> _Geometry:
     t_fut = (np.arange(future) + 1) * s.model_dt             # 0.1 .. 2.0 s
     t_pred = (np.arange(s.pred_steps) + 1) * s.pred_dt
     goal_frame = int(np.clip(round(s.goal_horizon / s.model_dt) - 1, 0, future - 1))
-    return _Geometry(k, _interp_matrix(t_past, t_kept), _interp_matrix(t_pred, t_fut), goal_frame)
+    now_frame = int(np.clip(round(s.world_dt / s.model_dt) - 1, 0, future - 1))
+    return _Geometry(k, _interp_matrix(t_past, t_kept), _interp_matrix(t_pred, t_fut), goal_frame, now_frame)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -170,7 +177,10 @@ class _PredAct:
     geo: _Geometry
 
     def __call__(self, params, state: PredictiveState, obs, key):
-        frames = jnp.concatenate([state.frames[1:], jnp.asarray(obs.person_joints, jnp.float32)[None]], 0)
+        seen = jnp.asarray(obs.person_joints, jnp.float32)
+        # the tracker lost the person (a repeated detection): the last prediction of now stands in
+        seen = jnp.where(obs.person_age > 0, state.future[self.geo.now_frame], seen)
+        frames = jnp.concatenate([state.frames[1:], seen[None]], 0)
         hist = jnp.einsum("pk,kjd->pjd", jnp.asarray(self.geo.past_w), frames)
         futs = self.predictor.joints_fn(params, hist[None], key, self.s.n_samples)[0]  # (N, F, 17, 3)
         fut = jnp.mean(futs, axis=0)                                                 # (F, 17, 3)

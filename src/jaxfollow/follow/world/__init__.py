@@ -40,6 +40,7 @@ from jaxfollow.follow import planner as planner_lib
 from jaxfollow.follow.world import controller, humans, reward as reward_lib
 from jaxfollow.follow.world.robot import robot_init, robot_step, RobotParams, RobotState
 from jaxfollow.follow.world.scenario import Scenario
+from jaxfollow.follow.world.faults import Faults, TrackState, track_init, track_step
 from jaxfollow.follow.world.actions import GOAL_SCALE, GoalAction, split_action  # noqa: F401
 from jaxfollow.follow.world.controller import pursuit_command  # noqa: F401  (public name of the world)
 from jaxfollow.follow.world.obs import (
@@ -80,6 +81,8 @@ class EnvConfig:
         (a pose estimator's noise, thesis §3.3.1; only scenarios with a body).
       drop_joints: probability per step that the body observation is dropped (the previous
         observed frame is repeated, as a tracker holds its last detection).
+      faults: the person tracker's faults (:class:`~jaxfollow.follow.world.faults.Faults`: lost
+        frames in bursts, jitter, latency, identity jumps; a dict of its fields is taken).
       robot: :class:`RobotParams` of the simulated robot.
       planner: planner settings (a dict of :class:`~jaxfollow.follow.planner.PlannerParams`
         fields or a ``PlannerParams``); velocity/acceleration limits default to ``robot``'s.
@@ -104,6 +107,7 @@ class EnvConfig:
     noise_on_robot: bool = False
     noise_joints: float = 0.0
     drop_joints: float = 0.0
+    faults: Faults = dataclasses.field(default_factory=Faults)
     robot: RobotParams = dataclasses.field(default_factory=RobotParams)
     planner: Any = None
     motion: Any = "mixture"
@@ -111,6 +115,8 @@ class EnvConfig:
     spawn_distance: tuple = (1.0, 2.5)
 
     def __post_init__(self):
+        if not isinstance(self.faults, Faults):
+            object.__setattr__(self, "faults", Faults.from_dict(self.faults))
         if isinstance(self.planner, dict):  # hashable, so the config can be a static jit argument
             object.__setattr__(self, "planner", tuple(sorted(
                 (k, tuple(v) if isinstance(v, list) else v) for k, v in self.planner.items())))
@@ -212,6 +218,8 @@ class WorldState:
       scenario: the episode's :class:`Scenario` (person table, body, start).
       t: ``()`` int32 control steps since reset.
       hist: ``(HISTORY, 10)`` measured world states, newest first (obs.py).
+      track: the tracker's :class:`~jaxfollow.follow.world.faults.TrackState` with
+        ``config.faults`` active, else ``()``.
       key: PRNG key for the noise.
       obs: the current :class:`Observation`.
       reward: ``()`` float32 reward of the last step (0 after reset).
@@ -224,6 +232,7 @@ class WorldState:
     scenario: Scenario
     t: jax.Array
     hist: jax.Array
+    track: Any
     key: jax.Array
     obs: Observation
     reward: jax.Array
@@ -255,17 +264,21 @@ def _metrics(robot_pose, person, config: EnvConfig, t, length, cmd):
 
 
 def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConfig, prev: Observation | None = None,
-                 key: jax.Array | None = None) -> Observation:
+                 key: jax.Array | None = None, tracked=None) -> Observation:
+    """The observation; ``tracked``: ``(joints (17, 3), lost (), age ())`` of the faulty tracker, or None."""
+    age = jnp.zeros((), jnp.float32) if tracked is None else tracked[2]
     if scenario.joints.shape[0] == 1:  # no body: static zeros, handed on unchanged (no per-step copy in a scan)
         joints = scenario.joints[0] if prev is None else prev.person_joints
     else:
-        joints = scenario.joints[jnp.minimum(t, scenario.joints.shape[0] - 1)]
+        joints = scenario.joints[jnp.minimum(t, scenario.joints.shape[0] - 1)] if tracked is None else tracked[0]
         if key is not None:  # config.noisy_body: the pose estimator's jitter and dropped frames
             k_n, k_d = jax.random.split(key)
             if config.noise_joints > 0:
                 joints = joints + config.noise_joints * jax.random.normal(k_n, joints.shape, joints.dtype)
             if config.drop_joints > 0 and prev is not None:
                 joints = jnp.where(jax.random.uniform(k_d, ()) < config.drop_joints, prev.person_joints, joints)
+        if tracked is not None and prev is not None:
+            joints = jnp.where(tracked[1], prev.person_joints, joints)
     return Observation(
         vector=history_vector(hist),
         robot_pose=hist[0, 0:3],
@@ -274,6 +287,7 @@ def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConf
         person_heading=hist[0, 7],
         person_joints=joints,
         t=t.astype(jnp.float32) * config.dt,
+        person_age=age,
     )
 
 
@@ -295,14 +309,21 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     person0 = scenario.person[0]
     pose = from_relative(scenario.robot_start, person0[:3])
     robot = robot_init(pose, config.robot)
-    row = _measure(k_obs, robot, person0, config)
-    hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
     t = jnp.zeros((), jnp.int32)
-    obs = _observation(hist, robot, scenario, t, config, key=k_body)
+    track, tracked, seen = (), None, person0
+    if config.faults.active:  # the first detection is fresh (no burst yet), with jitter and jumps
+        key, k_tr, k_f = jax.random.split(key, 3)
+        first = dataclasses.replace(config.faults, drop=0.0)
+        track, seen, joints, _ = track_step(k_f, track_init(k_tr, config.faults, config.dt), scenario.person,
+                                            scenario.joints, t, config.dt, first)
+        tracked = (joints, jnp.asarray(False), track.age)
+    row = _measure(k_obs, robot, seen, config)
+    hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
+    obs = _observation(hist, robot, scenario, t, config, key=k_body, tracked=tracked)
     plan = controller.init_plan(obs, config)
     metrics = _metrics(robot.pose, person0, config, t, scenario.length, jnp.zeros(2, jnp.float32))
     return WorldState(
-        robot=robot, plan=plan, scenario=scenario, t=t, hist=hist, key=key, obs=obs,
+        robot=robot, plan=plan, scenario=scenario, t=t, hist=hist, track=track, key=key, obs=obs,
         reward=jnp.zeros((), jnp.float32), done=jnp.zeros((), jnp.float32), metrics=metrics,
     )
 
@@ -353,14 +374,22 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
     t = state.t + 1
     T = state.scenario.person.shape[0] - 1
     person = state.scenario.person[jnp.minimum(t, T)]
-    row = _measure(k_obs, robot, person, config)
+    track, tracked, seen = state.track, None, person
+    if config.faults.active:
+        key, k_f = jax.random.split(key)
+        track, seen, joints, lost = track_step(k_f, state.track, state.scenario.person, state.scenario.joints,
+                                               t, config.dt, config.faults)
+        tracked = (joints, lost, track.age)
+    row = _measure(k_obs, robot, seen, config)
+    if tracked is not None:  # no fresh detection: the tracker repeats its last one
+        row = jnp.where(tracked[1], jnp.concatenate([row[:5], state.hist[0, 5:]]), row)
     m = _metrics(robot.pose, person, config, t, state.scenario.length, cmd)
     r, term = reward_lib.reward_and_done(m.distance, m.angle, config.reward_variant, config.collision_dist, config)
     done = term | (m.truncated > 0)
     hist = push_history(state.hist, row)
-    obs = _observation(hist, robot, state.scenario, t, config, prev=state.obs, key=k_body)
+    obs = _observation(hist, robot, state.scenario, t, config, prev=state.obs, key=k_body, tracked=tracked)
     return WorldState(
-        robot=robot, plan=plan, scenario=state.scenario, t=t, hist=hist, key=key, obs=obs,
+        robot=robot, plan=plan, scenario=state.scenario, t=t, hist=hist, track=track, key=key, obs=obs,
         reward=r, done=done.astype(jnp.float32), metrics=m,
     )
 

@@ -46,6 +46,9 @@ class Observation:
       person_heading: ``()`` measured (noisy) person heading, world, rad.
       person_joints: ``(17, 3)`` person's current body joints, world frame (zeros without a body).
       t: ``()`` seconds since reset.
+      person_age: ``()`` seconds since the tracker's last fresh detection of the person (0: this
+        step's; while it is lost the person's entries repeat that detection,
+        :mod:`jaxfollow.follow.world.faults`).
     """
 
     vector: jax.Array
@@ -55,6 +58,7 @@ class Observation:
     person_heading: jax.Array
     person_joints: jax.Array
     t: jax.Array
+    person_age: jax.Array = 0.0
 
     @property
     def person_vel(self) -> jax.Array:
