@@ -15,7 +15,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_stages_in_run_order_and_listed(capsys):
     assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "loso", "dmmgan", "diverse_eval", "lbgp", "follow",
-                                 "predictive", "report"]
+                                 "predictive", "follow_heldout", "report"]
     assert demo.main(["--list"]) == 0
     listed = [line.split()[0] for line in capsys.readouterr().out.splitlines()]
     assert listed == list(demo.STAGES)
@@ -123,9 +123,16 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
 
     from jaxfollow.eval import follow
 
-    def run(policies, suites, n_episodes, out_dir, base_dir):
+    CLEAN = {k: 1.0 for k in follow.FAULT_KEYS}
+
+    def run(policies, suites, n_episodes, out_dir, base_dir, **kw):
+        if kw.get("env_config"):  # faults_run's faulty-tracker condition: the clean one is not run again
+            calls["faulted"] = (policies, kw["env_config"]["faults"].drop, out_dir)
+            return follow.FollowRun(results={"hc": {"table3_1": {"s": dict(CLEAN, reward=0.5)}}}, markdown="",
+                                    seconds={}, figures=[])
+        calls.setdefault("clean_runs", []).append(out_dir)
         calls["follow"] = (policies, suites, n_episodes, out_dir, base_dir)
-        return follow.FollowRun(results={"hc": {"table3_1": {"s": {"reward": 1.0}}}}, markdown="", seconds={}, figures=[])
+        return follow.FollowRun(results={"hc": {"table3_1": {"s": CLEAN}}}, markdown="", seconds={}, figures=[])
 
     def suites_with_paths(suites, paths, paths_per_file, bodies=False):
         calls["suites"] = (suites, [Path(p).name for p in paths], paths_per_file)
@@ -134,12 +141,15 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
 
     monkeypatch.setattr(follow, "run", run)
     monkeypatch.setattr(follow, "suites_with_paths", suites_with_paths)
-    assert demo.stage_follow(ctx) == {"hc": {"table3_1": {"s": {"reward": 1.0}}}}
+    assert demo.stage_follow(ctx) == {"hc": {"table3_1": {"s": CLEAN}}}
     assert calls["suites"] == (["table3_1", "table3_2_4"], ["paths"], 2)
     # no lbgp/ trained yet: the learned policy is left out, the built-in ones run
     assert calls["follow"] == (["hc", "heuristic"], {"table3_1": "table3_1", "table3_2_4": "table3_2_4"}, 4,
                                tmp_path / "follow", tmp_path)
-    assert ctx.load_json("follow.json") == {"hc": {"table3_1": {"s": {"reward": 1.0}}}}
+    assert ctx.load_json("follow.json") == {"hc": {"table3_1": {"s": CLEAN}}}
+    # the same episodes through the configured faulty tracker, the clean results reused: faults.md
+    assert calls["faulted"] == (["hc", "heuristic"], 0.2, None) and calls["clean_runs"] == [tmp_path / "follow"]
+    assert "| hc | table3_1 | faults | 0.50 |" in (tmp_path / "follow" / "faults.md").read_text()
     (tmp_path / "lbgp").mkdir()
     demo.stage_follow(ctx)
     assert calls["follow"][0] == ["hc", "heuristic", "lbgp"]
@@ -151,27 +161,37 @@ def test_predictive_stage_gives_bodies_and_waits_for_the_trained_models(tmp_path
     ctx = demo.Context(out=tmp_path, config=demo.load_demo_config())
     calls = {}
 
-    def run(policies, suites, n_episodes, out_dir, base_dir):
-        calls["run"] = (policies, out_dir)
-        return follow.FollowRun(results={p: {} for p in policies}, markdown="", seconds={}, figures=[])
+    def run(policies, suites, n_episodes, out_dir, base_dir, **kw):
+        if not kw.get("env_config"):
+            calls["run"] = (policies, out_dir)
+        return follow.FollowRun(results={p: {s: {"x": {k: 1.0 for k in follow.FAULT_KEYS}} for s in suites}
+                                         for p in policies}, markdown="", seconds={}, figures=[])
 
     def suites_with_paths(suites, paths, paths_per_file, bodies=False):
-        calls["suites"] = (suites, bodies)
+        calls["suites"] = (suites, bodies, len(paths))
         return {s: s for s in suites}
 
     monkeypatch.setattr(follow, "run", run)
     monkeypatch.setattr(follow, "suites_with_paths", suites_with_paths)
     demo.stage_predictive(ctx)
-    assert calls["suites"] == (["table3_5", "sit_stand"], True)  # every person gets a body
+    assert calls["suites"] == (["table3_5", "sit_stand"], True, 1)  # every person gets a body
     assert calls["run"] == (["hc"], tmp_path / "predictive")     # no lbgp/ or stpotr/ trained yet
     (tmp_path / "stpotr").mkdir()
     (tmp_path / "lbgp").mkdir()
     demo.stage_predictive(ctx)
-    assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr"]
-    assert ctx.load_json("predictive.json") == {"hc": {}, "lbgp": {}, "stpotr:stpotr": {}}
+    assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr", "stpotr-guarded:stpotr"]
+    assert set(ctx.load_json("predictive.json")) == {"hc", "lbgp", "stpotr:stpotr", "stpotr-guarded:stpotr"}
     (tmp_path / "dmmgan").mkdir()
     demo.stage_predictive(ctx)
-    assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr", "dmmgan:dmmgan"]
+    assert calls["run"][0] == ["hc", "lbgp", "stpotr:stpotr", "stpotr-guarded:stpotr", "dmmgan:dmmgan"]
+    # people no model trained on: no ETH/UCY paths, the loso model once it exists
+    demo.stage_follow_heldout(ctx)
+    assert calls["suites"] == (["bandai1_walks"], True, 0) and calls["run"] == (["hc", "lbgp"], tmp_path / "follow_heldout")
+    (tmp_path / "loso" / "bandai1").mkdir(parents=True)
+    demo.stage_follow_heldout(ctx)
+    assert calls["run"][0] == ["hc", "lbgp", "stpotr_unseen=stpotr:loso/bandai1",
+                               "stpotr_unseen_guarded=stpotr-guarded:loso/bandai1"]
+    assert (tmp_path / "follow_heldout" / "faults.md").exists()
 
 
 def _fake_results(out: Path) -> None:

@@ -28,7 +28,7 @@ def _line(steps=40, speed=1.0):
 
 
 def _observed(faults, n_episodes=1, steps=40, seed=0):
-    """``(xy (B, steps + 1, 2), age (B, steps + 1))`` the observations of a robot standing still."""
+    """``(xy (B, steps + 1, 2), age, lost (B, steps + 1))`` the observations of a robot standing still."""
     cfg = world.EnvConfig(**QUIET, episode_steps=10_000, faults=faults)
     sc = jax.tree_util.tree_map(lambda x: jnp.stack([x] * n_episodes), _line(steps))
 
@@ -38,26 +38,27 @@ def _observed(faults, n_episodes=1, steps=40, seed=0):
 
         def body(st, _):
             st = world.step_batch(st, jnp.zeros((n_episodes, 2)), cfg)
-            return st, (st.obs.person_xy, st.obs.person_age)
+            return st, (st.obs.person_xy, st.obs.person_age, st.obs.person_lost)
 
-        _, (xy, age) = jax.lax.scan(body, st, None, length=steps)
-        return (jnp.concatenate([st.obs.person_xy[None], xy]).swapaxes(0, 1),
-                jnp.concatenate([st.obs.person_age[None], age]).swapaxes(0, 1))
+        _, seq = jax.lax.scan(body, st, None, length=steps)
+        first = (st.obs.person_xy, st.obs.person_age, st.obs.person_lost)
+        return [jnp.concatenate([a[None], b]).swapaxes(0, 1) for a, b in zip(first, seq)]
 
-    xy, age = run(jax.random.split(jax.random.PRNGKey(seed), n_episodes))
-    return np.asarray(xy), np.asarray(age)
+    return [np.asarray(x) for x in run(jax.random.split(jax.random.PRNGKey(seed), n_episodes))]
 
 
 def test_delay_shows_the_person_two_steps_late():
-    xy, age = _observed({"delay": 0.4}, steps=6)
+    xy, age, lost = _observed({"delay": 0.4}, steps=6)
     # the detection at step t is the person at max(t - 2, 0): x = 0.2 * max(t - 2, 0)
     np.testing.assert_allclose(xy[0, :, 0], 0.2 * np.maximum(np.arange(7) - 2, 0), atol=1e-6)
-    assert np.all(age == 0)
+    np.testing.assert_allclose(age, 0.4, atol=1e-6)  # the detection's time stamp: 0.4 s old
+    assert np.all(lost == 0)
 
 
 def test_lost_bursts_repeat_the_last_detection_and_count_its_age():
-    xy, age = _observed({"drop": 0.2}, n_episodes=128, steps=80)
-    lost = age > 0
+    xy, age, lost = _observed({"drop": 0.2}, n_episodes=128, steps=80)
+    lost = lost > 0
+    np.testing.assert_array_equal(lost, age > 0)  # no latency: the age is the time lost
     assert not lost[:, 0].any()  # the first detection is fresh
     # a lost step repeats the previous observation; a fresh one is the true position
     prev = xy[:, :-1]
@@ -87,7 +88,7 @@ def test_burst_hand_cases():
 
 
 def test_identity_jumps_leap_to_a_nearby_pedestrian_for_a_few_steps():
-    xy, age = _observed({"jump": 0.1}, n_episodes=64, steps=80)
+    xy, age, _ = _observed({"jump": 0.1}, n_episodes=64, steps=80)
     true_x = 0.2 * np.arange(81)
     off = np.linalg.norm(xy - np.stack([true_x, 0 * true_x], -1)[None], axis=-1)
     on = off > 1e-4
@@ -99,7 +100,7 @@ def test_identity_jumps_leap_to_a_nearby_pedestrian_for_a_few_steps():
 
 
 def test_jitter_is_the_given_std_on_the_position():
-    xy, _ = _observed({"jitter": 0.05}, n_episodes=64, steps=40)
+    xy, _, _ = _observed({"jitter": 0.05}, n_episodes=64, steps=40)
     err = xy - np.stack([0.2 * np.arange(41), np.zeros(41)], -1)[None]
     assert abs(err.std() - 0.05) < 0.004 and abs(err.mean()) < 0.005
 
@@ -134,7 +135,7 @@ def test_hc_only_predicts_through_a_lost_detection():
     st = pol.init_state(jax.random.PRNGKey(0), o)
     far = o.replace(person_xy=jnp.array([3.0, 0.0]), t=jnp.asarray(0.2))
     _, fresh = pol.act(None, st, far, None)
-    _, blind = pol.act(None, st, far.replace(person_age=jnp.asarray(0.2)), None)
+    _, blind = pol.act(None, st, far.replace(person_age=jnp.asarray(0.2), person_lost=jnp.asarray(1.0)), None)
     expect = ekf_lib.ekf_predict(st.ekf, 0.2, ekf_lib.EKFParams())
     np.testing.assert_allclose(np.asarray(blind.ekf.mean), np.asarray(expect.mean), atol=1e-6)
     assert float(fresh.ekf.mean[0]) > 1.0  # a fresh detection pulls it
@@ -148,7 +149,8 @@ def test_prediction_policy_rolls_its_forecast_on_through_a_lost_detection():
     for _ in range(4):
         st = world.step(st, jnp.zeros(2), cfg)
         _, ps = pol.act(pol.params, ps, st.obs, jax.random.PRNGKey(2))
-    _, blind = pol.act(pol.params, ps, st.obs.replace(person_age=jnp.asarray(0.2)), jax.random.PRNGKey(2))
+    _, blind = pol.act(pol.params, ps, st.obs.replace(person_age=jnp.asarray(0.2), person_lost=jnp.asarray(1.0)),
+                       jax.random.PRNGKey(2))
     # the newest kept frame is the last forecast 0.2 s on (frame 2 at 10 Hz), not the repeated detection
     np.testing.assert_allclose(np.asarray(blind.frames[-1]), np.asarray(ps.future[1]), atol=1e-6)
     assert float(jnp.abs(blind.frames[-1] - st.obs.person_joints).max()) > 0.05
@@ -165,3 +167,27 @@ def test_policies_keep_following_through_every_fault_and_say_how_long_they_were_
     assert 0.2 <= hurt["blind_max_s"] <= 1.0 + 1e-6
     assert all(np.isfinite(v) for v in hurt.values())
     assert hurt["collisions"] == 0.0
+
+
+def test_guarded_policy_hands_the_goal_to_the_tracker_when_the_model_errs():
+    """AheadTask's model says the person walks on at 1 m/s; the person stands: the model's forecasts
+    miss by 0.6 m, the EKF's do not, so the goal's weight moves to HC's."""
+    pol = follow.policies.predictive.prediction_policy(_ahead_predictor(), guard=True)
+    cfg = world.EnvConfig(goal_controller="pursuit", noise_pos=0.0, noise_heading=0.0, noise_vel=0.0)
+    stand = _walker(speed=0.0)
+    st = world.reset(jax.random.PRNGKey(0), stand, cfg)
+    ps = pol.init_state(jax.random.PRNGKey(1), st.obs)
+    assert abs(float(ps.guard.weight) - 0.5) < 1e-6
+    weights = []
+    for _ in range(15):
+        st = world.step(st, jnp.zeros(2), cfg)
+        _, ps = pol.act(pol.params, ps, st.obs, jax.random.PRNGKey(2))
+        weights.append(float(ps.guard.weight))
+    assert weights[-1] > 0.9 and weights[-1] > weights[3]
+    plain = follow.policies.predictive.prediction_policy(_ahead_predictor())
+    ps0 = plain.init_state(jax.random.PRNGKey(1), st.obs)
+    _, ps0 = plain.act(plain.params, ps0, st.obs, jax.random.PRNGKey(2))
+    hip = np.asarray(st.obs.person_joints[0, :2])
+    # plain: 0.5 s + 1.5 m ahead of the hip on the walk that does not happen; guarded: near HC's 1.5 m
+    assert np.linalg.norm(np.asarray(ps0.goal) - hip) > 1.9
+    assert np.linalg.norm(np.asarray(ps.goal) - hip) < 1.65

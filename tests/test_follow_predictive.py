@@ -148,9 +148,10 @@ def test_bad_settings():
 def test_policy_names_of_motion_models(tmp_path):
     from jaxfollow.eval.follow import policy_label
 
-    assert predictive.parse_spec("stpotr:runs/demo/stpotr") == ("stpotr", "ahead", "mean", "runs/demo/stpotr")
-    assert predictive.parse_spec("dmmgan-beside:x") == ("dmmgan", "beside", "mean", "x")
-    assert predictive.parse_spec("dmmgan-worst:x") == ("dmmgan", "ahead", "worst", "x")
+    assert predictive.parse_spec("stpotr:runs/demo/stpotr") == ("stpotr", "ahead", "mean", False, "runs/demo/stpotr")
+    assert predictive.parse_spec("dmmgan-beside:x") == ("dmmgan", "beside", "mean", False, "x")
+    assert predictive.parse_spec("dmmgan-worst:x") == ("dmmgan", "ahead", "worst", False, "x")
+    assert predictive.parse_spec("stpotr-guarded:x") == ("stpotr", "ahead", "mean", True, "x")
     assert predictive.parse_spec("hc") is None and predictive.parse_spec("lbgp=runs/demo/lbgp") is None
     with pytest.raises(ValueError, match="unknown mode"):
         predictive.parse_spec("stpotr-sideways:x")

@@ -196,3 +196,21 @@ def test_person_models():
     dmin = np.linalg.norm(tr[:, None, :2] - lib["xy"][0][None], axis=-1).min(1)
     assert dmin.max() < 0.4 and tr[:, 3].max() <= 1.0 + 1e-6
     assert np.linalg.norm(tr[-1, :2] - tr[0, :2]) > 3.0  # it got somewhere
+
+
+def test_source_walks_play_every_long_enough_walk_of_a_source_with_three_robot_starts():
+    from jaxfollow.data.corpus import real_corpus
+    from jaxfollow.follow.scenarios import mocap
+
+    long = [c for c in real_corpus(source="bandai1") if c.action == "walk" and len(c.joints) / c.fps >= 12.0]
+    suite = mocap.source_walks("bandai1", min_seconds=12.0, steps=60)
+    assert len(long) >= 2 and len(suite) == 3 * len(long)
+    name = f"{long[0].name}_left"
+    sc = suite[name]
+    assert sc.has_body and sc.person.shape == (61, 5) and int(sc.length) == 60
+    np.testing.assert_allclose(np.asarray(sc.robot_start), [0.0, 1.5, 0.0], atol=1e-6)  # 1.5 m to the person's left
+    np.testing.assert_allclose(np.asarray(sc.person[0, :2]), 0.0, atol=1e-5)  # the clip starts at the origin
+    with pytest.raises(ValueError, match="unknown starts"):
+        mocap.source_walks("bandai1", starts=("above",))
+    with pytest.raises(ValueError, match="no bandai1 clip"):
+        mocap.source_walks("bandai1", min_seconds=1000.0)

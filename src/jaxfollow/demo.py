@@ -268,15 +268,17 @@ def _policy_folder(policy) -> str:
 
 
 def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict:
-    """The configured policies on the configured suites and the carried ETH/UCY paths -> ``<out>/<section>/``."""
+    """The configured policies on the configured suites and the carried ETH/UCY paths (``paths_per_file`` > 0)
+    -> ``<out>/<section>/``; with ``faults`` also through a faulty tracker (``faults.md``)."""
     import importlib.resources
 
     from jaxfollow.eval import follow
 
     cfg = ctx.config[section]
+    per_file = int(cfg.get("paths_per_file", 0))
     with importlib.resources.as_file(importlib.resources.files("jaxfollow") / "assets" / "paths") as paths:
-        suites = follow.suites_with_paths(list(cfg["suites"]), [paths], paths_per_file=int(cfg["paths_per_file"]),
-                                          bodies=bodies)
+        suites = follow.suites_with_paths(list(cfg["suites"]), [paths] if per_file > 0 else [],
+                                          paths_per_file=max(per_file, 1), bodies=bodies)
     policies = [p for p in cfg["policies"] if p in follow.BUILTIN or (ctx.out / _policy_folder(p)).is_dir()]
     missing = [p for p in cfg["policies"] if p not in policies]
     if missing:
@@ -298,6 +300,12 @@ def stage_predictive(ctx: Context) -> dict:
     """Prediction-driven following (§3.3.1, ``stpotr:stpotr``, ``dmmgan:dmmgan``) against HC and LBGP on people with a body
     (Table 3.5, sit-to-stand, the ETH/UCY paths walked by the procedural body) -> ``predictive/``."""
     return _evaluate_policies(ctx, "predictive", bodies=True)
+
+
+def stage_follow_heldout(ctx: Context) -> dict:
+    """Following people no model trained on: every Bandai-1 walk, HC and LBGP against the STPOTR of
+    ``loso/bandai1`` (never saw Bandai-1), plain and guarded, clean and under tracker faults -> ``follow_heldout/``."""
+    return _evaluate_policies(ctx, "follow_heldout", bodies=True)
 
 
 def stage_dmmgan(ctx: Context) -> dict:
@@ -368,7 +376,8 @@ def stage_report(ctx: Context) -> dict:
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
     if ctx.load_json("lbgp.json"):
         lines += _section("jaxfollow.eval.lbgp_stage", ctx)
-    for section, title in (("follow", "Following ahead"), ("predictive", "Prediction-driven following (§3.3)")):
+    for section, title in (("follow", "Following ahead"), ("predictive", "Prediction-driven following (§3.3)"),
+                           ("follow_heldout", "Following people no model trained on (Bandai-1 walks)")):
         md = ctx.out / section / "results.md"
         if ctx.load_json(f"{section}.json") and md.exists():
             text = demote_headings(md.read_text()).replace("](", f"]({section}/")
@@ -448,6 +457,8 @@ STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
     "follow": (stage_follow, "HC, heuristic and the trained LBGP on table3_1, table3_2_4, ETH/UCY paths -> follow/"),
     "predictive": (stage_predictive, "STPOTR- and DMMGAN-driven following vs HC and LBGP on Table 3.5, sit-stand, ETH/UCY paths "
                    "with bodies -> predictive/"),
+    "follow_heldout": (stage_follow_heldout, "HC, LBGP and the STPOTR that never saw Bandai-1 (plain, guarded) following "
+                       "every Bandai-1 walk, clean and with tracker faults -> follow_heldout/"),
     "report": (stage_report, "everything above -> report.md"),
 }
 

@@ -24,11 +24,17 @@ follow:
   n_episodes: 4
   faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02}   # the same episodes through a faulty person tracker -> follow/faults.md
 predictive:                          # §3.3.1 prediction-driven following (jaxfollow.follow.policies.predictive), people with a body
-  policies: [hc, lbgp, "stpotr:stpotr", "dmmgan:dmmgan"]   # <model>:<folder> = that stage's model driving the goal
+  policies: [hc, lbgp, "stpotr:stpotr", "stpotr-guarded:stpotr", "dmmgan:dmmgan"]   # <model>[-guarded]:<folder> = that stage's model driving the goal
   suites: [table3_5, sit_stand]      # + the carried ETH/UCY paths, walked by the procedural body
   paths_per_file: 2
   n_episodes: 4
   faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02}   # -> predictive/faults.md (lost bursts, jitter m, latency s, identity jumps)
+follow_heldout:                      # people no model trained on: every Bandai-1 walk of 5 s or more, robot ahead / left / right
+  policies: [hc, lbgp, "stpotr_unseen=stpotr:loso/bandai1", "stpotr_unseen_guarded=stpotr-guarded:loso/bandai1"]   # the loso stage's model that never saw Bandai-1
+  suites: [bandai1_walks]
+  paths_per_file: 0                  # no ETH/UCY paths here
+  n_episodes: 2
+  faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02}
 dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (jaxfollow.eval.diverse_stage)
   variants: [dmmgan, dlow, mmgan, hiponly]   # trained in this order into <out>/<variant>
   configs: {dmmgan: dmmgan_small.yaml, dlow: dlow_small.yaml}   # each family's model config

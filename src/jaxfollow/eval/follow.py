@@ -365,4 +365,4 @@ def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
 
 
 __all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATHS", "comparison_table", "load_env_config",
-           "mismatch_config", "mismatch_run", "conditions_run", "faults_run", "DEFAULT_FAULTS", "policy_label", "run", "suites_with_paths", "write"]
+           "mismatch_config", "mismatch_run", "conditions_run", "faults_run", "DEFAULT_FAULTS", "FAULT_KEYS", "policy_label", "run", "suites_with_paths", "write"]

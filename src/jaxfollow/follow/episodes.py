@@ -139,8 +139,8 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
       ``person`` ``(B, steps + 1, 5)``, ``distance``, ``angle``, ``reward``,
       ``valid`` ``(B, steps)`` (1 where the step happened before the episode
-      ended), ``collision``, ``lost``, ``age`` ``(B, steps)`` (s since the fresh detection the
-      policy's observation at that step came from), ``action`` ``(B, steps, 2)``; and ``pred``
+      ended), ``collision``, ``lost``, ``blind`` ``(B, steps)`` (1 where the policy acted on a
+      repeated, not a fresh, detection of the person), ``action`` ``(B, steps, 2)``; and ``pred``
       ``(B, steps, H, 2)`` (world, m) when the policy hands a person prediction
       over (a :class:`~jaxfollow.follow.world.actions.GoalAction` with ``person_pred``:
       STPOTR's predicted hips, HC's EKF path with ``share_prediction``).
@@ -191,7 +191,7 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
         st, ps = carry
         ws = st.pipeline_state
         alive = 1.0 - ws.done
-        age = ws.obs.person_age * alive  # what the policy acts on now
+        blind = ws.obs.person_lost * alive  # the policy acts on a repeated detection now
         acts, ps = jax.vmap(lambda p, o, kk: act(params, p, o, kk))(ps, ws.obs, jax.random.split(k, B))
         env_action = _handover(acts, pass_prediction)
         nst = jax.vmap(env.step)(st, env_action)
@@ -207,7 +207,7 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
             robot=jnp.concatenate([nws.robot.pose, nws.robot.vel], -1),
             person=nws.scenario.person[jnp.arange(B), nws.t],
             distance=m.distance, angle=m.angle, reward=nws.reward * alive, valid=alive,
-            collision=m.collision * alive, lost=m.lost * alive, age=jnp.broadcast_to(age, (B,)),
+            collision=m.collision * alive, lost=m.lost * alive, blind=jnp.broadcast_to(blind, (B,)),
             action=acts.action if isinstance(acts, GoalAction) else acts,
         )
         if isinstance(acts, GoalAction) and acts.person_pred is not None:
@@ -249,9 +249,13 @@ def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[st
     ended_coll = res["collision"].max(1) > 0
     ended_lost = res["lost"].max(1) > 0
     band = reward_lib.in_band(d, a, config)
-    age = res["age"] if "age" in res else np.zeros_like(res["distance"])
-    blind = ((age > 0) & valid).sum(1)
-    blind_max = np.where(valid, age, 0.0).max(1)
+    lost = (res["blind"] > 0) & valid if "blind" in res else np.zeros_like(valid)
+    blind = lost.sum(1)
+    run, longest = np.zeros(n_ep), np.zeros(n_ep)
+    for k in range(lost.shape[1]):  # the longest run of repeated detections, steps
+        run = np.where(lost[:, k], run + 1, 0)
+        longest = np.maximum(longest, run)
+    blind_max = longest * dt
     jl, ja, pl, md, sp, ttc = [], [], [], [], [], []
     for i in range(n_ep):
         n = int(steps[i])

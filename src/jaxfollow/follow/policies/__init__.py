@@ -174,7 +174,7 @@ def hc_policy(
 
     The EKF is updated with ``obs.person_xy`` (and ``obs.person_heading``)
     at each call with ``dt = obs.t - t_prev``; while the tracker has lost the
-    person (``obs.person_age > 0``) it only predicts.  The goal's heading is the
+    person (``obs.person_lost``) it only predicts.  The goal's heading is the
     observed heading by the world's goal-action convention.
     """
     if not distance > 0:
@@ -216,10 +216,8 @@ class _HeuristicAct:
 
 
 def _hc_goal(ekf_state, distance, horizon):
-    if horizon > 0:
-        pose = ekf_lib.predict_ahead(ekf_state, 1, horizon)[0]
-    else:
-        pose = ekf_state.mean[:3]
+    """``distance`` ahead of the EKF pose ``horizon`` s on."""
+    pose = ekf_lib.predict_ahead(ekf_state, 1, horizon)[0]
     return _ahead(pose[:2], pose[2], distance)
 
 
@@ -235,8 +233,9 @@ class _HCInit:
         del key
         e = ekf_lib.ekf_init(obs.person_xy, obs.person_heading, self.ep)
         pred = ekf_lib.predict_ahead(e, self.pred_steps, self.pred_dt)[:, :2]
-        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred, goal=_hc_goal(e, self.distance, self.horizon),
-                       heading_ref=e.mean[2], confident=jnp.asarray(False))
+        return HCState(ekf=e, t_prev=jnp.asarray(obs.t, jnp.float32), pred=pred,
+                       goal=_hc_goal(e, self.distance, self.horizon), heading_ref=e.mean[2],
+                       confident=jnp.asarray(False))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -258,7 +257,7 @@ class _HCAct:
         e = ekf_lib.ekf_predict(state.ekf, dt, self.ep)
         seen = ekf_lib.ekf_update(e, obs.person_xy, self.ep, obs.person_heading)
         # a repeated (lost) detection is no measurement: the filter only predicts through it
-        e = jax.tree_util.tree_map(lambda a, b: jnp.where(obs.person_age > 0, b, a), seen, e)
+        e = jax.tree_util.tree_map(lambda a, b: jnp.where(obs.person_lost > 0, b, a), seen, e)
         if self.calm is None:
             g = _hc_goal(e, self.distance, self.horizon)
             ref, confident = e.mean[2], jnp.asarray(True)
@@ -277,7 +276,7 @@ def _calm_goal(e, state, distance, horizon, cs: CalmSettings):
     sure = std < cs.heading_std
     confident = jnp.where(state.confident, (v >= cs.speed_lo) & sure, (v > cs.speed_hi) & sure)
     ref = jnp.where(confident, e.mean[2], state.heading_ref)
-    xy = ekf_lib.predict_ahead(e, 1, horizon)[0, :2] if horizon > 0 else e.mean[:2]
+    xy = ekf_lib.predict_ahead(e, 1, horizon)[0, :2]
     g_conf = _hc_goal(e, distance, horizon)  # confident: HC's goal
     g_held = state.goal + cs.goal_gain * (_ahead(xy, ref, distance) - state.goal)
     return jnp.where(confident, g_conf, g_held), ref, confident

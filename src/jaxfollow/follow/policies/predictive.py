@@ -37,7 +37,20 @@ poses on the goal frame, and the best worst case wins; the optimiser's
 obstacle path is then, at each of its times, the sample nearest that goal
 (the planner takes one path).
 
-While the tracker has lost the person (``obs.person_age > 0``: the world
+Guarded (``guard=True``, beyond the thesis): the policy also runs HC's EKF
+tracker (:mod:`jaxfollow.follow.policies.ekf`) on the observed position and
+keeps where the model and the tracker each put the hip ``guard_lag`` (0.6 s)
+ahead.  When that time has come it compares both forecasts with the hip it
+sees (fresh detections only) and keeps exponentially smoothed squared errors
+``e_m``, ``e_k`` (time constant ``guard_tau``).  The goal, heading and person
+path are then ``(1 - w)`` the model's plus ``w`` HC's (``distance`` ahead of
+the EKF pose ``hc_horizon`` s on), with the inverse-variance weight
+``w = (e_m + s) / (e_m + s + e_k)``, ``s`` the mean squared spread of a
+diverse model's samples around their mean at the same time ahead (0 for one
+sample): a model that misjudges a person it never saw hands the goal to the
+tracker, and takes it back once it predicts better again.
+
+While the tracker has lost the person (``obs.person_lost``: the world
 repeats its last detection) the frame the last prediction gave for now takes
 the observation's place, so the model rolls its own forecast on through an
 occlusion instead of seeing the person freeze.
@@ -59,7 +72,7 @@ from flax import struct
 from jaxfollow import skeleton
 from jaxfollow.data.clip import TARGET_FPS
 from jaxfollow.follow.geometry import person_robot_angle
-from jaxfollow.follow.policies import Policy
+from jaxfollow.follow.policies import Policy, ekf as ekf_lib
 from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.world.reward import angle_reward, distance_reward
 from jaxfollow.models import TASKS
@@ -79,15 +92,40 @@ class PredictiveState:
 
     Attributes:
       frames: ``(K, 17, 3)`` the last ``K`` observed body frames, oldest first, world, m.
-      future: ``(F, 17, 3)`` the last prediction (the first sample's, or the mean), world, m.
+      future: ``(F, 17, 3)`` the last prediction (the mean of the samples), world, m.
       goal: ``(2,)`` the last world goal, m.
       heading: ``()`` the predicted heading the goal was set from, rad.
+      guard: with ``guard=True`` the :class:`GuardState` (the tracker beside the model and both
+        one's recent errors), else ``()``.
     """
 
     frames: jax.Array
     future: jax.Array
     goal: jax.Array
     heading: jax.Array
+    guard: Any = ()
+
+
+@struct.dataclass
+class GuardState:
+    """What the guarded policy (``guard=True``) keeps to judge its model (module docstring).
+
+    Attributes:
+      ekf: HC's person tracker (:class:`~jaxfollow.follow.policies.ekf.EKFState`), run beside the model.
+      t_prev: ``()`` time of the tracker's last step, s.
+      expect: ``(2, L, 2)`` where the model (row 0) and the tracker (row 1) put the hip ``L``
+        world steps after each of the last ``L`` steps, oldest first, world, m.
+      err2: ``(2,)`` exponentially smoothed squared errors of those forecasts (model, tracker), m².
+      seen: ``()`` int32 steps so far (the errors count once ``L`` have passed).
+      weight: ``()`` the share of the tracker's goal in the last goal (0: the model's alone).
+    """
+
+    ekf: Any
+    t_prev: jax.Array
+    expect: jax.Array
+    err2: jax.Array
+    seen: jax.Array
+    weight: jax.Array
 
 
 @dataclasses.dataclass(frozen=True)
@@ -107,6 +145,12 @@ class PredictiveSettings:
     pred_steps: int = 6
     n_samples: int = 1
     choice: str = "mean"
+    guard: bool = False
+    guard_lag: float = 0.6
+    guard_tau: float = 1.0
+    guard_prior: float = 0.1
+    hc_distance: float = 1.5
+    hc_horizon: float = 1.0
 
     def __post_init__(self):
         if self.choice not in CHOICES:
@@ -123,6 +167,9 @@ class PredictiveSettings:
             raise ValueError(f"prediction_policy: side must be +1 (left) or -1 (right), got {self.side}")
         if not (self.world_dt > 0 and self.model_dt > 0 and self.pred_dt > 0 and self.goal_horizon > 0):
             raise ValueError("prediction_policy: world_dt, model_dt, pred_dt and goal_horizon must be > 0 s")
+        if not (self.guard_lag >= self.world_dt and self.guard_tau > 0 and self.guard_prior > 0):
+            raise ValueError(f"prediction_policy: need guard_lag >= one world step, guard_tau > 0 s and "
+                             f"guard_prior > 0 m, got {self.guard_lag}, {self.guard_tau}, {self.guard_prior}")
         if self.pred_steps < 1 or self.n_samples < 1:
             raise ValueError(f"prediction_policy: need pred_steps >= 1 and n_samples >= 1, got "
                              f"{self.pred_steps}, {self.n_samples}")
@@ -143,6 +190,8 @@ class _Geometry:
     pred_w: np.ndarray   # (pred_steps, F): the planner's person_pred from the predicted frames
     goal_frame: int      # index of the predicted frame the goal uses
     now_frame: int       # index of the predicted frame one world step after the prediction
+    lag_steps: int       # world steps between a guard forecast and its check
+    lag_frame: int       # index of the predicted frame ``lag_steps`` world steps ahead
 
 
 def _geometry(past: int, future: int, s: PredictiveSettings) -> _Geometry:
@@ -154,20 +203,33 @@ def _geometry(past: int, future: int, s: PredictiveSettings) -> _Geometry:
     t_pred = (np.arange(s.pred_steps) + 1) * s.pred_dt
     goal_frame = int(np.clip(round(s.goal_horizon / s.model_dt) - 1, 0, future - 1))
     now_frame = int(np.clip(round(s.world_dt / s.model_dt) - 1, 0, future - 1))
-    return _Geometry(k, _interp_matrix(t_past, t_kept), _interp_matrix(t_pred, t_fut), goal_frame, now_frame)
+    lag = max(1, int(round(s.guard_lag / s.world_dt)))
+    lag_frame = int(np.clip(round(lag * s.world_dt / s.model_dt) - 1, 0, future - 1))
+    return _Geometry(k, _interp_matrix(t_past, t_kept), _interp_matrix(t_pred, t_fut), goal_frame, now_frame,
+                     lag, lag_frame)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
 class _PredInit:
     geo: _Geometry
     future: int
+    s: PredictiveSettings = PredictiveSettings()
 
     def __call__(self, key, obs):
         del key
         j = jnp.asarray(obs.person_joints, jnp.float32)
         frames = jnp.broadcast_to(j, (self.geo.n_frames,) + j.shape)
+        guard = ()
+        if self.s.guard:
+            hip = j[skeleton.ROOT, :2]
+            guard = GuardState(
+                ekf=ekf_lib.ekf_init(obs.person_xy, obs.person_heading), t_prev=jnp.asarray(obs.t, jnp.float32),
+                expect=jnp.broadcast_to(hip, (2, self.geo.lag_steps, 2)),
+                err2=jnp.full((2,), self.s.guard_prior**2, jnp.float32), seen=jnp.zeros((), jnp.int32),
+                weight=jnp.asarray(0.5, jnp.float32))
         return PredictiveState(frames=frames, future=jnp.broadcast_to(j, (self.future,) + j.shape),
-                               goal=j[skeleton.ROOT, :2], heading=jnp.asarray(obs.person_heading, jnp.float32))
+                               goal=j[skeleton.ROOT, :2], heading=jnp.asarray(obs.person_heading, jnp.float32),
+                               guard=guard)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -179,7 +241,7 @@ class _PredAct:
     def __call__(self, params, state: PredictiveState, obs, key):
         seen = jnp.asarray(obs.person_joints, jnp.float32)
         # the tracker lost the person (a repeated detection): the last prediction of now stands in
-        seen = jnp.where(obs.person_age > 0, state.future[self.geo.now_frame], seen)
+        seen = jnp.where(obs.person_lost > 0, state.future[self.geo.now_frame], seen)
         frames = jnp.concatenate([state.frames[1:], seen[None]], 0)
         hist = jnp.einsum("pk,kjd->pjd", jnp.asarray(self.geo.past_w), frames)
         futs = self.predictor.joints_fn(params, hist[None], key, self.s.n_samples)[0]  # (N, F, 17, 3)
@@ -193,8 +255,45 @@ class _PredAct:
         else:
             goal, heading = goal_from_future(fut, self.geo.goal_frame, self.s)
             pred = jnp.einsum("hf,fd->hd", w, fut[:, skeleton.ROOT, :2])
+        guard = ()
+        if self.s.guard:
+            spread2 = jnp.mean(jnp.sum((futs[:, self.geo.lag_frame, skeleton.ROOT, :2]
+                                        - fut[self.geo.lag_frame, skeleton.ROOT, :2]) ** 2, -1))
+            goal, heading, pred, guard = _guarded(state.guard, obs, fut[self.geo.lag_frame, skeleton.ROOT, :2],
+                                                  spread2, goal, heading, pred, self.s, self.geo)
         action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred, heading=heading)
-        return action, PredictiveState(frames=frames, future=fut, goal=goal, heading=heading)
+        return action, PredictiveState(frames=frames, future=fut, goal=goal, heading=heading, guard=guard)
+
+
+def _guarded(g: GuardState, obs, model_lag_hip, spread2, goal, heading, pred, s: PredictiveSettings,
+             geo: _Geometry):
+    """The guarded goal, heading and person path and the new :class:`GuardState` (module docstring)."""
+    t = jnp.asarray(obs.t, jnp.float32)
+    dt = jnp.where(t - g.t_prev > 1e-6, t - g.t_prev, s.world_dt)
+    fresh = obs.person_lost <= 0
+    e = ekf_lib.ekf_predict(g.ekf, dt)
+    e = jax.tree_util.tree_map(lambda a, b: jnp.where(fresh, a, b),
+                               ekf_lib.ekf_update(e, obs.person_xy, z_heading=obs.person_heading), e)
+    # the forecasts made lag steps ago for now, against the hip seen now (fresh detections only)
+    hip = jnp.asarray(obs.person_joints, jnp.float32)[skeleton.ROOT, :2]
+    miss2 = jnp.sum((g.expect[:, 0] - hip) ** 2, -1)                                     # (2,)
+    a = min(1.0, s.world_dt / s.guard_tau)
+    count = fresh & (g.seen >= geo.lag_steps)
+    err2 = jnp.where(count, (1.0 - a) * g.err2 + a * miss2, g.err2)
+    ekf_lag_hip = ekf_lib.predict_ahead(e, 1, geo.lag_steps * s.world_dt)[0, :2]
+    expect = jnp.concatenate([g.expect[:, 1:], jnp.stack([model_lag_hip, ekf_lag_hip])[:, None]], 1)
+    # inverse-variance weights of the two goals; the samples' spread adds to the model's variance
+    var_m = err2[0] + spread2
+    w = var_m / (var_m + err2[1])
+    pose = ekf_lib.predict_ahead(e, 1, s.hc_horizon)[0]
+    g_hc = pose[:2] + s.hc_distance * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
+    goal = (1.0 - w) * goal + w * g_hc
+    heading = jnp.arctan2((1.0 - w) * jnp.sin(heading) + w * jnp.sin(pose[2]),
+                          (1.0 - w) * jnp.cos(heading) + w * jnp.cos(pose[2]))
+    pred_hc = ekf_lib.predict_ahead(e, pred.shape[0], s.pred_dt)[:, :2]
+    pred = (1.0 - w) * pred + w * pred_hc
+    guard = GuardState(ekf=e, t_prev=t, expect=expect, err2=err2, seen=g.seen + 1, weight=w)
+    return goal, heading, pred, guard
 
 
 def goal_from_future(future: jax.Array, goal_frame: int, s: PredictiveSettings):
@@ -242,7 +341,8 @@ def robust_goal(futures: jax.Array, goal_frame: int, s: PredictiveSettings):
 def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, side: float = 1.0,
                       speed_gain: float = 1.0, min_distance: float = 1.0, max_distance: float = 2.5,
                       goal_horizon: float = 0.5, world_dt: float = CONTROL_DT, pred_dt: float = PREDICTION_DT, pred_steps: int = 6,
-                      n_samples: int = 1, choice: str = "mean", name: str | None = None) -> Policy:
+                      n_samples: int = 1, choice: str = "mean", guard: bool = False, guard_lag: float = 0.6,
+                      guard_tau: float = 1.0, guard_prior: float = 0.1, name: str | None = None) -> Policy:
     """The prediction-driven follow policy (module docstring; thesis §3.3.1).
 
     Args:
@@ -258,6 +358,10 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
       pred_dt, pred_steps: the optimiser's ``person_pred`` times (``pred_dt`` = the planner's ``ref_dt``).
       n_samples: futures drawn per step (>1 for a diverse predictor).
       choice: how N futures give one goal: ``"mean"`` or ``"worst"`` (the best worst-case reward; module docstring).
+      guard: judge the model against HC's tracker and blend toward HC's goal where it errs (module docstring).
+      guard_lag: how old the forecasts checked against the person are, s.
+      guard_tau: time constant of the smoothed errors, s.
+      guard_prior: both errors' value before the first check, m.
       name: table label (default ``"<model>-<mode>"``).
 
     Returns:
@@ -272,21 +376,24 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
     s = PredictiveSettings(mode=mode, distance=float(distance), side=float(side), speed_gain=float(speed_gain),
                            min_distance=float(min_distance), max_distance=float(max_distance),
                            goal_horizon=float(goal_horizon), world_dt=float(world_dt), pred_dt=float(pred_dt),
-                           pred_steps=int(pred_steps), n_samples=int(n_samples), choice=str(choice))
+                           pred_steps=int(pred_steps), n_samples=int(n_samples), choice=str(choice),
+                           guard=bool(guard), guard_lag=float(guard_lag), guard_tau=float(guard_tau),
+                           guard_prior=float(guard_prior))
     geo = _geometry(predictor.past_len, predictor.future_len, s)
     model = str(predictor.config.get("model", {}).get("name", "model")) if isinstance(predictor.config, dict) else "model"
-    return Policy(act=_PredAct(predictor, s, geo), init_state=_PredInit(geo, predictor.future_len),
+    return Policy(act=_PredAct(predictor, s, geo), init_state=_PredInit(geo, predictor.future_len, s),
                   params=predictor.inference_variables, action_type="goal", name=name or f"{model}-{mode}")
 
 
 def parse_spec(text: str):
-    """``(model, mode, choice, folder)`` of a policy name ``"<model>[-<mode>][-<choice>]:<folder>"``
-    (``None`` if it is not one).
+    """``(model, mode, choice, guard, folder)`` of a policy name
+    ``"<model>[-<mode>][-<choice>][-guarded]:<folder>"`` (``None`` if it is not one).
 
     ``model`` is a motion-model family (``jaxfollow.models.TASKS``: ``stpotr``,
     ``dmmgan``, ...), ``mode`` one of :data:`MODES` (default ``ahead``), ``choice``
     one of :data:`CHOICES` (default ``mean``): ``"stpotr:runs/demo/stpotr"``,
-    ``"dmmgan-beside:runs/demo/dmmgan"``, ``"dmmgan-worst:runs/demo/dmmgan"``.
+    ``"dmmgan-beside:runs/demo/dmmgan"``, ``"dmmgan-worst:runs/demo/dmmgan"``; ``guarded``: ``guard=True``
+    (``"stpotr-guarded:runs/demo/stpotr"``).
     """
     head, sep, folder = str(text).partition(":")
     if not sep or not folder:
@@ -295,19 +402,21 @@ def parse_spec(text: str):
 
     if model not in TASKS:
         return None
-    mode, choice = "ahead", "mean"
+    mode, choice, guard = "ahead", "mean", False
     for w in words:
         if w in MODES:
             mode = w
         elif w in CHOICES:
             choice = w
+        elif w == "guarded":
+            guard = True
         else:
-            raise ValueError(f"policy {text!r}: unknown mode {w!r}; use one of {MODES} and/or {CHOICES}")
-    return model, mode, choice, folder
+            raise ValueError(f"policy {text!r}: unknown mode {w!r}; use one of {MODES} and/or {CHOICES}, or 'guarded'")
+    return model, mode, choice, guard, folder
 
 
 def from_spec(text: str, **kwargs) -> Policy:
-    """The :func:`prediction_policy` a ``"<model>[-<mode>][-<choice>]:<folder>"`` name (:func:`parse_spec`)
+    """The :func:`prediction_policy` a ``"<model>[-<mode>][-<choice>][-guarded]:<folder>"`` name (:func:`parse_spec`)
     stands for; a diverse model draws ``min(its N, 10)`` futures.
 
     Raises:
@@ -316,7 +425,7 @@ def from_spec(text: str, **kwargs) -> Policy:
     spec = parse_spec(text)
     if spec is None:
         raise ValueError(f"policy {text!r}: expected '<model>[-<mode>]:<checkpoint folder>', e.g. 'stpotr:runs/demo/stpotr'")
-    model, mode, choice, folder = spec
+    model, mode, choice, guard, folder = spec
 
     pr = load_predictor(folder)
 
@@ -324,5 +433,6 @@ def from_spec(text: str, **kwargs) -> Policy:
     if TASKS.get(family) is not TASKS[model]:  # one Task family (dmmgan / mmgan / hiponly share one)
         raise ValueError(f"policy {text!r}: {folder} holds a {family!r} model, not {model!r}")
     n = 1 if pr.max_samples == 1 else int(kwargs.pop("n_samples", min(pr.max_samples or 10, 10)))
-    label = "-".join([model, mode] + ([choice] if choice != "mean" else []))
-    return prediction_policy(pr, mode=mode, n_samples=n, choice=choice, name=kwargs.pop("name", label), **kwargs)
+    label = "-".join([model, mode] + ([choice] if choice != "mean" else []) + (["guarded"] if guard else []))
+    return prediction_policy(pr, mode=mode, n_samples=n, choice=choice, guard=guard, name=kwargs.pop("name", label),
+                             **kwargs)

@@ -393,14 +393,28 @@ def _mocap_suite(**kw) -> dict[str, Scenario]:
     return mocap.mocap_table3_5(**kw)
 
 
+def _walks_suite(source: str):
+    """Every walk of a carried motion-capture source (:func:`jaxfollow.follow.scenarios.mocap.source_walks`)."""
+
+    def suite(**kw) -> dict[str, Scenario]:
+        from jaxfollow.follow.scenarios import mocap
+
+        kw.pop("seed", None)
+        return mocap.source_walks(source, **kw)
+
+    return suite
+
+
 #: suite name -> builder(**kw) -> {setting: Scenario}; the one registry of scenario suites
 SUITES = {"table3_1": table3_1, "table3_2_4": table3_2_4, "table3_5": _bodied_suite("table3_5"),
-          "table3_5_mocap": _mocap_suite, "sit_stand": _bodied_suite("sit_stand_scenarios")}
+          "table3_5_mocap": _mocap_suite, "sit_stand": _bodied_suite("sit_stand_scenarios"),
+          "bandai1_walks": _walks_suite("bandai1")}
 
 
 def get_suite(name: str, **kw) -> dict[str, Scenario]:
     """A suite by name: ``"table3_1"``, ``"table3_2_4"`` (bodiless paths), ``"table3_5"`` (procedural
-    clips), ``"table3_5_mocap"`` (real CMU walks), ``"sit_stand"`` (full-body clips, :mod:`jaxfollow.follow.scenarios.bodies`)."""
+    clips), ``"table3_5_mocap"`` (real CMU walks), ``"sit_stand"`` (full-body clips, :mod:`jaxfollow.follow.scenarios.bodies`),
+    ``"bandai1_walks"`` (every Bandai-1 walk clip of 5 s or more, robot ahead / left / right)."""
     if name not in SUITES:
         raise ValueError(f"unknown suite {name!r}; known: {sorted(SUITES)}")
     return SUITES[name](**kw)

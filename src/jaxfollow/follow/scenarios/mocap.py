@@ -33,6 +33,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import jax.numpy as jnp
 import numpy as np
 
 from jaxfollow.data.clip import MotionClip
@@ -242,3 +243,43 @@ def mocap_table3_5(dt: float = DT, steps: int = 80, cfg: MocapTable35Config | No
     people = {w: scn.pad(facing_table(scn.from_clip(win.clip, name=w, dt=dt, max_steps=win.steps), dt=dt), steps)
               for w, win in windows.items() if win is not None}
     return with_starts(people)
+
+
+#: The robot starts of :func:`source_walks` (1.5 m ahead, left, right of the person at the first step).
+WALK_STARTS = ("front", "left", "right")
+
+
+def source_walks(source: str = "bandai1", actions: tuple = ("walk",), subjects=None, min_seconds: float = 5.0,
+                 dt: float = DT, steps: int = 80, starts: tuple = WALK_STARTS) -> dict[str, Scenario]:
+    """Every clip of one carried motion-capture source played back as a person to follow (held-out people).
+
+    The clips of ``source`` (:func:`jaxfollow.data.corpus.real_corpus`) whose ``action`` is in
+    ``actions`` (Bandai-1: ``walk``, ``walk-back``, ``run``, ...; None: all) and subject in
+    ``subjects`` (None: all), of at least ``min_seconds``, each cut to ``steps``, played back with its
+    real joints and its body's facing as the heading (as :func:`mocap_table3_5`), the robot 1.5 m
+    away at each of ``starts`` (:data:`~jaxfollow.follow.scenarios.bodies.TABLE3_5_STARTS` names).
+    Setting names ``<clip>_<start>``.  For a follower driven by a model that never trained on
+    ``source`` (the main job's ``loso/<source>`` models) these are people it never saw.
+
+    Raises:
+      ValueError: no clip passes, or an unknown start.
+    """
+    from jaxfollow.follow.scenarios.bodies import TABLE3_5_STARTS
+
+    bad = [s for s in starts if s not in TABLE3_5_STARTS]
+    if bad:
+        raise ValueError(f"source_walks: unknown starts {bad}; known: {sorted(TABLE3_5_STARTS)}")
+    clips = [c for c in real_corpus(subjects, source=source)
+             if (actions is None or c.action in actions) and len(c.joints) / c.fps >= min_seconds]
+    if not clips:
+        raise ValueError(f"source_walks: no {source} clip of {actions} of {min_seconds} s or more "
+                         f"(subjects {subjects or 'all'})")
+    out = {}
+    for c in clips:
+        sc = scn.from_clip(canonical_clip(c), name=c.name, dt=dt, max_steps=steps)
+        person = scn.pad(facing_table(sc, dt=dt), steps)
+        for start in starts:
+            dist, alpha = TABLE3_5_STARTS[start]
+            name = f"{c.name}_{start}"
+            out[name] = person.replace(robot_start=jnp.asarray(scn.robot_start_pose(dist, alpha)), name=name)
+    return out

@@ -267,6 +267,7 @@ def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConf
                  key: jax.Array | None = None, tracked=None) -> Observation:
     """The observation; ``tracked``: ``(joints (17, 3), lost (), age ())`` of the faulty tracker, or None."""
     age = jnp.zeros((), jnp.float32) if tracked is None else tracked[2]
+    lost = jnp.zeros((), jnp.float32) if tracked is None else tracked[1].astype(jnp.float32)
     if scenario.joints.shape[0] == 1:  # no body: static zeros, handed on unchanged (no per-step copy in a scan)
         joints = scenario.joints[0] if prev is None else prev.person_joints
     else:
@@ -288,6 +289,7 @@ def _observation(hist, robot: RobotState, scenario: Scenario, t, config: EnvConf
         person_joints=joints,
         t=t.astype(jnp.float32) * config.dt,
         person_age=age,
+        person_lost=lost,
     )
 
 
@@ -316,7 +318,7 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
         first = dataclasses.replace(config.faults, drop=0.0)
         track, seen, joints, _ = track_step(k_f, track_init(k_tr, config.faults, config.dt), scenario.person,
                                             scenario.joints, t, config.dt, first)
-        tracked = (joints, jnp.asarray(False), track.age)
+        tracked = (joints, jnp.asarray(False), track.age + track.levels[2] * config.dt)
     row = _measure(k_obs, robot, seen, config)
     hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
     obs = _observation(hist, robot, scenario, t, config, key=k_body, tracked=tracked)
@@ -379,7 +381,7 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
         key, k_f = jax.random.split(key)
         track, seen, joints, lost = track_step(k_f, state.track, state.scenario.person, state.scenario.joints,
                                                t, config.dt, config.faults)
-        tracked = (joints, lost, track.age)
+        tracked = (joints, lost, track.age + track.levels[2] * config.dt)  # lost time + latency
     row = _measure(k_obs, robot, seen, config)
     if tracked is not None:  # no fresh detection: the tracker repeats its last one
         row = jnp.where(tracked[1], jnp.concatenate([row[:5], state.hist[0, 5:]]), row)

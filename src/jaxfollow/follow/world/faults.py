@@ -8,12 +8,14 @@ leg detector) that fails in four ways, each a :class:`Faults` setting
   bursts of 1 to ``max_burst`` s (occlusion), at least one fresh step apart
   (:func:`_burst`: the start probability makes ``drop`` the long-run share; at
   most ``L / (L + 1)`` for a mean burst of ``L`` steps).  While lost, the observation repeats the last detection (the
-  person's measured state and body, as trackers hold their last output) and
-  ``Observation.person_age`` counts the seconds since the last fresh one.
+  person's measured state and body, as trackers hold their last output),
+  ``Observation.person_lost`` is 1 and ``Observation.person_age`` grows by
+  the seconds since the last fresh one.
 * ``jitter`` — Gaussian noise of this std, m, on the tracked position and on
   every body joint (on top of ``EnvConfig.noise_pos`` / ``noise_joints``).
 * ``delay`` — latency, s: the detection at step ``t`` shows the person as
-  they were ``round(delay / dt)`` steps before.
+  they were ``round(delay / dt)`` steps before; ``Observation.person_age`` includes it
+  (a tracker's time stamp).
 * ``jump`` — the share of steps on which the track has leapt to a nearby
   pedestrian: bursts of 1 to 3 steps (as ``drop``'s), during which the tracked position (and
   body) is offset by 0.6–1.2 m in a random direction drawn at the burst's start.
@@ -97,7 +99,7 @@ class TrackState:
         :func:`_burst`).
       jump_left: ``()`` int32 steps still to come on the other pedestrian (the same counter).
       offset: ``(2,)`` the current jump's offset, m.
-      age: ``()`` seconds since the last fresh detection (0 when fresh).
+      age: ``()`` seconds since the last fresh detection (0 when fresh; latency not included).
     """
 
     levels: jax.Array

@@ -46,9 +46,11 @@ class Observation:
       person_heading: ``()`` measured (noisy) person heading, world, rad.
       person_joints: ``(17, 3)`` person's current body joints, world frame (zeros without a body).
       t: ``()`` seconds since reset.
-      person_age: ``()`` seconds since the tracker's last fresh detection of the person (0: this
-        step's; while it is lost the person's entries repeat that detection,
-        :mod:`jaxfollow.follow.world.faults`).
+      person_age: ``()`` seconds since the moment the person's entries show was detected: the
+        tracker's latency, plus the time since its last fresh detection while it has lost the
+        person (:mod:`jaxfollow.follow.world.faults`; 0 with a perfect tracker).
+      person_lost: ``()`` 1.0 when this step brought no fresh detection (the person's entries
+        repeat the last one), else 0.0.
     """
 
     vector: jax.Array
@@ -59,6 +61,7 @@ class Observation:
     person_joints: jax.Array
     t: jax.Array
     person_age: jax.Array = 0.0
+    person_lost: jax.Array = 0.0
 
     @property
     def person_vel(self) -> jax.Array:
