@@ -207,7 +207,7 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
             robot=jnp.concatenate([nws.robot.pose, nws.robot.vel], -1),
             person=nws.scenario.person[jnp.arange(B), nws.t],
             distance=m.distance, angle=m.angle, reward=nws.reward * alive, valid=alive,
-            collision=m.collision * alive, lost=m.lost * alive, blind=jnp.broadcast_to(blind, (B,)),
+            collision=m.collision * alive, lost=m.lost * alive, blind=blind,
             action=acts.action if isinstance(acts, GoalAction) else acts,
         )
         if isinstance(acts, GoalAction) and acts.person_pred is not None:

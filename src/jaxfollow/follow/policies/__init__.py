@@ -254,10 +254,7 @@ class _HCAct:
         t = jnp.asarray(obs.t, jnp.float32)
         dt = t - state.t_prev
         dt = jnp.where(dt > 1e-6, dt, self.default_dt)
-        e = ekf_lib.ekf_predict(state.ekf, dt, self.ep)
-        seen = ekf_lib.ekf_update(e, obs.person_xy, self.ep, obs.person_heading)
-        # a repeated (lost) detection is no measurement: the filter only predicts through it
-        e = jax.tree_util.tree_map(lambda a, b: jnp.where(obs.person_lost > 0, b, a), seen, e)
+        e = ekf_lib.ekf_observe(state.ekf, obs.person_xy, dt, self.ep, obs.person_heading, obs.person_lost > 0)
         if self.calm is None:
             g = _hc_goal(e, self.distance, self.horizon)
             ref, confident = e.mean[2], jnp.asarray(True)

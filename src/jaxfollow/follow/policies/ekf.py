@@ -29,7 +29,7 @@ from flax import struct
 
 from jaxfollow.follow.geometry import wrap_angle_trig as _wrap
 
-__all__ = ["EKFParams", "EKFState", "ekf_init", "ekf_predict", "ekf_update", "ekf_step", "predict_ahead"]
+__all__ = ["EKFParams", "EKFState", "ekf_init", "ekf_predict", "ekf_update", "ekf_step", "ekf_observe", "predict_ahead"]
 
 
 @struct.dataclass
@@ -167,6 +167,13 @@ def ekf_update(state: EKFState, z_xy, params: EKFParams = EKFParams(), z_heading
 def ekf_step(state: EKFState, z_xy, dt, params: EKFParams = EKFParams(), z_heading=None) -> EKFState:
     """:func:`ekf_predict` by ``dt`` s, then :func:`ekf_update` with the measurements."""
     return ekf_update(ekf_predict(state, dt, params), z_xy, params, z_heading)
+
+
+def ekf_observe(state: EKFState, z_xy, dt, params: EKFParams = EKFParams(), z_heading=None, lost=False) -> EKFState:
+    """:func:`ekf_step`, or only :func:`ekf_predict` where ``lost`` (a tracker's repeated detection is no measurement)."""
+    pred = ekf_predict(state, dt, params)
+    seen = ekf_update(pred, z_xy, params, z_heading)
+    return jax.tree_util.tree_map(lambda a, b: jnp.where(lost, b, a), seen, pred)
 
 
 def predict_ahead(state: EKFState, steps: int, dt: float) -> jax.Array:

@@ -71,7 +71,7 @@ from flax import struct
 
 from jaxfollow import skeleton
 from jaxfollow.data.clip import TARGET_FPS
-from jaxfollow.follow.geometry import person_robot_angle
+from jaxfollow.follow.geometry import ahead, person_robot_angle
 from jaxfollow.follow.policies import Policy, ekf as ekf_lib
 from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
 from jaxfollow.follow.world.reward import angle_reward, distance_reward
@@ -271,9 +271,7 @@ def _guarded(g: GuardState, obs, model_lag_hip, spread2, goal, heading, pred, s:
     t = jnp.asarray(obs.t, jnp.float32)
     dt = jnp.where(t - g.t_prev > 1e-6, t - g.t_prev, s.world_dt)
     fresh = obs.person_lost <= 0
-    e = ekf_lib.ekf_predict(g.ekf, dt)
-    e = jax.tree_util.tree_map(lambda a, b: jnp.where(fresh, a, b),
-                               ekf_lib.ekf_update(e, obs.person_xy, z_heading=obs.person_heading), e)
+    e = ekf_lib.ekf_observe(g.ekf, obs.person_xy, dt, z_heading=obs.person_heading, lost=~fresh)
     # the forecasts made lag steps ago for now, against the hip seen now (fresh detections only)
     hip = jnp.asarray(obs.person_joints, jnp.float32)[skeleton.ROOT, :2]
     miss2 = jnp.sum((g.expect[:, 0] - hip) ** 2, -1)                                     # (2,)
@@ -286,7 +284,7 @@ def _guarded(g: GuardState, obs, model_lag_hip, spread2, goal, heading, pred, s:
     var_m = err2[0] + spread2
     w = var_m / (var_m + err2[1])
     pose = ekf_lib.predict_ahead(e, 1, s.hc_horizon)[0]
-    g_hc = pose[:2] + s.hc_distance * jnp.stack([jnp.cos(pose[2]), jnp.sin(pose[2])])
+    g_hc = ahead(pose[:2], pose[2], s.hc_distance)
     goal = (1.0 - w) * goal + w * g_hc
     heading = jnp.arctan2((1.0 - w) * jnp.sin(heading) + w * jnp.sin(pose[2]),
                           (1.0 - w) * jnp.cos(heading) + w * jnp.cos(pose[2]))
