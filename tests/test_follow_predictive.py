@@ -13,7 +13,7 @@ from jaxfollow.data.clip import MotionClip
 from jaxfollow.follow import scenarios, world
 from jaxfollow.follow.policies import predictive
 from jaxfollow.follow.world.actions import GoalAction
-from jaxfollow.follow.world.obs import Observation
+from jaxfollow.follow.world.obs import VEL_SCALE, Observation
 from jaxfollow.predictor import load_predictor
 
 from conftest import standing_pose, walking_joints
@@ -86,6 +86,40 @@ def test_policy_goal_and_person_pred_follow_the_prediction():
                                atol=0.05)
     goal_world = follow.actions.action_to_world_goal(action.action, st.obs)
     np.testing.assert_allclose(np.asarray(goal_world)[:2], np.asarray(ps.goal), atol=1e-4)
+
+
+def test_recorded_prediction_is_not_planned_against_unless_asked():
+    """The policy's GoalAction carries its path with plan=False (the optimiser keeps its constant
+    velocity); evaluate(pass_prediction=True) plans against it and changes the robot's path."""
+    pol = predictive.prediction_policy(_ahead_predictor(), goal_horizon=2.0)
+    cfg = world.EnvConfig(action="goal", planner={"n_poses": 4, "iterations": 1}, noise_pos=0.0, noise_heading=0.0,
+                          noise_vel=0.0)
+    st = world.reset(jax.random.PRNGKey(0), _walker(steps=8), cfg)
+    action, _ = pol.act(pol.params, pol.init_state(jax.random.PRNGKey(1), st.obs), st.obs, jax.random.PRNGKey(2))
+    assert action.plan is False and action.person_pred.shape == (6, 2)
+    kw = dict(n_episodes=1, env_config=cfg, return_rollouts=True)
+    _, kept = follow.evaluate(pol, {"walk": _walker(steps=8)}, **kw)
+    _, planned = follow.evaluate(pol, {"walk": _walker(steps=8)}, pass_prediction=True, **kw)
+    # recorded either way, and the same at the first step (same observation)
+    np.testing.assert_allclose(kept["walk"]["pred"][:, 0], planned["walk"]["pred"][:, 0], atol=1e-5)
+    assert np.abs(kept["walk"]["robot"] - planned["walk"]["robot"]).max() > 1e-3
+
+
+def test_first_history_walks_back_at_the_observed_speed():
+    """Before the first detection the kept frames are the first body moved back along the observed
+    heading by speed x dt per world step; the guard's tracker starts at that speed."""
+    pol = predictive.prediction_policy(_ahead_predictor(), guard=True)
+    j = jnp.asarray(standing_pose(), jnp.float32)
+    vec = jnp.zeros(100).at[8].set(1.2 / VEL_SCALE)  # newest frame: person speed 1.2 m/s
+    o = Observation(vector=vec, robot_pose=jnp.zeros(3), robot_vel=jnp.zeros(2), person_xy=j[skeleton.ROOT, :2],
+                    person_heading=jnp.asarray(np.pi / 2), person_joints=j, t=jnp.asarray(0.0))
+    ps = pol.init_state(jax.random.PRNGKey(0), o)
+    k = ps.frames.shape[0]
+    assert k == 3
+    for i in range(k):  # frame i is (k - 1 - i) world steps (0.2 s) before the detection, walked along +y
+        np.testing.assert_allclose(np.asarray(ps.frames[i]), np.asarray(j) - [0.0, 1.2 * 0.2 * (k - 1 - i), 0.0],
+                                   atol=1e-5)
+    assert abs(float(ps.guard.ekf.mean[3]) - 1.2) < 1e-6
 
 
 def test_policy_runs_jitted_in_evaluate_and_keeps_ahead(tmp_path):
@@ -227,10 +261,10 @@ class _TwoFutures:
         return jnp.asarray(self.futures[:, :n])
 
 
-def test_worst_case_policy_plans_around_the_sample_nearest_its_goal():
+def test_worst_case_policy_records_the_sample_nearest_its_goal():
     """Goal frame 4 (0.5 s): hips at x = 0.5 and 1.0. Candidates: their goals x = 2.0 and 2.5 (worst R
     0.5 each: 1.5 m from one hip, 1.0 / 2.0 m from the other) and the mean's x = 2.25 (1.75 and 1.25 m:
-    R = 0.125 + 0.5 both), which wins. The optimiser's person path is, at each 0.3 s step, the sample
+    R = 0.125 + 0.5 both), which wins. The recorded person path is, at each 0.3 s step, the sample
     nearer x = 2.25: the standing one (x = 1, 1.25 m off) until the walker is at 1.2 m (step 4)."""
     pol = predictive.prediction_policy(_TwoFutures(), goal_horizon=0.5, n_samples=2, choice="worst")
     ob = Observation(vector=jnp.zeros(100), robot_pose=jnp.array([-1.0, 0.0, 0.0]), robot_vel=jnp.zeros(2),

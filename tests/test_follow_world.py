@@ -297,3 +297,8 @@ def test_person_pred_reaches_the_planner():
     np.testing.assert_allclose(np.asarray(step(s, into_band).plan.poses), np.asarray(s_pp.plan.poses), atol=1e-6)
     with pytest.raises(ValueError, match="person_pred"):
         world.step(s, actions.GoalAction(a, into_band), cfg, into_band)
+    # plan=False: the path is only carried (recorded); the optimiser plans as with no prediction at all
+    s_none, s_kept = jax.jit(lambda s: world.step(s, a, cfg))(s), step_ga(s, actions.GoalAction(a, into_band, plan=False))
+    np.testing.assert_allclose(np.asarray(s_kept.plan.poses), np.asarray(s_none.plan.poses), atol=1e-6)
+    assert float(jnp.abs(s_kept.plan.poses - s_pp.plan.poses).max()) > 1e-3
+    assert actions.split_action(actions.GoalAction(a, into_band, plan=False))[1] is None

@@ -131,9 +131,9 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       steps: number of steps to simulate (static).
       pass_prediction: what reaches the trajectory optimiser of a policy whose
         ``act`` returns a :class:`~jaxfollow.follow.world.actions.GoalAction`:
-        ``None`` its ``person_pred`` as given, ``False`` none (constant
-        velocity), ``True`` its ``person_pred``, with ``ValueError`` if the
-        policy returns plain actions.
+        ``None`` as the action says (its ``person_pred`` where its ``plan`` is
+        True), ``False`` none (constant velocity; the action's goal heading stays), ``True`` its ``person_pred``
+        always, with ``ValueError`` if the policy returns plain actions.
 
     Returns:
       dict of numpy arrays: ``robot`` ``(B, steps + 1, 5)`` (pose, v, w),
@@ -167,7 +167,9 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
 def _handover(acts, pass_prediction):
     """The policy's batched output as the Env's action (``pass_prediction``: :func:`rollout`)."""
     if isinstance(acts, GoalAction):
-        return acts.action if pass_prediction is False else acts
+        if pass_prediction is None:
+            return acts
+        return acts.replace(plan=bool(pass_prediction))
     if pass_prediction:
         raise ValueError(
             "pass_prediction=True needs a policy whose act returns a GoalAction with a person_pred "

@@ -22,11 +22,15 @@ the ``act(params, policy_state, obs, key)`` seam (:mod:`jaxfollow.follow.policie
    ``clip(distance + speed_gain * v, min_distance, max_distance)``, ``v`` the
    predicted hip speed over the horizon);
 5. the action is a :class:`~jaxfollow.follow.world.actions.GoalAction` whose
-   ``person_pred`` (the predicted hip at ``k * pred_dt`` s, ``k = 1..pred_steps``,
-   held after the model's horizon) replaces the optimiser's constant-velocity
-   obstacle prediction, and whose ``heading`` is the predicted heading (the goal
-   pose is "oriented in the same direction", §3.3.1; the observed heading
-   instead measured no difference, docs/experiments.md).
+   ``heading`` is the predicted heading (the goal pose is "oriented in the same
+   direction", §3.3.1; the observed heading instead measured no difference,
+   docs/experiments.md) and whose ``person_pred`` (the predicted hip at
+   ``k * pred_dt`` s, ``k = 1..pred_steps``, held after the model's horizon) is
+   recorded with the rollout (``plan=False``): the optimiser keeps its
+   constant-velocity person model from the observation, as for HC (§3.3.1 hands
+   TEB the goal only; planning against the predicted path measured worse on
+   people no model trained on, docs/experiments.md; ``follow.evaluate(...,
+   pass_prediction=True)`` still plans against it).
 
 With ``n_samples > 1`` (a diverse predictor such as DMMGAN) ``choice`` says
 how the N futures make one goal: ``"mean"`` takes the goal of their mean, and
@@ -34,8 +38,7 @@ how the N futures make one goal: ``"mean"`` takes the goal of their mean, and
 candidates are the N per-sample goals and the mean's, each scored by its
 *worst* thesis reward (§3.2.2.2, ``R_d + R_o``) over the N predicted person
 poses on the goal frame, and the best worst case wins; the optimiser's
-obstacle path is then, at each of its times, the sample nearest that goal
-(the planner takes one path).
+recorded path is then, at each of its times, the sample nearest that goal.
 
 Guarded (``guard=True``, beyond the thesis): the policy also runs HC's EKF
 tracker (:mod:`jaxfollow.follow.policies.ekf`) on the observed position and
@@ -53,7 +56,10 @@ tracker, and takes it back once it predicts better again.
 While the tracker has lost the person (``obs.person_lost``: the world
 repeats its last detection) the frame the last prediction gave for now takes
 the observation's place, so the model rolls its own forecast on through an
-occlusion instead of seeing the person freeze.
+occlusion instead of seeing the person freeze.  Before the first detection the
+kept history is that body walking back along the observed heading at the
+observed speed (the guard's tracker starts at that speed too), not a person
+frozen in place.
 
 A scenario without a body (zeros) gives the model a
 meaningless history: give paths a body first (``follow.bodies``).
@@ -83,6 +89,7 @@ __all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_
            "robust_goal"]
 
 MODES = ("ahead", "beside", "variable")
+MAX_START_SPEED = 2.5  # m/s: cap on the observed speed the first history is walked back with
 CHOICES = ("mean", "worst")
 
 
@@ -218,12 +225,18 @@ class _PredInit:
     def __call__(self, key, obs):
         del key
         j = jnp.asarray(obs.person_joints, jnp.float32)
-        frames = jnp.broadcast_to(j, (self.geo.n_frames,) + j.shape)
+        # the history before the first detection: that body walking back along its heading at the
+        # observed speed (a tracker shows a person it has just met moving, not frozen)
+        v0 = jnp.clip(obs.person_vel[0], 0.0, MAX_START_SPEED)
+        t_kept = (jnp.arange(self.geo.n_frames) - (self.geo.n_frames - 1)) * self.s.world_dt   # ..., -0.2, 0 s
+        c, s_ = jnp.cos(obs.person_heading), jnp.sin(obs.person_heading)
+        step = jnp.stack([c, s_, jnp.zeros_like(c)]) * v0
+        frames = j[None] + (t_kept[:, None, None] * step).astype(jnp.float32)
         guard = ()
         if self.s.guard:
             hip = j[skeleton.ROOT, :2]
             guard = GuardState(
-                ekf=ekf_lib.ekf_init(obs.person_xy, obs.person_heading), t_prev=jnp.asarray(obs.t, jnp.float32),
+                ekf=ekf_lib.ekf_init(obs.person_xy, obs.person_heading, v=v0), t_prev=jnp.asarray(obs.t, jnp.float32),
                 expect=jnp.broadcast_to(hip, (2, self.geo.lag_steps, 2)),
                 err2=jnp.full((2,), self.s.guard_prior**2, jnp.float32), seen=jnp.zeros((), jnp.int32),
                 weight=jnp.asarray(0.5, jnp.float32))
@@ -261,7 +274,9 @@ class _PredAct:
                                         - fut[self.geo.lag_frame, skeleton.ROOT, :2]) ** 2, -1))
             goal, heading, pred, guard = _guarded(state.guard, obs, fut[self.geo.lag_frame, skeleton.ROOT, :2],
                                                   spread2, goal, heading, pred, self.s, self.geo)
-        action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred, heading=heading)
+        # the path is recorded, not planned against: the optimiser's constant velocity from the
+        # observation measured better on people no model trained on (docs/experiments.md)
+        action = GoalAction(action=world_goal_to_action(goal, obs), person_pred=pred, heading=heading, plan=False)
         return action, PredictiveState(frames=frames, future=fut, goal=goal, heading=heading, guard=guard)
 
 
@@ -353,7 +368,7 @@ def prediction_policy(predictor, mode: str = "ahead", distance: float = 1.5, sid
       goal_horizon: which predicted frame sets the goal, s ahead (2.0: the 20th, §3.3.1; 0.5 chosen on
         the drawn-path Table 3.5 bodies, docs/experiments.md).
       world_dt: the world's control step, s (``EnvConfig.dt``).
-      pred_dt, pred_steps: the optimiser's ``person_pred`` times (``pred_dt`` = the planner's ``ref_dt``).
+      pred_dt, pred_steps: the times of the recorded ``person_pred`` (``pred_dt`` = the planner's ``ref_dt``).
       n_samples: futures drawn per step (>1 for a diverse predictor).
       choice: how N futures give one goal: ``"mean"`` or ``"worst"`` (the best worst-case reward; module docstring).
       guard: judge the model against HC's tracker and blend toward HC's goal where it errs (module docstring).

@@ -6,10 +6,11 @@
   ``obs.person_heading``.
 * velocity mode: ``action`` ``(2,)`` in [-1, 1] scaled to ``(max_v, max_w)``
   (E2E, §3.2.3).
-* :class:`GoalAction`: a goal-mode action together with the person path the
-  trajectory optimiser plans against (a policy's prediction: HC's EKF or a
-  motion predictor) and optionally the goal's heading; the world's step
-  accepts it wherever it accepts an action, and :func:`split_action` takes it apart.
+* :class:`GoalAction`: a goal-mode action together with the person path a
+  policy predicted (HC's EKF or a motion predictor) — which the trajectory
+  optimiser plans against unless ``plan`` is False — and optionally the goal's
+  heading; the world's step accepts it wherever it accepts an action, and
+  :func:`split_action` takes it apart.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ GOAL_SCALE = 5.0  # m, follow-notes.md "Goal action"
 
 @struct.dataclass
 class GoalAction:
-    """A goal-mode action and the predicted person path for the optimiser (single episode; batch dims lead).
+    """A goal-mode action and the policy's predicted person path (single episode; batch dims lead).
 
     Attributes:
       action: ``(2,)`` goal action in [-1, 1] (:func:`action_to_world_goal`).
@@ -37,15 +38,20 @@ class GoalAction:
       heading: optional ``()`` goal heading, world, rad, in place of the
         observed person heading (a prediction-driven policy's predicted
         heading, thesis §3.3.1); ``None`` keeps the convention above.
+      plan: whether ``person_pred`` reaches the optimiser (static; False: the
+        optimiser predicts the person at constant velocity from the
+        observation, and ``person_pred`` is only recorded, e.g. for plots).
     """
 
     action: jax.Array
     person_pred: jax.Array
     heading: jax.Array | None = None
+    plan: bool = struct.field(pytree_node=False, default=True)
 
 
 def split_action(action, person_pred=None):
-    """``(action (2,), person_pred (H, 2) or None)`` from an array or a :class:`GoalAction`.
+    """``(action (2,), person_pred (H, 2) or None)`` from an array or a :class:`GoalAction`
+    (``None`` for one whose ``plan`` is False).
 
     ``person_pred`` given separately is returned for a plain array; giving it
     with a ``GoalAction`` raises ``ValueError`` (two predictions).
@@ -53,7 +59,7 @@ def split_action(action, person_pred=None):
     if isinstance(action, GoalAction):
         if person_pred is not None:
             raise ValueError("split_action: a GoalAction carries its person_pred; do not pass another one")
-        return action.action, action.person_pred
+        return action.action, (action.person_pred if action.plan else None)
     return action, person_pred
 
 
