@@ -471,3 +471,21 @@ def test_random_init_follows_its_scheme():
     np.testing.assert_array_equal(_flat(same.variables), _flat(p.variables))
     abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), p.variables)
     np.testing.assert_array_equal(_flat(random_variables(abstract, 3)), _flat(p.variables))
+    # the `jaxfollow predict` command on a skeleton file: the same prediction as predict() on its last 5 frames
+    from jaxfollow.cli import main as cli
+
+    body = tmp_path / "body.npz"
+    np.savez(body, joints=clips[0].joints[:12], fps=10.0)
+    assert cli(["predict", str(body), "--model", str(out), "--out", str(tmp_path / "p.json")]) == 0
+    got = json.loads((tmp_path / "p.json").read_text())
+    assert got["time"] == pytest.approx(1.1)
+    np.testing.assert_allclose(got["joints"], pred.predict(clips[0].joints[7:12]).joints[0], atol=1e-5)
+    assert cli(["predict", str(body), "--model", str(out), "--at", "0.6", "--out", str(tmp_path / "p.npz")]) == 0
+    with np.load(tmp_path / "p.npz") as f:
+        np.testing.assert_allclose(f["history"], clips[0].joints[2:7])
+        assert f["trajectory"].shape == (20, 3)
+    # too early for 5 frames of history, a missing file: exit 2 naming the problem
+    assert cli(["predict", str(body), "--model", str(out), "--at", "0.2"]) == 2
+    assert "needs 5 frames" in capsys.readouterr().err
+    assert cli(["predict", str(tmp_path / "nope.npz"), "--model", str(out)]) == 2
+    assert "no such file" in capsys.readouterr().err

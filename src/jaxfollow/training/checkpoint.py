@@ -23,6 +23,7 @@ existed hold ``state`` and ``meta`` only and are read through the state.
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -36,15 +37,31 @@ CONFIG = "config.yaml"
 ITEMS = ("state", "meta", "inference")
 
 
+class _QuietReadOnly(logging.Filter):
+    """Drops orbax's notices that a read-only manager keeps nothing (they are what was asked for)."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        msg = record.getMessage()
+        return not ("read_only=True" in msg or "directory is read only" in msg)
+
+
 def _manager(directory: Path, keep: int | None, read_only: bool = False) -> ocp.CheckpointManager:
     options = ocp.CheckpointManagerOptions(
-        max_to_keep=keep,
+        max_to_keep=None if read_only else keep,
+        save_interval_steps=0 if read_only else 1,
         create=not read_only,
         read_only=read_only,
         cleanup_tmp_directories=not read_only,
         enable_async_checkpointing=False,
     )
-    return ocp.CheckpointManager(directory.absolute(), options=options, item_names=ITEMS)
+    if not read_only:
+        return ocp.CheckpointManager(directory.absolute(), options=options, item_names=ITEMS)
+    quiet, log = _QuietReadOnly(), logging.getLogger("absl")
+    log.addFilter(quiet)
+    try:
+        return ocp.CheckpointManager(directory.absolute(), options=options, item_names=ITEMS)
+    finally:
+        log.removeFilter(quiet)
 
 
 def abstract_like(tree: Any, sharding: jax.sharding.Sharding | None = None) -> Any:

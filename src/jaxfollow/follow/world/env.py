@@ -21,9 +21,14 @@ training share this one step.
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State
+
+with contextlib.redirect_stdout(io.StringIO()):  # brax's mujoco import prints that the optional warp is absent
+    from brax.envs.base import Env, State
 
 from jaxfollow.follow import world
 from jaxfollow.follow.world.humans import drawn_path_library
