@@ -149,6 +149,13 @@ def test_config_errors():
     assert TrainConfig(curriculum={"real_level": True}).levels[-1][-1] == pytest.approx(0.25)
 
 
+def test_shipped_lbgp_config_trains_through_a_randomised_faulty_tracker():
+    from jaxfollow.follow.world import EnvConfig
+
+    faults = EnvConfig.from_dict(load_config("lbgp.yaml").env_dict).faults
+    assert faults.randomize and (faults.drop, faults.jitter, faults.delay, faults.jump) == (0.2, 0.03, 0.2, 0.02)
+
+
 def test_apg_differentiates_the_return_through_the_world(tiny):
     t = make_train(tiny.replace(variant="apg", iterations=3))
     rs, m = jax.jit(t.train)(jax.random.PRNGKey(0))

@@ -5,6 +5,7 @@
 env:                    # follow.world.EnvConfig fields (action follows the variant)
   episode_steps: 80     # the episode length v_max and the curriculum counts are set for
   straight_speed: [0.0, 1.0]  # m/s; [0.0, ...] includes standing people (the world's default starts at 0.2)
+  faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02, randomize: true}  # a faulty person tracker, levels drawn per episode in [0, these] (follow.world.faults)
 curriculum:
   schedule: [510, 700, 1000, 1500]  # finished episodes before leaving each level (the code's counts; the last for real_level)
   thresholds: [20.0, 15.0, 15.0]  # mode threshold: exploiting return that advances each level
