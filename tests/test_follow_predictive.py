@@ -137,6 +137,21 @@ def test_policy_runs_jitted_in_evaluate_and_keeps_ahead(tmp_path):
 
     out = plot_rollouts(rolls, str(tmp_path / "walk.png"), suptitle="stpotr")
     assert open(out, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+    # the replay: one GIF frame per step the episode lasted, the goal of each action recorded beside it
+    from PIL import Image
+
+    from jaxfollow.viz.follow import replay_gif
+
+    ro = rolls["walk"]
+    assert ro["goal"].shape == (2, 25, 2) and "band" not in ro  # pursuit controller: no optimiser band
+    np.testing.assert_allclose(ro["goal"][:, 4:], ro["person"][:, 4:-1, :2] + [0.5 + 1.5, 0.0], atol=0.35)
+    gif = replay_gif(ro, str(tmp_path / "walk.gif"), episode=1, joints=np.asarray(_walker(steps=25).joints))
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == int(ro["valid"][1].sum()) == 25
+        im.seek(12)
+        px = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
+    for colour in ((255, 127, 14), (31, 119, 180), (44, 160, 44)):  # person, robot, predicted path (tab: colours)
+        assert (np.abs(px - colour).sum(1) < 60).sum() > 5, colour
 
 
 def test_world_body_noise_and_dropped_frames():

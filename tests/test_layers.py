@@ -22,6 +22,7 @@ RANK = {
     "rl": 5,
     "viz": 6, "eval": 6,
     "demo": 7,
+    "cli": 8,
 }
 FOLLOW_RANK = {"clock": 0, "geometry": 0, "fastmath": 0, "world": 1, "planner": 1, "scenarios": 2, "policies": 3,
                "episodes": 4}

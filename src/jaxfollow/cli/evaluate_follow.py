@@ -107,6 +107,9 @@ def main(argv=None):
     ap.add_argument("--delay", type=float, default=None, help="tracker fault: latency, s")
     ap.add_argument("--jump", type=float, default=None,
                     help="tracker fault: share of steps the track sits on a nearby pedestrian (identity jumps)")
+    ap.add_argument("--replay", type=int, nargs="?", const=1, default=0, metavar="N",
+                    help="also write one episode of the first N settings (default 1) of every suite, per policy, "
+                         "as an animated GIF: OUT/replays/<policy>/<suite>__<setting>.gif")
     ap.add_argument("--out", default="runs/demo/follow_eval")
     args = ap.parse_args(argv)
 
@@ -144,6 +147,9 @@ def main(argv=None):
         print(f"error: {e}", file=sys.stderr)
         return 2
     pols = [f"{n}={p}" if n != p else p for n, p in labelled]
+    if args.replay:
+        gifs = follow.write_replays(pols, suites, args.out, args.replay, seed=args.seed, env_config=cfg, faults=faults)
+        print(f"wrote {len(gifs)} replays under {args.out}/replays/")
     if args.mismatch:
         res = follow.mismatch_run(pols, suites, mm, n_episodes=args.n_episodes, seed=args.seed, env_config=cfg,
                                   out_dir=args.out)

@@ -29,6 +29,8 @@ import time
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
+import numpy as np
+
 from jaxfollow.eval.tables import markdown_table, plus_minus, section
 from jaxfollow.follow import episodes
 from jaxfollow.follow.policies import BUILTIN, resolve
@@ -366,3 +368,26 @@ def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:
 
 __all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATHS", "comparison_table", "load_env_config",
            "mismatch_config", "mismatch_run", "conditions_run", "faults_run", "DEFAULT_FAULTS", "FAULT_KEYS", "policy_label", "run", "suites_with_paths", "write"]
+
+
+def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLike, per_suite: int = 1,
+                  seed: int = 0, env_config: dict | None = None, faults: Mapping | None = None) -> list[Path]:
+    """Animated GIFs (:func:`jaxfollow.viz.follow.replay_gif`) of one episode of the first ``per_suite``
+    settings of every suite, for every policy: ``out_dir/replays/<policy>/<suite>__<setting>.gif``.
+
+    ``policies`` and ``suites`` as :func:`run` takes them; ``faults``: the tracker of the episodes.
+    """
+    from jaxfollow.viz.follow import replay_gif
+
+    written = []
+    for label, pol in (policy_label(p) for p in policies):
+        policy = resolve(pol)
+        for suite_name, suite in suites.items():
+            scen = episodes.resolve_scenarios(suite)
+            for name in list(scen)[: max(int(per_suite), 0)]:
+                _, rolls = episodes.evaluate(policy, {name: scen[name]}, n_episodes=1, seed=seed,
+                                             env_config=env_config, faults=faults, return_rollouts=True)
+                body = np.asarray(scen[name].joints) if scen[name].has_body else None
+                path = Path(out_dir) / "replays" / label / f"{suite_name}__{name}.gif"
+                written.append(Path(replay_gif(rolls[name], str(path), joints=body, title=f"{label}: {name}")))
+    return written

@@ -45,7 +45,8 @@ import numpy as np
 from jaxfollow.follow import policies, scenarios as scenarios_lib, world
 from jaxfollow.follow.scenarios import Scenario
 from jaxfollow.follow.world import reward as reward_lib
-from jaxfollow.follow.world.actions import GoalAction
+from jaxfollow.follow.planner import Plan
+from jaxfollow.follow.world.actions import GoalAction, action_to_world_goal
 from jaxfollow.follow.world.env import FollowAheadEnv
 
 METRICS = (
@@ -143,7 +144,9 @@ def rollout(policy, scenarios: Scenario, config: world.EnvConfig, key: jax.Array
       repeated, not a fresh, detection of the person), ``action`` ``(B, steps, 2)``; and ``pred``
       ``(B, steps, H, 2)`` (world, m) when the policy hands a person prediction
       over (a :class:`~jaxfollow.follow.world.actions.GoalAction` with ``person_pred``:
-      STPOTR's predicted hips, HC's EKF path with ``share_prediction``).
+      STPOTR's predicted hips, HC's EKF path with ``share_prediction``); in goal mode ``goal``
+      ``(B, steps, 2)`` (the world goal of each action, m) and, with the optimiser, ``band``
+      ``(B, steps, K, 2)`` (its planned poses after the step, world, m).
 
     The compiled rollout is cached by jax per (policy functions, config,
     shapes), so evaluating several suites of the same padded size compiles once.
@@ -214,6 +217,11 @@ def _run(params, scen, key, *, act, init_state, config, steps, pass_prediction=N
         )
         if isinstance(acts, GoalAction) and acts.person_pred is not None:
             out["pred"] = acts.person_pred  # (B, H, 2): the person path the policy predicted at this step
+        if config.action == "goal":  # the world goal the action names, and the optimiser's band (replays)
+            raw = acts.action if isinstance(acts, GoalAction) else acts
+            out["goal"] = jax.vmap(lambda a, o: action_to_world_goal(a, o, config.goal_scale)[:2])(raw, ws.obs)
+            if isinstance(nws.plan, Plan):
+                out["band"] = nws.plan.poses[..., :2]
         return (nst, ps), out
 
     (_, _), out = jax.lax.scan(body, (st, ps), jax.random.split(k_run, steps))

@@ -11,6 +11,7 @@ import math
 import os
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 
@@ -78,4 +79,77 @@ def plot_rollouts(rollouts: dict, path: str, episode: int = 0, cols: int = 3, su
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.savefig(path, dpi=110)
+    return path
+
+
+def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | None = None, fps: float = 5.0,
+               title: str = "", trail: int = 15, size: float = 4.0) -> str:
+    """One episode as an animated GIF, a frame per control step (top view, world metres).
+
+    Each frame: the person (orange triangle along the heading, the last ``trail`` steps of its path
+    and, given ``joints``, the body's bones seen from above), the policy's predicted hip path (green
+    dashes, a rollout's ``pred``), the robot (blue arrow and path), its goal (black cross, ``goal``)
+    and the optimiser's planned band (blue dots, ``band``).
+
+    Args:
+      rollout: one setting's rollouts from ``follow.evaluate(..., return_rollouts=True)``.
+      path: the ``.gif`` to write (folders made).
+      episode: which episode of the setting.
+      joints: optional ``(T + 1, 17, 3)`` body of the person (the scenario's ``joints``), world, m.
+      fps: frames a second of the GIF (5: the world's control rate, real time).
+      title: text above every frame (the step's time and distance follow it).
+      trail: steps of path drawn behind robot and person.
+      size: figure size, inches.
+
+    Returns:
+      ``path``; the GIF has one frame per step the episode lasted.
+    """
+    from PIL import Image
+
+    from jaxfollow import skeleton
+
+    robot, person = np.asarray(rollout["robot"][episode]), np.asarray(rollout["person"][episode])
+    n = int(np.asarray(rollout["valid"])[episode].sum())
+    if n < 1:
+        raise ValueError("replay_gif: the episode has no steps")
+    pred = rollout.get("pred")
+    goal, band = rollout.get("goal"), rollout.get("band")
+    dist = np.asarray(rollout["distance"][episode])
+    pts = [robot[: n + 1, :2], person[: n + 1, :2]] + ([np.asarray(goal[episode][:n])] if goal is not None else [])
+    lo, hi = np.min([p.min(0) for p in pts], 0) - 1.0, np.max([p.max(0) for p in pts], 0) + 1.0
+    frames = []
+    for t in range(n):
+        fig = Figure(figsize=(size, size), dpi=80)
+        canvas = FigureCanvasAgg(fig)  # this figure's own raster canvas: no backend switched
+        ax = fig.add_subplot(1, 1, 1)
+        a = max(0, t - trail)
+        ax.plot(person[a : t + 1, 0], person[a : t + 1, 1], "-", color="tab:orange", lw=1, alpha=0.6)
+        ax.plot(robot[a : t + 1, 0], robot[a : t + 1, 1], "-", color="tab:blue", lw=1, alpha=0.6)
+        if joints is not None and t < len(joints):
+            j = np.asarray(joints[t])
+            for c, par in skeleton.BONES:
+                ax.plot([j[c, 0], j[par, 0]], [j[c, 1], j[par, 1]], "-", color="tab:orange", lw=1.2)
+        ax.plot(person[t, 0], person[t, 1], marker=(3, 0, math.degrees(person[t, 2]) - 90.0), ms=7, alpha=0.7,
+                color="tab:orange", ls="none")
+        if pred is not None:
+            pr = np.concatenate([person[t : t + 1, :2], np.asarray(pred[episode][t])], 0)
+            ax.plot(pr[:, 0], pr[:, 1], "--", color="tab:green", lw=1.2)
+        if band is not None:
+            b = np.asarray(band[episode][t])
+            ax.plot(b[:, 0], b[:, 1], ".", color="tab:blue", ms=4, alpha=0.6)
+        if goal is not None:
+            g = np.asarray(goal[episode][t])
+            ax.plot(g[0], g[1], "x", color="black", ms=8, mew=2)
+        ax.quiver([robot[t, 0]], [robot[t, 1]], [math.cos(robot[t, 2])], [math.sin(robot[t, 2])], color="tab:blue",
+                  angles="xy", scale_units="xy", scale=2.5, width=0.012)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(f"{title}  t = {(t + 1) * 0.2:.1f} s, {dist[t]:.2f} m".strip(), fontsize=8)
+        ax.tick_params(labelsize=6)
+        fig.tight_layout()
+        canvas.draw()
+        frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).convert("P", palette=Image.ADAPTIVE))
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(round(1000 / fps)), loop=0)
     return path
