@@ -171,9 +171,15 @@ def test_predictive_stage_gives_bodies_and_waits_for_the_trained_models(tmp_path
         calls["suites"] = (suites, bodies, len(paths))
         return {s: s for s in suites}
 
+    def write_replays(policies, suites, out_dir, per_suite, base_dir=None, **kw):
+        calls["replays"] = (policies, list(suites), out_dir, per_suite, base_dir)
+        return []
+
     monkeypatch.setattr(follow, "run", run)
     monkeypatch.setattr(follow, "suites_with_paths", suites_with_paths)
+    monkeypatch.setattr(follow, "write_replays", write_replays)
     demo.stage_predictive(ctx)
+    assert "replays" not in calls  # the predictive section asks for none
     assert calls["suites"] == (["table3_5", "sit_stand"], True, 1)  # every person gets a body
     assert calls["run"] == (["hc"], tmp_path / "predictive")     # no lbgp/ or stpotr/ trained yet
     (tmp_path / "stpotr").mkdir()
@@ -192,6 +198,8 @@ def test_predictive_stage_gives_bodies_and_waits_for_the_trained_models(tmp_path
     assert calls["run"][0] == ["hc", "lbgp", "stpotr_unseen=stpotr:loso/bandai1",
                                "stpotr_unseen_guarded=stpotr-guarded:loso/bandai1"]
     assert (tmp_path / "follow_heldout" / "faults.md").exists()
+    # one replay per policy of the first setting of its (first) suite, the folders found below the run
+    assert calls["replays"] == (calls["run"][0], ["bandai1_walks"], tmp_path / "follow_heldout", 1, tmp_path)
 
 
 def _fake_results(out: Path) -> None:
@@ -211,6 +219,8 @@ def _fake_results(out: Path) -> None:
     (out / "results" / "follow.json").write_text(json.dumps({"hc": {}}))
     (out / "follow").mkdir()
     (out / "follow" / "results.md").write_text("# Follow-ahead evaluation\n\n### hc\n\n![hc t](hc_t.png)\n")
+    (out / "follow" / "replays" / "hc").mkdir(parents=True)
+    (out / "follow" / "replays" / "hc" / "table3_1__a.gif").write_bytes(b"GIF89a")
 
 
 def test_report_gathers_fake_results(tmp_path):
@@ -228,6 +238,7 @@ def test_report_gathers_fake_results(tmp_path):
     assert held > text.index("##### cmu: 3 windows") and "\n##### bandai1: 9 windows\n" in text[held:]
     assert "trained as `stpotr/` on `synthetic:8`, `cmu` only" in text[held:]
     assert "### Follow-ahead evaluation" in text and "![hc t](follow/hc_t.png)" in text  # links into follow/
+    assert "![hc](follow/replays/hc/table3_1__a.gif)" in text  # one replay per policy found in the section
     assert text.endswith("Stages with results: baselines, data, follow, loso, motion_eval.\n")
 
 

@@ -288,6 +288,9 @@ def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict
     if cfg.get("faults"):  # the same episodes through a faulty person tracker -> <section>/faults.md
         follow.faults_run(policies, suites, dict(cfg["faults"]), n_episodes=int(cfg["n_episodes"]),
                           out_dir=ctx.out / section, base_dir=ctx.out, clean=run.results)
+    if int(cfg.get("replay", 0)) > 0:  # one animated episode per policy of the first suite -> <section>/replays/
+        first = dict([next(iter(suites.items()))])
+        follow.write_replays(policies, first, ctx.out / section, int(cfg["replay"]), base_dir=ctx.out)
     return run.results
 
 
@@ -385,6 +388,11 @@ def stage_report(ctx: Context) -> dict:
             faults_md = ctx.out / section / "faults.md"
             if faults_md.exists():
                 lines += [demote_headings(faults_md.read_text()), ""]
+            gifs = sorted((ctx.out / section / "replays").glob("*/*.gif"))
+            if gifs:
+                lines += ["Replays (one episode a policy; person orange with the body from above, predicted path "
+                          "green, robot blue with the optimiser's band, goal a black cross):", ""]
+                lines += [f"![{g.parent.name}]({g.relative_to(ctx.out)})" for g in gifs] + [""]
     times = ctx.load_json("timings.json")
     if times:
         lines += ["## Stage times", "", "Wall seconds of the latest run of each stage on this machine.", ""]

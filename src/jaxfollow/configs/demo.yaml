@@ -35,6 +35,7 @@ follow_heldout:                      # people no model trained on: every Bandai-
   paths_per_file: 0                  # no ETH/UCY paths here
   n_episodes: 2
   faults: {drop: 0.2, jitter: 0.03, delay: 0.2, jump: 0.02}
+  replay: 1                          # an animated GIF of the first setting per policy -> follow_heldout/replays/ (0: none)
 dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (jaxfollow.eval.diverse_stage)
   variants: [dmmgan, dlow, mmgan, hiponly]   # trained in this order into <out>/<variant>
   configs: {dmmgan: dmmgan_small.yaml, dlow: dlow_small.yaml}   # each family's model config

@@ -371,16 +371,17 @@ __all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATH
 
 
 def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLike, per_suite: int = 1,
-                  seed: int = 0, env_config: dict | None = None, faults: Mapping | None = None) -> list[Path]:
+                  seed: int = 0, env_config: dict | None = None, faults: Mapping | None = None,
+                  base_dir: str | os.PathLike | None = None) -> list[Path]:
     """Animated GIFs (:func:`jaxfollow.viz.follow.replay_gif`) of one episode of the first ``per_suite``
     settings of every suite, for every policy: ``out_dir/replays/<policy>/<suite>__<setting>.gif``.
 
-    ``policies`` and ``suites`` as :func:`run` takes them; ``faults``: the tracker of the episodes.
+    ``policies``, ``suites`` and ``base_dir`` as :func:`run` takes them; ``faults``: the tracker of the episodes.
     """
     from jaxfollow.viz.follow import replay_gif
 
     written = []
-    for label, pol in (policy_label(p) for p in policies):
+    for label, pol in (policy_label(p, base_dir) for p in policies):
         policy = resolve(pol)
         for suite_name, suite in suites.items():
             scen = episodes.resolve_scenarios(suite)
