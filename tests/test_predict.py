@@ -337,7 +337,7 @@ def _script(name):
     return mod
 
 
-def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys):
+def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys, monkeypatch):
     """End to end at tiny size: scripts/train_stpotr.py for 2 steps, then resumed to 4, equals 4 steps in one go
     (losses, validation, weights); load_predictor + predict; scripts/evaluate_motion.py."""
     from jaxfollow.training.logging import read_metrics_csv
@@ -484,6 +484,25 @@ def test_random_init_follows_its_scheme():
     with np.load(tmp_path / "p.npz") as f:
         np.testing.assert_allclose(f["history"], clips[0].joints[2:7])
         assert f["trajectory"].shape == (20, 3)
+    # a release of a run holding this model: no optimiser state, a model card, loadable by name
+    from jaxfollow import shipped
+
+    run_dir = tmp_path / "run"
+    (run_dir / "results").mkdir(parents=True)
+    (run_dir / "results" / "data.json").write_text(json.dumps({"rows": [{"source": "synthetic:6", "split": "train"}]}))
+    import shutil
+
+    shutil.copytree(out, run_dir / "stpotr")
+    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "models")]) == 0
+    rel = tmp_path / "models" / "stpotr-small"
+    assert not list(rel.rglob("state")) and "Trained on: synthetic." in (rel / "MODEL_CARD.md").read_text()
+    assert not (tmp_path / "models" / "lbgp").exists()  # the run has no lbgp/: skipped
+    shipped_pred = jaxfollow.load_predictor(rel)
+    np.testing.assert_allclose(shipped_pred.predict(past).joints, res.joints, atol=1e-5)
+    monkeypatch.setattr(shipped, "shipped_dir", lambda name: tmp_path / "models" / name)
+    assert jaxfollow.load_predictor("stpotr-small").step == pred.step
+    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "m2"), "--max-mb", "0.0001"]) == 2
+    assert "over --max-mb" in capsys.readouterr().err
     # too early for 5 frames of history, a missing file: exit 2 naming the problem
     assert cli(["predict", str(body), "--model", str(out), "--at", "0.2"]) == 2
     assert "needs 5 frames" in capsys.readouterr().err

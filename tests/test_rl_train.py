@@ -106,7 +106,7 @@ def test_resume_gives_the_run_of_an_uninterrupted_one(learned, tmp_path, monkeyp
         train_run(c.replace(sigma=0.2), tmp_path / "b", seeds=SEEDS, progress=False)
 
 
-def test_exported_policy_runs_in_evaluate(learned, tmp_path):
+def test_exported_policy_runs_in_evaluate(learned, tmp_path, monkeypatch):
     from jaxfollow.follow import evaluate, load_policy
     from jaxfollow.follow import scenarios
     from jaxfollow.follow.policies.learned import save_policy
@@ -123,6 +123,15 @@ def test_exported_policy_runs_in_evaluate(learned, tmp_path):
     assert a == b and np.isfinite(a["straight"]["reward"])
     with pytest.raises(ValueError, match="does not exist"):
         load_policy(tmp_path / "nothing")
+    # by name: the shipped policy's folder (here a stand-in), through load_policy and evaluate alike
+    from jaxfollow import shipped
+
+    monkeypatch.setattr(shipped, "shipped_dir", lambda name: tmp_path / "p" if name == "lbgp" else tmp_path / "x")
+    assert load_policy("lbgp").name == "lbgp"
+    assert evaluate("lbgp", sc, n_episodes=1, env_config=env) == a
+    monkeypatch.setattr(shipped, "shipped_dir", lambda name: tmp_path / "missing")
+    with pytest.raises(ValueError, match="shipped policy 'lbgp' is not in this install"):
+        load_policy("lbgp")
 
 
 def test_short_training_raises_the_return(learned):

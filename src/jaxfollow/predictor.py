@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxfollow import skeleton
+from jaxfollow import shipped, skeleton
 from jaxfollow.data.tracker import fill_missing
 
 #: Coordinates beyond this many metres, or a median bone longer than
@@ -381,7 +381,8 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
     """Load a trained predictor from a run directory, or build an untrained one.
 
     Args:
-      path: run directory written by ``models.train`` (``config.yaml``,
+      path: a shipped model's name (``"stpotr-small"``, ``"dmmgan-small"``: :mod:`jaxfollow.shipped`) or a
+        run directory written by ``models.train`` (``config.yaml``,
         ``preprocess.json`` — or ``norm_stats.json`` of older runs —,
         ``best/`` and ``checkpoints/``).
       config: with ``random_init=True``: a config dict or YAML path.
@@ -424,7 +425,7 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
 
     if path is None:
         raise ValueError("load_predictor needs a checkpoint directory path (or random_init=True with config=)")
-    path = Path(path)
+    path = shipped.resolve(path, "predictor")
     if not path.is_dir():
         raise ValueError(f"checkpoint directory {path} does not exist")
     cfg = _read_config(path)

@@ -5,6 +5,7 @@
     jaxfollow evaluate motion|follow [...]          the motion tables / the follow-ahead tables
     jaxfollow predict CLIP.bvh|BODY.npz --model M   one prediction written as JSON or npz
     jaxfollow build-corpus IN_DIR OUT.npz           a folder of BVH files as one corpus file
+    jaxfollow release --from runs/demo              the shipped models (jaxfollow.shipped) from a run
     jaxfollow bench | latency [...]                 the speed benchmarks (from a clone: benchmarks/)
 
 Every subcommand takes ``--help``.  The flags are shared: ``--config NAME|PATH``
@@ -35,6 +36,7 @@ COMMANDS: dict = {
     },
     "predict": ("jaxfollow.cli.predict", "predict the next 2 s of a BVH clip or a skeleton file"),
     "build-corpus": ("jaxfollow.cli.build_corpus", "convert a folder of BVH files into one corpus file"),
+    "release": ("jaxfollow.cli.release", "copy a main-job run's models into the package (shipped models)"),
     "bench": ("benchmarks.world_throughput", "world and optimiser throughput (needs a clone's benchmarks/)"),
     "latency": ("benchmarks.latency", "the latency suite (needs a clone's benchmarks/)"),
 }
@@ -42,6 +44,7 @@ COMMANDS: dict = {
 
 def _names() -> str:
     """The suites, policies and model families by name (for ``--help``)."""
+    from jaxfollow import shipped
     from jaxfollow.follow.policies import BUILTIN
     from jaxfollow.follow.scenarios import SUITES
     from jaxfollow.models import TASKS
@@ -49,7 +52,8 @@ def _names() -> str:
     return ("suites: " + ", ".join(SUITES) + "\n"
             "policies: " + ", ".join(BUILTIN) + ", a trained LBGP/E2E folder, or <model>[-beside|-variable]"
             "[-worst][-guarded]:<folder> (e.g. stpotr-guarded:runs/demo/stpotr)\n"
-            "model families: " + ", ".join(TASKS))
+            "model families: " + ", ".join(TASKS) + "\n"
+            "shipped models: " + ", ".join(shipped.MODELS) + " (load_predictor(NAME), follow.load_policy(NAME))")
 
 
 def _usage(group: dict | None = None, prefix: str = "jaxfollow") -> str:

@@ -3,6 +3,7 @@ base: lbgp.yaml
 env:
   episode_steps: 20
   goal_controller: pursuit   # no optimiser: cheap to compile and run
+  faults: {drop: 0.0, jitter: 0.0, delay: 0.0, jump: 0.0}   # a perfect tracker: the tests' learning signal stays clean
 num_envs: 16
 iterations: 6
 chunk: 3

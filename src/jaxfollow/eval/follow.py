@@ -31,6 +31,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
+from jaxfollow import shipped
 from jaxfollow.eval.tables import markdown_table, plus_minus, section
 from jaxfollow.follow import episodes
 from jaxfollow.follow.policies import BUILTIN, resolve
@@ -145,12 +146,14 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
     for cand in tried:
         if cand.is_dir():
             return label, (str(cand) if spec is None else f"{prefix}:{cand}")
+    if folder in shipped.names("policy" if spec is None else "predictor"):  # a model the package ships
+        return label, path
     where = ", ".join(str(t) for t in tried)
     if spec is not None:
         raise ValueError(f"policy {text!r}: no checkpoint folder at {where} "
-                         f"(train one with scripts/train_stpotr.py or scripts/train_dmmgan.py)")
+                         f"(train one with `jaxfollow train stpotr` or `jaxfollow train dmmgan`)")
     raise ValueError(f"policy {text!r}: not one of {sorted(BUILTIN)} and no learned-policy folder at "
-                     f"{where} (train one with scripts/train_lbgp.py --out FOLDER)")
+                     f"{where} (train one with `jaxfollow train lbgp --out FOLDER`)")
 
 
 def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0, env_config: dict | None = None,

@@ -48,6 +48,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
+from jaxfollow import shipped
 from jaxfollow.follow.clock import CONTROL_DT, PREDICTION_DT
 from jaxfollow.follow.policies import ekf as ekf_lib
 from jaxfollow.follow.world.actions import GoalAction, world_goal_to_action
@@ -298,6 +299,7 @@ def get_policy(name_or_policy, **kwargs) -> Policy:
 def resolve(policy, share_prediction: bool = False):
     """A policy object from a :data:`BUILTIN` name (``"hc"``, ``"heuristic"``), from the folder of a
     learned policy (:func:`~jaxfollow.follow.policies.learned.load_policy`, e.g. ``runs/demo/lbgp``),
+    or by a shipped policy's name (``"lbgp"``, :mod:`jaxfollow.shipped`),
     or from a motion model's checkpoint as ``"<model>[-<mode>]:<folder>"``
     (:func:`~jaxfollow.follow.policies.predictive.from_spec`, e.g. ``"stpotr:runs/demo/stpotr"``);
     an object with ``act`` and ``init_state`` is returned as it is.
@@ -309,7 +311,8 @@ def resolve(policy, share_prediction: bool = False):
         if share_prediction:
             raise ValueError(f"policy {policy!r} hands its prediction to the optimiser already")
         return predictive.from_spec(policy)
-    if isinstance(policy, (str, os.PathLike)) and os.path.isdir(policy):
+    if isinstance(policy, (str, os.PathLike)) and (os.path.isdir(policy) or (
+            isinstance(policy, str) and policy not in BUILTIN and policy in shipped.names("policy"))):
         if share_prediction:
             raise ValueError(f"policy {os.fspath(policy)!r} makes no person prediction to share (only 'hc' does)")
         return learned.load_policy(policy)

@@ -17,6 +17,7 @@ from pathlib import Path
 import jax.numpy as jnp
 from flax import serialization
 
+from jaxfollow import shipped
 from jaxfollow.follow.policies import Policy
 from jaxfollow.follow.policies.actor import Actor
 from jaxfollow.follow.world.obs import FRAME_FEATURES, HISTORY
@@ -69,16 +70,17 @@ def save_policy(path, policy: Policy, extra: dict | None = None) -> Path:
 
 
 def load_policy(path: str | os.PathLike) -> Policy:
-    """The learned policy saved in folder ``path`` (:func:`save_policy`; ``scripts/train_lbgp.py`` writes it).
+    """The learned policy saved in folder ``path`` (:func:`save_policy`; ``jaxfollow train lbgp`` writes it),
+    or the shipped one by name (``"lbgp"``, :mod:`jaxfollow.shipped`).
 
     Raises:
       ValueError: no :data:`POLICY_FILE` / :data:`WEIGHTS_FILE` in ``path`` (named).
     """
-    p = Path(path)
+    p = shipped.resolve(path, "policy")
     meta_f, w_f = p / POLICY_FILE, p / WEIGHTS_FILE
     for f in (meta_f, w_f):
         if not f.is_file():
-            raise ValueError(f"load_policy: {f} does not exist (train with scripts/train_lbgp.py --out {p})")
+            raise ValueError(f"load_policy: {f} does not exist (train with `jaxfollow train lbgp --out {p}`)")
     meta = json.loads(meta_f.read_text())
     import jax
 
