@@ -20,12 +20,12 @@ RANK = {
     "predictor": 3,
     "follow": 4,
     "rl": 5,
-    "viz": 6, "eval": 6,
+    "viz": 6, "eval": 6, "rosbag": 6,
     "demo": 7,
     "cli": 8,
 }
 FOLLOW_RANK = {"clock": 0, "geometry": 0, "fastmath": 0, "world": 1, "planner": 1, "scenarios": 2, "policies": 3,
-               "episodes": 4}
+               "episodes": 4, "live": 4}
 
 
 def _modules() -> dict[str, Path]:
