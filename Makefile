@@ -6,10 +6,10 @@ STAMP := $(VENV)/.installed
 
 .PHONY: demo test bench latency clean-venv
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[dev]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
 
 demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded data -> runs/demo/ (ARGS="--results docs/results.md" also refreshes docs/results.md)
@@ -19,7 +19,7 @@ test: $(STAMP)   ## the test suite (what CI runs)
 	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile $(ARGS)
 
 bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
-	$(VENV)/bin/pip install --quiet -e '.[dev,bench]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[dev,bench]'
 	$(VENV)/bin/python -m benchmarks.world_throughput
 
 latency: $(STAMP)  ## latency suite: inference, planner, EKF, control step, training speed -> runs/latency/ (ARGS=--full: batch 256, thesis-size DMMGAN)

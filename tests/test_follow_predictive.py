@@ -152,6 +152,45 @@ def test_policy_runs_jitted_in_evaluate_and_keeps_ahead(tmp_path):
         px = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
     for colour in ((255, 127, 14), (31, 119, 180), (44, 160, 44)):  # person, robot, predicted path (tab: colours)
         assert (np.abs(px - colour).sum(1) < 60).sum() > 5, colour
+    # the HTML replay: the episode as JSON in the page, one entry per step; drawn by headless Chromium if present
+    import json
+    import re
+
+    from jaxfollow.viz.follow import replay_html
+
+    page = replay_html(ro, str(tmp_path / "walk.html"), episode=1, joints=np.asarray(_walker(steps=25).joints))
+    text = open(page, encoding="utf-8").read()
+    ep = json.loads(re.search(r'<script id="episode" type="application/json">(.*?)</script>', text, re.S).group(1))
+    assert ep["n"] == 25 and len(ep["robot"]) == len(ep["pred"]) == len(ep["goal"]) == len(ep["joints"]) == 25
+    np.testing.assert_allclose(ep["person"], ro["person"][1, :25, :3], atol=1e-3)
+
+
+def test_html_replay_draws_in_headless_chromium(tmp_path):
+    """A hand-made 10-step episode (person walking +x, robot 1.5 m ahead): the page's canvas, screenshot by
+    headless Chromium, shows the person's and the robot's colours (skipped where no Chromium is installed)."""
+    import shutil
+    import subprocess
+
+    from PIL import Image
+
+    from jaxfollow.viz.follow import replay_html
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if browser is None:
+        pytest.skip("no headless Chromium on this machine")
+    x = 0.2 * np.arange(11)
+    person = np.stack([x, np.zeros(11), np.zeros(11)], 1)[None]
+    ro = {"robot": person + [1.5, 0.0, 0.0], "person": person, "valid": np.ones((1, 10)),
+          "distance": np.full((1, 10), 1.5), "goal": (person[:, 1:, :2] + [1.5, 0.0])}
+    page = replay_html(ro, str(tmp_path / "ep.html"))
+    shot = tmp_path / "ep.png"
+    subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", f"--screenshot={shot}",
+                    "--window-size=600,700", "--virtual-time-budget=2000", f"file://{page}"],
+                   capture_output=True, timeout=120, check=False)
+    with Image.open(shot) as im:
+        px = np.asarray(im.convert("RGB")).reshape(-1, 3).astype(int)
+    for colour in ((255, 127, 14), (31, 119, 180)):  # person, robot (the page text is black, its slider another blue)
+        assert (np.abs(px - colour).sum(1) < 60).sum() > 5, colour
 
 
 def test_world_body_noise_and_dropped_frames():

@@ -109,7 +109,7 @@ def main(argv=None):
                     help="tracker fault: share of steps the track sits on a nearby pedestrian (identity jumps)")
     ap.add_argument("--replay", type=int, nargs="?", const=1, default=0, metavar="N",
                     help="also write one episode of the first N settings (default 1) of every suite, per policy, "
-                         "as an animated GIF: OUT/replays/<policy>/<suite>__<setting>.gif")
+                         "as an animated GIF and a self-contained HTML page: OUT/replays/<policy>/<suite>__<setting>.gif|.html")
     ap.add_argument("--out", default="runs/demo/follow_eval")
     args = ap.parse_args(argv)
 

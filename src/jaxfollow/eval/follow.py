@@ -376,12 +376,14 @@ __all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATH
 def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLike, per_suite: int = 1,
                   seed: int = 0, env_config: dict | None = None, faults: Mapping | None = None,
                   base_dir: str | os.PathLike | None = None) -> list[Path]:
-    """Animated GIFs (:func:`jaxfollow.viz.follow.replay_gif`) of one episode of the first ``per_suite``
-    settings of every suite, for every policy: ``out_dir/replays/<policy>/<suite>__<setting>.gif``.
+    """Replays of one episode of the first ``per_suite`` settings of every suite, for every policy: an
+    animated GIF (:func:`jaxfollow.viz.follow.replay_gif`) and a self-contained HTML page
+    (:func:`~jaxfollow.viz.follow.replay_html`), ``out_dir/replays/<policy>/<suite>__<setting>.gif|.html``;
+    returns the GIFs' paths.
 
     ``policies``, ``suites`` and ``base_dir`` as :func:`run` takes them; ``faults``: the tracker of the episodes.
     """
-    from jaxfollow.viz.follow import replay_gif
+    from jaxfollow.viz.follow import replay_gif, replay_html
 
     written = []
     for label, pol in (policy_label(p, base_dir) for p in policies):
@@ -394,4 +396,5 @@ def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLik
                 body = np.asarray(scen[name].joints) if scen[name].has_body else None
                 path = Path(out_dir) / "replays" / label / f"{suite_name}__{name}.gif"
                 written.append(Path(replay_gif(rolls[name], str(path), joints=body, title=f"{label}: {name}")))
+                replay_html(rolls[name], str(path.with_suffix(".html")), joints=body, title=f"{label}: {name}")
     return written

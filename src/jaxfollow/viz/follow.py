@@ -153,3 +153,86 @@ def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | 
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(round(1000 / fps)), loop=0)
     return path
+
+
+_HTML = """<!DOCTYPE html>
+<html><head><meta charset="utf-8"><title>%(title)s</title>
+<style>body{font:13px sans-serif;margin:12px}canvas{border:1px solid #ccc}</style></head>
+<body><h3>%(title)s</h3><canvas id="view" width="%(px)d" height="%(px)d"></canvas><br>
+<button id="play">pause</button> <input id="slider" type="range" min="0" max="0" value="0" style="width:60%%">
+<span id="label"></span>
+<p>person orange (body from above), predicted path green, robot blue with the optimiser's band, goal black.</p>
+<script id="episode" type="application/json">%(data)s</script>
+<script>
+const ep = JSON.parse(document.getElementById("episode").textContent);
+const cv = document.getElementById("view"), cx = cv.getContext("2d"), sl = document.getElementById("slider");
+const span = Math.max(ep.hi[0] - ep.lo[0], ep.hi[1] - ep.lo[1]), W = cv.width;
+const lo = [0, 1].map(i => (ep.lo[i] + ep.hi[i] - span) / 2);  // the episode centred in a square view
+const X = p => (p[0] - lo[0]) / span * W, Y = p => W - (p[1] - lo[1]) / span * W;
+sl.max = ep.n - 1;
+function line(pts, colour, width, dash) {
+  cx.strokeStyle = colour; cx.lineWidth = width; cx.setLineDash(dash || []); cx.beginPath();
+  pts.forEach((p, i) => i ? cx.lineTo(X(p), Y(p)) : cx.moveTo(X(p), Y(p))); cx.stroke(); cx.setLineDash([]);
+}
+function arrow(p, colour) {
+  const a = p[2], r = 9;
+  cx.fillStyle = colour; cx.beginPath();
+  cx.moveTo(X(p) + r * Math.cos(a), Y(p) - r * Math.sin(a));
+  cx.lineTo(X(p) + r * Math.cos(a + 2.5), Y(p) - r * Math.sin(a + 2.5));
+  cx.lineTo(X(p) + r * Math.cos(a - 2.5), Y(p) - r * Math.sin(a - 2.5)); cx.fill();
+}
+function draw(t) {
+  cx.clearRect(0, 0, W, W);
+  const a = Math.max(0, t - ep.trail);
+  line(ep.person.slice(a, t + 1), "#ff7f0e", 1.5); line(ep.robot.slice(a, t + 1), "#1f77b4", 1.5);
+  if (ep.joints) ep.bones.forEach(b => line([ep.joints[t][b[0]], ep.joints[t][b[1]]], "#ff7f0e", 2));
+  if (ep.pred) line([ep.person[t]].concat(ep.pred[t]), "#2ca02c", 2, [6, 4]);
+  if (ep.band) ep.band[t].forEach(q => { cx.fillStyle = "#1f77b4"; cx.fillRect(X(q) - 2, Y(q) - 2, 4, 4); });
+  if (ep.goal) { const g = ep.goal[t]; line([[g[0] - .12, g[1] - .12], [g[0] + .12, g[1] + .12]], "#000", 2);
+                 line([[g[0] - .12, g[1] + .12], [g[0] + .12, g[1] - .12]], "#000", 2); }
+  arrow(ep.person[t], "#ff7f0e"); arrow(ep.robot[t], "#1f77b4");
+  document.getElementById("label").textContent = `t = ${((t + 1) * ep.dt).toFixed(1)} s, ${ep.distance[t].toFixed(2)} m`;
+  sl.value = t;
+}
+let t = 0, playing = true;
+document.getElementById("play").onclick = e => { playing = !playing; e.target.textContent = playing ? "pause" : "play"; };
+sl.oninput = () => { t = +sl.value; draw(t); };
+draw(0);
+setInterval(() => { if (playing) { t = (t + 1) %% ep.n; draw(t); } }, 1000 * ep.dt);
+</script></body></html>
+"""
+
+
+def replay_html(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | None = None, title: str = "",
+                trail: int = 15, dt: float = 0.2, px: int = 520) -> str:
+    """One episode as a self-contained HTML page (no network): a canvas that plays the steps in real time,
+    with a slider and pause; what it draws is :func:`replay_gif`'s.  The episode's data sit in the page as
+    JSON (``<script id="episode">``: ``n`` steps, ``robot``, ``person``, optional ``pred``, ``goal``,
+    ``band``, ``joints`` (x, y of each joint) and ``bones``).  Returns ``path``."""
+    import html
+    import json
+
+    from jaxfollow import skeleton
+
+    n = int(np.asarray(rollout["valid"])[episode].sum())
+    if n < 1:
+        raise ValueError("replay_html: the episode has no steps")
+    r = np.asarray(rollout["robot"][episode])[:n, :3]
+    p = np.asarray(rollout["person"][episode])[:n, :3]
+    data = {"n": n, "dt": dt, "trail": int(trail), "robot": r.round(3).tolist(), "person": p.round(3).tolist(),
+            "distance": np.asarray(rollout["distance"][episode])[:n].round(3).tolist(),
+            "bones": [list(b) for b in skeleton.BONES]}
+    for key in ("pred", "goal", "band"):
+        if key in rollout:
+            data[key] = np.asarray(rollout[key][episode])[:n].round(3).tolist()
+    pts = [r[:, :2], p[:, :2]] + ([np.asarray(data["goal"])] if "goal" in data else [])
+    data["lo"] = (np.min([q.min(0) for q in pts], 0) - 1.0).round(3).tolist()
+    data["hi"] = (np.max([q.max(0) for q in pts], 0) + 1.0).round(3).tolist()
+    if joints is not None:
+        data["joints"] = np.asarray(joints)[:n, :, :2].round(3).tolist()
+    text = _HTML % {"title": html.escape(title or "follow-ahead episode"), "px": int(px),
+                    "data": json.dumps(data).replace("</", "<\\/")}
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, "w", encoding="utf-8") as f:
+        f.write(text)
+    return path
