@@ -392,7 +392,12 @@ def stage_report(ctx: Context) -> dict:
             if gifs:
                 lines += ["Replays (one episode a policy; person orange with the body from above, predicted path "
                           "green, robot blue with the optimiser's band, goal a black cross):", ""]
-                lines += [f"![{g.parent.name}]({g.relative_to(ctx.out)})" for g in gifs] + [""]
+                for g in gifs:
+                    page = g.with_suffix(".html")
+                    lines += [f"![{g.parent.name}]({g.relative_to(ctx.out)})"]
+                    if page.exists():
+                        lines += [f"([{g.parent.name}: the same episode to step through]({page.relative_to(ctx.out)}))"]
+                lines += [""]
     times = ctx.load_json("timings.json")
     if times:
         lines += ["## Stage times", "", "Wall seconds of the latest run of each stage on this machine.", ""]

@@ -1,5 +1,6 @@
 """Predict the next 2 s of a person's motion from a BVH clip or a skeleton file.
 
+    jaxfollow predict walk.bvh --out walk_pred.json                  # the shipped stpotr-small
     jaxfollow predict walk.bvh --model runs/demo/stpotr --out walk_pred.json
     jaxfollow predict body.npz --model runs/demo/dmmgan --n-samples 5 --at 3.2 --out pred.npz
 
@@ -75,7 +76,8 @@ def read_motion(path: Path, layout: str = "h36m", frame: str | None = None,
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("input", type=Path, help="a .bvh / .bvh.gz clip or an .npz skeleton (joints, fps, valid)")
-    ap.add_argument("--model", required=True, help="a trained model's folder (e.g. runs/demo/stpotr)")
+    ap.add_argument("--model", default="stpotr-small",
+                    help="a shipped model (stpotr-small, dmmgan-small) or a trained model's folder (runs/demo/stpotr)")
     ap.add_argument("--skeleton", default="h36m",
                     help="the .npz joints' layout: h36m (17 joints, metres, z up) or a tracker's "
                          "(coco17, blazepose33, zed18, zed34, zed38, azure_kinect, kinect_v2, openpose25)")
