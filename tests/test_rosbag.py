@@ -98,3 +98,18 @@ def test_bad_bags_are_named(tmp_path):
     from jaxfollow.cli import main
 
     assert main(["replay", str(tmp_path / "missing"), "--out", str(tmp_path / "o2"), "--model", "none"]) == 2
+
+
+def test_replay_runs_a_learned_policy_whose_weights_are_arrays(tmp_path):
+    """A learned actor (random weights): its parameters travel as an argument of the compiled step."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxfollow.follow.policies.actor import Actor
+    from jaxfollow.follow.policies.learned import learned_policy
+
+    params = Actor(hidden=(8,), layer_norm=False).init(jax.random.PRNGKey(0), jnp.zeros((1, 100)))
+    pol = learned_policy(params, (8,), False, "goal", "tiny")
+    res = rosbag.replay_bag(_bag(tmp_path / "in"), tmp_path / "out", policy=pol, predictor=None)
+    cmds = np.array([[m.linear.x, m.angular.z] for _, m in _read(tmp_path / "out")[rosbag.CMD_TOPIC]])
+    assert res["steps"] == len(cmds) == int((89 / FPS) / 0.2) and np.isfinite(cmds).all()

@@ -29,12 +29,12 @@ A live robot runs the same step in a node::
         def __init__(self):
             ...subscribe /person/skeleton (PoseArray) -> self.joints, self.stamp
             ...subscribe /odom (Odometry) -> self.pose, self.vel
-            self.step = jax.jit(live_step, static_argnums=(0, 1))
+            self.step = live_stepper(policy, config)          # jaxfollow.follow.live
             self.timer = self.create_timer(0.2, self.tick)
         def tick(self):
             lost = self.stamp <= self.last_tick
-            cmd, goal, pred, self.state = self.step(policy, config, self.state, self.pose, self.vel,
-                                                    self.joints, now, lost, key)
+            cmd, goal, pred, self.state = self.step(self.state, self.pose, self.vel, self.joints, now,
+                                                    lost, key)
             ...publish Twist(cmd), PoseStamped(goal)
 
 (``live_init`` on the first skeleton; compile once before the robot moves.)
@@ -177,7 +177,7 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
     from tqdm.auto import tqdm
 
     from jaxfollow.follow import policies
-    from jaxfollow.follow.live import live_init, live_step
+    from jaxfollow.follow.live import live_init, live_stepper
     from jaxfollow.follow.world import EnvConfig
     from jaxfollow.predictor import load_predictor
 
@@ -204,7 +204,7 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
     first = int(np.argmax(st_v.all(-1))) if st_v.all(-1).any() else 0
     t0 = float(st_t[first])
     ticks = t0 + CONTROL_DT * np.arange(1, int((st_t[-1] - t0) / CONTROL_DT) + 1)
-    step = jax.jit(live_step, static_argnums=(0, 1))
+    step = live_stepper(pol, cfg)
     p0, v0 = odom_at(t0)
     state = live_init(pol, cfg, p0, v0, complete(st_j[first], st_v[first]), t0, jax.random.PRNGKey(seed))
     out_bag.parent.mkdir(parents=True, exist_ok=True)
@@ -227,7 +227,7 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
             if not lost:
                 last = float(st_t[i])
             pose, vel = odom_at(t)
-            cmd, goal, _, state = step(pol, cfg, state, pose, vel, complete(st_j[i], st_v[i]), float(t), lost,
+            cmd, goal, _, state = step(state, pose, vel, complete(st_j[i], st_v[i]), float(t), lost,
                                        jax.random.PRNGKey(seed + 1 + k))
             stamp = int(round(t * 1e9))
             cmd, goal = np.asarray(cmd, np.float64), np.asarray(goal, np.float64)

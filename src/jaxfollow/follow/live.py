@@ -9,8 +9,9 @@ control period: its odometry pose and velocity and the person's 17 body joints
 :class:`~jaxfollow.follow.world.obs.Observation` the world gives a policy (the
 5-frame relative history vector, the person's position from the hip, heading
 from the hip line, speed and turn rate from the last two detections), so a
-policy trained or evaluated in the world runs unchanged.  Pure and jittable
-(``jax.jit(live_step, static_argnums=(0, 1))``); one person, batch-free.
+policy trained or evaluated in the world runs unchanged.  Pure; :func:`live_stepper`
+gives the step compiled once for one policy and config (the weights an argument,
+not a constant).  One person, batch-free.
 
 A ROS 2 node is this step on a timer (:mod:`jaxfollow.rosbag` runs it over a
 recorded bag; the docstring there sketches the live node).
@@ -30,7 +31,7 @@ from jaxfollow.follow.world import EnvConfig, controller
 from jaxfollow.follow.world.actions import GoalAction, action_to_world_goal, split_action
 from jaxfollow.follow.world.obs import HISTORY, Observation, history_vector, push_history
 
-__all__ = ["LiveState", "live_init", "live_step"]
+__all__ = ["LiveState", "live_init", "live_step", "live_stepper"]
 
 
 @struct.dataclass
@@ -124,3 +125,14 @@ def live_step(policy, config: EnvConfig, state: LiveState, robot_pose, robot_vel
         goal = goal.at[2].set(heading)
     pred = act.person_pred if isinstance(act, GoalAction) else None
     return cmd, goal, pred, st.replace(plan=plan, policy=pstate)
+
+
+def live_stepper(policy, config: EnvConfig):
+    """``step(state, robot_pose, robot_vel, joints, t, lost, key)`` -> :func:`live_step`'s outputs, jitted for
+    ``policy`` and ``config`` (compiled on the first call; the policy's weights are passed in, not baked in)."""
+
+    def run(params, state, robot_pose, robot_vel, joints, t, lost, key):
+        return live_step(policy.replace(params=params), config, state, robot_pose, robot_vel, joints, t, lost, key)
+
+    jitted = jax.jit(run)
+    return lambda *args: jitted(policy.params, *args)
