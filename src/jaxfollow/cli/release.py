@@ -98,11 +98,20 @@ def _card(name: str, kind: str, src: Path, run: Path, step: int | None, commit: 
             lines += ["On people of a source it never saw (the same recipe trained without that source, "
                       "tested on every clip of it; below 1 beats the baseline):", "",
                       markdown_table(rows, list(rows[0]), formats={k: ".3f" for k in list(rows[0])[2:]}), ""]
+        div = json.loads((results / "diverse_eval.json").read_text()) if (results / "diverse_eval.json").is_file() else {}
+        label = {"dmmgan": "DMMGAN"}.get(cfg.get("model", {}).get("name"))
+        drows = [{"test set": k, "windows": v.get("windows"), **{m: v["table"][label][m] for m in
+                                                                 ("samples", "apd", "ade_pose", "ade_traj")}}
+                 for k, v in div.get("sets", {}).items() if label and label in v.get("table", {})]
+        if drows:
+            lines += ["Diverse figures on each source's test split (subjects / styles it never trained on): APD and "
+                      "best-of-N ADE, m:", "",
+                      markdown_table(drows, list(drows[0]), formats={m: ".3f" for m in ("apd", "ade_pose", "ade_traj")}), ""]
     else:
         import yaml
 
-        env = (yaml.safe_load((src / "config.yaml").read_text()) or {}).get("env", {}) \
-            if (src / "config.yaml").is_file() else {}
+        saved = yaml.safe_load((src / "config.yaml").read_text()) or {} if (src / "config.yaml").is_file() else {}
+        env = saved.get("config", saved).get("env", {})  # train_run writes the TrainConfig under config:
         faults = env.get("faults")
         lines += ["Policy: LBGP (D4PG goal planner, thesis §3.2) over the trajectory optimiser, trained on generated "
                   "people and the carried ETH/UCY tracks"

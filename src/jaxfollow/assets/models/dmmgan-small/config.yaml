@@ -1,0 +1,105 @@
+optim:
+  lr: 0.001
+  weight_decay: 1.0e-05
+  b1: 0.9
+  b2: 0.999
+  warmup_steps: 100
+  clip_norm: 1.0
+  schedule: constant
+train:
+  batch_size: 16
+  steps: 250
+  eval_every: 125
+  checkpoint_every: 125
+  keep: 3
+  log_every: 50
+  val_windows: 2048
+  select_metric: loss
+  input_noise_std: 0.0
+  early_stop_patience: null
+  seed: 0
+  ema: 0.0
+  augment:
+    yaw: true
+    mirror: true
+    jitter_m: 0.0
+    missing: 0.0
+data:
+  past: 5
+  future: 20
+  stride: 2
+  reference: last
+  val_fraction: 0.1
+  test_fraction: 0.2
+  split_by: subject
+  split_seed: 0
+  test_clips: []
+  val_clips: []
+  test_subjects:
+  - '32'
+  - '37'
+  - '38'
+  - '45'
+  - '46'
+  - '83'
+  - bandai1/giant
+  - bandai1/happy
+  - bandai1/normal
+  val_subjects:
+  - '10'
+  - '16'
+  - bandai1/old
+  - bandai1/active
+  synthetic_seed: 0
+  synthetic_clips: 32
+  synthetic_seconds: 20.0
+  synthetic_style: 3.0
+  canonical: facing
+  body_scale: none
+  oversample:
+    cmu: 20
+    bandai1: 8
+model:
+  name: dmmgan
+  n_samples: 10
+  d_model: 32
+  layers: 1
+  heads: 2
+  ffn: 64
+  dropout: 0.0
+  norm: pre
+  latent: 32
+  z_dim: 8
+  gru_hidden: 32
+  hip_d: 8
+  hip_layers: 1
+  hip_heads: 2
+  hip_ffn: 16
+  hip_gru_hidden: 32
+  hip_detach_pose: true
+  hip_residual: last
+  critic_d: 16
+  critic_layers: 1
+  critic_heads: 2
+  critic_ffn: 32
+  critic_steps: 1
+  critic_optim:
+    lr: 0.001
+    b1: 0.5
+    b2: 0.9
+    weight_decay: 0.0
+    warmup_steps: 0
+    clip_norm: null
+    schedule: constant
+  tf_prob: 0.5
+  adv_weight: 0.1
+  gp_weight: 10.0
+  best_weight: 1.0
+  best_relax: 0.0
+  tf_weight: 1.0
+  sim_weight: 0.001
+  sim_steps: 80
+  sim_threshold: 0.5
+  sim_cap: null
+  joint_weight: 0.1
+  traj_weight: 1.0
