@@ -398,6 +398,43 @@ def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys, 
     assert (ev / "ablation_table.md").exists() and (ev / "motion_table.md").read_text().count("|") > 20
     assert (ev / "predictions_synthetic_6.png").stat().st_size > 1000
     assert (ev / "horizon_synthetic_6.png").stat().st_size > 1000
+    # the `jaxfollow predict` command on a skeleton file: the same prediction as predict() on its last 5 frames
+    from jaxfollow.cli import main as cli
+
+    body = tmp_path / "body.npz"
+    np.savez(body, joints=clips[0].joints[:12], fps=10.0)
+    assert cli(["predict", str(body), "--model", str(out), "--out", str(tmp_path / "p.json")]) == 0
+    got = json.loads((tmp_path / "p.json").read_text())
+    assert got["time"] == pytest.approx(1.1)
+    np.testing.assert_allclose(got["joints"], pred.predict(clips[0].joints[7:12]).joints[0], atol=1e-5)
+    assert cli(["predict", str(body), "--model", str(out), "--at", "0.6", "--out", str(tmp_path / "p.npz")]) == 0
+    with np.load(tmp_path / "p.npz") as f:
+        np.testing.assert_allclose(f["history"], clips[0].joints[2:7])
+        assert f["trajectory"].shape == (20, 3)
+    # a release of a run holding this model: no optimiser state, a model card, loadable by name
+    from jaxfollow import shipped
+
+    run_dir = tmp_path / "run"
+    (run_dir / "results").mkdir(parents=True)
+    (run_dir / "results" / "data.json").write_text(json.dumps({"rows": [{"source": "synthetic:6", "split": "train"}]}))
+    import shutil
+
+    shutil.copytree(out, run_dir / "stpotr")
+    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "models")]) == 0
+    rel = tmp_path / "models" / "stpotr-small"
+    assert not list(rel.rglob("state")) and "Trained on: synthetic." in (rel / "MODEL_CARD.md").read_text()
+    assert not (tmp_path / "models" / "lbgp").exists()  # the run has no lbgp/: skipped
+    shipped_pred = jaxfollow.load_predictor(rel)
+    np.testing.assert_allclose(shipped_pred.predict(past).joints, res.joints, atol=1e-5)
+    monkeypatch.setattr(shipped, "shipped_dir", lambda name: tmp_path / "models" / name)
+    assert jaxfollow.load_predictor("stpotr-small").step == pred.step
+    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "m2"), "--max-mb", "0.0001"]) == 2
+    assert "over --max-mb" in capsys.readouterr().err
+    # too early for 5 frames of history, a missing file: exit 2 naming the problem
+    assert cli(["predict", str(body), "--model", str(out), "--at", "0.2"]) == 2
+    assert "needs 5 frames" in capsys.readouterr().err
+    assert cli(["predict", str(tmp_path / "nope.npz"), "--model", str(out)]) == 2
+    assert "no such file" in capsys.readouterr().err
 
 
 def _stpotr_tiny(**over):
@@ -471,40 +508,3 @@ def test_random_init_follows_its_scheme():
     np.testing.assert_array_equal(_flat(same.variables), _flat(p.variables))
     abstract = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), p.variables)
     np.testing.assert_array_equal(_flat(random_variables(abstract, 3)), _flat(p.variables))
-    # the `jaxfollow predict` command on a skeleton file: the same prediction as predict() on its last 5 frames
-    from jaxfollow.cli import main as cli
-
-    body = tmp_path / "body.npz"
-    np.savez(body, joints=clips[0].joints[:12], fps=10.0)
-    assert cli(["predict", str(body), "--model", str(out), "--out", str(tmp_path / "p.json")]) == 0
-    got = json.loads((tmp_path / "p.json").read_text())
-    assert got["time"] == pytest.approx(1.1)
-    np.testing.assert_allclose(got["joints"], pred.predict(clips[0].joints[7:12]).joints[0], atol=1e-5)
-    assert cli(["predict", str(body), "--model", str(out), "--at", "0.6", "--out", str(tmp_path / "p.npz")]) == 0
-    with np.load(tmp_path / "p.npz") as f:
-        np.testing.assert_allclose(f["history"], clips[0].joints[2:7])
-        assert f["trajectory"].shape == (20, 3)
-    # a release of a run holding this model: no optimiser state, a model card, loadable by name
-    from jaxfollow import shipped
-
-    run_dir = tmp_path / "run"
-    (run_dir / "results").mkdir(parents=True)
-    (run_dir / "results" / "data.json").write_text(json.dumps({"rows": [{"source": "synthetic:6", "split": "train"}]}))
-    import shutil
-
-    shutil.copytree(out, run_dir / "stpotr")
-    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "models")]) == 0
-    rel = tmp_path / "models" / "stpotr-small"
-    assert not list(rel.rglob("state")) and "Trained on: synthetic." in (rel / "MODEL_CARD.md").read_text()
-    assert not (tmp_path / "models" / "lbgp").exists()  # the run has no lbgp/: skipped
-    shipped_pred = jaxfollow.load_predictor(rel)
-    np.testing.assert_allclose(shipped_pred.predict(past).joints, res.joints, atol=1e-5)
-    monkeypatch.setattr(shipped, "shipped_dir", lambda name: tmp_path / "models" / name)
-    assert jaxfollow.load_predictor("stpotr-small").step == pred.step
-    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "m2"), "--max-mb", "0.0001"]) == 2
-    assert "over --max-mb" in capsys.readouterr().err
-    # too early for 5 frames of history, a missing file: exit 2 naming the problem
-    assert cli(["predict", str(body), "--model", str(out), "--at", "0.2"]) == 2
-    assert "needs 5 frames" in capsys.readouterr().err
-    assert cli(["predict", str(tmp_path / "nope.npz"), "--model", str(out)]) == 2
-    assert "no such file" in capsys.readouterr().err
