@@ -3,7 +3,7 @@
 
 import sys
 
-from jaxfollow.cli.evaluate_motion import main, data_overrides, parse_checkpoint  # noqa: F401
+from jaxfollow.cli.evaluate_motion import main, data_overrides, parse_checkpoint, parse_model  # noqa: F401
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -69,6 +69,17 @@ def test_evaluate_motion_window_key_is_refused_with_the_reason(tmp_path, capsys)
     assert rc == 2 and "data.past cannot change at evaluation" in err and "--stride" in err and "split_seed" in err
 
 
+def test_evaluate_motion_model_flag_takes_label_then_path_like_policy(tmp_path, capsys):
+    mod = load_script("evaluate_motion")
+    assert mod.parse_model("Ours=runs/a") == ("runs/a", "Ours")
+    assert mod.parse_model("runs/demo/stpotr") == ("runs/demo/stpotr", "stpotr")
+    assert mod.parse_model("stpotr-small") == ("stpotr-small", "stpotr-small")
+    assert mod.parse_checkpoint("runs/a=Ours") == ("runs/a", "Ours")  # the older spelling: path first
+    with pytest.raises(SystemExit):
+        mod.main(["--out", str(tmp_path / "eval")])
+    assert "give at least one --model" in capsys.readouterr().err
+
+
 def test_evaluate_motion_data_overrides_are_parsed_values():
     data_overrides = load_script("evaluate_motion").data_overrides
     got = data_overrides(["data.synthetic_seed=7", 'data.test_subjects=["32", "37"]', "data.val_fraction=1e-1"])

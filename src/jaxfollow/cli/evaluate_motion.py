@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Evaluate motion predictors: the Table 2.3 / Table 2.4 style tables, figures and horizon curves.
 
-    python scripts/evaluate_motion.py --checkpoint runs/demo/stpotr --data synthetic,cmu --out runs/demo/eval
+    jaxfollow evaluate motion --model runs/demo/stpotr --data synthetic,cmu --out runs/demo/eval
     # ablation table (thesis Table 2.4): several checkpoints with labels
-    python scripts/evaluate_motion.py --checkpoint runs/a=Ours --checkpoint runs/b="No shared attention" \\
+    jaxfollow evaluate motion --model Ours=runs/a --model "No shared attention=runs/b" \\
         --data h36m:/data/h36m.npz --out runs/ablation
 
 For each data source (and all together) the test clips are those the
@@ -11,7 +11,7 @@ checkpoint's config leaves out of training (same split seed/fractions as
 ``train_stpotr.py``); ``--split all`` takes every clip of each source, for a
 source the checkpoint never trained on (leave-one-source-out)::
 
-    python scripts/evaluate_motion.py --checkpoint runs/demo/stpotr --data bandai1 --split all --out runs/bandai1
+    jaxfollow evaluate motion --model runs/demo/stpotr --data bandai1 --split all --out runs/bandai1
 
 Rows: each checkpoint, zero-velocity, constant-velocity (thesis §2.2.3,
 §2.3.2.4) and smoothed constant-velocity (the hip's least-squares ground
@@ -51,8 +51,8 @@ most --diverse-windows windows a set, with the N end poses
 (``end_poses_<source>.png``, thesis Fig. 2.11 form) and the N hip paths over
 the ground plane (``hip_paths_<source>.png``) of the first diverse checkpoint::
 
-    python scripts/evaluate_motion.py --checkpoint runs/demo/dmmgan=DMMGAN --checkpoint runs/demo/mmgan=MMGAN \
-        --checkpoint runs/demo/stpotr=STPOTR --data synthetic:160,cmu --out runs/demo/diverse
+    jaxfollow evaluate motion --model DMMGAN=runs/demo/dmmgan --model MMGAN=runs/demo/mmgan \
+        --model STPOTR=runs/demo/stpotr --data synthetic:160,cmu --out runs/demo/diverse
 
 --diverse / --no-diverse forces them on or off (default: on when a checkpoint
 draws several samples).  The work is ``jaxfollow.eval.motion.evaluate_checkpoints``
@@ -78,9 +78,18 @@ from pathlib import Path
 
 
 def parse_checkpoint(spec: str) -> tuple[str, str]:
-    """``"PATH[=LABEL]"`` -> ``(path, label)``; the label defaults to the folder name."""
+    """``--checkpoint``'s ``"PATH[=LABEL]"`` -> ``(path, label)``; the label defaults to the folder name."""
     path, _, label = spec.partition("=")
     return path, (label or Path(path).name)
+
+
+def parse_model(spec: str) -> tuple[str, str]:
+    """``--model``'s ``"[LABEL=]PATH"`` (the order of ``--policy``) -> ``(path, label)``; ``PATH`` may be a
+    shipped model's name (``stpotr-small``); the label defaults to the folder or model name."""
+    label, sep, path = spec.partition("=")
+    if not sep:
+        label, path = Path(spec).name, spec
+    return path, label
 
 
 #: ``data`` keys that only shape the training clips (not the val/test ones), or are no longer read.
@@ -110,8 +119,11 @@ def data_overrides(overrides) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--checkpoint", action="append", required=True, metavar="PATH[=LABEL]",
-                    help="run directory of a trained predictor (repeat for an ablation table)")
+    ap.add_argument("--model", action="append", default=[], metavar="[LABEL=]PATH",
+                    help="a trained predictor: its run directory or a shipped name (stpotr-small, dmmgan-small); "
+                         "repeat for an ablation table")
+    ap.add_argument("--checkpoint", action="append", default=[], metavar="PATH[=LABEL]",
+                    help="the older spelling of --model, label after the path")
     ap.add_argument("--data", action="append", default=None, help="data sources (default: synthetic)")
     ap.add_argument("--split", default="test", choices=("test", "val", "train", "all"),
                     help="clips to evaluate: a split of the checkpoint's config, or all (every clip of each source, for one never trained on)")
@@ -133,6 +145,9 @@ def main(argv=None) -> int:
                          "(repeatable; the keys: see above)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
+    models = [parse_model(m) for m in args.model] + [parse_checkpoint(c) for c in args.checkpoint]
+    if not models:
+        ap.error("give at least one --model [LABEL=]PATH")
     try:
         data_set = data_overrides(args.overrides)
     except ValueError as e:
@@ -145,7 +160,7 @@ def main(argv=None) -> int:
     data = args.data or ["synthetic"]
     by_kind = has_real_source(data) if args.by_kind is None else args.by_kind
     try:
-        res = evaluate_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out,
+        res = evaluate_checkpoints(models, data, args.out,
                                    split=args.split, stride=args.stride, max_windows=args.max_windows, batch=args.batch,
                                    repeats=args.repeats, figures=not args.no_figures,
                                    kind_fn=motion_kind if by_kind else None, data_overrides=data_set or None,
@@ -165,7 +180,7 @@ def main(argv=None) -> int:
         if args.n_samples < 1:
             print("error: --n-samples must be >= 1", file=sys.stderr)
             return 2
-        evaluate_diverse_checkpoints([parse_checkpoint(c) for c in args.checkpoint], data, args.out, split=args.split,
+        evaluate_diverse_checkpoints(models, data, args.out, split=args.split,
                                      stride=args.stride, max_windows=args.diverse_windows, batch=min(args.batch, 64),
                                      n_samples=args.n_samples, figures=not args.no_figures, progress=True,
                                      data_overrides=data_set or None)
