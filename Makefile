@@ -20,10 +20,10 @@ test: $(STAMP)   ## the test suite (what CI runs)
 
 bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
 	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[dev,bench]'
-	$(VENV)/bin/python -m benchmarks.world_throughput
+	$(VENV)/bin/python -m jaxfollow.benchmarks.world_throughput
 
 latency: $(STAMP)  ## latency suite: inference, planner, EKF, control step, training speed -> runs/latency/ (ARGS=--full: batch 256, thesis-size DMMGAN)
-	$(VENV)/bin/python -m benchmarks.latency $(ARGS)
+	$(VENV)/bin/python -m jaxfollow.benchmarks.latency $(ARGS)
 
 clean-venv:
 	rm -rf $(VENV)

@@ -9,8 +9,8 @@ import time
 import numpy as np
 import pytest
 
-from benchmarks import harness, world_throughput
-from benchmarks.reference_worlds import numpy_policy, numpy_world, python_loop_world
+from jaxfollow.benchmarks import harness, world_throughput
+from jaxfollow.benchmarks.reference_worlds import numpy_policy, numpy_world, python_loop_world
 
 NOISELESS = world_throughput.NOISELESS
 
@@ -217,7 +217,7 @@ def test_interleaved_budget_stops_early():
 @pytest.mark.slow  # numba's compile and the goal-mode step and plan compiles, ~50 s: out of CI (run with -m slow)
 def test_world_throughput_ratios_and_batch1_on_a_tiny_run():
     """The interleaved ratio run and the batch-1 timings that ``make bench`` prints (tiny sizes)."""
-    from benchmarks.reference_worlds import numba_world
+    from jaxfollow.benchmarks.reference_worlds import numba_world
 
     wt = world_throughput
     q = wt.interleaved_ratios(8, 3, rounds=2)

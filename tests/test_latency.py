@@ -1,4 +1,4 @@
-"""The latency suite (benchmarks.latency): its rows, ratios, missing models and outputs; the plain Flax baseline's size."""
+"""The latency suite (jaxfollow.benchmarks.latency): its rows, ratios, missing models and outputs; the plain Flax baseline's size."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
-from benchmarks import harness, latency, latency_cases, machine_limits, plain_flax
+from jaxfollow.benchmarks import harness, latency, latency_cases, machine_limits, plain_flax
 
 
 @pytest.fixture(scope="module")

@@ -23,6 +23,7 @@ RANK = {
     "viz": 6, "eval": 6, "rosbag": 6,
     "demo": 7,
     "cli": 8,
+    "benchmarks": 9,
 }
 FOLLOW_RANK = {"clock": 0, "geometry": 0, "fastmath": 0, "world": 1, "planner": 1, "scenarios": 2, "policies": 3,
                "episodes": 4, "live": 4}

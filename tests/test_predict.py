@@ -494,7 +494,7 @@ def test_predictor_options_and_compile_cache_dir(tmp_path):
 
 def test_random_init_follows_its_scheme():
     """random_init draws values with numpy on eval_shape's shapes (its build speed is measured by
-    benchmarks/predict_speed.py, not here)."""
+    jaxfollow/benchmarks/predict_speed.py, not here)."""
     from jaxfollow.predictor import random_variables
 
     cfg = _stpotr_tiny()

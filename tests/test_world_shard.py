@@ -1,6 +1,6 @@
 """A sharded goal-mode step (the trajectory optimiser inside ``world.step``) on 2 fake CPU devices.
 
-``benchmarks.world_throughput --host-devices 2`` once hung in goal mode.
+``jaxfollow.benchmarks.world_throughput --host-devices 2`` once hung in goal mode.
 Cause: jaxlib's batched LAPACK Cholesky (the optimiser's LM step) splits a
 batch of 32 or more matrices into chunks on XLA:CPU's intra-op pool and
 blocks its thread until they finish; with 2 devices on a 2-thread pool both

@@ -7,7 +7,7 @@
     jaxfollow build-corpus IN_DIR OUT.npz           a folder of BVH files as one corpus file
     jaxfollow replay IN_BAG --out OUT_BAG           a ROS 2 bag through a predictor and a follower (MCAP out)
     jaxfollow release --from runs/demo              the shipped models (jaxfollow.shipped) from a run
-    jaxfollow bench | latency [...]                 the speed benchmarks (from a clone: benchmarks/)
+    jaxfollow bench | latency [...]                 the speed benchmarks (jaxfollow.benchmarks)
 
 Every subcommand takes ``--help``.  The flags are shared: ``--config NAME|PATH``
 (a bare name is looked up in the package's configs), ``--set key=value``
@@ -39,8 +39,8 @@ COMMANDS: dict = {
     "build-corpus": ("jaxfollow.cli.build_corpus", "convert a folder of BVH files into one corpus file"),
     "replay": ("jaxfollow.cli.replay", "replay a ROS 2 bag (skeletons + odometry) through a predictor and a follower"),
     "release": ("jaxfollow.cli.release", "copy a main-job run's models into the package (shipped models)"),
-    "bench": ("benchmarks.world_throughput", "world and optimiser throughput (needs a clone's benchmarks/)"),
-    "latency": ("benchmarks.latency", "the latency suite (needs a clone's benchmarks/)"),
+    "bench": ("jaxfollow.benchmarks.world_throughput", "world and optimiser throughput (needs a clone's benchmarks/)"),
+    "latency": ("jaxfollow.benchmarks.latency", "the latency suite (needs a clone's benchmarks/)"),
 }
 
 
@@ -93,14 +93,7 @@ def main(argv=None) -> int:
     if entry is None:
         print(f"error: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    try:
-        module = importlib.import_module(entry[0])
-    except ModuleNotFoundError as e:
-        if entry[0].startswith("benchmarks") and e.name and e.name.startswith("benchmarks"):
-            print(f"error: `{prog}` runs the benchmarks of a source checkout (benchmarks/ is not installed "
-                  f"with the package): run it from a clone's root, or `make {name}` there", file=sys.stderr)
-            return 2
-        raise
+    module = importlib.import_module(entry[0])
     old = sys.argv[0]
     sys.argv[0] = prog  # argparse's usage line names the command as typed
     try:

@@ -53,7 +53,7 @@ import jax.extend as jex
 import jax.numpy as jnp
 import numpy as np
 
-from benchmarks import harness, plain_flax
+from jaxfollow.benchmarks import harness, plain_flax
 
 #: Samples per second of the predicted trajectory (``data.windows``: 10 Hz).
 PRED_HZ = 10.0
@@ -228,7 +228,7 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
 
 def planner_rows(batches, effort: Effort) -> list[harness.Result]:
     """``planner.plan_step`` (batch 1) and ``planner.plan_step_batch`` (each batch) on random problems."""
-    from benchmarks.planner_speed import problems
+    from jaxfollow.benchmarks.planner_speed import problems
     from jaxfollow.follow.planner import PlannerParams, plan_init_batch, plan_step, plan_step_batch
 
     p = PlannerParams()

@@ -1,8 +1,8 @@
 """Latency suite: jitted inference on this CPU against the 100 ms control budget.
 
-    .venv/bin/python -m benchmarks.latency                    # every group, batches 1 and 16 -> runs/latency/
-    .venv/bin/python -m benchmarks.latency --full             # also batch 256 and DMMGAN/HipOnly at thesis size
-    .venv/bin/python -m benchmarks.latency --quick --only stpotr_small --only control
+    .venv/bin/python -m jaxfollow.benchmarks.latency                    # every group, batches 1 and 16 -> runs/latency/
+    .venv/bin/python -m jaxfollow.benchmarks.latency --full             # also batch 256 and DMMGAN/HipOnly at thesis size
+    .venv/bin/python -m jaxfollow.benchmarks.latency --quick --only stpotr_small --only control
     make latency ARGS=--full
 
 Measures, in one process (cases in :mod:`benchmarks.latency_cases`):
@@ -45,16 +45,12 @@ Output in ``--out`` (default ``runs/latency/``): ``latency.json``
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
-if not __package__:  # run as a file (python benchmarks/latency.py): the package lives one folder up
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from benchmarks import harness, machine_limits  # noqa: E402
-from jaxfollow.models import FAMILIES  # noqa: E402
-from benchmarks import latency_cases as cases  # noqa: E402
+from jaxfollow.benchmarks import harness, machine_limits
+from jaxfollow.models import FAMILIES
+from jaxfollow.benchmarks import latency_cases as cases
 
 BENCHMARK = "latency"
 #: Thesis §2.3.2.6: prediction + pose estimation + planning within 100 ms (10 Hz input).

@@ -12,8 +12,8 @@ Timing is :func:`benchmarks.harness.time_fn`'s (the figures are the fastest of
 ``--repeats`` calls; ``--out`` writes all samples, percentiles, compile and
 first-call time and metadata in the harness's JSON schema).
 
-    .venv/bin/python -m benchmarks.planner_speed --batch 256 1024 4096
-    .venv/bin/python -m benchmarks.planner_speed --n-poses 5 --iterations 2 --line-search 2
+    .venv/bin/python -m jaxfollow.benchmarks.planner_speed --batch 256 1024 4096
+    .venv/bin/python -m jaxfollow.benchmarks.planner_speed --n-poses 5 --iterations 2 --line-search 2
 
 Ratios are the figures to compare: absolute times drift with the machine's load.
 """
@@ -21,17 +21,12 @@ Ratios are the figures to compare: absolute times drift with the machine's load.
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-if not __package__:  # run as a file (python benchmarks/planner_speed.py): the package lives one folder up
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import jax
+import jax.numpy as jnp
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-
-from benchmarks import harness  # noqa: E402
-from jaxfollow.follow.planner import PlannerParams, plan_init_batch, plan_step, plan_step_batch  # noqa: E402
+from jaxfollow.benchmarks import harness
+from jaxfollow.follow.planner import PlannerParams, plan_init_batch, plan_step, plan_step_batch
 
 
 def problems(B: int, seed: int = 0):

@@ -15,10 +15,10 @@ against the numba lanes loop, and the observation noise's cost against the
 noiseless step), the goal-mode rate, and one robot's step and plan time
 (:func:`batch1_times`, the control-step case).
 
-    .venv/bin/python -m benchmarks.world_throughput --out runs/bench/world.json
-    .venv/bin/python -m benchmarks.world_throughput --quick      # small sizes only
-    .venv/bin/python -m benchmarks.world_throughput --host-devices 2   # batch sharded over 2 CPU devices
-    .venv/bin/python -m benchmarks.world_throughput --profile 4096     # where a step's time goes, per XLA kernel
+    .venv/bin/python -m jaxfollow.benchmarks.world_throughput --out runs/bench/world.json
+    .venv/bin/python -m jaxfollow.benchmarks.world_throughput --quick      # small sizes only
+    .venv/bin/python -m jaxfollow.benchmarks.world_throughput --host-devices 2   # batch sharded over 2 CPU devices
+    .venv/bin/python -m jaxfollow.benchmarks.world_throughput --profile 4096     # where a step's time goes, per XLA kernel
 
 By default jax sees one CPU device (XLA still splits some loops over two
 threads); ``--host-devices N`` sets ``XLA_FLAGS=--xla_force_host_platform_device_count=N``
@@ -37,7 +37,6 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from pathlib import Path
 
 
 def _host_devices(argv) -> int:
@@ -50,8 +49,6 @@ def _host_devices(argv) -> int:
     return 0
 
 
-if not __package__:  # run as a file (python benchmarks/world_throughput.py): the package lives one folder up
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 if __name__ == "__main__" and _host_devices(sys.argv[1:]) > 0:
     # XLA_FLAGS and a large enough XLA:CPU thread pool (NPROC; without it the sharded goal-mode step
@@ -65,8 +62,8 @@ import jax  # noqa: E402  (after XLA_FLAGS)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
-from benchmarks import harness  # noqa: E402
-from benchmarks.reference_worlds import numba_world, numpy_policy, numpy_world, python_loop_world  # noqa: E402
+from jaxfollow.benchmarks import harness  # noqa: E402
+from jaxfollow.benchmarks.reference_worlds import numba_world, numpy_policy, numpy_world, python_loop_world  # noqa: E402
 from jaxfollow.follow import scenarios, world  # noqa: E402
 
 #: velocity mode without observation noise: the world the reference worlds implement

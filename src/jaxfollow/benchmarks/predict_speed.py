@@ -1,8 +1,8 @@
 """Where batch-1 inference time goes, and which options pay, measured A/B in one process.
 
-    .venv/bin/python -m benchmarks.predict_speed                      # paper-size STPOTR, batch 1 -> runs/predict_speed/
-    .venv/bin/python -m benchmarks.predict_speed --config stpotr_small.yaml --rounds 20
-    .venv/bin/python -m benchmarks.predict_speed --flags              # also XLA CPU flags / threads, one process each
+    .venv/bin/python -m jaxfollow.benchmarks.predict_speed                      # paper-size STPOTR, batch 1 -> runs/predict_speed/
+    .venv/bin/python -m jaxfollow.benchmarks.predict_speed --config stpotr_small.yaml --rounds 20
+    .venv/bin/python -m jaxfollow.benchmarks.predict_speed --flags              # also XLA CPU flags / threads, one process each
 
 On a machine shared with other work absolute times drift; every comparison
 here is *interleaved* (:func:`benchmarks.harness.interleaved`: each round
@@ -48,8 +48,6 @@ import tempfile
 import time
 from pathlib import Path
 
-if not __package__:  # run as a file: the package lives one folder up
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 #: The XLA CPU settings ``--flags`` compares: name -> (XLA_FLAGS, cpus to pin to or None).
 FLAG_SETTINGS = {
@@ -126,7 +124,7 @@ def ab_cases(cfg: dict, batch: int = 1, which=ALL_CASES):
     everything compiled ahead of time."""
     import jax
 
-    from benchmarks import latency_cases as lc, plain_flax as pf
+    from jaxfollow.benchmarks import latency_cases as lc, plain_flax as pf
 
     t0 = time.perf_counter()
     pred = _load(cfg)
@@ -173,7 +171,7 @@ def first_call(cfg: dict, batch: int = 1) -> dict:
     """Seconds: fresh ``jax.jit`` first call (trace + compile + run) vs AOT ``lower().compile()`` + first call."""
     import jax
 
-    from benchmarks import latency_cases as lc
+    from jaxfollow.benchmarks import latency_cases as lc
 
     pred = _load(cfg)
     h = jax.device_put(lc.history(batch, pred.past_len))
@@ -191,8 +189,8 @@ def first_call(cfg: dict, batch: int = 1) -> dict:
 
 
 def _child(args: list[str], env: dict | None = None, cpus: str | None = None) -> dict:
-    """Run ``python -m benchmarks.predict_speed <args>`` (a child mode) and parse its last stdout line as JSON."""
-    cmd = [sys.executable, "-m", "benchmarks.predict_speed"] + args
+    """Run ``python -m jaxfollow.benchmarks.predict_speed <args>`` (a child mode) and parse its last stdout line as JSON."""
+    cmd = [sys.executable, "-m", "jaxfollow.benchmarks.predict_speed"] + args
     if cpus is not None:
         cmd = ["taskset", "-c", cpus] + cmd
     out = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, **(env or {})},
@@ -226,7 +224,7 @@ def child_compile(config: str) -> dict:
 
 def child_flags(config: str, rounds: int) -> dict:
     """(child) ``plain`` and ``predict`` interleaved, p50 ms each, under this process's XLA settings."""
-    from benchmarks import harness
+    from jaxfollow.benchmarks import harness
 
     cases, info = ab_cases(_config(config), which=("plain", "predict"))
     t = harness.interleaved(cases, rounds=rounds, warmup=2)
@@ -277,7 +275,7 @@ def main(argv=None) -> dict:
     if a.child_flags:
         print(json.dumps(child_flags(a.config, a.rounds)))
         return {}
-    from benchmarks import harness
+    from jaxfollow.benchmarks import harness
 
     t_start = time.perf_counter()
     doc: dict = {"config": a.config, "batch": a.batch, "load_before": os.getloadavg()}

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from benchmarks import harness
+from jaxfollow.benchmarks import harness
 
 
 def _np_timing(fn, warmup: int, repeats: int) -> harness.Timing:

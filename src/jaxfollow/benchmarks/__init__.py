@@ -8,6 +8,6 @@
   :mod:`benchmarks.reference_worlds`;
 * :mod:`benchmarks.planner_speed`: plans/s of the trajectory optimiser, batched two ways.
 
-Run as modules from the repository root, e.g. ``python -m benchmarks.world_throughput --quick``.
+Run as modules from the repository root, e.g. ``python -m jaxfollow.benchmarks.world_throughput --quick``.
 Importing this package imports no jax (``--host-devices`` sets ``XLA_FLAGS`` before jax starts).
 """
