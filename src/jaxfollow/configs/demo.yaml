@@ -59,7 +59,7 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
 lbgp:                                # jaxfollow.eval.lbgp_stage: a small LBGP (D4PG goal policy) -> lbgp/
   config: lbgp.yaml                  # rl.load_config name or path
   set: []                            # TrainConfig overrides (key=value)
-  iterations: 400                    # of the LBGP run (a rerun continues towards it)
+  iterations: 800                    # of the LBGP run (a rerun continues towards it); 400 measured worse on held-out people (docs/experiments.md)
   max_minutes: 4.0                   # wall-clock cap of one call (checkpointed; a rerun resumes)
   seeds: 1                           # seeds trained at once (vmap); the best one is exported
   seed: 0
