@@ -139,16 +139,22 @@ def test_mismatch_config_changes_the_robot_not_the_planner():
         follow.mismatch_config({}, {"delay": 1})
 
 
-def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, monkeypatch):
-    calls = []
+def _conditioned_evaluate(calls, key, penalty, extra=lambda hurt: {}):
+    """The fake evaluate with ``penalty`` off the reward (and ``extra(hurt)`` metrics) where the world
+    config sets ``key``."""
     base = _fake_evaluate(calls)
 
     def evaluate(policy, suite, n_episodes, seed, env_config, return_rollouts):
         res, rolls = base(policy, suite, n_episodes, seed, env_config, return_rollouts)
-        worse = env_config is not None and "robot" in env_config
-        return {n: dict(m, reward=m["reward"] - (0.5 if worse else 0.0)) for n, m in res.items()}, rolls
+        hurt = env_config is not None and key in env_config
+        return {n: dict(m, reward=m["reward"] - (penalty if hurt else 0.0), **extra(hurt)) for n, m in res.items()}, rolls
 
-    monkeypatch.setattr(episodes, "evaluate", evaluate)
+    return evaluate
+
+
+def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(episodes, "evaluate", _conditioned_evaluate(calls, "robot", 0.5))
     monkeypatch.setattr(follow, "resolve", lambda p: p)
     out = follow.mismatch_run(["hc"], {"t": "t"}, {"delay_steps": 1}, n_episodes=1, out_dir=tmp_path, log=None)
     assert [c[4] is None for c in calls] == [True, False] and calls[1][4]["robot"]["delay_steps"] == 1
@@ -162,15 +168,8 @@ def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, m
 
 def test_faults_run_compares_a_clean_and_a_faulty_tracker(tmp_path, monkeypatch):
     calls = []
-    base = _fake_evaluate(calls)
-
-    def evaluate(policy, suite, n_episodes, seed, env_config, return_rollouts):
-        res, rolls = base(policy, suite, n_episodes, seed, env_config, return_rollouts)
-        hurt = env_config is not None and "faults" in env_config
-        extra = {"intimate": 0.0, "blind_steps": 8.0 if hurt else 0.0, "blind_max_s": 1.0 if hurt else 0.0}
-        return {n: dict(m, reward=m["reward"] - (0.3 if hurt else 0.0), **extra) for n, m in res.items()}, rolls
-
-    monkeypatch.setattr(episodes, "evaluate", evaluate)
+    extra = lambda hurt: {"intimate": 0.0, "blind_steps": 8.0 if hurt else 0.0, "blind_max_s": 1.0 if hurt else 0.0}
+    monkeypatch.setattr(episodes, "evaluate", _conditioned_evaluate(calls, "faults", 0.3, extra))
     monkeypatch.setattr(follow, "resolve", lambda p: p)
     out = follow.faults_run(["hc"], {"t": "t"}, {"drop": 0.2, "delay": 0.2}, n_episodes=1, out_dir=tmp_path,
                             env_config={"dt": 0.2}, log=None)

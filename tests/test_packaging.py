@@ -37,3 +37,11 @@ def test_every_dependency_is_pinned_inside_its_range():
 def test_licence_file_and_declared_licence():
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
     assert tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["license"] == {"text": "MIT"}
+
+
+def test_shipped_model_files_stay_small():
+    """The shipped models (jaxfollow release writes their data files at about 1 MB) keep every file under
+    2 MB and all of them within the 20 MB the package allows."""
+    files = [f for f in (ROOT / "src" / "jaxfollow" / "assets" / "models").rglob("*") if f.is_file()]
+    assert files and max(f.stat().st_size for f in files) < 2_000_000
+    assert sum(f.stat().st_size for f in files) < 20_000_000

@@ -20,9 +20,12 @@ from test_training import tiny_config
 FPS = 15.0
 
 
-def _bag(path: Path, gap: tuple[float, float] | None = None, layout: str | None = None) -> Path:
-    """6 s of a walk at 15 Hz from t = 100 s (skeletons dropped inside ``gap``), odometry at 20 Hz."""
+def _bag(path: Path, gap: tuple[float, float] | None = None, layout: str | None = None,
+         lost_joints: tuple[int, ...] = ()) -> Path:
+    """6 s of a walk at 15 Hz from t = 100 s (skeletons dropped inside ``gap``, ``lost_joints`` NaN from
+    3 s on), odometry at 20 Hz."""
     joints = walking_joints(90, speed=1.0, fps=FPS)
+    joints[45:, list(lost_joints)] = np.nan
     t = 100.0 + np.arange(90) / FPS
     if gap is not None:
         keep = (t < 100.0 + gap[0]) | (t >= 100.0 + gap[1])
@@ -78,6 +81,15 @@ def test_lost_skeletons_and_a_tracker_layout(tmp_path):
     res = rosbag.replay_bag(_bag(tmp_path / "gap", gap=(2.0, 3.0)), tmp_path / "out_gap", policy="hc", predictor=None)
     assert res["lost"] == 4 and res["predictions"] == 0
     assert rosbag.PREDICTION_TOPIC not in _read(tmp_path / "out_gap")
+    # a wrist and the pelvis joint lost for the last 3 s: filled by the predictor's rule (the hip from the two
+    # hip joints), so every step still has a fresh detection and a finite command
+    res = rosbag.replay_bag(_bag(tmp_path / "nan", lost_joints=(skeleton.ROOT, skeleton.LEFT_WRIST)),
+                            tmp_path / "out_nan", policy="hc", predictor=None)
+    out = _read(tmp_path / "out_nan")
+    cmds = np.array([[m.linear.x, m.angular.z] for _, m in out[rosbag.CMD_TOPIC]])
+    assert res["lost"] == 0 and np.isfinite(cmds).all()
+    t, goal = out[rosbag.GOAL_TOPIC][-1]  # still HC's goal ahead of the walker (x = t - 100 s), not of a zeroed hip
+    assert goal.pose.position.x == pytest.approx((t - 100.0) + 1.0 + 1.5, abs=0.35)
     t, j, v = rosbag.read_skeletons(_bag(tmp_path / "coco", layout="coco17"), layout="coco17")
     ref = walking_joints(90, speed=1.0, fps=FPS)
     assert v.all() and j.shape == (90, 17, 3)

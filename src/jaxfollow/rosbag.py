@@ -48,6 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from jaxfollow import skeleton
+from jaxfollow.data.tracker import fill_missing
 from jaxfollow.follow.clock import CONTROL_DT
 
 __all__ = ["replay_bag", "read_skeletons", "read_odometry", "write_test_bag", "PREDICTION_TOPIC", "GOAL_TOPIC",
@@ -56,6 +57,7 @@ __all__ = ["replay_bag", "read_skeletons", "read_odometry", "write_test_bag", "P
 PREDICTION_TOPIC = "/person/prediction"
 GOAL_TOPIC = "/follow/goal"
 CMD_TOPIC = "/cmd_vel"
+FILL_WINDOW = 30  # skeleton messages a lost joint is filled from (about 1-2 s of a tracker's stream)
 
 
 def _typestore():
@@ -97,7 +99,11 @@ def _messages(path: Path, topic: str):
 def read_skeletons(path: Path, topic: str = "/person/skeleton", layout: str = "h36m", frame: str = "z_up",
                    units: str = "m"):
     """``(times (N,) s, joints (N, 17, 3) m, valid (N, 17))`` of the skeleton topic (module docstring)."""
-    msgs = _messages(path, topic)
+    return _skeletons(_messages(path, topic), topic, layout, frame, units)
+
+
+def _skeletons(msgs, topic: str, layout: str, frame: str, units: str):
+    """:func:`read_skeletons` of messages already read."""
     times = np.array([t for t, _ in msgs], np.float64)
     raw = [np.array([[p.position.x, p.position.y, p.position.z] for p in m.poses], np.float32) for _, m in msgs]
     sizes = {r.shape[0] for r in raw}
@@ -122,7 +128,11 @@ def read_skeletons(path: Path, topic: str = "/person/skeleton", layout: str = "h
 
 def read_odometry(path: Path, topic: str = "/odom"):
     """``(times (N,) s, pose (N, 3) x y m and yaw rad, vel (N, 2) v m/s and w rad/s)``."""
-    msgs = _messages(path, topic)
+    return _odometry(_messages(path, topic))
+
+
+def _odometry(msgs):
+    """:func:`read_odometry` of messages already read."""
     times = np.array([t for t, _ in msgs], np.float64)
     pose = np.array([[m.pose.pose.position.x, m.pose.pose.position.y,
                       2.0 * math.atan2(m.pose.pose.orientation.z, m.pose.pose.orientation.w)] for _, m in msgs])
@@ -184,13 +194,14 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
     out_bag = Path(out_bag)
     if out_bag.exists():
         raise ValueError(f"{out_bag} exists: give a new folder for the output bag")
-    st_t, st_j, st_v = read_skeletons(Path(in_bag), skeleton_topic, layout, frame, units)
-    od_t, od_pose, od_vel = read_odometry(Path(in_bag), odom_topic)
+    sk_msgs, od_msgs = _messages(Path(in_bag), skeleton_topic), _messages(Path(in_bag), odom_topic)
+    st_t, st_j, st_v = _skeletons(sk_msgs, skeleton_topic, layout, frame, units)
+    od_t, od_pose, od_vel = _odometry(od_msgs)
     pol = policies.resolve(policy)
     cfg = EnvConfig(action="goal") if config is None else EnvConfig.from_dict(config) if isinstance(config, dict) else config
     pred_model = None if predictor is None else (
         predictor if hasattr(predictor, "predict") and not isinstance(predictor, (str, Path)) else load_predictor(predictor))
-    frame_id = _messages(Path(in_bag), skeleton_topic)[0][1].header.frame_id or "odom"
+    frame_id = sk_msgs[0][1].header.frame_id or "odom"
     ts = _typestore()
     T = ts.types
 
@@ -198,15 +209,16 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
         i = max(int(np.searchsorted(od_t, t, side="right")) - 1, 0)
         return od_pose[i], od_vel[i]
 
-    def complete(j, v):  # a lost joint of a detection the step sees: the hip's offset from the last full one
-        return np.where(v[:, None], j, np.nan_to_num(j))
+    def complete(i):  # detection i with its lost joints filled by the predictor's rule from the last second
+        a = max(0, i - FILL_WINDOW + 1)
+        return fill_missing(st_j[a:i + 1], st_v[a:i + 1])[-1]
 
     first = int(np.argmax(st_v.all(-1))) if st_v.all(-1).any() else 0
     t0 = float(st_t[first])
     ticks = t0 + CONTROL_DT * np.arange(1, int((st_t[-1] - t0) / CONTROL_DT) + 1)
     step = live_stepper(pol, cfg)
     p0, v0 = odom_at(t0)
-    state = live_init(pol, cfg, p0, v0, complete(st_j[first], st_v[first]), t0, jax.random.PRNGKey(seed))
+    state = live_init(pol, cfg, p0, v0, complete(first), t0, jax.random.PRNGKey(seed))
     out_bag.parent.mkdir(parents=True, exist_ok=True)
     n_lost = n_pred = 0
     with Writer(out_bag, version=8, storage_plugin=StoragePlugin.MCAP) as w:
@@ -215,19 +227,20 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
         c_pr = w.add_connection(PREDICTION_TOPIC, "geometry_msgs/msg/PoseArray", typestore=ts)
         c_goal = w.add_connection(GOAL_TOPIC, "geometry_msgs/msg/PoseStamped", typestore=ts)
         c_cmd = w.add_connection(CMD_TOPIC, "geometry_msgs/msg/Twist", typestore=ts)
-        for conn, (msgs_topic, msgtype) in ((c_sk, (skeleton_topic, "geometry_msgs/msg/PoseArray")),
-                                            (c_od, (odom_topic, "nav_msgs/msg/Odometry"))):
-            for t, m in _messages(Path(in_bag), msgs_topic):
+        for conn, msgs, msgtype in ((c_sk, sk_msgs, "geometry_msgs/msg/PoseArray"),
+                                    (c_od, od_msgs, "nav_msgs/msg/Odometry")):
+            for t, m in msgs:
                 w.write(conn, int(round(t * 1e9)), ts.serialize_cdr(m, msgtype))
         last = t0
         for k, t in enumerate(tqdm(ticks, desc="replay", disable=not progress)):
             i = int(np.searchsorted(st_t, t, side="right")) - 1
-            lost = not (st_t[i] > last and st_v[i].any())
+            seen = complete(i)
+            lost = not (st_t[i] > last and np.isfinite(seen).all())  # nothing new, or no hip to place it by
             n_lost += int(lost)
             if not lost:
                 last = float(st_t[i])
             pose, vel = odom_at(t)
-            cmd, goal, _, state = step(state, pose, vel, complete(st_j[i], st_v[i]), float(t), lost,
+            cmd, goal, _, state = step(state, pose, vel, np.nan_to_num(seen), float(t), lost,
                                        jax.random.PRNGKey(seed + 1 + k))
             stamp = int(round(t * 1e9))
             cmd, goal = np.asarray(cmd, np.float64), np.asarray(goal, np.float64)

@@ -3,10 +3,10 @@
     jaxfollow release --from runs/demo --out src/jaxfollow/assets/models
 
 For each shipped name (``stpotr-small`` <- ``RUN/stpotr``, ``dmmgan-small`` <-
-``RUN/dmmgan``, ``lbgp`` <- ``RUN/lbgp``) it copies what loading needs — a
+``RUN/dmmgan``, ``lbgp`` <- ``RUN/lbgp``) it writes what loading needs — a
 predictor's ``config.yaml``, ``preprocess.json`` and the best checkpoint's
-``inference`` and ``meta`` items (no optimiser state); a policy's
-``policy.json`` and ``actor.msgpack`` — and writes ``MODEL_CARD.md``: the
+inference weights (no optimiser state), saved again in data files of at most
+about 1 MB; a policy's ``policy.json`` and ``actor.msgpack`` — and ``MODEL_CARD.md``: the
 run's commit, the data sources and their licences, and the figures the main
 job measured (per source the same recipe never trained on, from
 ``RUN/results/loso.json``; the follow-ahead tables from
@@ -37,24 +37,24 @@ def _size(path: Path) -> int:
     return sum(f.stat().st_size for f in path.rglob("*") if f.is_file())
 
 
-def _copy_predictor(src: Path, dest: Path) -> int:
-    from jaxfollow.training.checkpoint import BEST
+#: bytes: the largest data file of a released checkpoint (orbax's OCDBT target), so no shipped file is large
+MAX_FILE_BYTES = 1 << 20
 
-    steps = sorted((int(p.name) for p in (src / BEST).iterdir() if p.name.isdigit()), reverse=True) \
-        if (src / BEST).is_dir() else []
-    if not steps:
-        raise ValueError(f"{src}: no best checkpoint under {src / BEST}")
-    step = steps[0]
+
+def _copy_predictor(src: Path, dest: Path) -> int:
+    """The best checkpoint's inference weights of run ``src`` written again into ``dest`` in data files of at
+    most about :data:`MAX_FILE_BYTES`, with its config and model frame; returns the step."""
+    from jaxfollow.predictor import load_predictor
+    from jaxfollow.training.checkpoint import CHECKPOINTS, RunCheckpoints
+
+    pred = load_predictor(src, which="best")
     for name in ("config.yaml", "preprocess.json"):
         shutil.copy2(src / name, dest / name)
-    ck = src / BEST / str(step)
-    out = dest / BEST / str(step)
-    out.mkdir(parents=True)
-    for item in ck.iterdir():
-        if item.name == "state":
-            continue  # the optimiser state: training only
-        (shutil.copytree if item.is_dir() else shutil.copy2)(item, out / item.name)
-    return step
+    with RunCheckpoints(dest) as ck:
+        ck.save_inference_only(pred.step, pred.variables, {"step": pred.step}, max_file_bytes=MAX_FILE_BYTES)
+    if (dest / CHECKPOINTS).is_dir() and not any((dest / CHECKPOINTS).iterdir()):
+        (dest / CHECKPOINTS).rmdir()  # a shipped model keeps no latest checkpoints
+    return pred.step
 
 
 def _sources(run: Path) -> list[str]:

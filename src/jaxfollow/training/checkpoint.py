@@ -54,10 +54,9 @@ def _manager(directory: Path, keep: int | None, read_only: bool = False) -> ocp.
         cleanup_tmp_directories=not read_only,
         enable_async_checkpointing=False,
     )
-    if not read_only:
-        return ocp.CheckpointManager(directory.absolute(), options=options, item_names=ITEMS)
     quiet, log = _QuietReadOnly(), logging.getLogger("absl")
-    log.addFilter(quiet)
+    if read_only:
+        log.addFilter(quiet)
     try:
         return ocp.CheckpointManager(directory.absolute(), options=options, item_names=ITEMS)
     finally:
@@ -97,12 +96,16 @@ class RunCheckpoints:
     def best_step(self) -> int | None:
         return self.best.latest_step()
 
-    def _save(self, mngr: ocp.CheckpointManager, step: int, state: Any, meta: dict, inference: Any = None) -> bool:
+    def _save(self, mngr: ocp.CheckpointManager, step: int, state: Any, meta: dict, inference: Any = None,
+              max_file_bytes: int | None = None) -> bool:
         if step in mngr.all_steps():
             return False  # already written by an interrupted earlier run at this very step
-        items = {"state": ocp.args.StandardSave(state), "meta": ocp.args.JsonSave(meta)}
+        items = {"meta": ocp.args.JsonSave(meta)}
+        if state is not None:
+            items["state"] = ocp.args.StandardSave(state)
         if inference is not None:
-            items["inference"] = ocp.args.StandardSave(inference)
+            items["inference"] = (ocp.args.StandardSave(inference) if max_file_bytes is None else
+                                  ocp.args.PyTreeSave(inference, ocdbt_target_data_file_size=int(max_file_bytes)))
         saved = mngr.save(int(step), args=ocp.args.Composite(**items), force=True)
         mngr.wait_until_finished()
         return bool(saved)
@@ -114,6 +117,11 @@ class RunCheckpoints:
     def save_best(self, step: int, state: Any, meta: dict, inference: Any = None) -> bool:
         """Write ``best/<step>`` (the previous best is dropped)."""
         return self._save(self.best, step, state, meta, inference)
+
+    def save_inference_only(self, step: int, inference: Any, meta: dict, max_file_bytes: int | None = None) -> bool:
+        """Write ``best/<step>`` with ``meta`` and the inference item alone (no train state: a shipped model),
+        in data files of about ``max_file_bytes`` at most (``None``: orbax's default)."""
+        return self._save(self.best, step, None, meta, inference, max_file_bytes)
 
     def has_inference(self, step: int, which: str = "latest") -> bool:
         """Whether checkpoint ``step`` of ``which`` holds the ``inference`` item."""

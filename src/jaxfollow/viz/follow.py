@@ -82,6 +82,14 @@ def plot_rollouts(rollouts: dict, path: str, episode: int = 0, cols: int = 3, su
     return path
 
 
+def _view(rollout: dict, episode: int, n: int, margin: float = 1.0):
+    """``(lo (2,), hi (2,))`` m: the box around robot, person and goal over an episode's ``n`` steps, plus ``margin``."""
+    pts = [np.asarray(rollout[k][episode])[: n + 1, :2] for k in ("robot", "person")]
+    if "goal" in rollout:
+        pts.append(np.asarray(rollout["goal"][episode])[:n])
+    return np.min([q.min(0) for q in pts], 0) - margin, np.max([q.max(0) for q in pts], 0) + margin
+
+
 def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | None = None, fps: float = 5.0,
                title: str = "", trail: int = 15, size: float = 4.0) -> str:
     """One episode as an animated GIF, a frame per control step (top view, world metres).
@@ -115,8 +123,7 @@ def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | 
     pred = rollout.get("pred")
     goal, band = rollout.get("goal"), rollout.get("band")
     dist = np.asarray(rollout["distance"][episode])
-    pts = [robot[: n + 1, :2], person[: n + 1, :2]] + ([np.asarray(goal[episode][:n])] if goal is not None else [])
-    lo, hi = np.min([p.min(0) for p in pts], 0) - 1.0, np.max([p.max(0) for p in pts], 0) + 1.0
+    lo, hi = _view(rollout, episode, n)
     frames = []
     for t in range(n):
         fig = Figure(figsize=(size, size), dpi=80)
@@ -225,9 +232,8 @@ def replay_html(rollout: dict, path: str, episode: int = 0, joints: np.ndarray |
     for key in ("pred", "goal", "band"):
         if key in rollout:
             data[key] = np.asarray(rollout[key][episode])[:n].round(3).tolist()
-    pts = [r[:, :2], p[:, :2]] + ([np.asarray(data["goal"])] if "goal" in data else [])
-    data["lo"] = (np.min([q.min(0) for q in pts], 0) - 1.0).round(3).tolist()
-    data["hi"] = (np.max([q.max(0) for q in pts], 0) + 1.0).round(3).tolist()
+    lo, hi = _view(rollout, episode, n)
+    data["lo"], data["hi"] = lo.round(3).tolist(), hi.round(3).tolist()
     if joints is not None:
         data["joints"] = np.asarray(joints)[:n, :, :2].round(3).tolist()
     text = _HTML % {"title": html.escape(title or "follow-ahead episode"), "px": int(px),

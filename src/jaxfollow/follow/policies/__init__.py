@@ -311,8 +311,7 @@ def resolve(policy, share_prediction: bool = False):
         if share_prediction:
             raise ValueError(f"policy {policy!r} hands its prediction to the optimiser already")
         return predictive.from_spec(policy)
-    if isinstance(policy, (str, os.PathLike)) and (os.path.isdir(policy) or (
-            isinstance(policy, str) and policy not in BUILTIN and policy in shipped.names("policy"))):
+    if isinstance(policy, (str, os.PathLike)) and (os.path.isdir(policy) or policy in shipped.names("policy")):
         if share_prediction:
             raise ValueError(f"policy {os.fspath(policy)!r} makes no person prediction to share (only 'hc' does)")
         return learned.load_policy(policy)

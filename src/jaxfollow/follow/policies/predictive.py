@@ -89,7 +89,6 @@ __all__ = ["PredictiveState", "PredictiveSettings", "prediction_policy", "parse_
            "robust_goal"]
 
 MODES = ("ahead", "beside", "variable")
-MAX_START_SPEED = 2.5  # m/s: cap on the observed speed the first history is walked back with
 CHOICES = ("mean", "worst")
 
 
@@ -227,7 +226,7 @@ class _PredInit:
         j = jnp.asarray(obs.person_joints, jnp.float32)
         # the history before the first detection: that body walking back along its heading at the
         # observed speed (a tracker shows a person it has just met moving, not frozen)
-        v0 = jnp.clip(obs.person_vel[0], 0.0, MAX_START_SPEED)
+        v0 = jnp.clip(obs.person_vel[0], 0.0, ekf_lib.EKFParams().max_v)  # the tracker's speed cap
         t_kept = (jnp.arange(self.geo.n_frames) - (self.geo.n_frames - 1)) * self.s.world_dt   # ..., -0.2, 0 s
         c, s_ = jnp.cos(obs.person_heading), jnp.sin(obs.person_heading)
         step = jnp.stack([c, s_, jnp.zeros_like(c)]) * v0
