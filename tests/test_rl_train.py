@@ -85,10 +85,16 @@ def test_resume_gives_the_run_of_an_uninterrupted_one(learned, tmp_path, monkeyp
     monkeypatch.setattr(RunCheckpoints, "save_latest", interrupt_after_first)
     with pytest.raises(KeyboardInterrupt):
         train_run(c, tmp_path / "b", seeds=SEEDS, progress=False, log=lambda s: None)
-    monkeypatch.setattr(RunCheckpoints, "save_latest", original)
     assert calls == [c.chunk]
+
+    def record(self, step, *a, **k):
+        calls.append(step)
+        return original(self, step, *a, **k)
+
+    monkeypatch.setattr(RunCheckpoints, "save_latest", record)
     lines = []
     summary = train_run(c, tmp_path / "b", seeds=SEEDS, progress=False, log=lines.append)
+    assert calls == [c.chunk, c.iterations]  # the resumed run saves its last chunk
     assert lines == [f"resumed {tmp_path / 'b'} at iteration {c.chunk}"]
     for s in range(SEEDS):
         pa = jax.tree_util.tree_leaves(jax.tree_util.tree_map(lambda x: x[s], rs.actor))
@@ -104,6 +110,16 @@ def test_resume_gives_the_run_of_an_uninterrupted_one(learned, tmp_path, monkeyp
     assert (tmp_path / "b" / "learning_curve.png").is_file()
     with pytest.raises(ValueError, match="another config"):
         train_run(c.replace(sigma=0.2), tmp_path / "b", seeds=SEEDS, progress=False)
+
+
+def test_checkpoint_due_first_last_and_every_interval():
+    from jaxfollow.rl.run import checkpoint_due
+
+    assert checkpoint_due(None, 5.0, 30.0, final=False)  # the first chunk
+    assert not checkpoint_due(100.0, 129.9, 30.0, final=False)
+    assert checkpoint_due(100.0, 130.0, 30.0, final=False)
+    assert checkpoint_due(100.0, 100.1, 30.0, final=True)  # the last chunk, or a stop by the clock
+    assert checkpoint_due(100.0, 100.0, 0.0, final=False)  # 0: every chunk
 
 
 def test_exported_policy_runs_in_evaluate(learned, tmp_path, monkeypatch):

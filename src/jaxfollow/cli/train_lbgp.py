@@ -3,8 +3,8 @@
     .venv/bin/python scripts/train_lbgp.py --variant lbgp --seeds 5 --out runs/demo/lbgp
     .venv/bin/python scripts/train_lbgp.py --variant e2e --no-curriculum --set iterations=100
 
-Runs ``--seeds`` trainings at once (vmap) with orbax checkpoints after every
-chunk; rerunning the same command resumes an interrupted run.  Writes into
+Runs ``--seeds`` trainings at once (vmap) with orbax checkpoints (at most one per
+``--checkpoint-seconds``); rerunning the same command resumes an interrupted run.  Writes into
 ``--out``: ``config.yaml``, ``checkpoints/``, ``metrics.csv``, ``tb/``,
 ``policy.json`` + ``actor.msgpack`` (``follow.load_policy(out)``; also
 ``scripts/evaluate_follow.py --policy OUT``), ``summary.json`` and
@@ -30,6 +30,8 @@ def main(argv=None):
     ap.add_argument("--no-resume", action="store_true", help="refuse to continue an existing run")
     ap.add_argument("--no-progress", action="store_true")
     ap.add_argument("--max-minutes", type=float, default=None, help="stop (checkpointed, resumable) after this long")
+    ap.add_argument("--checkpoint-seconds", type=float, default=30.0,
+                    help="at most one checkpoint per this many seconds (and after the first and last chunk; 0: every chunk)")
     args = ap.parse_args(argv)
 
     from jaxfollow.rl.config import load_config
@@ -45,7 +47,8 @@ def main(argv=None):
         out = args.out or f"runs/{cfg.variant}"
         summary = train_run(cfg, out, seeds=args.seeds, seed=args.seed, resume=not args.no_resume,
                             progress=not args.no_progress,
-                            max_seconds=None if args.max_minutes is None else 60 * args.max_minutes)
+                            max_seconds=None if args.max_minutes is None else 60 * args.max_minutes,
+                            checkpoint_seconds=args.checkpoint_seconds)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -32,7 +32,7 @@ from jaxfollow.rl.trainers import make_train
 from jaxfollow.training.checkpoint import abstract_like, RunCheckpoints
 from jaxfollow.training.logging import read_metrics_csv, RunLogger
 
-__all__ = ["train_run", "plot_learning_curve", "curve_from_csv"]
+__all__ = ["train_run", "plot_learning_curve", "curve_from_csv", "checkpoint_due"]
 
 CURVE_METRIC = "exploit_disc_return"
 
@@ -42,11 +42,15 @@ def _seed_keys(seed: int, n: int) -> jax.Array:
 
 
 def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: bool = True, progress: bool = True,
-              log=print, max_seconds: float | None = None) -> dict:
+              log=print, max_seconds: float | None = None, checkpoint_seconds: float = 30.0) -> dict:
     """Train ``seeds`` runs of ``config`` at once (vmap) into folder ``out``; returns the summary dict.
 
     ``max_seconds``: stop after the first chunk that ends past this wall-clock time (checkpoint,
     policy and summary are written; rerunning resumes towards ``config.iterations``).
+    ``checkpoint_seconds``: a checkpoint after the first chunk, then after the first chunk that ends at
+    least this long after the last one, and after the last chunk (0: after every chunk).  A checkpoint
+    holds the replay buffer (about 160 MB a seed at the default size) and costs about 0.25 s on a
+    2-core machine; a killed run resumes from the last one and loses at most this much work.
 
     Raises:
       ValueError: ``out`` holds a run of another config (resume), or ``seeds < 1``.
@@ -87,6 +91,7 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     logger = RunLogger(out, start, total, progress=progress)
     t_train, it = 0.0, start
     t_start = time.perf_counter()
+    t_saved = None
     steps0, updates0 = None, None
     try:
         while it < total:
@@ -104,10 +109,13 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
                 for s in range(seeds):
                     logger.log(it + j + 1, f"seed{s}", {k: float(v[s, j]) for k, v in m.items() if np.isfinite(v[s, j])})
             it += n
-            ckpt.save_latest(it, rs, {"iteration": it})
+            stop = max_seconds is not None and time.perf_counter() - t_start > max_seconds
+            if checkpoint_due(t_saved, time.perf_counter(), checkpoint_seconds, final=it >= total or stop):
+                ckpt.save_latest(it, rs, {"iteration": it})
+                t_saved = time.perf_counter()
             curve = np.nanmean(m[CURVE_METRIC][:, -1]) if np.isfinite(m[CURVE_METRIC][:, -1]).any() else float("nan")
             logger.progress(n, disc_return=float(curve), level=int(np.asarray(rs.level).max()))
-            if max_seconds is not None and time.perf_counter() - t_start > max_seconds and it < total:
+            if stop and it < total:
                 log(f"stopped at iteration {it} of {total} after {time.perf_counter() - t_start:.0f} s (max_seconds)")
                 break
     finally:
@@ -134,6 +142,12 @@ def train_run(config: TrainConfig, out, seeds: int = 1, seed: int = 0, resume: b
     fig = plot_learning_curve(curve_from_csv(out / "metrics.csv", seeds), title=f"{config.variant} ({seeds} seeds)")
     fig.savefig(out / "learning_curve.png", dpi=90)
     return summary
+
+
+def checkpoint_due(last_saved: float | None, now: float, every_s: float, final: bool) -> bool:
+    """Whether :func:`train_run` saves after a chunk: the first chunk (``last_saved`` None), the last one
+    (``final``), and any that ends at least ``every_s`` seconds after the last save."""
+    return last_saved is None or final or now - last_saved >= every_s
 
 
 def curve_from_csv(path, seeds: int, metric: str = CURVE_METRIC) -> np.ndarray:

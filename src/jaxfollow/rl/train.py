@@ -122,37 +122,46 @@ class Trainer:
         item = {k: tr[k].reshape((-1,) + tr[k].shape[2:]) for k in ("obs", "action", "reward", "discount", "next_obs")}
         return item, new_pending
 
-    def _update(self, rs: RunnerState, key):
-        batch = self.buffer.sample(rs.buffer, key).experience
+    _LEARNER = ("actor", "critic", "target_actor", "target_critic", "actor_opt", "critic_opt", "updates")
+
+    def _update(self, ls: dict, batch):
+        """One learner update on one sampled batch; ``ls``: the :attr:`_LEARNER` fields of the run."""
         c = self.config
-        closs, cg = jax.value_and_grad(losses.critic_loss)(rs.critic, rs.target_critic, rs.target_actor, batch,
-                                                           self.critic, self.actor, self.support)
-        cu, copt = self.critic_tx.update(cg, rs.critic_opt, rs.critic)
-        critic = optax.apply_updates(rs.critic, cu)
-        aloss, ag = jax.value_and_grad(losses.actor_loss)(rs.actor, critic, batch["obs"], self.critic, self.actor,
+        closs, cg = jax.value_and_grad(losses.critic_loss)(ls["critic"], ls["target_critic"], ls["target_actor"],
+                                                           batch, self.critic, self.actor, self.support)
+        cu, copt = self.critic_tx.update(cg, ls["critic_opt"], ls["critic"])
+        critic = optax.apply_updates(ls["critic"], cu)
+        aloss, ag = jax.value_and_grad(losses.actor_loss)(ls["actor"], critic, batch["obs"], self.critic, self.actor,
                                                           self.support)
-        au, aopt = self.actor_tx.update(ag, rs.actor_opt, rs.actor)
-        actor = optax.apply_updates(rs.actor, au)
-        rs = rs.replace(actor=actor, critic=critic, actor_opt=aopt, critic_opt=copt,
-                        target_actor=losses.soft_update(rs.target_actor, actor, c.tau),
-                        target_critic=losses.soft_update(rs.target_critic, critic, c.tau), updates=rs.updates + 1)
-        return rs, (closs, aloss, -aloss)
+        au, aopt = self.actor_tx.update(ag, ls["actor_opt"], ls["actor"])
+        actor = optax.apply_updates(ls["actor"], au)
+        ls = dict(actor=actor, critic=critic, actor_opt=aopt, critic_opt=copt,
+                  target_actor=losses.soft_update(ls["target_actor"], actor, c.tau),
+                  target_critic=losses.soft_update(ls["target_critic"], critic, c.tau), updates=ls["updates"] + 1)
+        return ls, (closs, aloss, -aloss)
 
     def _learn(self, rs: RunnerState, key):
+        """``updates_per_iter`` updates (none before the buffer holds ``min_replay``).
+
+        The batches of all updates are drawn first (one key each) and the scan carries the networks only:
+        the replay buffer (about 160 MB at the default size) never passes through a loop carry or a
+        conditional's result, which XLA:CPU would copy once per update.
+        """
         c = self.config
+        keys = jax.random.split(key, c.updates_per_iter)
+        ls = {k: getattr(rs, k) for k in self._LEARNER}
 
-        def do(rs):
-            def body(rs, k):
-                return self._update(rs, k)
+        def do(ls):
+            batches = jax.vmap(lambda k: self.buffer.sample(rs.buffer, k).experience)(keys)
+            ls, (cl, al, q) = jax.lax.scan(self._update, ls, batches)
+            return ls, (cl.mean(), al.mean(), q.mean())
 
-            rs, (cl, al, q) = jax.lax.scan(body, rs, jax.random.split(key, c.updates_per_iter))
-            return rs, (cl.mean(), al.mean(), q.mean())
-
-        def skip(rs):
+        def skip(ls):
             nan = jnp.full((), jnp.nan, jnp.float32)
-            return rs, (nan, nan, nan)
+            return ls, (nan, nan, nan)
 
-        return jax.lax.cond(self.buffer.can_sample(rs.buffer), do, skip, rs)
+        ls, out = jax.lax.cond(self.buffer.can_sample(rs.buffer), do, skip, ls)
+        return rs.replace(**ls), out
 
     def _next_level(self, rs: RunnerState, exploit_mean):
         n = self.levels.shape[0]
