@@ -8,6 +8,7 @@ import jax
 import jax.numpy as jnp
 import pytest
 
+from jaxfollow import export
 from jaxfollow.benchmarks import harness, latency, latency_cases, machine_limits, plain_flax
 
 
@@ -34,7 +35,10 @@ def test_quick_run_rows_and_outputs(quick_run):
     out, doc, results, pyplot_before = quick_run
     assert doc["benchmark"] == "latency" and doc["settings"]["quick"] is True
     batches = latency.settings(True)["batches"]
-    for name in ("stpotr_small.core", "stpotr_small.joints", "stpotr_small.predict", "plain.forward"):
+    names = ["stpotr_small.core", "stpotr_small.joints", "stpotr_small.predict", "plain.forward"]
+    if export.available() is None:  # jaxfollow[export] installed (the dev install has it)
+        names.append("stpotr_small.onnx")
+    for name in names:
         rows = _rows(results, name)
         assert sorted(rows) == batches, name
         for r in rows.values():
@@ -42,7 +46,7 @@ def test_quick_run_rows_and_outputs(quick_run):
             assert r.params["status"] == "ok"
             assert 0 < t.p50_s <= t.p90_s <= t.p99_s <= t.max_s
             assert t.first_call_s > 0
-        if name != "stpotr_small.predict":  # jitted: compiled ahead of time
+        if name not in ("stpotr_small.predict", "stpotr_small.onnx"):  # jitted: compiled ahead of time
             assert all(r.timing.compile_s > 0 for r in rows.values())
     assert {r.name for r in results} >= {"bandwidth", "matmul"}
     md = (out / "latency.md").read_text()
@@ -57,7 +61,7 @@ def test_quick_run_ratios(quick_run):
     read = max(r.metrics["gb_per_s"] for r in results if r.name == "bandwidth" and r.params["op"] == "read")
     limits = [r for r in results if r.name in ("bandwidth", "matmul")]
     plain = _rows(results, "plain.forward")
-    for name in ("stpotr_small.core", "stpotr_small.predict"):
+    for name in ("stpotr_small.core", "stpotr_small.predict", "stpotr_small.onnx"):
         for b, r in _rows(results, name).items():
             m, t = r.metrics, r.timing
             assert m["budget_frac"] == pytest.approx(t.p99_s / 0.100)

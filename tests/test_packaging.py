@@ -36,7 +36,8 @@ def test_every_dependency_is_pinned_inside_its_range():
 
 def test_licence_file_and_declared_licence():
     assert (ROOT / "LICENSE").read_text().startswith("MIT License")
-    assert tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["license"] == {"text": "MIT"}
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    assert project["license"] == "MIT" and project["license-files"] == ["LICENSE"]
 
 
 def test_shipped_model_files_stay_small():

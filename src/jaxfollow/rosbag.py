@@ -170,7 +170,8 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
       in_bag: a rosbag2 folder (or any bag ``rosbags`` reads) with the skeleton and odometry topics.
       out_bag: the folder to write (must not exist).
       policy: anything :func:`jaxfollow.follow.policies.resolve` takes (``"hc"``, ``"lbgp"``, ...).
-      predictor: a :class:`~jaxfollow.predictor.Predictor`, a model folder or shipped name, or ``None``
+      predictor: a :class:`~jaxfollow.predictor.Predictor`, a model folder, shipped name or ``.onnx`` file
+        (:func:`jaxfollow.export.load_model`), or ``None``
         (no ``/person/prediction``).
       skeleton_topic, odom_topic, layout, frame, units: the inputs (:func:`read_skeletons`).
       config: the goal layer's :class:`~jaxfollow.follow.world.EnvConfig` (default: the world's, goal mode).
@@ -189,7 +190,7 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
     from jaxfollow.follow import policies
     from jaxfollow.follow.live import live_init, live_stepper
     from jaxfollow.follow.world import EnvConfig
-    from jaxfollow.predictor import load_predictor
+    from jaxfollow.export import load_model
 
     out_bag = Path(out_bag)
     if out_bag.exists():
@@ -200,7 +201,7 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
     pol = policies.resolve(policy)
     cfg = EnvConfig(action="goal") if config is None else EnvConfig.from_dict(config) if isinstance(config, dict) else config
     pred_model = None if predictor is None else (
-        predictor if hasattr(predictor, "predict") and not isinstance(predictor, (str, Path)) else load_predictor(predictor))
+        predictor if hasattr(predictor, "predict") and not isinstance(predictor, (str, Path)) else load_model(predictor))
     frame_id = sk_msgs[0][1].header.frame_id or "odom"
     ts = _typestore()
     T = ts.types

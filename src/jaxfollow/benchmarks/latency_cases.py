@@ -46,6 +46,7 @@ from __future__ import annotations
 import dataclasses
 import tempfile
 import time
+from pathlib import Path
 from typing import Any, Callable
 
 import jax
@@ -181,13 +182,26 @@ def history(batch: int, past: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).normal(0.0, 0.3, (batch, past, 17, 3)).astype(np.float32) + np.float32(1.0)
 
 
+def onnx_predictor(pred):
+    """``pred`` exported to ONNX and loaded in onnxruntime (:mod:`jaxfollow.export`; a temporary file), or
+    ``None`` for a sampling model or where jax2onnx / onnxruntime are not installed."""
+    from jaxfollow import export
+
+    if pred.max_samples != 1 or export.available() is not None:
+        return None
+    with tempfile.TemporaryDirectory() as d:
+        return export.load_onnx(export.export_onnx(pred, Path(d) / "model.onnx"))
+
+
 def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) -> tuple[list[harness.Result], Any]:
-    """Rows ``<label>.core``, ``<label>.joints``, ``<label>.predict`` and ``plain.forward`` per batch, or one
-    ``<label>.core`` ``missing`` row.
+    """Rows ``<label>.core``, ``<label>.joints``, ``<label>.predict``, ``<label>.onnx`` and ``plain.forward`` per
+    batch, or one ``<label>.core`` ``missing`` row.
 
     ``joints``: :meth:`jaxfollow.predictor.Predictor.joints_fn` jitted (world
     history -> world joints, device arrays; what a jitted control step runs);
-    ``predict``: ``Predictor.predict`` (numpy in and out, the history checked).
+    ``predict``: ``Predictor.predict`` (numpy in and out, the history checked);
+    ``onnx``: the same model exported and run by onnxruntime (:func:`onnx_predictor`; deterministic
+    models, where ``jaxfollow[export]`` is installed).
 
     Returns the rows and the predictor (``None`` when missing), for :func:`control_rows`.
     """
@@ -203,7 +217,7 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
     pcfg = plain_flax.PlainConfig.from_config(cfg) if cfg["model"].get("name") == "stpotr" else None
     plain_params = plain_flax.init(pcfg, jax.random.PRNGKey(0)) if pcfg else None
     plain_fwd = plain_flax.forward(pcfg) if pcfg else None
-    rows = []
+    rows, onnx = [], onnx_predictor(pred)
     for b in batches:
         common = {**base, "batch": int(b), "status": "ok"}
         traj, pose = plain_flax.example_inputs(plain_flax.PlainConfig(past=pred.past_len), b)
@@ -216,6 +230,9 @@ def model_rows(label: str, spec: dict, batches, effort: Effort, predictor=None) 
         rows.append(harness.Result(f"{label}.joints", dict(common), dict(info), t))
         t, _, _ = measure(pred.predict, h, effort=effort)
         rows.append(harness.Result(f"{label}.predict", dict(common), dict(info), t))
+        if onnx is not None:
+            t, _, _ = measure(onnx.predict, h, effort=effort)
+            rows.append(harness.Result(f"{label}.onnx", dict(common), dict(info), t))
         if plain_fwd is not None:
             t, _, flops = measure(plain_fwd, plain_params, traj, pose, effort=effort, flops=True)
             rows.append(harness.Result("plain.forward", {**common, "model": f"plain({label})"},

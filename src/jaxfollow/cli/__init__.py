@@ -6,6 +6,7 @@
     jaxfollow predict CLIP.bvh|BODY.npz --model M   one prediction written as JSON or npz
     jaxfollow build-corpus IN_DIR OUT.npz           a folder of BVH files as one corpus file
     jaxfollow replay IN_BAG --out OUT_BAG           a ROS 2 bag through a predictor and a follower (MCAP out)
+    jaxfollow export MODEL --out FILE.onnx          a predictor as an ONNX graph (onnxruntime)
     jaxfollow release --from runs/demo              the shipped models (jaxfollow.shipped) from a run
     jaxfollow bench | latency [...]                 the speed benchmarks (jaxfollow.benchmarks)
 
@@ -38,6 +39,7 @@ COMMANDS: dict = {
     "predict": ("jaxfollow.cli.predict", "predict the next 2 s of a BVH clip or a skeleton file"),
     "build-corpus": ("jaxfollow.cli.build_corpus", "convert a folder of BVH files into one corpus file"),
     "replay": ("jaxfollow.cli.replay", "replay a ROS 2 bag (skeletons + odometry) through a predictor and a follower"),
+    "export": ("jaxfollow.cli.export", "write a predictor as an ONNX graph for onnxruntime (jaxfollow.export)"),
     "release": ("jaxfollow.cli.release", "copy a main-job run's models into the package (shipped models)"),
     "bench": ("jaxfollow.benchmarks.world_throughput", "world and optimiser throughput (needs a clone's benchmarks/)"),
     "latency": ("jaxfollow.benchmarks.latency", "the latency suite (needs a clone's benchmarks/)"),

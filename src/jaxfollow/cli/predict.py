@@ -18,7 +18,8 @@ Output (``--out``): ``.json`` with ``time`` (s), ``history``, ``joints``
 (``(20, 17, 3)``, or ``(N, 20, 17, 3)`` with ``--n-samples N``), ``trajectory``
 (the hip path) and the model folder; ``.npz`` with the same arrays.  Without
 ``--out`` the predicted hip path is printed.  The work is
-``jaxfollow.load_predictor`` and ``Predictor.predict``.
+``jaxfollow.export.load_model`` (``jaxfollow.load_predictor``, or onnxruntime for a
+``--model FILE.onnx`` of ``jaxfollow export``) and its ``predict``.
 
 No ``--set KEY=VALUE`` and no ``--config``: the model folder carries its own configuration.
 """
@@ -96,9 +97,9 @@ def main(argv=None) -> int:
         import jax
 
         from jaxfollow.data.clip import TARGET_FPS
-        from jaxfollow.predictor import load_predictor
+        from jaxfollow.export import load_model
 
-        model = load_predictor(args.model)
+        model = load_model(args.model)
         past = model.past_len
         end = joints.shape[0] if args.at is None else int(round(args.at * TARGET_FPS)) + 1
         if not past <= end <= joints.shape[0]:

@@ -27,8 +27,9 @@ def main(argv=None) -> int:
     ap.add_argument("bag", type=Path, help="the input rosbag2 folder (sqlite3 or MCAP)")
     ap.add_argument("--out", type=Path, required=True, help="the output bag folder (MCAP; must not exist)")
     ap.add_argument("--policy", default="hc", help="the follower: hc, lbgp, a folder, or stpotr[-guarded]:MODEL")
-    ap.add_argument("--model", default="stpotr-small", help="the predictor of /person/prediction (a folder or a "
-                                                              "shipped name; 'none': no prediction topic)")
+    ap.add_argument("--model", default="stpotr-small", help="the predictor of /person/prediction (a folder, a "
+                                                              "shipped name or a .onnx file of `jaxfollow export`; "
+                                                              "'none': no prediction topic)")
     ap.add_argument("--skeleton-topic", default="/person/skeleton")
     ap.add_argument("--odom-topic", default="/odom")
     ap.add_argument("--skeleton", default="h36m", help="the PoseArray's layout: h36m or a tracker's "
