@@ -17,7 +17,7 @@ RANK = {
     "skeleton": 0, "data": 0, "metrics": 0, "config": 0, "configs": 0, "shipped": 0,
     "training": 1,
     "models": 2,
-    "predictor": 3,
+    "predictor": 3, "export": 3,
     "follow": 4,
     "rl": 5,
     "viz": 6, "eval": 6, "rosbag": 6,
