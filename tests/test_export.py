@@ -49,6 +49,16 @@ def test_exported_model_gives_predict_joints_at_any_batch(shipped, onnx_file):
         p.predict(history(1, p.past_len), n_samples=2)
 
 
+def test_export_command_check_prints_the_gap(tmp_path, capsys):
+    from jaxfollow.cli import main
+
+    assert main(["export", "stpotr-small", "--out", str(tmp_path / "m.onnx"), "--check"]) == 0
+    line = [x for x in capsys.readouterr().out.splitlines() if x.startswith("largest difference")][0]
+    assert float(line.split(": ")[1].split(" m")[0]) < 1e-4
+    assert main(["export", "no-such-model", "--out", str(tmp_path / "n.onnx")]) == 2  # an error, no traceback
+    assert not (tmp_path / "n.onnx").exists()
+
+
 def test_load_model_picks_the_runtime_by_file(onnx_file):
     assert isinstance(export.load_model(onnx_file), export.OnnxPredictor)
     assert isinstance(export.load_model("stpotr-small"), jaxfollow.predictor.Predictor)

@@ -33,9 +33,8 @@ def main(argv=None):
         path = export.export_onnx(pred, args.out)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
         if args.check:
-            from jaxfollow.benchmarks.latency_cases import history
-
-            h = history(4, pred.past_len)
+            # random joints about 1 m from the origin, 0.3 m apart: plausible bone lengths for the checks
+            h = np.random.default_rng(0).normal(0.0, 0.3, (4, pred.past_len, 17, 3)).astype(np.float32) + 1.0
             gap = float(np.abs(export.load_onnx(path).predict(h).joints - pred.predict(h).joints).max())
             print(f"largest difference from predict(): {gap:.2e} m (4 random histories)")
     except ValueError as e:
