@@ -59,6 +59,15 @@ def test_export_command_check_prints_the_gap(tmp_path, capsys):
     assert not (tmp_path / "n.onnx").exists()
 
 
+def test_running_a_file_needs_onnxruntime_only(onnx_file, shipped, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "jax2onnx", None)  # a robot with onnxruntime and no converter
+    assert export.load_onnx(onnx_file).predict(history(1, 5)).joints.shape == (1, 20, 17, 3)
+    with pytest.raises(ValueError, match="jax2onnx not installed"):
+        export.export_onnx(shipped, onnx_file.parent / "again.onnx")
+
+
 def test_load_model_picks_the_runtime_by_file(onnx_file):
     assert isinstance(export.load_model(onnx_file), export.OnnxPredictor)
     assert isinstance(export.load_model("stpotr-small"), jaxfollow.predictor.Predictor)

@@ -430,6 +430,11 @@ def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys, 
     assert jaxfollow.load_predictor("stpotr-small").step == pred.step
     assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "m2"), "--max-mb", "0.0001"]) == 2
     assert "over --max-mb" in capsys.readouterr().err
+    before = sorted(p.relative_to(rel) for p in rel.rglob("*"))
+    assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "models"), "--max-mb", "0.0001"]) == 2
+    assert sorted(p.relative_to(rel) for p in rel.rglob("*")) == before  # a refused release replaces nothing
+    assert not list((tmp_path / "models").glob(".*.tmp"))
+    assert jaxfollow.load_predictor(rel).step == pred.step
     # too early for 5 frames of history, a missing file: exit 2 naming the problem
     assert cli(["predict", str(body), "--model", str(out), "--at", "0.2"]) == 2
     assert "needs 5 frames" in capsys.readouterr().err

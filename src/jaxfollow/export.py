@@ -34,10 +34,11 @@ _INPUT = "history"
 _OUTPUT = "joints"
 
 
-def available() -> str | None:
-    """``None`` when ``jax2onnx`` and ``onnxruntime`` import, else what is missing (a sentence)."""
+def available(modules: tuple[str, ...] = ("jax2onnx", "onnxruntime")) -> str | None:
+    """``None`` when ``modules`` import (by default what exporting needs; running a file needs
+    ``("onnxruntime",)`` only), else what is missing (a sentence)."""
     missing = []
-    for mod in ("jax2onnx", "onnxruntime"):
+    for mod in modules:
         try:
             __import__(mod)
         except Exception:  # noqa: BLE001 - any failure to import means unavailable
@@ -145,7 +146,7 @@ def load_onnx(path: str | Path, threads: int | None = None) -> OnnxPredictor:
     Raises:
       ValueError: a missing file, one onnxruntime cannot read, or one without jaxfollow's metadata.
     """
-    why = available()
+    why = available(("onnxruntime",))  # a robot running the file needs no converter
     if why:
         raise ValueError(f"load_onnx: {why}")
     import onnxruntime as ort

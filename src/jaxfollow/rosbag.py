@@ -210,7 +210,7 @@ def replay_bag(in_bag, out_bag, policy="hc", predictor=None, skeleton_topic: str
         i = max(int(np.searchsorted(od_t, t, side="right")) - 1, 0)
         return od_pose[i], od_vel[i]
 
-    def complete(i):  # detection i with its lost joints filled by the predictor's rule from the last second
+    def complete(i):  # detection i with its lost joints filled by the predictor's rule from the last FILL_WINDOW
         a = max(0, i - FILL_WINDOW + 1)
         return fill_missing(st_j[a:i + 1], st_v[a:i + 1])[-1]
 

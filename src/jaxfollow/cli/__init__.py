@@ -41,8 +41,8 @@ COMMANDS: dict = {
     "replay": ("jaxfollow.cli.replay", "replay a ROS 2 bag (skeletons + odometry) through a predictor and a follower"),
     "export": ("jaxfollow.cli.export", "write a predictor as an ONNX graph for onnxruntime (jaxfollow.export)"),
     "release": ("jaxfollow.cli.release", "copy a main-job run's models into the package (shipped models)"),
-    "bench": ("jaxfollow.benchmarks.world_throughput", "world and optimiser throughput (needs a clone's benchmarks/)"),
-    "latency": ("jaxfollow.benchmarks.latency", "the latency suite (needs a clone's benchmarks/)"),
+    "bench": ("jaxfollow.benchmarks.world_throughput", "world and optimiser throughput (jaxfollow.benchmarks.world_throughput)"),
+    "latency": ("jaxfollow.benchmarks.latency", "the latency suite: models, optimiser, control step, training (jaxfollow.benchmarks.latency)"),
 }
 
 

@@ -1,9 +1,9 @@
 #!/usr/bin/env python
 """Convert a folder of BVH files into one compact corpus file at 10 Hz (17 joints).
 
-    python scripts/build_corpus.py ../shared/data/bvh src/jaxfollow/assets/corpus/cmu_real.npz
-    python scripts/build_corpus.py ../shared/data/bvh/bandai1 src/jaxfollow/assets/corpus/bandai1.npz
-    python scripts/build_corpus.py my_bvh/ corpus.npz --dtype float32
+    jaxfollow build-corpus ../shared/data/bvh src/jaxfollow/assets/corpus/cmu_real.npz
+    jaxfollow build-corpus ../shared/data/bvh/bandai1 src/jaxfollow/assets/corpus/bandai1.npz
+    jaxfollow build-corpus my_bvh/ corpus.npz --dtype float32
 
 (the first two rebuild the corpora the package carries, ``jaxfollow.data.corpus.CARRIED``,
 from the project's data folder). Every ``*.bvh`` / ``*.bvh.gz`` file of IN_DIR

@@ -1,15 +1,15 @@
 """Evaluate follow-ahead policies on the scenario suites and on real walking paths.
 
-    .venv/bin/python scripts/evaluate_follow.py --policy hc heuristic lbgp=runs/demo/lbgp \
+    jaxfollow evaluate follow --policy hc heuristic lbgp=runs/demo/lbgp \
         --suite table3_1 table3_2_4 --paths src/jaxfollow/assets/paths --out runs/demo/follow_eval
-    .venv/bin/python scripts/evaluate_follow.py --policy hc lbgp=runs/lbgp e2e=runs/e2e --suite table3_1 \
+    jaxfollow evaluate follow --policy hc lbgp=runs/lbgp e2e=runs/e2e --suite table3_1 \
         --mismatch --mismatch-set delay_steps=2 --out runs/mismatch
 
 Writes ``results.json`` ({policy: {suite: {setting: {metric: value}}}}),
 ``results.md`` (one table per policy and suite, then the policies side by side
 per suite in the thesis Table 3.1 form) and a figure per policy and suite
 (robot arrows, person triangles, like thesis Fig. 3.8) into ``--out``.  A
-learned policy is a folder of ``scripts/train_lbgp.py`` (``label=folder``).
+learned policy is a folder of ``jaxfollow train lbgp`` (``label=folder``).
 ``--mismatch`` instead evaluates every policy with and without the robot
 dynamics mismatch (``jaxfollow.eval.follow.DEFAULT_MISMATCH``, changed by
 ``--mismatch-set``) and writes ``mismatch.json`` / ``mismatch.md``; any of
@@ -19,12 +19,12 @@ every policy with a clean and with that faulty tracker and writes
 ``faults.json`` / ``faults.md``.
 The work is ``jaxfollow.eval.follow.run`` / ``mismatch_run`` / ``faults_run``.
 
-    .venv/bin/python scripts/evaluate_follow.py --policy hc lbgp=runs/demo/lbgp --suite table3_1 \
+    jaxfollow evaluate follow --policy hc lbgp=runs/demo/lbgp --suite table3_1 \
         --drop 0.2 --jitter 0.03 --delay 0.2 --jump 0.02 --out runs/faults
 
 ``--set env.FIELD=VALUE`` (repeatable) sets a ``follow.world.EnvConfig`` field
 of the evaluation world over ``--env-config`` (keys named as in
-``scripts/train_lbgp.py``'s ``env.<field>``): ``--set env.noise_joints=0.02``,
+``jaxfollow train lbgp``'s ``env.<field>``): ``--set env.noise_joints=0.02``,
 ``--set env.robot.delay_steps=1`` (``RobotParams``), ``--set env.planner.n_poses=8``
 (``PlannerParams``).  Values are YAML (``jaxfollow.config.parse_value``); an
 unknown key stops the script before any evaluation, naming the valid keys.

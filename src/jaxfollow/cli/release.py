@@ -12,7 +12,7 @@ job measured (per source the same recipe never trained on, from
 ``RUN/results/loso.json``; the follow-ahead tables from
 ``RUN/results/follow.json`` and ``follow_heldout.json``).  A name whose
 folder the run lacks is skipped with a note.  Exit status 2 on a missing run
-or a total over ``--max-mb``.
+or a total over ``--max-mb`` (the folders in ``--out`` are then left as they were).
 
 No ``--set KEY=VALUE`` and no ``--config``: the models carry the configs they were trained with.
 """
@@ -136,34 +136,49 @@ def _card(name: str, kind: str, src: Path, run: Path, step: int | None, commit: 
     return "\n".join(lines) + "\n"
 
 
-def release(run: Path, out: Path, commit: str = "unknown") -> dict[str, int]:
-    """Copy the shipped models from main-job run ``run`` into ``out/<name>/`` (replaced); ``{name: bytes}``."""
+def release(run: Path, out: Path, commit: str = "unknown", max_mb: float | None = None) -> dict[str, int]:
+    """Copy the shipped models from main-job run ``run`` into ``out/<name>/``; ``{name: bytes}``.
+
+    Every model is built beside its folder first; only when all are built (and their total is within
+    ``max_mb``) do they replace what ``out`` held, so a failed or refused release leaves it as it was.
+
+    Raises:
+      ValueError: no run at ``run``, or a release larger than ``max_mb`` MB (nothing replaced).
+    """
     from jaxfollow.follow.policies.learned import POLICY_FILE, WEIGHTS_FILE
     from jaxfollow.shipped import MODELS
 
     if not run.is_dir():
         raise ValueError(f"no main-job run at {run} (run `jaxfollow demo` first)")
-    sizes = {}
-    for name, (kind, folder) in MODELS.items():
-        src = run / folder
-        if not src.is_dir():
-            print(f"skipped {name}: {src} does not exist")
-            continue
-        dest = out / name
-        tmp = out / f".{name}.tmp"
-        shutil.rmtree(tmp, ignore_errors=True)
-        tmp.mkdir(parents=True)
-        step = None
-        if kind == "predictor":
-            step = _copy_predictor(src, tmp)
-        else:
-            for f in (POLICY_FILE, WEIGHTS_FILE):
-                shutil.copy2(src / f, tmp / f)
-        (tmp / "MODEL_CARD.md").write_text(_card(name, kind, src, run, step, commit))
-        shutil.rmtree(dest, ignore_errors=True)
-        tmp.rename(dest)
-        sizes[name] = _size(dest)
-    return sizes
+    built: dict[str, Path] = {}
+    try:
+        for name, (kind, folder) in MODELS.items():
+            src = run / folder
+            if not src.is_dir():
+                print(f"skipped {name}: {src} does not exist")
+                continue
+            tmp = out / f".{name}.tmp"
+            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.mkdir(parents=True)
+            built[name] = tmp
+            step = None
+            if kind == "predictor":
+                step = _copy_predictor(src, tmp)
+            else:
+                for f in (POLICY_FILE, WEIGHTS_FILE):
+                    shutil.copy2(src / f, tmp / f)
+            (tmp / "MODEL_CARD.md").write_text(_card(name, kind, src, run, step, commit))
+        sizes = {name: _size(tmp) for name, tmp in built.items()}
+        total = sum(sizes.values()) / 1e6
+        if max_mb is not None and total > max_mb:
+            raise ValueError(f"the release is {total:.1f} MB, over --max-mb {max_mb}; {out} left as it was")
+        for name, tmp in built.items():
+            shutil.rmtree(out / name, ignore_errors=True)
+            tmp.rename(out / name)
+        return sizes
+    finally:
+        for tmp in built.values():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def main(argv=None) -> int:
@@ -175,17 +190,13 @@ def main(argv=None) -> int:
     from jaxfollow.demo import _commit
 
     try:
-        sizes = release(args.run, args.out, commit=_commit(args.run))
+        sizes = release(args.run, args.out, commit=_commit(args.run), max_mb=args.max_mb)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    total = sum(sizes.values()) / 1e6
     for name, b in sizes.items():
         print(f"{name}: {b / 1e6:.2f} MB -> {args.out / name}")
-    if total > args.max_mb:
-        print(f"error: the release is {total:.1f} MB, over --max-mb {args.max_mb}", file=sys.stderr)
-        return 2
-    print(f"released {len(sizes)} models, {total:.2f} MB")
+    print(f"released {len(sizes)} models, {sum(sizes.values()) / 1e6:.2f} MB")
     return 0
 
 

@@ -1,10 +1,10 @@
 #!/usr/bin/env python
 """Train DMMGAN, MMGAN, HipOnly (thesis §2.2) or the adapted DLow baseline with the shared training loop.
 
-    python scripts/train_dmmgan.py --variant dmmgan --config configs/dmmgan_small.yaml --data synthetic,cmu \\
+    jaxfollow train dmmgan --variant dmmgan --config configs/dmmgan_small.yaml --data synthetic,cmu \\
         --steps 2000 --out runs/demo/dmmgan
-    python scripts/train_dmmgan.py --variant mmgan --config dmmgan_small --out runs/demo/mmgan
-    python scripts/train_dmmgan.py --variant dlow --config dlow_small --out runs/demo/dlow
+    jaxfollow train dmmgan --variant mmgan --config dmmgan_small --out runs/demo/mmgan
+    jaxfollow train dmmgan --variant dlow --config dlow_small --out runs/demo/dlow
 
 ``--variant`` becomes ``model.name``; the default ``--config`` is the thesis
 size of its family (``configs/dmmgan.yaml`` for dmmgan | mmgan | hiponly,
@@ -12,7 +12,7 @@ size of its family (``configs/dmmgan.yaml`` for dmmgan | mmgan | hiponly,
 (``--set model.n_samples=K`` for another N).  Without ``--variant`` the
 config's ``model.name`` is trained.  Checkpoints, resume (rerun the same
 command), data sources, sharding, logs, progress and the summary line are
-those of ``scripts/train_stpotr.py`` (``models.train``); the run goes
+those of ``jaxfollow train stpotr`` (``models.train``); the run goes
 through :func:`jaxfollow.models.train_diverse`, which gives the
 DMMGAN task the training statistics (its joint loss is in metres).
 """
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import sys
 
+from jaxfollow.cli.train_stpotr import add_training_args
 from jaxfollow.models.registry import FAMILIES as _REGISTRY
 
 #: variant -> (its Task family, the family's thesis-size config), the diverse families of the registry
@@ -59,12 +60,7 @@ def main(argv=None) -> int:
                     help="model.name to train (default: the config's)")
     ap.add_argument("--config", default=None,
                     help="YAML config or a shipped name (default: dmmgan, or dlow for --variant dlow)")
-    ap.add_argument("--data", action="append", default=None, help="data sources (default: synthetic); repeatable")
-    ap.add_argument("--steps", type=int, default=None, help="total training steps (default: train.steps)")
-    ap.add_argument("--out", required=True, help="run directory (checkpoints, logs)")
-    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a config key, e.g. --set model.n_samples=5 (repeatable)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_training_args(ap, "model.n_samples=5")
     args = ap.parse_args(argv)
 
     try:

@@ -1,13 +1,13 @@
 """Train LBGP, E2E or APG follow-ahead policies (thesis §3.2.2.3, Fig. 3.9).
 
-    .venv/bin/python scripts/train_lbgp.py --variant lbgp --seeds 5 --out runs/demo/lbgp
-    .venv/bin/python scripts/train_lbgp.py --variant e2e --no-curriculum --set iterations=100
+    jaxfollow train lbgp --variant lbgp --seeds 5 --out runs/demo/lbgp
+    jaxfollow train lbgp --variant e2e --no-curriculum --set iterations=100
 
 Runs ``--seeds`` trainings at once (vmap) with orbax checkpoints (at most one per
 ``--checkpoint-seconds``); rerunning the same command resumes an interrupted run.  Writes into
 ``--out``: ``config.yaml``, ``checkpoints/``, ``metrics.csv``, ``tb/``,
 ``policy.json`` + ``actor.msgpack`` (``follow.load_policy(out)``; also
-``scripts/evaluate_follow.py --policy OUT``), ``summary.json`` and
+``jaxfollow evaluate follow --policy OUT``), ``summary.json`` and
 ``learning_curve.png``.  The work is ``jaxfollow.rl.run.train_run``.
 """
 

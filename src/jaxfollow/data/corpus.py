@@ -65,7 +65,7 @@ BANDAI1_LICENCE: str = (
 )
 
 #: The corpora the package carries, by capture source: file under ``jaxfollow/assets``
-#: (each built by ``scripts/build_corpus.py`` from a folder of that source's BVH clips).
+#: (each built by ``jaxfollow build-corpus`` from a folder of that source's BVH clips).
 CARRIED: dict[str, str] = {"cmu": "corpus/cmu_real.npz", "bandai1": "corpus/bandai1.npz"}
 
 #: Licence of each source's clips (the keys of :data:`CARRIED`).

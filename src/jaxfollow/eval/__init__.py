@@ -4,7 +4,7 @@
 * :mod:`jaxfollow.eval.follow` — policies over scenario suites and real paths (thesis Table 3.1, §3.2.4).
 * :mod:`jaxfollow.eval.tables` — markdown tables from rows and columns, number formatting.
 
-``scripts/evaluate_motion.py``, ``scripts/evaluate_follow.py`` and the demo
+``jaxfollow evaluate motion``, ``jaxfollow evaluate follow`` and the demo
 (``python -m jaxfollow.demo``) are thin command lines over these.
 """
 

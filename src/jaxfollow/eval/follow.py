@@ -1,6 +1,6 @@
 """Follow-ahead policies over the scenario suites and real walking paths: results, tables, figures.
 
-:func:`run` is the job of ``scripts/evaluate_follow.py`` and of the demo's
+:func:`run` is the job of ``jaxfollow evaluate follow`` and of the demo's
 ``follow`` stage: every policy on every suite (thesis Table 3.1, §3.2.4) and
 on the longest ETH/UCY tracks (``follow.scenarios.real_path_scenarios``),
 through ``follow.episodes.evaluate``; with ``out_dir`` it writes
@@ -8,7 +8,7 @@ through ``follow.episodes.evaluate``; with ``out_dir`` it writes
 ``results.md`` (one table per policy and suite) and a figure per policy and
 suite (robot arrows, person triangles, like thesis Fig. 3.8).
 
-A learned policy is named by the folder ``scripts/train_lbgp.py`` wrote
+A learned policy is named by the folder ``jaxfollow train lbgp`` wrote
 (``follow.load_policy``), optionally labelled: ``lbgp=runs/demo/lbgp``; a bare
 name that is no built-in policy is looked up as a folder below ``base_dir``
 (the demo passes its output folder, so ``lbgp`` means ``runs/demo/lbgp``).

@@ -3,7 +3,7 @@
 The computing functions are pure: they take predictors (or any functions
 ``(W, P, 17, 3) -> (W, F, 17, 3)``) and windows and return JSON-able dicts;
 :func:`write_tables` and :func:`write_figures` write files, and
-:func:`evaluate_checkpoints` is the whole job of ``scripts/evaluate_motion.py``
+:func:`evaluate_checkpoints` is the whole job of ``jaxfollow evaluate motion``
 (load checkpoints, take the test clips their config leaves out of training,
 evaluate, write).
 

@@ -419,7 +419,7 @@ class DMMGANTask:
     ``(x_a - mean_a)/std_a - (x_b - mean_b)/std_b``, which is neither a
     rescaled metric bone nor independent of where the bone points.
     :func:`jaxfollow.models.train_diverse` (what
-    ``scripts/train_dmmgan.py`` and the demo call) builds the task with the
+    ``jaxfollow train dmmgan`` and the demo call) builds the task with the
     statistics the training pipeline computes; the registry's
     ``build_task(config)`` has none and serves init and inference.  ``select_metric`` is
     ``"ade_n"`` (best-of-N pose + trajectory ADE, normalised units);
@@ -472,7 +472,7 @@ class DMMGANTask:
         if self.norm is None:
             raise ValueError("DMMGAN's joint loss (model.joint_weight > 0) compares bone lengths in metres and needs "
                              "the training statistics: train with jaxfollow.models.train_diverse "
-                             "(scripts/train_dmmgan.py) or DMMGANTask(config, norm=...), or set model.joint_weight=0")
+                             "(jaxfollow train dmmgan) or DMMGANTask(config, norm=...), or set model.joint_weight=0")
         return self.norm.denormalize_pose(pose)
 
     def train_step(self, state: GANState, batch: WindowBatch, key: jax.Array) -> tuple[GANState, dict]:

@@ -12,7 +12,7 @@ episodes carry on from where the segment ended (gradients stopped there).
 
 ``make_train_apg(config)`` has the interface of :class:`~jaxfollow.rl.train.Trainer`
 (``init``, ``iteration``, ``run``, ``train``, ``jitted``, ``policy``), so
-``rl.run.train_run`` and ``scripts/train_lbgp.py --variant apg`` drive it alike.
+``rl.run.train_run`` and ``jaxfollow train lbgp --variant apg`` drive it alike.
 """
 
 from __future__ import annotations

@@ -14,6 +14,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from jaxfollow.follow.clock import CONTROL_DT
+
 
 def plot_episode(ax, robot: np.ndarray, person: np.ndarray, n: int | None = None, every: int = 3, title: str = "",
                  pred: np.ndarray | None = None, pred_every: int = 6):
@@ -90,8 +92,8 @@ def _view(rollout: dict, episode: int, n: int, margin: float = 1.0):
     return np.min([q.min(0) for q in pts], 0) - margin, np.max([q.max(0) for q in pts], 0) + margin
 
 
-def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | None = None, fps: float = 5.0,
-               title: str = "", trail: int = 15, size: float = 4.0) -> str:
+def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | None = None,
+               fps: float = 1 / CONTROL_DT, title: str = "", trail: int = 15, size: float = 4.0) -> str:
     """One episode as an animated GIF, a frame per control step (top view, world metres).
 
     Each frame: the person (orange triangle along the heading, the last ``trail`` steps of its path
@@ -152,7 +154,7 @@ def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | 
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"{title}  t = {(t + 1) * 0.2:.1f} s, {dist[t]:.2f} m".strip(), fontsize=8)
+        ax.set_title(f"{title}  t = {(t + 1) * CONTROL_DT:.1f} s, {dist[t]:.2f} m".strip(), fontsize=8)
         ax.tick_params(labelsize=6)
         fig.tight_layout()
         canvas.draw()
@@ -211,7 +213,7 @@ setInterval(() => { if (playing) { t = (t + 1) %% ep.n; draw(t); } }, 1000 * ep.
 
 
 def replay_html(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | None = None, title: str = "",
-                trail: int = 15, dt: float = 0.2, px: int = 520) -> str:
+                trail: int = 15, dt: float = CONTROL_DT, px: int = 520) -> str:
     """One episode as a self-contained HTML page (no network): a canvas that plays the steps in real time,
     with a slider and pause; what it draws is :func:`replay_gif`'s.  The episode's data sit in the page as
     JSON (``<script id="episode">``: ``n`` steps, ``robot``, ``person``, optional ``pred``, ``goal``,
