@@ -269,8 +269,9 @@ class Trainer:
 
 
 def _over_seeds(f):
-    """``vmap`` of ``f`` over a leading seeds axis; a single seed runs unmapped (squeezed, then the axis put
-    back), so its compiled step is that of one run."""
+    """``vmap`` of ``f`` over a leading seeds axis; a single seed runs unmapped (squeezed), since a map
+    around the batched world would batch its lanes optimiser (``plan_step``'s own ``vmap``) as a plain
+    leading axis, at half the speed."""
     vf = jax.vmap(f)
 
     def g(*args):
