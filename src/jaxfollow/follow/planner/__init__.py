@@ -224,25 +224,11 @@ def _broadcast(args, batched, size):
                                   tuple(args), tuple(batched))
 
 
-def _merged(fn):
-    """``fn`` (arguments with a leading batch axis) as a ``custom_vmap`` function whose ``vmap`` folds the
-    mapped axis into that batch axis (nested maps, e.g. over seeds and episodes, stay one lanes axis)."""
-    g = jax.custom_batching.custom_vmap(fn)
-
-    @g.def_vmap
-    def _(size, in_batched, *args):
-        flat = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), _broadcast(args, in_batched, size))
-        out = jax.tree_util.tree_map(lambda a: a.reshape((size, -1) + a.shape[1:]), g(*flat))
-        return out, jax.tree_util.tree_map(lambda _: True, out)
-
-    return g
-
-
 @functools.lru_cache(maxsize=64)
 def _vmappable_step(params: PlannerParams, with_pred: bool):
     """:func:`plan_step` on ``args = (plan, robot_pose, robot_vel, goal, person_xy, person_vel[, person_pred])``
-    whose ``vmap`` is :func:`plan_step_batch` (episodes as lanes; a further ``vmap`` folds into the same
-    lanes) and whose reverse-mode derivative is that of the same code (a ``custom_vjp`` around a
+    whose ``vmap`` is :func:`plan_step_batch` (episodes as lanes) and whose
+    reverse-mode derivative is that of the same code (a ``custom_vjp`` around a
     ``custom_vmap``, both rules on lanes)."""
 
     def split(args):
@@ -256,14 +242,11 @@ def _vmappable_step(params: PlannerParams, with_pred: bool):
         ep, pred = split(args)
         return plan_step_batch(*ep, params, person_pred=pred)
 
-    batch_m = _merged(batch)
-    # the pullback of the batch: the arguments, then the output's cotangent, one per episode
-    batch_vjp_m = _merged(lambda *a: jax.vjp(batch, *a[:-1])[1](a[-1]))
     mapped = jax.custom_batching.custom_vmap(one)
 
     @mapped.def_vmap
     def _(size, in_batched, *args):
-        out = batch_m(*_broadcast(args, in_batched, size))
+        out = batch(*_broadcast(args, in_batched, size))
         return out, jax.tree_util.tree_map(lambda _: True, out)
 
     @jax.custom_batching.custom_vmap
@@ -272,8 +255,8 @@ def _vmappable_step(params: PlannerParams, with_pred: bool):
 
     @pullback.def_vmap
     def _(size, in_batched, args, ct):
-        ct = jax.tree_util.tree_map(lambda a, b: a if b else jnp.broadcast_to(a, (size,) + jnp.shape(a)), ct, in_batched[1])
-        grads = batch_vjp_m(*_broadcast(args, in_batched[0], size), ct)
+        grads = jax.vjp(batch, *_broadcast(args, in_batched[0], size))[1](
+            jax.tree_util.tree_map(lambda a, b: a if b else jnp.broadcast_to(a, (size,) + jnp.shape(a)), ct, in_batched[1]))
         # one cotangent per mapped element, also for an argument they share (JAX sums those)
         return grads, jax.tree_util.tree_map(lambda _: True, grads)
 
