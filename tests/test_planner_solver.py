@@ -135,7 +135,8 @@ def test_lm_direction_equals_the_dense_interval_step(kw):
 def test_solve_banded_matches_a_dense_solve():
     rng = np.random.default_rng(0)
     P, b, S, N = 2, 4, 6, 5
-    # a random symmetric block-banded matrix per lane, diagonally dominant (so positive definite)
+    # a random SPD block-banded matrix per lane: B^T B with B block-banded upper (P blocks) is banded 2P; use
+    # A = L L^T with L block-lower-bidiagonal... simpler: dense SPD masked to the band, made dominant
     H = np.zeros((P + 1, b, b, S, N))
     dense = []
     for n in range(N):
