@@ -60,14 +60,13 @@ def _parts(band, c, p):
 @pytest.mark.parametrize("kw", SETTINGS)
 def test_normal_equations_match_jacfwd(kw):
     """Banded J^T J and J^T r equal those of jax.jacfwd of the residuals in time variables (float64); r equals
-    _residuals (and in float32 too, default setting)."""
+    _residuals; and float32 gives the same r."""
     p = PlannerParams(**kw)
     S = p.n_poses - 1
-    if not kw:
-        band32, c32 = _state(1, p)
+    for i in range(4):  # with (odd i) and without a prediction
+        band32, c32 = _state(i, p)
         r32, _, _, r32_0 = _parts(band32, c32, p)
         np.testing.assert_allclose(np.asarray(r32), np.asarray(r32_0), rtol=1e-5, atol=1e-5 * (1 + float(jnp.abs(r32_0).max())))
-    for i in range(2):  # without (i = 0) and with a prediction
         with jax.enable_x64(True):
             band, c = _state(i, p, dtype=jnp.float64)
             r, H, g, r0 = _parts(band, c, p)
@@ -109,7 +108,7 @@ def test_normal_equations_match_finite_differences():
         np.testing.assert_allclose(np.diag(Hb), np.diag(J.T @ J), rtol=1e-5, atol=1e-6 * np.abs(Hb).max())
 
 
-@pytest.mark.parametrize("kw", [dict(n_poses=5, free_goal_vel=True)])
+@pytest.mark.parametrize("kw", [dict(), dict(n_poses=5, free_goal_vel=True)])
 def test_lm_direction_equals_the_dense_interval_step(kw):
     """The banded step in time variables is the Marquardt step (J^T J + lam D) dx = -J^T r of the intervals (float64)."""
     p = PlannerParams(**kw)
@@ -177,7 +176,7 @@ def _episodes(B, p):
 def test_vmapped_plan_step_runs_as_the_batch_and_differentiates():
     """vmap(plan_step) is plan_step_batch (to the bit); its reverse-mode gradient is the batch's,
     for a batched argument and for one the episodes share (summed over them)."""
-    p = PlannerParams(n_poses=3, iterations=1, line_search=1)
+    p = PlannerParams(n_poses=4, iterations=1, line_search=2)
     plan, pose, vel, goal, person, pv = _episodes(4, p)
     vm = jax.jit(jax.vmap(lambda *a: plan_step(*a, p)))(plan, pose, vel, goal, person, pv)
     bt = jax.jit(lambda *a: plan_step_batch(*a, p))(plan, pose, vel, goal, person, pv)

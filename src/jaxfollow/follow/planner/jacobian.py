@@ -15,6 +15,7 @@ Levenberg–Marquardt step back to the intervals.
 
 from __future__ import annotations
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -33,62 +34,56 @@ class _Normal:
     A group is ``M`` rows (``M, N``) whose row ``m`` depends on pose
     ``start + m + off`` through each partial ``(off, comp, d (M, N))``;
     partials on pose 0 or beyond pose ``S`` are dropped (fixed / absent).
-    Each group's partials are laid out as a dense window ``(4 W, M, N)`` over
-    its ``W`` consecutive poses; groups of the same window and rows are
-    summed together, so the products are a few large element-wise kernels.
     """
 
     def __init__(self, S: int):
         self.S = S
+        self.h: dict = {}  # (du, ca, cb) -> [(first block, values (M', N))]
+        self.g: dict = {}  # comp -> [(first block, values)]
         self.rows: list = []
-        self.buckets: dict = {}  # (start, first offset, W, M) -> [(window (4 W, M, N), r (M, N))]
+
+    def _put(self, store, key, start, oa, ob, vals):
+        # rows m touch poses p_a = start + m + oa <= p_b = start + m + ob; keep 1 <= p_a, p_b <= S
+        M = vals.shape[0]
+        lo = max(0, 1 - start - oa)
+        hi = min(M, self.S - start - ob + 1)
+        if hi > lo:
+            store.setdefault(key, []).append((start + lo + oa - 1, vals[lo:hi]))
 
     def add(self, r, start: int, parts):
         self.rows.append(r)
-        offs = [o for o, _, _ in parts]
-        o0, W = min(offs), max(offs) - min(offs) + 1
-        M, N = r.shape
-        win = [None] * (BLOCK * W)
+        merged: dict = {}
         for off, comp, d in parts:
-            i = BLOCK * (off - o0) + comp
-            win[i] = d if win[i] is None else win[i] + d
-        zero = jnp.zeros((M, N), r.dtype)
-        win = jnp.stack([zero if d is None else d for d in win])
-        self.buckets.setdefault((start, o0, W, M), []).append((win, r))
+            merged[(off, comp)] = merged[(off, comp)] + d if (off, comp) in merged else d
+        items = sorted(merged.items())
+        # the partials materialised once (optimization_barrier): fused into each
+        # product instead, the world's goal-mode step ran at 0.6-0.9x the speed
+        r, vals = jax.lax.optimization_barrier((r, [d for _, d in items]))
+        items = [(k, d) for (k, _), d in zip(items, vals)]
+        self.rows[-1] = r
+        for (off, comp), d in items:
+            self._put(self.g, comp, start, off, off, d * r)
+        for i, ((oa, ca), da) in enumerate(items):
+            for (ob, cb), db in items[i:]:
+                prod = da * db
+                self._put(self.h, (ob - oa, ca, cb), start, oa, ob, prod)
+                if ob == oa and cb != ca:
+                    self._put(self.h, (0, cb, ca), start, oa, ob, prod)
 
-    def _place(self, vals, start, oa, ob):
-        """Rows of ``vals`` ``(..., M, N)`` for poses ``p_a = start + m + oa <= p_b = start + m + ob``, both in
-        ``1..S``, padded into block rows ``p_a - 1`` of an ``(..., S, N)`` array (None when no row is valid)."""
-        M = vals.shape[-2]
-        lo, hi = max(0, 1 - start - oa), min(M, self.S - start - ob + 1)
-        if hi <= lo:
-            return None
-        b0 = start + lo + oa - 1
-        pad = [(0, 0)] * (vals.ndim - 2) + [(b0, self.S - b0 - (hi - lo)), (0, 0)]
-        return jnp.pad(vals[..., lo:hi, :], pad)
+    def _dense(self, pieces):
+        return sum(_pad_rows(vals, b0, self.S - b0 - vals.shape[0]) for b0, vals in pieces)
 
     def result(self, n_lanes, dtype):
         """``r`` ``(R, N)``, ``H`` ``(BAND + 1, 4, 4, S, N)`` with ``H[du, a, b, k] = (J^T J)[(k, a), (k + du, b)]``
         (blocks past the last pose are zero), ``g`` ``(4, S, N)``."""
-        H = [[] for _ in range(BAND + 1)]
-        g = []
-        for (start, o0, W, M), items in self.buckets.items():
-            wins = [w for w, _ in items]
-            G = sum(w * r[None] for w, r in items)  # (4 W, M, N)
-            for ia in range(W):
-                a = slice(BLOCK * ia, BLOCK * ia + BLOCK)
-                piece = self._place(G[a], start, o0 + ia, o0 + ia)
-                if piece is not None:
-                    g.append(piece)
-                for ib in range(ia, W):
-                    b = slice(BLOCK * ib, BLOCK * ib + BLOCK)
-                    block = sum(w[a][:, None] * w[b][None] for w in wins)  # (4, 4, M, N)
-                    piece = self._place(block, start, o0 + ia, o0 + ib)
-                    if piece is not None:
-                        H[ib - ia].append(piece)
-        zero = jnp.zeros((BLOCK, BLOCK, self.S, n_lanes), dtype)
-        H = jnp.stack([sum(h, zero) for h in H])
-        return jnp.concatenate(self.rows), H, sum(g, jnp.zeros((BLOCK, self.S, n_lanes), dtype))
+        zero = jnp.zeros((self.S, n_lanes), dtype)
+        keys = [(du, a, b) for du in range(BAND + 1) for a in range(BLOCK) for b in range(BLOCK)]
+        h = [self._dense(self.h[k]) if k in self.h else zero for k in keys]
+        g = [self._dense(self.g[a]) if a in self.g else zero for a in range(BLOCK)]
+        h, g = jax.lax.optimization_barrier((h, g))  # each entry its own kernel, then one copy into the stack
+        H = jnp.stack(h).reshape((BAND + 1, BLOCK, BLOCK) + zero.shape)
+        g = jnp.stack(g)
+        return jnp.concatenate(self.rows), H, g
 
 
 def _hinge_slope(x, lo, hi):
