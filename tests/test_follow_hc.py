@@ -68,6 +68,4 @@ def test_hc_through_the_env_equals_evaluate(suite, hc_eval):
     # the optimiser ran every step: its band starts at the (observed) robot pose the step began from
     np.testing.assert_allclose(band_start[:, 1:, :2], poses[:, :-1, :2], atol=1e-5)
     for i, k in enumerate(SETTINGS):
-        # evaluate runs 64 lanes, this 3: lanes of other widths round differently (float32) and the closed
-        # loop can grow that past 1 cm in 30 steps (the optimiser's float32 step is good to ~1e-3 relative)
-        np.testing.assert_allclose(poses[i], rolls[k]["robot"][0, 1:, :3], atol=0.05)
+        np.testing.assert_allclose(poses[i], rolls[k]["robot"][0, 1:, :3], atol=1e-3)
