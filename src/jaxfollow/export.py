@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["export_onnx", "load_onnx", "load_model", "OnnxPredictor", "available"]
+__all__ = ["export_onnx", "load_onnx", "load_model", "OnnxPredictor", "available", "random_history"]
 
 _INPUT = "history"
 _OUTPUT = "joints"
@@ -44,6 +44,13 @@ def available(modules: tuple[str, ...] = ("jax2onnx", "onnxruntime")) -> str | N
         except Exception:  # noqa: BLE001 - any failure to import means unavailable
             missing.append(mod)
     return None if not missing else f"{' and '.join(missing)} not installed (pip install \"jaxfollow[export]\")"
+
+
+def random_history(batch: int, past: int, seed: int = 0) -> np.ndarray:
+    """A random world joint history ``(B, past, 17, 3)`` float32 m: joints about 1 m from the origin, 0.3 m
+    apart (plausible bone lengths for ``check_history``); what ``jaxfollow export --check`` and the latency
+    suite feed both runtimes."""
+    return np.random.default_rng(seed).normal(0.0, 0.3, (batch, past, 17, 3)).astype(np.float32) + np.float32(1.0)
 
 
 def export_onnx(predictor: Any, path: str | Path, *, opset: int = 23) -> Path:

@@ -55,6 +55,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxfollow.benchmarks import harness, plain_flax
+from jaxfollow.export import random_history as history
 
 #: Samples per second of the predicted trajectory (``data.windows``: 10 Hz).
 PRED_HZ = 10.0
@@ -175,11 +176,6 @@ def core_fn(predictor, n_samples: int):
         return jax.jit(lambda v, t, p: task.infer(v, t, p, key, n_samples)), predictor.inference_variables
     variables = {"params": predictor.params, "batch_stats": predictor.batch_stats}
     return jax.jit(lambda v, t, p: task.predict(v["params"], v["batch_stats"], t, p)), variables
-
-
-def history(batch: int, past: int, seed: int = 0) -> np.ndarray:
-    """A random world joint history ``(B, past, 17, 3)`` m (1 m scale: plausible bone lengths for ``check_history``)."""
-    return np.random.default_rng(seed).normal(0.0, 0.3, (batch, past, 17, 3)).astype(np.float32) + np.float32(1.0)
 
 
 def onnx_predictor(pred):

@@ -23,8 +23,6 @@ def main(argv=None):
     ap.add_argument("--check", action="store_true", help="compare onnxruntime's joints with predict()'s")
     args = ap.parse_args(argv)
 
-    import numpy as np
-
     import jaxfollow
     from jaxfollow import export
 
@@ -33,9 +31,8 @@ def main(argv=None):
         path = export.export_onnx(pred, args.out)
         print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB)")
         if args.check:
-            # random joints about 1 m from the origin, 0.3 m apart: plausible bone lengths for the checks
-            h = np.random.default_rng(0).normal(0.0, 0.3, (4, pred.past_len, 17, 3)).astype(np.float32) + 1.0
-            gap = float(np.abs(export.load_onnx(path).predict(h).joints - pred.predict(h).joints).max())
+            h = export.random_history(4, pred.past_len)
+            gap = float(abs(export.load_onnx(path).predict(h).joints - pred.predict(h).joints).max())
             print(f"largest difference from predict(): {gap:.2e} m (4 random histories)")
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
