@@ -18,9 +18,9 @@ demo: $(STAMP)   ## the main job: train + evaluate everything on the embedded da
 test: $(STAMP)   ## the test suite (what CI runs)
 	$(VENV)/bin/python -m pytest -q -n 2 --dist loadfile $(ARGS)
 
-bench: $(STAMP)  ## speed benchmarks (not part of CI); adds numba for the compiled-loop reference
+bench: $(STAMP)  ## every speed figure in one run -> runs/bench/ (not part of CI; adds numba for the compiled-loop reference; ARGS="--readme README.md --doc docs/benchmarks.md" regenerates those)
 	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[dev,bench]'
-	$(VENV)/bin/python -m jaxfollow.benchmarks.world_throughput
+	$(VENV)/bin/python -m jaxfollow.benchmarks.suite $(ARGS)
 
 latency: $(STAMP)  ## latency suite: inference, planner, EKF, control step, training speed -> runs/latency/ (ARGS=--full: batch 256, thesis-size DMMGAN)
 	$(VENV)/bin/python -m jaxfollow.benchmarks.latency $(ARGS)

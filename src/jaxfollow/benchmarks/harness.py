@@ -293,6 +293,45 @@ def interleaved(cases: dict[str, tuple[Callable, tuple]], rounds: int = 50, warm
     return {n: Timing(tuple(wall[n]), tuple(cpu[n]), None, first.get(n, wall[n][0]), warmup) for n in names}
 
 
+def kernel_profile(fn: Callable, *args, reps: int = 3) -> list[tuple[str, float]]:
+    """Wall time per XLA kernel of ``fn(*args)``, ns per call, largest first, from a :mod:`jax.profiler` trace.
+
+    ``fn`` is called once untimed (the compile), then ``reps`` times inside the
+    trace; every kernel of an XLA:CPU executable appears as an event on the
+    host plane with an ``hlo_op`` stat (its HLO instruction: ``dot.12``,
+    ``ynn_fusion.3``, ...); the other events (Python, dispatch, thread pool)
+    are left out, and so are control-flow ops (``while``, ``conditional``,
+    ``call``), whose events enclose the kernels of their bodies.
+    Reads the trace with jaxlib's ``ProfileData`` (``jax._src.lib``; not a
+    stable API).  Writes the trace to a temporary folder, removed after.
+    """
+    import collections
+    import glob
+    import tempfile
+
+    import jax
+    from jax._src.lib import _profile_data
+
+    if reps < 1:
+        raise ValueError(f"kernel_profile: reps must be >= 1, got {reps}")
+    jax.block_until_ready(fn(*args))
+    with tempfile.TemporaryDirectory() as d:
+        jax.profiler.start_trace(d)
+        for _ in range(reps):
+            jax.block_until_ready(fn(*args))
+        jax.profiler.stop_trace()
+        files = sorted(glob.glob(os.path.join(d, "**", "*.xplane.pb"), recursive=True))
+        data = _profile_data.ProfileData.from_file(files[-1])
+    total: collections.Counter = collections.Counter()
+    for plane in data.planes:
+        for line in plane.lines:
+            for ev in line.events:
+                op = dict(ev.stats).get("hlo_op")
+                if op is not None and op.split(".")[0] not in ("while", "conditional", "call"):
+                    total[op] += ev.duration_ns
+    return [(name, ns / reps) for name, ns in total.most_common()]
+
+
 # ----------------------------------------------------------------------------- metadata
 
 def _version(pkg: str) -> str | None:

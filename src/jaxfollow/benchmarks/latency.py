@@ -34,8 +34,10 @@ FLOP/s at ``20 B`` rows), where flops are the call's matmul FLOPs counted
 on its jaxpr (:func:`benchmarks.latency_cases.count_matmul_flops`: a layer
 scan's body times its length); ``x_plain`` = p50 / the plain transformer's
 p50 at the same size and batch.  Training rows: samples/s through the loop
-and of the plain step, their ratio, and each step's matmul GFLOP and the
-GFLOP/s it reaches.
+and of the plain step, their ratio, each step's matmul GFLOP, the GFLOP/s it
+reaches and that rate over the run's float32 matmul peak; from a kernel
+profile of one step, the matmul kernels' share of its kernel time and the
+fraction of the peak the step would reach with every other kernel gone.
 
 Output in ``--out`` (default ``runs/latency/``): ``latency.json``
 (:mod:`benchmarks.harness` schema), ``latency.md`` (tables) and
@@ -88,7 +90,9 @@ COLUMNS = (
 )
 TRAIN_COLUMNS = (("case", "name", ""), ("model", "model", ""), ("B", "batch", "d"), ("samples/s", "samples_per_s", ".1f"),
                  ("loop samples/s", "loop_samples_per_s", ".1f"), ("/plain", "x_plain", ".2f"),
-                 ("GFLOP/step", "gflop_per_step", ".1f"), ("GFLOP/s", "gflop_per_s", ".1f"))
+                 ("GFLOP/step", "gflop_per_step", ".1f"), ("GFLOP/s", "gflop_per_s", ".1f"),
+                 ("of matmul peak", "of_peak", ".2f"), ("matmul kernel share", "matmul_kernel_frac", ".2f"),
+                 ("of peak, matmuls alone", "matmul_only_of_peak", ".2f"))
 LIMIT_COLUMNS = (("what", "name", ""), ("lib", "lib", ""), ("op", "op", ""), ("MB", "mbytes", "d"), ("M", "m", "d"),
                  ("K", "k", "d"), ("N", "n", "d"), ("dtype", "dtype", ""), ("GB/s", "gb_per_s", ".1f"),
                  ("GFLOP/s", "gflop_per_s", ".1f"))
@@ -147,14 +151,25 @@ def add_ratios(results, limits) -> None:
             m["x_plain"] = t.p50_s / p
 
 
-def add_train_ratios(results) -> None:
-    """``x_plain`` of each ``train.<model>`` row: its samples/s over the plain step's (in place)."""
+def add_train_ratios(results, limits) -> None:
+    """Fill each training row's ratios (in place): ``x_plain`` (its samples/s over the plain step's),
+    ``of_peak`` (its matmul GFLOP/s over this run's float32 matmul peak, :func:`machine_limits.peak`) and
+    ``matmul_only_of_peak`` (``of_peak`` / ``matmul_kernel_frac``: the estimate with every other kernel gone,
+    the step's ceiling while its matmul kernels run as they do)."""
     plain = {r.params["model"]: r.metrics.get("samples_per_s") for r in results if r.name == "train.plain"}
+    top = machine_limits.peak(limits, "matmul", "gflop_per_s", dtype="float32")
     for r in results:
-        if r.name.startswith("train.") and r.name != "train.plain":
+        if not r.name.startswith("train."):
+            continue
+        m = r.metrics
+        if r.name != "train.plain":
             p = plain.get(f"plain({r.params['model']})")
-            if p and r.metrics.get("samples_per_s"):
-                r.metrics["x_plain"] = r.metrics["samples_per_s"] / p
+            if p and m.get("samples_per_s"):
+                m["x_plain"] = m["samples_per_s"] / p
+        if top and m.get("gflop_per_s"):
+            m["of_peak"] = m["gflop_per_s"] / top
+            if m.get("matmul_kernel_frac"):
+                m["matmul_only_of_peak"] = m["of_peak"] / m["matmul_kernel_frac"]
 
 
 def plot(results, path: Path) -> None:
@@ -245,7 +260,7 @@ def run(groups=GROUPS, quick: bool = False, progress=print, full: bool = False) 
         progress(f"training {label}, batch {s['train_batch']}, {s['train_steps']} steps")
         cfg = predictors[label].config if label in predictors else cases.model_config(model_spec(label, full))[0]
         results += cases.train_rows(label, cfg, s["train_batch"], s["train_steps"], s["train_log_every"], eff)
-        add_train_ratios(results)
+        add_train_ratios(results, limits)
     read = machine_limits.peak(limits, "bandwidth", "gb_per_s", op="read")
     summary = {
         "control_budget_ms": CONTROL_BUDGET_S * 1e3, "thesis_ms": dict(THESIS_MS), "param_counts": counts,

@@ -393,7 +393,10 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     every ``log_every`` steps; ``samples_per_s`` is the mean of the logged
     ``samples_per_s`` after the first log (which includes the compile), and
     ``loop_samples_per_s`` the loop's own figure (first step excluded,
-    the final checkpoint included).
+    the final checkpoint included).  Each row also has ``matmul_kernel_frac``
+    (:func:`matmul_kernel_share` of one jitted step at that batch): the share of
+    the step's kernel time in matmul kernels; :func:`jaxfollow.benchmarks.latency.add_train_ratios`
+    turns it into the rate the step would reach with its other kernels gone.
     """
     from jaxfollow import data, models
     from jaxfollow.training.logging import CSV_NAME, read_metrics_csv
@@ -414,10 +417,13 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     steady = [r["value"] for r in sorted(logged, key=lambda r: r["step"])[1:]]
     common = {"group": "train", "batch": int(batch), "status": "ok"}
     sps = float(np.mean(steady)) if steady else None
-    flops = _train_step_flops(run_cfg, clips)
+    task, state, example, key = _train_step_inputs(run_cfg, clips)
+    flops = count_matmul_flops(task.train_step, state, example, key)
+    share = matmul_kernel_share(jax.jit(task.train_step), state, example, key)
+    del state
     rows = [harness.Result(f"train.{label}", {**common, "model": label, "steps": int(steps)},
                            {"samples_per_s": sps, "loop_samples_per_s": res.samples_per_s, "run_wall_s": wall,
-                            **_flop_rate(flops, sps, batch)})]
+                            "matmul_kernel_frac": share, **_flop_rate(flops, sps, batch)})]
     pcfg = plain_flax.PlainConfig.from_config(cfg)
     step, tx = plain_flax.train_step(pcfg)
     params = plain_flax.init(pcfg, jax.random.PRNGKey(0))
@@ -426,12 +432,13 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     ft, fp = jnp.repeat(traj[:, -1:], pcfg.future, 1), jnp.repeat(pose[:, -1:], pcfg.future, 1)
     t, _, pflops = measure(step, params, opt, traj, pose, ft, fp, effort=effort, flops=True)
     rows.append(harness.Result("train.plain", {**common, "model": f"plain({label})"},
-                               {"samples_per_s": batch / t.p50_s, **_flop_rate(pflops, batch / t.p50_s, batch)}, t))
+                               {"samples_per_s": batch / t.p50_s, **_flop_rate(pflops, batch / t.p50_s, batch),
+                                "matmul_kernel_frac": matmul_kernel_share(step, params, opt, traj, pose, ft, fp)}, t))
     return rows
 
 
-def _train_step_flops(cfg: dict, clips) -> float | None:
-    """Matmul FLOPs of one ``Task.train_step`` of ``cfg`` at its batch size (shapes only: nothing runs)."""
+def _train_step_inputs(cfg: dict, clips):
+    """``(task, state, batch, key)`` for one ``Task.train_step`` of ``cfg`` at its batch size (state initialised)."""
     from jaxfollow import models
     from jaxfollow.training.datasets import MotionPipeline
 
@@ -439,8 +446,21 @@ def _train_step_flops(cfg: dict, clips) -> float | None:
     pipe = MotionPipeline(cfg, clips, [])
     batch = pipe.prepare_eval(pipe.example())
     key = jax.random.PRNGKey(0)
-    state = jax.eval_shape(task.init, key, batch)
-    return count_matmul_flops(task.train_step, state, batch, key)
+    return task, task.init(key, batch), batch, key
+
+
+#: XLA:CPU kernel names of matrix products: YNNPACK/oneDNN fusions and plain dots (the names the profiler shows)
+MATMUL_KERNELS = ("ynn_fusion", "onednn", "dot", "convolution", "custom-call")
+
+
+def matmul_kernel_share(fn: Callable, *args) -> float | None:
+    """Share of ``fn(*args)``'s kernel time (:func:`harness.kernel_profile`, summed over threads) in the kernels
+    :data:`MATMUL_KERNELS` names; ``None`` when the trace shows no kernels."""
+    prof = harness.kernel_profile(fn, *args, reps=2)
+    total = sum(ns for _, ns in prof)
+    if total <= 0:
+        return None
+    return sum(ns for name, ns in prof if name.startswith(MATMUL_KERNELS)) / total
 
 
 def _flop_rate(flops: float | None, samples_per_s: float | None, batch: int) -> dict:
@@ -454,4 +474,4 @@ def _flop_rate(flops: float | None, samples_per_s: float | None, batch: int) -> 
 
 
 __all__ = ["Effort", "measure", "tree_bytes", "tree_size", "model_config", "load", "core_fn", "history", "model_rows",
-           "planner_rows", "ekf_rows", "control_rows", "fused_control", "train_rows", "PRED_HZ"]
+           "planner_rows", "ekf_rows", "control_rows", "fused_control", "train_rows", "matmul_kernel_share", "MATMUL_KERNELS", "PRED_HZ"]

@@ -229,46 +229,22 @@ def check_same_world(cfg, steps=20):
 
 
 def profile_kernels(cfg, B: int, steps: int, top: int = 25) -> list[tuple[str, float]]:
-    """Per-kernel wall time (ns per env-step) of the jitted scan, from a jax.profiler trace.
-
-    Reads the trace with jaxlib's ProfileData (``jax._src.lib``; not a stable
-    API): every XLA kernel of the step appears as an event on the host plane.
-    """
-    import collections
-    import glob
-    import tempfile
-
-    from jax._src.lib import _profile_data
-
+    """Per-kernel wall time (ns per env-step) of the jitted scan (:func:`harness.kernel_profile`), the ``top`` largest."""
     run, state = make_runner(cfg, B, steps, shard=False)
-    jax.block_until_ready(run(state))
-    reps = 3
-    with tempfile.TemporaryDirectory() as d:
-        jax.profiler.start_trace(d)
-        for _ in range(reps):
-            jax.block_until_ready(run(state))
-        jax.profiler.stop_trace()
-        files = sorted(glob.glob(os.path.join(d, "**", "*.xplane.pb"), recursive=True))
-        data = _profile_data.ProfileData.from_file(files[-1])
-    total = collections.Counter()
-    skip = ("ThunkExecutor", "block_until_ready", "stop_trace", "PjitFunction", "while")
-    for plane in data.planes:
-        for line in plane.lines:
-            for ev in line.events:
-                if not any(ev.name.startswith(k) or k in ev.name for k in skip):
-                    total[ev.name] += ev.duration_ns
-    n = reps * steps * B
-    return [(name, ns / n) for name, ns in total.most_common(top)]
+    per_call = harness.kernel_profile(run, state)
+    return [(name, ns / (steps * B)) for name, ns in per_call[:top]]
 
 
 TABLE = [("mode", "mode", ""), ("episodes", "episodes", ""), ("env-steps/s", "steps_per_s", ",.0f"),
          ("CPU-ns/env-step", "cpu_ns_per_step", ".0f")]
 
 
-def main(argv=None):
+def main(argv=None) -> dict | None:
+    """The command; returns the run's document (:func:`harness.to_document`; None for ``--profile``)."""
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--sizes", type=int, nargs="*", default=[1, 16, 256, 1024, 4096, 16384])
-    ap.add_argument("--planner-sizes", type=int, nargs="*", default=None, help="sizes for goal mode (default: same)")
+    ap.add_argument("--planner-sizes", type=int, nargs="*", default=None,
+                    help="sizes for goal mode (default: --sizes up to 4096)")
     ap.add_argument("--steps", type=int, default=80)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--warmup", type=int, default=0, help="untimed runs after the first (JAX rows)")
@@ -278,7 +254,7 @@ def main(argv=None):
     ap.add_argument("--ratio-sizes", type=int, nargs="*", default=[4096, 16384],
                     help="sizes of the interleaved ratio runs (JAX vs numba lanes loop, noise cost)")
     ap.add_argument("--ratio-rounds", type=int, default=12)
-    ap.add_argument("--quick", action="store_true", help="sizes 1, 64, 1024 and 20 steps")
+    ap.add_argument("--quick", action="store_true", help="sizes 1, 64, 1024 (numba and ratios at 1024) and 20 steps")
     ap.add_argument("--no-planner", action="store_true")
     ap.add_argument("--out", default=None, help="write JSON here (benchmarks.harness schema)")
     ap.add_argument("--host-devices", type=int, default=0,
@@ -294,8 +270,8 @@ def main(argv=None):
         print(f"{sum(ns for _, ns in rows):8.1f}  sum of these")
         return
     if args.quick:
-        args.sizes, args.steps, args.ratio_sizes = [1, 64, 1024], 20, [1024]
-    psizes = args.planner_sizes if args.planner_sizes is not None else args.sizes
+        args.sizes, args.steps, args.ratio_sizes, args.numba_sizes = [1, 64, 1024], 20, [1024], [1024]
+    psizes = args.planner_sizes if args.planner_sizes is not None else [b for b in args.sizes if b <= 4096]
 
     modes = {
         "velocity (no optimiser), noiseless": NOISELESS,
@@ -332,36 +308,49 @@ def main(argv=None):
     b1 = batch1_times(planner=not args.no_planner)
     goal_rows = [r for r in rows if r.params["mode"] == "goal + optimiser, obs noise"]
     best_goal = max((r.metrics["steps_per_s"] for r in goal_rows), default=None)
-    print()
-    print(f"devices: {len(jax.devices())} x {jax.devices()[0].platform}")
-    print(harness.markdown_table(rows + refs, TABLE))
-    print(f"\nbest JAX (velocity, noiseless) / plain Python loop: {best_jax / py:,.0f}x; "
-          f"/ numpy vectorised: {best_jax / nv:,.1f}x; numpy-vs-JAX reward max diff {err:.2e}")
-    if nb_lanes is not None:
-        print(f"best JAX / numba scalar loop: {best_jax / nb_scalar:.2f}x; / numba lanes loop: {best_jax / nb_lanes:.2f}x "
-              f"(numba-vs-numpy reward-sum diff {nb_err:.1e})")
+    summary = {
+        "best_jax_steps_per_s": best_jax, "ratio_vs_python_loop": best_jax / py,
+        "ratio_vs_numpy_vectorised": best_jax / nv, "numpy_jax_max_reward_diff": err,
+        "numba_lanes_steps_per_s": nb_lanes,
+        "ratio_vs_numba_scalar_loop": None if nb_scalar is None else best_jax / nb_scalar,
+        "ratio_vs_numba_lanes_loop": None if nb_lanes is None else best_jax / nb_lanes,
+        "numba_numpy_max_reward_sum_diff": nb_err,
+        "interleaved_ratios": ratios, "goal_mode_steps_per_s": best_goal,
+        "goal_mode_sizes": [r.params["episodes"] for r in goal_rows], "batch1": b1,
+    }
+    md = report(rows + refs, summary, devices=f"{len(jax.devices())} x {jax.devices()[0].platform}")
+    print("\n" + md)
+    doc = harness.to_document(rows + refs, benchmark="world_throughput", settings=vars(args), summary=summary)
+    if args.out:
+        harness.write_json(args.out, rows + refs, benchmark="world_throughput", settings=vars(args), summary=summary)
+        print(f"wrote {args.out}")
+    return doc
+
+
+def report(results, summary: dict, devices: str = "") -> str:
+    """The markdown report of a run: the throughput table, then the ratios of :func:`main`'s summary."""
+    s = summary
+    lines = ([f"devices: {devices}", ""] if devices else []) + [harness.markdown_table(results, TABLE), ""]
+    lines.append(f"best JAX (velocity, noiseless) / plain Python loop: {s['ratio_vs_python_loop']:,.0f}x; "
+                 f"/ numpy vectorised: {s['ratio_vs_numpy_vectorised']:,.1f}x; "
+                 f"numpy-vs-JAX reward max diff {s['numpy_jax_max_reward_diff']:.2e}")
+    if s["ratio_vs_numba_lanes_loop"] is not None:
+        lines.append(f"best JAX / numba scalar loop: {s['ratio_vs_numba_scalar_loop']:.2f}x; / numba lanes loop: "
+                     f"{s['ratio_vs_numba_lanes_loop']:.2f}x (numba-vs-numpy reward-sum diff "
+                     f"{s['numba_numpy_max_reward_sum_diff']:.1e})")
     else:
-        print("numba not installed (pip install -e .[bench]): no compiled-loop reference")
-    print("\nratios, each size timed interleaved in one run (the figures to compare):")
-    for q in ratios:
+        lines.append("numba not installed (pip install -e .[bench]): no compiled-loop reference")
+    lines += ["", "ratios, each size timed interleaved in one run (the figures to compare):", ""]
+    for q in s["interleaved_ratios"]:
         nb = "numba not installed" if q["numba_lanes"] is None else (
             f"JAX / numba lanes loop {q['jax_vs_numba_lanes']:.2f}x ({q['jax_noiseless']:,.0f} vs {q['numba_lanes']:,.0f})")
-        print(f"  B={q['B']:6d}  velocity mode: {nb}; observation noise costs {q['noise_cost']:.2f}x the noiseless step")
-    if best_goal is not None:
-        print(f"goal mode (optimiser in the step, default settings): {best_goal:,.0f} env-steps/s "
-              f"(best of B in {[r.params['episodes'] for r in goal_rows]})")
-    print("batch 1 (one robot): " + "; ".join(f"{k} {v['best_ms']:.3f} ms (p50 {v['p50_ms']:.3f})" for k, v in b1.items()))
-    if args.out:
-        harness.write_json(args.out, rows + refs, benchmark="world_throughput", settings=vars(args), summary={
-            "best_jax_steps_per_s": best_jax, "ratio_vs_python_loop": best_jax / py,
-            "ratio_vs_numpy_vectorised": best_jax / nv, "numpy_jax_max_reward_diff": err,
-            "ratio_vs_numba_scalar_loop": None if nb_scalar is None else best_jax / nb_scalar,
-            "ratio_vs_numba_lanes_loop": None if nb_lanes is None else best_jax / nb_lanes,
-            "numba_numpy_max_reward_sum_diff": nb_err,
-            "interleaved_ratios": ratios, "goal_mode_steps_per_s": best_goal, "batch1": b1,
-        })
-        print(f"wrote {args.out}")
-
+        lines.append(f"- B={q['B']}: velocity mode: {nb}; observation noise costs {q['noise_cost']:.2f}x the noiseless step")
+    if s["goal_mode_steps_per_s"] is not None:
+        lines.append(f"\ngoal mode (optimiser in the step, default settings): {s['goal_mode_steps_per_s']:,.0f} env-steps/s "
+                     f"(best of B in {s['goal_mode_sizes']})")
+    lines.append("\nbatch 1 (one robot): " + "; ".join(f"{k} {v['best_ms']:.3f} ms (p50 {v['p50_ms']:.3f})"
+                                                     for k, v in s["batch1"].items()))
+    return "\n".join(lines)
 
 if __name__ == "__main__":
     main()

@@ -8,7 +8,8 @@
     jaxfollow replay IN_BAG --out OUT_BAG           a ROS 2 bag through a predictor and a follower (MCAP out)
     jaxfollow export MODEL --out FILE.onnx          a predictor as an ONNX graph (onnxruntime)
     jaxfollow release --from runs/demo              the shipped models (jaxfollow.shipped) from a run
-    jaxfollow bench | latency [...]                 the speed benchmarks (jaxfollow.benchmarks)
+    jaxfollow bench [--readme README.md]            every speed figure in one run -> runs/bench/ (jaxfollow.benchmarks)
+    jaxfollow throughput | latency [...]            the world throughput / the latency suite alone
 
 Every subcommand takes ``--help``.  The flags are shared: ``--config NAME|PATH``
 (a bare name is looked up in the package's configs), ``--set key=value``
@@ -41,7 +42,8 @@ COMMANDS: dict = {
     "replay": ("jaxfollow.cli.replay", "replay a ROS 2 bag (skeletons + odometry) through a predictor and a follower"),
     "export": ("jaxfollow.cli.export", "write a predictor as an ONNX graph for onnxruntime (jaxfollow.export)"),
     "release": ("jaxfollow.cli.release", "copy a main-job run's models into the package (shipped models)"),
-    "bench": ("jaxfollow.benchmarks.world_throughput", "world and optimiser throughput (jaxfollow.benchmarks.world_throughput)"),
+    "bench": ("jaxfollow.benchmarks.suite", "every speed figure in one run, with its ratios to this machine's limits -> runs/bench/"),
+    "throughput": ("jaxfollow.benchmarks.world_throughput", "world and optimiser throughput (jaxfollow.benchmarks.world_throughput)"),
     "latency": ("jaxfollow.benchmarks.latency", "the latency suite: models, optimiser, control step, training (jaxfollow.benchmarks.latency)"),
 }
 
