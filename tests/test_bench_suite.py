@@ -30,8 +30,9 @@ def _docs():
         harness.Result("stpotr.predict", {"batch": 16, "model": "stpotr"},
                        {"p50_ms": 50.0, "bound_ms": 40.0, "bound_kind": "compute", "x_bound": 1.25}, _timing(0.050)),
         harness.Result("planner.plan_step", {"batch": 1}, {"p99_ms": 0.5}, _timing(0.0004)),
-        harness.Result("train.stpotr", {"batch": 16, "model": "stpotr"},
+        harness.Result("train.stpotr.step", {"batch": 16, "model": "stpotr"},
                        {"gflop_per_s": 150.0, "of_peak": 0.3, "matmul_kernel_frac": 0.5, "matmul_only_of_peak": 0.6}),
+        harness.Result("train.stpotr", {"batch": 16, "model": "stpotr"}, {"gflop_per_s": 100.0, "of_peak": 0.2}),
     ]
     lat = harness.to_document(lat_rows, benchmark="latency", meta=meta, settings={"configs": {"stpotr": "stpotr.yaml"}})
     return world, lat
@@ -48,8 +49,10 @@ def test_headline_holds_each_figure_against_its_limit_from_the_same_run():
     assert pred["ratio"] == 2.5 and pred["limit"] == "compute bound 4.00 ms"
     plan = rows["the trajectory optimiser alone (`plan_step`), batch 1"]
     assert plan["ratio"] == pytest.approx(0.5 / 100.0)
-    train = rows["training stpotr through the loop, batch 16"]
+    train = rows["training stpotr: the jitted step alone, batch 16"]
     assert train["ratio"] == 0.3 and "peak 500 GFLOP/s" in train["limit"] and "0.60 with only its matmul" in train["limit"]
+    assert rows["training stpotr through the loop (data pipeline included), batch 16"]["limit"] == \
+        "float32 matmul peak 500 GFLOP/s"
     assert not any("onnx" in w or "DMMGAN" in w for w in rows)  # cases the run lacks are left out
     md = suite.headline_markdown(suite.headline(world, lat), world, lat)
     assert "| STPOTR paper size, `predict()`, batch 1 | 10.00 ms (p50) | compute bound 4.00 ms | 2.5 |" in md

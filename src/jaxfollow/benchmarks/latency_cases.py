@@ -387,15 +387,16 @@ def fused_control(pred, step: Callable, stride: int, variables, history, ws, ps,
 # ----------------------------------------------------------------------------- training
 
 def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, effort: Effort) -> list[harness.Result]:
-    """``train.<label>`` through ``jaxfollow.models.train`` and ``train.plain`` (the plain Flax/optax step), batch ``batch``.
+    """``train.<label>`` through ``jaxfollow.models.train``, ``train.<label>.step`` (its jitted
+    ``Task.train_step`` alone on one prepared batch) and ``train.plain`` (the plain Flax/optax step), batch ``batch``.
 
     The loop runs ``steps`` steps on synthetic clips without validation, logging
     every ``log_every`` steps; ``samples_per_s`` is the mean of the logged
     ``samples_per_s`` after the first log (which includes the compile), and
     ``loop_samples_per_s`` the loop's own figure (first step excluded,
-    the final checkpoint included).  Each row also has ``matmul_kernel_frac``
-    (:func:`matmul_kernel_share` of one jitted step at that batch): the share of
-    the step's kernel time in matmul kernels; :func:`jaxfollow.benchmarks.latency.add_train_ratios`
+    the final checkpoint included).  The two step rows also have ``matmul_kernel_frac``
+    (:func:`matmul_kernel_share` of the jitted step): the share of the step's
+    kernel time in matmul kernels; :func:`jaxfollow.benchmarks.latency.add_train_ratios`
     turns it into the rate the step would reach with its other kernels gone.
     """
     from jaxfollow import data, models
@@ -419,11 +420,16 @@ def train_rows(label: str, cfg: dict, batch: int, steps: int, log_every: int, ef
     sps = float(np.mean(steady)) if steady else None
     task, state, example, key = _train_step_inputs(run_cfg, clips)
     flops = count_matmul_flops(task.train_step, state, example, key)
-    share = matmul_kernel_share(jax.jit(task.train_step), state, example, key)
+    jstep = jax.jit(task.train_step)
+    t, _, _ = measure(jstep, state, example, key, effort=effort)
+    share = matmul_kernel_share(jstep, state, example, key)
     del state
     rows = [harness.Result(f"train.{label}", {**common, "model": label, "steps": int(steps)},
                            {"samples_per_s": sps, "loop_samples_per_s": res.samples_per_s, "run_wall_s": wall,
-                            "matmul_kernel_frac": share, **_flop_rate(flops, sps, batch)})]
+                            **_flop_rate(flops, sps, batch)}),
+            harness.Result(f"train.{label}.step", {**common, "model": label},
+                           {"samples_per_s": batch / t.p50_s, "matmul_kernel_frac": share,
+                            **_flop_rate(flops, batch / t.p50_s, batch)}, t)]
     pcfg = plain_flax.PlainConfig.from_config(cfg)
     step, tx = plain_flax.train_step(pcfg)
     params = plain_flax.init(pcfg, jax.random.PRNGKey(0))

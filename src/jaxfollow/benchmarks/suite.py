@@ -83,8 +83,12 @@ def headline(world: dict, latency: dict) -> list[dict]:
     for r in lres:
         if r.name.startswith("train.") and r.metrics.get("of_peak"):
             m = r.metrics
-            what = (f"training step, plain Flax transformer of that size, batch {r.params['batch']}" if r.name == "train.plain"
-                    else f"training {r.params['model']} through the loop, batch {r.params['batch']}")
+            if r.name == "train.plain":
+                what = f"training step, plain Flax transformer of that size, batch {r.params['batch']}"
+            elif r.name.endswith(".step"):
+                what = f"training {r.params['model']}: the jitted step alone, batch {r.params['batch']}"
+            else:
+                what = f"training {r.params['model']} through the loop (data pipeline included), batch {r.params['batch']}"
             alone = (f"; {m['matmul_only_of_peak']:.2f} with only its matmul kernels ({m['matmul_kernel_frac']:.0%} of "
                      "its kernel time)") if m.get("matmul_only_of_peak") else ""
             rows.append({"what": what, "figure": f"{m['gflop_per_s']:.0f} matmul GFLOP/s",
