@@ -99,3 +99,20 @@ def test_kernel_profile_counts_a_loop_body_once_and_the_matmul_share():
     share_ew = latency_cases.matmul_kernel_share(jax.jit(lambda x: jnp.tanh(x) * 2.0 + 1.0), a)
     assert share_mm is not None and share_mm > 0.5
     assert share_ew == 0.0
+
+
+def test_world_report_states_the_ratios_and_the_missing_numba_reference():
+    from jaxfollow.benchmarks import world_throughput
+
+    rows = [harness.Result("jax_world", {"mode": "velocity (no optimiser), noiseless", "episodes": 64},
+                           {"steps_per_s": 1e6, "cpu_ns_per_step": 900.0})]
+    summary = {"ratio_vs_python_loop": 1500.0, "ratio_vs_numpy_vectorised": 7.31, "numpy_jax_max_reward_diff": 3e-7,
+               "ratio_vs_numba_lanes_loop": None, "ratio_vs_numba_scalar_loop": None,
+               "numba_numpy_max_reward_sum_diff": None, "goal_mode_steps_per_s": 12345.0, "goal_mode_sizes": [1, 64],
+               "interleaved_ratios": [{"B": 64, "numba_lanes": None, "jax_noiseless": 1e6, "noise_cost": 1.25}],
+               "batch1": {"plan_step": {"best_ms": 0.25, "p50_ms": 0.3}}}
+    md = world_throughput.report(rows, summary, devices="1 x cpu")
+    assert "| velocity (no optimiser), noiseless | 64 | 1,000,000 | 900 |" in md
+    assert "plain Python loop: 1,500x; / numpy vectorised: 7.3x" in md
+    assert "numba not installed (pip install -e .[bench])" in md and "B=64: velocity mode: numba not installed" in md
+    assert "12,345 env-steps/s (best of B in [1, 64])" in md and "plan_step 0.250 ms (p50 0.300)" in md
