@@ -45,8 +45,10 @@ def test_hc_through_the_env_equals_evaluate(suite, hc_eval):
     B = len(SETTINGS)
     # evaluate's keys: reset keys are the first B of split(k_reset, padded batch of 64)
     k_reset, _, _ = jax.random.split(jax.random.PRNGKey(0), 3)
-    keys = jax.random.split(k_reset, 64)[:B]
-    batch = scenarios.stack([suite[k] for k in SETTINGS], STEPS)
+    # the same 64 lanes as evaluate (the settings, then padding): lanes of another width round differently
+    # (float32), and the closed loop grows that to centimetres in 30 steps
+    keys = jax.random.split(k_reset, 64)
+    batch = scenarios.stack([suite[k] for k in SETTINGS] + [suite[SETTINGS[-1]]] * (64 - B), STEPS)
 
     @jax.jit
     def run(keys, batch):

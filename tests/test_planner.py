@@ -236,7 +236,7 @@ def test_gradients_match_finite_differences():
             cmd, _ = plan_step(plan0, pose, vel, g, c, pvel, p)
             return cmd
 
-        J_goal = jax.jit(jax.jacfwd(f, argnums=0))(goal[:2], person)
+        J_goal = jax.jit(jax.jacrev(f, argnums=0))(goal[:2], person)
         J_person = jax.jit(jax.jacrev(f, argnums=1))(goal[:2], person)
         f = jax.jit(f)
         eps = 1e-5
@@ -272,50 +272,6 @@ def test_person_pred_is_used():
     cmd_pred, plan_pred = step(plan, pose, jnp.zeros(2), goal, person, jnp.zeros(2), params=p, person_pred=pred)
     assert float(jnp.linalg.norm(cmd_cv - cmd_pred)) > 0.05
     assert np.all(np.isfinite(np.asarray(plan_pred.poses)))
-
-
-@functools.partial(jax.jit, static_argnames=("p",))
-def _structured_parts(xv, x0, y0, th0, c, p):
-    """Coloured-jvp Jacobian and the jax.jacfwd reference (one compile per setting)."""
-    from jaxfollow.follow import planner as pl
-
-    K = p.n_poses
-    r, J = pl._jacobian(xv, x0, y0, th0, c, p)  # (R, N), (N, n, R)
-
-    def res_one(x, a, b, t, cb):  # one episode: packed band (n,) -> residuals (R,)
-        return pl._residuals(*pl._unpack(x[:, None], a[None], b[None], t[None], K), cb, p)[:, 0]
-
-    lane = jax.tree_util.tree_map(lambda a: jnp.moveaxis(a[..., None], -2, 0), c)  # leading episode axis
-    J0 = jax.vmap(jax.jacfwd(res_one))(xv.T, x0, y0, th0, lane)  # (N, R, n)
-    r0 = jax.vmap(res_one)(xv.T, x0, y0, th0, lane)  # (N, R)
-    return r, J, J0, r0
-
-
-@pytest.mark.parametrize("kw", [dict(), dict(free_goal_vel=True), dict(goal_follows_person=False), dict(n_poses=5)])
-def test_structured_jacobian_matches_jacfwd(kw):
-    """The coloured-jvp Jacobian used by the solver equals jax.jacfwd of the residuals (hinges active)."""
-    from jaxfollow.follow import planner as pl
-
-    p = PlannerParams(**kw)
-    K = p.n_poses
-    N = 3  # lanes (episodes)
-    before = _structured_parts._cache_size()
-    for i in range(4):
-        ks = jax.random.split(jax.random.PRNGKey(i), 7)
-        poses = jax.random.normal(ks[0], (N, K, 3)) * jnp.array([1.5, 1.5, 2.0])
-        dts = jax.random.uniform(ks[1], (N, K - 1), minval=0.05, maxval=0.6)
-        pred = jax.random.normal(ks[6], (N, 6, 2)) if i % 2 else None
-        c = pl._ctx_lanes(jax.random.normal(ks[2], (N, 2)), 2 * jax.random.normal(ks[3], (N, 3)),
-                          jax.random.normal(ks[4], (N, 2)), jax.random.normal(ks[5], (N, 2)), pred, jnp.float32)
-        X, Y, TH, DT = pl._band_lanes(Plan(poses=poses, dts=dts), jnp.float32)
-        xv = pl._pack(X, Y, TH, DT)
-        r, J, J0, r0 = _structured_parts(xv, X[0], Y[0], TH[0], c, p)
-        assert float(jnp.abs(J0).max()) > 1.0  # not trivially zero
-        np.testing.assert_allclose(np.asarray(jnp.swapaxes(J, 1, 2)), np.asarray(J0), rtol=1e-4,
-                                   atol=1e-4 * float(jnp.abs(J0).max()))
-        np.testing.assert_allclose(np.asarray(r.T), np.asarray(r0), rtol=1e-5, atol=1e-5)
-    # compiled once per setting and prediction structure (with / without), not once per draw
-    assert _structured_parts._cache_size() - before == 2
 
 
 @pytest.mark.parametrize("with_pred", [False, True])

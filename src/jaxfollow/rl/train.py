@@ -254,7 +254,7 @@ class Trainer:
                 f = functools.partial(self._run_n, n=int(n))
             else:
                 raise ValueError(f"Trainer.jitted: what must be 'init' or 'run', got {what!r}")
-            self._jit_cache[k] = jax.jit(jax.vmap(f) if seeds else f)
+            self._jit_cache[k] = jax.jit(_over_seeds(f) if seeds else f)
         return self._jit_cache[k]
 
     def _run_n(self, rs, n):
@@ -266,3 +266,18 @@ class Trainer:
         params = rs_or_params.actor if isinstance(rs_or_params, RunnerState) else rs_or_params
         return learned_policy(params, hidden=self.config.hidden, layer_norm=self.config.layer_norm,
                               action_type=self.env_config.action, name=name or self.config.variant)
+
+
+def _over_seeds(f):
+    """``vmap`` of ``f`` over a leading seeds axis; a single seed runs unmapped (squeezed, then the axis put
+    back), so its compiled step is that of one run."""
+    vf = jax.vmap(f)
+
+    def g(*args):
+        leaves = jax.tree_util.tree_leaves(args)
+        if leaves and all(jnp.shape(a)[:1] == (1,) for a in leaves):
+            out = f(*jax.tree_util.tree_map(lambda a: a[0], args))
+            return jax.tree_util.tree_map(lambda a: a[None], out)
+        return vf(*args)
+
+    return g

@@ -20,11 +20,13 @@ small, fixed-size, differentiable re-implementation of the same idea
   at the poses and at the midpoints of the segments, and the goal pose
   (position and heading) at the end of the band;
 * solver (:mod:`.solver`): a fixed number of Levenberg–Marquardt iterations
-  in one ``lax.scan``; the Jacobian by structured forward mode
-  (:mod:`.jacobian`: each residual touches only neighbouring poses /
-  intervals once the pose times are separate variables, so 13 coloured
-  ``jvp`` directions replace ``jax.jacfwd``'s 28 at K = 8); Marquardt-damped normal equations
-  solved by Cholesky, a four-point backtracking search along the step;
+  in one ``lax.scan``.  With the pose times as variables in place of the
+  intervals (:mod:`.jacobian`) every residual touches at most three
+  neighbouring poses, so the Jacobian's few non-zero partials are written in
+  closed form and ``J^T J`` is block-banded (4 x 4 blocks, two off the
+  diagonal); the Marquardt-damped step of the intervals maps exactly onto
+  that banded system, gathered into dense matrices and solved by the batched Cholesky (:mod:`.banded`);
+  then a four-point backtracking search along the step;
 * warm start and band geometry (:mod:`.band`): the previous plan advanced in
   time by one control period, with a sanity reset to a fresh band (bent
   around the person's current and predicted position when the straight line
@@ -42,26 +44,31 @@ so by default the goal is taken to move with the person
 Lanes: every internal function works on arrays whose last axis runs over
 episodes (``N`` of them; ``N = 1`` for a single plan).  Band quantities are
 ``(K, N)`` (one row per pose) or ``(K - 1, N)`` (per interval), scalars per
-episode ``(N,)``, so the element-wise work (residuals, band set-up, warm
-start, command) runs along the episodes; the normal equations and their
-Cholesky solve go batch-major.  :func:`plan_step` (one episode) and
-:func:`plan_step_batch` (a leading batch axis) are thin wrappers around the
-same lanes code and give the same commands to float rounding.
+episode ``(N,)``, so all the work (residuals, normal equations, the banded
+Cholesky, band set-up, warm start, command) runs element-wise along the
+episodes.  :func:`plan_step` (one episode) and :func:`plan_step_batch` (a
+leading batch axis) are thin wrappers around the same lanes code; under
+``jax.vmap`` (the batched world) :func:`plan_step` runs as
+:func:`plan_step_batch` (a ``custom_vmap`` rule), so the episodes are lanes
+there too.
 
-Everything is pure, ``jit``/``vmap``-able and differentiable (the iterations
-are unrolled through ``lax.scan``), so the command's gradient with respect to
-the goal and the person's position is available.  :func:`plan_step` plans
+Everything is pure, ``jit``/``vmap``-able and differentiable in reverse mode
+(the iterations are unrolled through ``lax.scan``), so the command's gradient
+with respect to the goal and the person's position is available;
+:func:`plan_step` has no forward mode (``jax.jvp``), :func:`plan_step_batch` has both.  :func:`plan_step` plans
 for one robot; batch it with ``jax.vmap`` or call :func:`plan_step_batch`.
 """
 
 from __future__ import annotations
+
+import functools
 
 import jax
 import jax.numpy as jnp
 
 from jaxfollow.follow.planner.band import _Ctx, _fresh_band, _move_time, _person_at, _wrap  # noqa: F401
 from jaxfollow.follow.planner.costs import _pack, _plan_cost_lanes, _residuals, _segment_vel, _unpack  # noqa: F401
-from jaxfollow.follow.planner.jacobian import _jac_structure, _jacobian  # noqa: F401
+from jaxfollow.follow.planner.jacobian import normal_equations  # noqa: F401
 from jaxfollow.follow.planner.params import Plan, PlannerParams, load_planner_params
 from jaxfollow.follow.planner.solver import _lm, _plan_step_lanes  # noqa: F401
 
@@ -178,6 +185,103 @@ def plan_step_batch(plan: Plan, robot_pose, robot_vel, goal, person_xy, person_v
     return jnp.stack([v, w], -1), _band_plan(band)
 
 
+def _plan_step_one(
+    plan: Plan,
+    robot_pose,
+    robot_vel,
+    goal,
+    person_xy,
+    person_vel,
+    params: PlannerParams,
+    person_pred=None,
+):
+    """:func:`plan_step` for one episode as a batch of one lane (what the wrappers below call)."""
+    fn = "plan_step"
+    robot_pose = _check("robot_pose", robot_pose, (3,), fn)
+    robot_vel = _check("robot_vel", robot_vel, (2,), fn)
+    goal = _check("goal", goal, (3,), fn)
+    person_xy = _check("person_xy", person_xy, (2,), fn)
+    person_vel = _check("person_vel", person_vel, (2,), fn)
+    K = params.n_poses
+    if plan.poses.shape != (K, 3) or plan.dts.shape != (K - 1,):
+        raise ValueError(
+            f"{fn}: plan has poses {plan.poses.shape} / dts {plan.dts.shape}, "
+            f"expected ({K}, 3) / ({K - 1},) for params.n_poses={K}"
+        )
+    if person_pred is not None:
+        person_pred = _float(person_pred)
+        if person_pred.ndim != 2 or person_pred.shape[-1] != 2 or person_pred.shape[0] < 1:
+            raise ValueError(f"{fn}: person_pred must have shape (H, 2), got {person_pred.shape}")
+        person_pred = person_pred[None]
+    plan1 = jax.tree_util.tree_map(lambda a: a[None], plan)
+    cmd, new = plan_step_batch(plan1, robot_pose[None], robot_vel[None], goal[None], person_xy[None],
+                               person_vel[None], params, person_pred)
+    return cmd[0], jax.tree_util.tree_map(lambda a: a[0], new)
+
+
+def _broadcast(args, batched, size):
+    return jax.tree_util.tree_map(lambda a, b: a if b else jnp.broadcast_to(a, (size,) + jnp.shape(a)),
+                                  tuple(args), tuple(batched))
+
+
+def _merged(fn):
+    """``fn`` (arguments with a leading batch axis) as a ``custom_vmap`` function whose ``vmap`` folds the
+    mapped axis into that batch axis (nested maps, e.g. over seeds and episodes, stay one lanes axis)."""
+    g = jax.custom_batching.custom_vmap(fn)
+
+    @g.def_vmap
+    def _(size, in_batched, *args):
+        flat = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), _broadcast(args, in_batched, size))
+        out = jax.tree_util.tree_map(lambda a: a.reshape((size, -1) + a.shape[1:]), g(*flat))
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    return g
+
+
+@functools.lru_cache(maxsize=64)
+def _vmappable_step(params: PlannerParams, with_pred: bool):
+    """:func:`plan_step` on ``args = (plan, robot_pose, robot_vel, goal, person_xy, person_vel[, person_pred])``
+    whose ``vmap`` is :func:`plan_step_batch` (episodes as lanes; a further ``vmap`` folds into the same
+    lanes) and whose reverse-mode derivative is that of the same code (a ``custom_vjp`` around a
+    ``custom_vmap``, both rules on lanes)."""
+
+    def split(args):
+        return args[:6], (args[6] if with_pred else None)
+
+    def one(*args):
+        ep, pred = split(args)
+        return _plan_step_one(*ep, params, pred)
+
+    def batch(*args):
+        ep, pred = split(args)
+        return plan_step_batch(*ep, params, person_pred=pred)
+
+    batch_m = _merged(batch)
+    # the pullback of the batch: the arguments, then the output's cotangent, one per episode
+    batch_vjp_m = _merged(lambda *a: jax.vjp(batch, *a[:-1])[1](a[-1]))
+    mapped = jax.custom_batching.custom_vmap(one)
+
+    @mapped.def_vmap
+    def _(size, in_batched, *args):
+        out = batch_m(*_broadcast(args, in_batched, size))
+        return out, jax.tree_util.tree_map(lambda _: True, out)
+
+    @jax.custom_batching.custom_vmap
+    def pullback(args, ct):
+        return jax.vjp(one, *args)[1](ct)
+
+    @pullback.def_vmap
+    def _(size, in_batched, args, ct):
+        ct = jax.tree_util.tree_map(lambda a, b: a if b else jnp.broadcast_to(a, (size,) + jnp.shape(a)), ct, in_batched[1])
+        grads = batch_vjp_m(*_broadcast(args, in_batched[0], size), ct)
+        # one cotangent per mapped element, also for an argument they share (JAX sums those)
+        return grads, jax.tree_util.tree_map(lambda _: True, grads)
+
+    step = jax.custom_vjp(lambda *args: mapped(*args))
+    step.defvjp(lambda *args: (mapped(*args), args), pullback)
+    return step
+
+
 def plan_step(
     plan: Plan,
     robot_pose,
@@ -209,29 +313,15 @@ def plan_step(
       segment of the optimised band, clipped to the limits (zero if the
       solution is not finite), and the optimised band (warm start for the
       next call).  Many episodes: ``jax.vmap`` of this function (what the
-      batched world does) or :func:`plan_step_batch`.
+      batched world does; it runs as :func:`plan_step_batch`, the episodes as
+      lanes) or :func:`plan_step_batch` itself.
+
+    Differentiable in reverse mode (``jax.grad`` / ``jax.vjp``, also under
+    ``vmap``); forward mode (``jax.jvp``, ``jax.jacfwd``) is not available
+    (the lanes mapping under ``vmap`` is a custom rule).
     """
-    fn = "plan_step"
-    robot_pose = _check("robot_pose", robot_pose, (3,), fn)
-    robot_vel = _check("robot_vel", robot_vel, (2,), fn)
-    goal = _check("goal", goal, (3,), fn)
-    person_xy = _check("person_xy", person_xy, (2,), fn)
-    person_vel = _check("person_vel", person_vel, (2,), fn)
-    K = params.n_poses
-    if plan.poses.shape != (K, 3) or plan.dts.shape != (K - 1,):
-        raise ValueError(
-            f"{fn}: plan has poses {plan.poses.shape} / dts {plan.dts.shape}, "
-            f"expected ({K}, 3) / ({K - 1},) for params.n_poses={K}"
-        )
-    if person_pred is not None:
-        person_pred = _float(person_pred)
-        if person_pred.ndim != 2 or person_pred.shape[-1] != 2 or person_pred.shape[0] < 1:
-            raise ValueError(f"{fn}: person_pred must have shape (H, 2), got {person_pred.shape}")
-        person_pred = person_pred[None]
-    plan1 = jax.tree_util.tree_map(lambda a: a[None], plan)
-    cmd, new = plan_step_batch(plan1, robot_pose[None], robot_vel[None], goal[None], person_xy[None],
-                               person_vel[None], params, person_pred)
-    return cmd[0], jax.tree_util.tree_map(lambda a: a[0], new)
+    args = (plan, robot_pose, robot_vel, goal, person_xy, person_vel) + (() if person_pred is None else (person_pred,))
+    return _vmappable_step(params, person_pred is not None)(*args)
 
 
 def plan_cost(plan: Plan, robot_vel, goal, person_xy, person_vel, params: PlannerParams, person_pred=None):

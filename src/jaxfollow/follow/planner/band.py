@@ -38,16 +38,32 @@ def _move_time(dist, vmax, amax):
 def _person_at(times, c: _Ctx, ref_dt):
     """Person position at ``times`` ``(M, N)`` s: constant velocity, or the prediction
     interpolated linearly (held after its last sample).  Returns ``(x, y)``, ``(M, N)`` each."""
+    x, y, _, _ = _person_at_rate(times, c, ref_dt)
+    return x, y
+
+
+def _person_at_rate(times, c: _Ctx, ref_dt):
+    """:func:`_person_at` and its time derivative: ``(x, y, vx, vy)``, ``(M, N)`` each (m, m/s).
+
+    The rate is the slope of the interpolated segment (0 once the prediction is
+    held after its last sample), i.e. the derivative of the position almost everywhere.
+    """
     if c.pred is None:
-        return c.px + times * c.pvx, c.py + times * c.pvy
+        return (c.px + times * c.pvx, c.py + times * c.pvy,
+                jnp.broadcast_to(c.pvx, times.shape), jnp.broadcast_to(c.pvy, times.shape))
     path = jnp.concatenate([jnp.stack([c.px, c.py])[None], c.pred], axis=0)  # (H+1, 2, N)
     H1 = path.shape[0]
-    u = jnp.clip(times / ref_dt, 0.0, H1 - 1.0)
+    u_raw = times / ref_dt
+    u = jnp.clip(u_raw, 0.0, H1 - 1.0)
     i0 = jax.lax.stop_gradient(jnp.clip(jnp.floor(u), 0.0, H1 - 2.0))
     f = (u - i0)[:, None]  # (M, 1, N)
     h = jnp.arange(H1, dtype=times.dtype)[None, :, None]
-    w = jnp.where(h == i0[:, None], 1.0 - f, 0.0) + jnp.where(h == i0[:, None] + 1.0, f, 0.0)  # (M, H+1, N)
-    return jnp.sum(w * path[None, :, 0], axis=1), jnp.sum(w * path[None, :, 1], axis=1)
+    lo, hi = h == i0[:, None], h == i0[:, None] + 1.0  # (M, H+1, N)
+    w = jnp.where(lo, 1.0 - f, 0.0) + jnp.where(hi, f, 0.0)
+    inside = ((u_raw > 0.0) & (u_raw < H1 - 1.0)).astype(times.dtype) / ref_dt
+    dw = (jnp.where(hi, 1.0, 0.0) - jnp.where(lo, 1.0, 0.0)) * inside[:, None]
+    px, py = path[None, :, 0], path[None, :, 1]
+    return (jnp.sum(w * px, axis=1), jnp.sum(w * py, axis=1), jnp.sum(dw * px, axis=1), jnp.sum(dw * py, axis=1))
 
 
 def _goal_at(t, c: _Ctx, params: PlannerParams):

@@ -8,30 +8,40 @@ import numpy as np
 
 from jaxfollow.follow.planner.band import _Ctx, _command, _fresh_band, _shift
 from jaxfollow.follow.planner.costs import _pack, _plan_cost_lanes, _residuals, _unpack
-from jaxfollow.follow.planner.jacobian import _jacobian
+from jaxfollow.follow.planner.banded import solve_banded
+from jaxfollow.follow.planner.jacobian import T_, TH_, X_, Y_, normal_equations
 from jaxfollow.follow.planner.params import PlannerParams
 from jaxfollow.follow.planner.safety import _safety_filter
 
 
 def _lm_direction(xv, lam, x0, y0, th0, c: _Ctx, params: PlannerParams):
-    """The Levenberg–Marquardt step ``(n, N)``: ``(J^T J + lam diag(J^T J)) dx = -J^T r``.
+    """The Levenberg–Marquardt step ``(n, N)``: ``(J^T J + lam D) dx = -J^T r``, ``D = diag(J^T J) + 1e-3``.
 
-    ``J^T J`` and ``J^T r`` are the products of the Jacobian of
-    :func:`_jacobian` (coloured ``jvp``, decompressed).  The matrix is dense
-    (the pose times couple all intervals) and small (``n = 4 (K - 1)``); it
-    is solved batch-major by a batched Cholesky.
+    ``J`` is the Jacobian with respect to the packed band (poses and
+    intervals).  The system is solved in time variables
+    (:mod:`.jacobian`): with ``y = M x`` (the intervals replaced by the pose
+    times ``t = cumsum(dt)``) it reads ``(J_y^T J_y + lam M^-T D M^-1) dy =
+    -J_y^T r`` — the same step, ``dx = M^-1 dy`` — and both matrices are
+    block-banded: ``M^-T D M^-1`` is ``D`` on the poses and ``Delta^T D_dt
+    Delta`` (tridiagonal) on the times.  Solved by the Cholesky
+    of :mod:`.banded`.
     """
-    r, J = _jacobian(xv, x0, y0, th0, c, params)
-    H = jnp.einsum("bir,bjr->bij", J, J)
-    g = jnp.einsum("bir,rb->bi", J, r)
-    D = jnp.diagonal(H, axis1=1, axis2=2) + 1e-3
-    n = H.shape[-1]
-    A = H + (lam[:, None] * D)[:, :, None] * jnp.eye(n, dtype=H.dtype)[None]
-    # A is symmetric (and potrf reads one triangle): no (A + A^T) / 2 pass
-    L = jax.lax.linalg.cholesky(A, symmetrize_input=False)
-    y = jax.scipy.linalg.solve_triangular(L, -g[..., None], lower=True)
-    dx = jax.scipy.linalg.solve_triangular(jnp.swapaxes(L, 1, 2), y, lower=False)[..., 0]
-    return dx.T
+    K = params.n_poses
+    X, Y, TH, DT = _unpack(xv, x0, y0, th0, K)
+    _, H, g = normal_equations(X, Y, TH, jnp.cumsum(DT, axis=0), c, params)
+    # D of the interval form: poses as they are; the interval dt_j moves the
+    # times t_{j+1}..t_S together, so D_dt[j] = sum of H's time block over k, l >= j
+    e = H[0, T_, T_] + 2.0 * (H[1, T_, T_] + H[2, T_, T_])
+    d_dt = jnp.flip(jnp.cumsum(jnp.flip(e, 0), 0), 0) + 1e-3  # (S, N)
+    d_next = jnp.concatenate([d_dt[1:], jnp.zeros_like(d_dt[:1])])
+    diag = jnp.concatenate([jnp.stack([H[0, a, a] for a in (X_, Y_, TH_)]) + 1e-3, (d_dt + d_next)[None]])
+    b = H.shape[1]
+    eye = jnp.asarray(np.eye(b), H.dtype)[:, :, None, None]
+    e_tt = jnp.asarray(np.eye(b)[T_][:, None] * np.eye(b)[T_][None], H.dtype)[:, :, None, None]
+    H = jnp.concatenate([(H[0] + eye * (lam * diag)[:, None])[None], (H[1] - e_tt * (lam * d_next))[None], H[2:]])
+    dy = solve_banded(H, -g)  # (4, S, N)
+    dT = dy[T_]
+    return jnp.concatenate([dy[X_], dy[Y_], dy[TH_], dT - jnp.concatenate([jnp.zeros_like(dT[:1]), dT[:-1]])])
 
 
 _ALPHAS = (1.0, 0.5, 0.25, 0.1)
