@@ -6,9 +6,9 @@ The matrix is given by its upper blocks ``H`` ``(P + 1, b, b, S, N)``:
 ``N`` lanes (episodes, the trailing axis).  One gather lays the band out as
 ``N`` dense ``(S b, S b)`` matrices, solved by the batched LAPACK Cholesky and
 two triangular solves.  A block Cholesky written element-wise over the lanes
-ran the world's goal mode 1.4–1.8× faster at 256–4096 episodes but doubled the
-compile of every function holding the optimiser (docs/experiments.md, "The
-optimiser in closed form on lanes").
+ran the world's goal mode 1.3× / 1.1× / 1.8× faster at 64 / 256 / 4096
+episodes but compiled 1.6–1.8× longer in every function holding the optimiser
+(docs/experiments.md, "The optimiser in closed form on lanes").
 """
 
 from __future__ import annotations
