@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from jaxfollow.benchmarks import harness, latency, suite
+from jaxfollow.benchmarks import harness, latency, suite, world_throughput
 
 
 def _timing(p50_s):
@@ -21,7 +21,7 @@ def _docs():
         harness.Result("jax_world", {"mode": "goal + optimiser, obs noise", "episodes": 4096}, {"steps_per_s": 1e4}),
     ]
     world = harness.to_document(world_rows, benchmark="world_throughput", meta=meta, summary={
-        "goal_mode_steps_per_s": 2e4,
+        **world_throughput.goal_summary(world_rows),
         "interleaved_ratios": [{"B": 4096, "jax_noiseless": 6e6, "numba_lanes": 2e7, "jax_vs_numba_lanes": 0.3},
                                {"B": 16384, "jax_noiseless": 9e6, "numba_lanes": 1.8e7, "jax_vs_numba_lanes": 0.5}]})
     lat_rows = [
@@ -102,8 +102,6 @@ def test_kernel_profile_counts_a_loop_body_once_and_the_matmul_share():
 
 
 def test_world_report_states_the_ratios_and_the_missing_numba_reference():
-    from jaxfollow.benchmarks import world_throughput
-
     rows = [harness.Result("jax_world", {"mode": "velocity (no optimiser), noiseless", "episodes": 64},
                            {"steps_per_s": 1e6, "cpu_ns_per_step": 900.0})]
     summary = {"ratio_vs_python_loop": 1500.0, "ratio_vs_numpy_vectorised": 7.31, "numpy_jax_max_reward_diff": 3e-7,

@@ -455,8 +455,8 @@ def _train_step_inputs(cfg: dict, clips):
     return task, task.init(key, batch), batch, key
 
 
-#: XLA:CPU kernel names of matrix products: YNNPACK/oneDNN fusions and plain dots (the names the profiler shows)
-MATMUL_KERNELS = ("ynn_fusion", "onednn", "dot", "convolution", "custom-call")
+#: XLA:CPU kernel names of matrix products: YNNPACK/oneDNN fusions, dots and convolutions (the names the profiler shows)
+MATMUL_KERNELS = ("ynn_fusion", "onednn", "dot", "convolution")
 
 
 def matmul_kernel_share(fn: Callable, *args) -> float | None:

@@ -47,7 +47,6 @@ def headline(world: dict, latency: dict) -> list[dict]:
     """
     rows = []
     ws = world["summary"]
-    wres = [harness.Result.from_dict(r) for r in world["results"]]
     ratios = [q for q in ws.get("interleaved_ratios", []) if q.get("numba_lanes")]
     if ratios:
         q = max(ratios, key=lambda q: q["B"])
@@ -55,15 +54,12 @@ def headline(world: dict, latency: dict) -> list[dict]:
                      "figure": f"{q['jax_noiseless']:,.0f} env-steps/s",
                      "limit": f"the same world compiled by numba for the vector units: {q['numba_lanes']:,.0f}",
                      "ratio": q["jax_vs_numba_lanes"]})
-    goal = ws.get("goal_mode_steps_per_s")
+    goal, vel = ws.get("goal_mode_steps_per_s"), ws.get("velocity_noisy_steps_per_s")
     if goal:
-        vel = [r.metrics["steps_per_s"] for r in wres if r.params.get("mode") == "velocity (no optimiser), obs noise"]
-        best = max(wres, key=lambda r: r.metrics["steps_per_s"] if r.params.get("mode") == "goal + optimiser, obs noise"
-                   else -1)
-        rows.append({"what": f"goal mode (trajectory optimiser in the step), best at {best.params['episodes']} episodes",
+        rows.append({"what": f"goal mode (trajectory optimiser in the step), best at {ws['goal_mode_best_episodes']} episodes",
                      "figure": f"{goal:,.0f} env-steps/s",
-                     "limit": f"the same world without the optimiser: {max(vel):,.0f}" if vel else "",
-                     "ratio": goal / max(vel) if vel else None})
+                     "limit": f"the same world without the optimiser: {vel:,.0f}" if vel else "",
+                     "ratio": goal / vel if vel else None})
     lres = [harness.Result.from_dict(r) for r in latency["results"]]
     configs = latency["settings"].get("configs", {})
     for name, what in (("stpotr.predict", "STPOTR paper size, `predict()`"),

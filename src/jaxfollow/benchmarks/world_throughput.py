@@ -306,8 +306,6 @@ def main(argv=None) -> dict | None:
     py, nv, nb_scalar, nb_lanes = (best_ref(k) for k in REFERENCES)
     ratios = [interleaved_ratios(B, args.steps, args.ratio_rounds) for B in args.ratio_sizes]
     b1 = batch1_times(planner=not args.no_planner)
-    goal_rows = [r for r in rows if r.params["mode"] == "goal + optimiser, obs noise"]
-    best_goal = max((r.metrics["steps_per_s"] for r in goal_rows), default=None)
     summary = {
         "best_jax_steps_per_s": best_jax, "ratio_vs_python_loop": best_jax / py,
         "ratio_vs_numpy_vectorised": best_jax / nv, "numpy_jax_max_reward_diff": err,
@@ -315,16 +313,26 @@ def main(argv=None) -> dict | None:
         "ratio_vs_numba_scalar_loop": None if nb_scalar is None else best_jax / nb_scalar,
         "ratio_vs_numba_lanes_loop": None if nb_lanes is None else best_jax / nb_lanes,
         "numba_numpy_max_reward_sum_diff": nb_err,
-        "interleaved_ratios": ratios, "goal_mode_steps_per_s": best_goal,
-        "goal_mode_sizes": [r.params["episodes"] for r in goal_rows], "batch1": b1,
+        "interleaved_ratios": ratios, **goal_summary(rows), "batch1": b1,
     }
     md = report(rows + refs, summary, devices=f"{len(jax.devices())} x {jax.devices()[0].platform}")
     print("\n" + md)
-    doc = harness.to_document(rows + refs, benchmark="world_throughput", settings=vars(args), summary=summary)
-    if args.out:
-        harness.write_json(args.out, rows + refs, benchmark="world_throughput", settings=vars(args), summary=summary)
-        print(f"wrote {args.out}")
+    if not args.out:
+        return harness.to_document(rows + refs, benchmark="world_throughput", settings=vars(args), summary=summary)
+    doc = harness.write_json(args.out, rows + refs, benchmark="world_throughput", settings=vars(args), summary=summary)
+    print(f"wrote {args.out}")
     return doc
+
+
+def goal_summary(rows) -> dict:
+    """Goal mode's best rate, the episodes it came at and the sizes run, and the best rate of the velocity mode
+    with the same observation noise (the same world without the optimiser), from the JAX rows of a run."""
+    goal = [r for r in rows if r.params["mode"] == "goal + optimiser, obs noise"]
+    best = max(goal, key=lambda r: r.metrics["steps_per_s"], default=None)
+    noisy = [r.metrics["steps_per_s"] for r in rows if r.params["mode"] == "velocity (no optimiser), obs noise"]
+    return {"goal_mode_steps_per_s": None if best is None else best.metrics["steps_per_s"],
+            "goal_mode_best_episodes": None if best is None else best.params["episodes"],
+            "goal_mode_sizes": [r.params["episodes"] for r in goal], "velocity_noisy_steps_per_s": max(noisy, default=None)}
 
 
 def report(results, summary: dict, devices: str = "") -> str:
