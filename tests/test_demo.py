@@ -242,6 +242,31 @@ def test_report_gathers_fake_results(tmp_path):
     assert text.endswith("Stages with results: baselines, data, follow, loso, motion_eval.\n")
 
 
+def test_several_stages_run_each_in_a_child_process_and_a_failure_names_its_stage(tmp_path, capsys):
+    """Two stages: each runs as its own ``python -m jaxfollow.demo --stage`` process (the parent's
+    --set reaches it); the failing second one stops the run with its name and keeps the first one's output."""
+    _fake_results(tmp_path)
+    code = demo.main(["--stage", "report", "--stage", "motion_eval", "--out", str(tmp_path), "--no-progress"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "stage motion_eval failed (exit status 1)" in err and "--stage motion_eval" in err
+    assert (tmp_path / "report.md").read_text().startswith("# jaxfollow demo report")
+    assert set(json.loads((tmp_path / "results" / "timings.json").read_text())) == {"report"}
+
+
+def test_child_stage_process_gets_the_parents_config_out_and_overrides(tmp_path, monkeypatch):
+    import subprocess
+    import sys
+
+    seen = []
+    monkeypatch.setattr(subprocess, "run", lambda cmd: seen.append(cmd) or subprocess.CompletedProcess(cmd, 0))
+    assert demo.main(["--stage", "data", "--stage", "report", "--out", str(tmp_path), "--set", "windows.stride=3"]) == 0
+    assert seen == [[sys.executable, "-m", "jaxfollow.demo", "--stage", name, "--config", "demo.yaml",
+                     "--out", str(tmp_path), "--set", "windows.stride=3"] for name in ("data", "report")]
+    assert demo.main(["--stage", "report", "--out", str(tmp_path), "--no-progress"]) == 0  # one stage: in process
+    assert len(seen) == 2
+
+
 def test_default_output_is_below_the_working_directory(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert demo.main(["--stage", "report", "--no-progress"]) == 0

@@ -513,6 +513,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a config key")
     parser.add_argument("--list", action="store_true", help="list the stages and exit")
     parser.add_argument("--no-progress", action="store_true")
+    parser.add_argument("--in-process", action="store_true",
+                        help="run every stage in this process (default: a process per stage when several run)")
     parser.add_argument("--results", type=Path, default=None, metavar="FILE",
                         help="also write the report as FILE (docs/results.md) with the run's date and commit")
     args = parser.parse_args(argv)
@@ -531,21 +533,53 @@ def main(argv: list[str] | None = None) -> int:
     stages = args.stage or list(STAGES)
     from tqdm import tqdm
 
+    separate = len(stages) > 1 and not args.in_process
     timings = {}
     bar = tqdm(stages, desc="demo", unit="stage", disable=ctx.progress is False, file=sys.stdout)
     for name in bar:
         bar.set_postfix_str(name)
+        if separate:
+            code = _run_stage_process(name, args, out)
+            if code != 0:
+                print(f"error: stage {name} failed (exit status {code}); the earlier stages' outputs are kept in "
+                      f"{out}; rerun it alone with --stage {name}", file=sys.stderr)
+                return code
+            timings[name] = (ctx.load_json("timings.json") or {}).get(name, float("nan"))
+            continue
         _log(f"\n=== stage {name}: {STAGES[name][1]}")
         t0 = time.perf_counter()
         STAGES[name][0](ctx)
         timings[name] = time.perf_counter() - t0
         ctx.save_json("timings.json", {**(ctx.load_json("timings.json") or {}), name: timings[name]})
         _log(f"=== stage {name} done in {timings[name]:.1f} s")
-    _log("\n" + "\n".join(f"{k:12s} {v:7.1f} s" for k, v in timings.items()))
+    if len(timings) > 1:
+        _log("\n" + "\n".join(f"{k:12s} {v:7.1f} s" for k, v in timings.items()))
     if args.results is not None:
         p = write_results(ctx.out / "report.md", args.results)
         _log(f"wrote {p}")
     return 0
+
+
+def _run_stage_process(name: str, args: argparse.Namespace, out: Path) -> int:
+    """Run one stage as ``python -m jaxfollow.demo --stage name`` in a child process; its exit status.
+
+    Every stage of a full run gets a process of its own: XLA:CPU keeps each
+    compiled program's code in memory mappings of its own, and the whole job
+    in one process (over a thousand programs) runs past the kernel's limit
+    on mappings (``vm.max_map_count``, 65530 by default), where compilation
+    fails.  The stage reads what the earlier ones saved under ``out``, as a
+    stage rerun alone does.
+    """
+
+    import subprocess
+
+    cmd = [sys.executable, "-m", "jaxfollow.demo", "--stage", name, "--config", str(args.config), "--out", str(out)]
+    for item in args.set:
+        cmd += ["--set", item]
+    if args.no_progress:
+        cmd.append("--no-progress")
+    sys.stdout.flush()
+    return subprocess.run(cmd).returncode
 
 
 if __name__ == "__main__":
