@@ -9,6 +9,7 @@ from flax import struct
 
 from jaxfollow.eval.follow import to_markdown
 from jaxfollow.follow import episodes, policies, scenarios
+from jaxfollow.follow import world
 from jaxfollow.follow.world import actions
 
 REQUIRED = ("distance_mean", "distance_std", "angle_mean", "angle_std", "reward", "in_band",
@@ -193,3 +194,24 @@ def test_summarize_gives_the_proxemic_shares_and_the_smallest_time_to_collision(
     assert m["min_ttc"] == pytest.approx((1.5 + episodes.TTC_CAP_S) / 2)
     md = to_markdown({"s": m})
     assert "| < 0.45 m | < 1.2 m | min TTC (s) |" in md and "| 0.05 | 0.20 | 5.75 |" in md
+
+
+def test_rounded_episode_length_shares_the_rollout_and_leaves_results_as_they_were(monkeypatch):
+    """Suites run for their longest episode rounded up to 100 steps: a 12- and a 60-step suite share one
+    compiled rollout, and with observation noise on (per-step keys) every metric equals the unrounded run."""
+    assert [episodes._padded_steps(n) for n in (1, 80, 100, 101)] == [100, 100, 100, 200]
+    noisy = dict(goal_controller="pursuit")
+    sc = {"a": _straight((1.5, 0.0), steps=12), "b": _straight((1.5, 45.0), steps=9)}
+    pol = _Policy(act=_ahead, init_state=_zero_state)
+    got, roll = episodes.evaluate(pol, sc, n_episodes=2, seed=3, env_config=noisy, return_rollouts=True)
+    n = episodes._run_cached._cache_size()
+    episodes.evaluate(pol, {"c": _straight((1.5, 90.0), steps=60)}, n_episodes=2, seed=3, env_config=noisy)
+    assert episodes._run_cached._cache_size() == n
+    assert roll["a"]["robot"].shape[1] == 101 and got["a"]["steps"] == 12 and got["b"]["steps"] == 9
+    monkeypatch.setattr(episodes, "_padded_steps", lambda steps: steps)
+    want, roll = episodes.evaluate(pol, sc, n_episodes=2, seed=3, env_config=noisy, return_rollouts=True)
+    assert roll["a"]["robot"].shape[1] == 13
+    assert world.EnvConfig(**noisy).noise_pos > 0  # the observations are noisy: each step draws from its key
+    for name in sc:
+        for k, v in want[name].items():
+            assert got[name][k] == v or (np.isnan(v) and np.isnan(got[name][k])), (name, k)

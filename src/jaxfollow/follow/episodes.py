@@ -243,6 +243,16 @@ def _padded_size(n: int, minimum: int = 64) -> int:
     return int(max(minimum, 1 << (int(n) - 1).bit_length()))
 
 
+def _padded_steps(n: int, bucket: int = 100) -> int:
+    """``n`` rounded up to a multiple of ``bucket``: the §3 suites (80 steps) and the real paths (up to 100) share a rollout.
+
+    Each step's noise keys are ``jax.random.split(key, steps)[t]``, the same for
+    every ``steps`` (the partitionable threefry), and a finished episode is
+    frozen, so the rounding leaves every result as it was.
+    """
+    return int(-(-int(n) // bucket) * bucket)
+
+
 def summarize(res: dict, dt: float, gamma: float = 0.99, config=None) -> dict[str, float]:
     """Metrics (module docstring) from a :func:`rollout` result of one setting's episodes.
 
@@ -350,7 +360,8 @@ def evaluate(
     if faults is not None:
         cfg = cfg.replace(faults=world.Faults.from_dict(faults))
     names = list(scen)
-    steps = max(s.num_steps for s in scen.values())
+    # steps rounded up (episodes end at their own length) so suites of similar length share one compilation
+    steps = _padded_steps(max(s.num_steps for s in scen.values()))
     flat = [scen[k] for k in names for _ in range(n_episodes)]
     # pad the batch (repeating the first episode) so suites of similar size share one compilation
     flat = flat + [flat[0]] * (_padded_size(len(flat)) - len(flat))
