@@ -455,3 +455,26 @@ def test_predict_last_layer_only_equals_last_of_all_layers(task, state, apply_ev
     traj, pose = predict(state.params, state.batch_stats, batch.traj_past, batch.pose_past)
     np.testing.assert_allclose(traj, traj_all[:, -1], atol=1e-5)
     np.testing.assert_allclose(pose, pose_all[:, -1], atol=1e-5)
+
+
+def test_pose_mean_blend_residual_with_zero_head():
+    """pose_residual=mean_blend: with a zero pose head frame t's pose is last + a_t (mean - last) of the
+    observed poses (a_t set by hand: 0 keeps the last pose, 1 gives the mean, 0.5 halfway); the blend
+    starts at 0 (the published last-pose residual)."""
+    t = build_task(tiny_config(pose_residual="mean_blend"))
+    batch = random_batch(jax.random.PRNGKey(9), 3)
+    st = jit(t.init)(jax.random.PRNGKey(0), batch)
+    np.testing.assert_array_equal(np.asarray(st.params["pose_mean_blend"]), np.zeros(F))
+    a = np.zeros(F, np.float32)
+    a[1], a[5], a[F - 1] = 1.0, 0.5, -0.25
+    params = {**st.params, "pose_mean_blend": jnp.asarray(a),
+              "pose_head": jax.tree_util.tree_map(jnp.zeros_like, st.params["pose_head"])}
+    _, pose = jit(t.predict)(params, st.batch_stats, batch.traj_past, batch.pose_past)
+    h = np.asarray(batch.pose_past)
+    last, mean = h[:, -1], h.mean(1)
+    np.testing.assert_allclose(np.asarray(pose)[:, 0], last, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(pose)[:, 1], mean, atol=1e-5)
+    np.testing.assert_allclose(np.asarray(pose)[:, 5], 0.5 * (last + mean), atol=1e-5)
+    np.testing.assert_allclose(np.asarray(pose)[:, F - 1], last - 0.25 * (mean - last), atol=1e-5)
+    with pytest.raises(ValueError, match="pose_residual"):
+        STPOTRConfig.from_config(tiny_config(pose_residual="mean"))

@@ -19,5 +19,6 @@ model:
   decoder_ffn_residual: false   # published decoder returns the FFN output without residual
   query_embedding: repeat        # the 20 query copies go through the embedding (published)
   traj_residual: last         # published: trajectory offsets from the last observed hip
+  pose_residual: last         # published: pose offsets from the last observed pose | mean_blend (a learned per-frame blend towards the observed mean pose)
   pose_weight: 1.0
   traj_weight: 1.0

@@ -11,6 +11,7 @@ model:
   dropout: 0.1                 # paper 0.3; a short CPU run converges faster with less
   query_embedding: broadcast   # embed the last frame once (paper: repeat); a cheaper training step
   traj_residual: mixed_velocity  # offsets from constant velocity at a learned mix of 1-4 frame ground velocities (paper: last)
+  pose_residual: mean_blend      # offsets from a learned per-frame blend of the last and the mean observed pose (paper: last)
   traj_weight: 2.0             # paper 1.0; weighs the hip path up in a short run
 optim:
   lr: 1.0e-3

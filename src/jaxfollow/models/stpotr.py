@@ -67,6 +67,7 @@ from jaxfollow.training.task import ema_decay, ema_update, EMATrainState, TrainS
 SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
 TRAJ_RESIDUAL = ("last", "velocity", "mean_velocity", "mixed_velocity")
+POSE_RESIDUAL = ("last", "mean_blend")
 
 
 #: Options that left the code, with the value older configs may still hold (dropped on reading).
@@ -102,6 +103,10 @@ class STPOTRConfig:
     # velocity over the observed frames, height held) | mixed_velocity (a learned
     # mix of the ground-plane velocities over 1..P-1 frames, height held)
     traj_residual: str = "last"
+    # last (published: offsets from the last pose) | mean_blend (offsets from
+    # last + a_t (mean - last): a learned per-frame blend towards the mean
+    # observed pose, a_t zero-initialised)
+    pose_residual: str = "last"
     pose_weight: float = 1.0
     traj_weight: float = 1.0
     past: int = PAST
@@ -128,6 +133,8 @@ class STPOTRConfig:
             raise ValueError(f"model.query_embedding must be one of {QUERY_EMBEDDING}, got {self.query_embedding!r}")
         if self.traj_residual not in TRAJ_RESIDUAL:
             raise ValueError(f"model.traj_residual must be one of {TRAJ_RESIDUAL}, got {self.traj_residual!r}")
+        if self.pose_residual not in POSE_RESIDUAL:
+            raise ValueError(f"model.pose_residual must be one of {POSE_RESIDUAL}, got {self.pose_residual!r}")
         if self.shared_attention not in SHARED_ATTENTION:
             raise ValueError(f"model.shared_attention must be one of {SHARED_ATTENTION}, got {self.shared_attention!r}")
         for name in ("end_attention", "decoder_ffn_residual"):
@@ -252,7 +259,14 @@ class STPOTR(nn.Module):
 
         n_l = dec_p.shape[0]
         pose = L.dense(skeleton.POSE_DIM, name="pose_head")(dec_p)  # (L, B, F, 48)
-        pose = pose.reshape(n_l, b, f, skeleton.POSE_JOINTS, 3) + q_pose[None]
+        pose_ref = q_pose
+        if c.pose_residual == "mean_blend":
+            # The normalisation is one affine map per joint axis for every
+            # frame, so the blend in normalised space is the blend in metres.
+            blend = self.param("pose_mean_blend", nn.initializers.zeros, (f,), jnp.float32).astype(pose_past.dtype)
+            toward = pose_past.mean(axis=1, keepdims=True) - pose_past[:, -1:]  # (B, 1, 16, 3)
+            pose_ref = q_pose + blend[None, :, None, None] * toward
+        pose = pose.reshape(n_l, b, f, skeleton.POSE_JOINTS, 3) + pose_ref[None]
         traj_ref = q_hip[:, :, 0, :]  # (B, F, 3): the last observed hip (published residual)
         steps = jnp.arange(1, f + 1, dtype=traj_past.dtype)[None, :, None]  # frames ahead, for the velocity references
         ground = jnp.asarray([1.0, 1.0, 0.0], traj_past.dtype)  # keeps x, y; holds the height
