@@ -207,10 +207,12 @@ def test_rounded_episode_length_shares_the_rollout_and_leaves_results_as_they_we
     n = episodes._run_cached._cache_size()
     episodes.evaluate(pol, {"c": _straight((1.5, 90.0), steps=60)}, n_episodes=2, seed=3, env_config=noisy)
     assert episodes._run_cached._cache_size() == n
-    assert roll["a"]["robot"].shape[1] == 101 and got["a"]["steps"] == 12 and got["b"]["steps"] == 9
+    assert roll["a"]["robot"].shape[1] == 13 and roll["a"]["reward"].shape[1] == 12  # cut back to the longest
+    assert got["a"]["steps"] == 12 and got["b"]["steps"] == 9
     monkeypatch.setattr(episodes, "_padded_steps", lambda steps: steps)
-    want, roll = episodes.evaluate(pol, sc, n_episodes=2, seed=3, env_config=noisy, return_rollouts=True)
-    assert roll["a"]["robot"].shape[1] == 13
+    want, roll_want = episodes.evaluate(pol, sc, n_episodes=2, seed=3, env_config=noisy, return_rollouts=True)
+    for k, v in roll_want["a"].items():
+        np.testing.assert_array_equal(roll["a"][k], v)
     assert world.EnvConfig(**noisy).noise_pos > 0  # the observations are noisy: each step draws from its key
     for name in sc:
         for k, v in want[name].items():

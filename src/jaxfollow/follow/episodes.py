@@ -360,13 +360,16 @@ def evaluate(
     if faults is not None:
         cfg = cfg.replace(faults=world.Faults.from_dict(faults))
     names = list(scen)
-    # steps rounded up (episodes end at their own length) so suites of similar length share one compilation
-    steps = _padded_steps(max(s.num_steps for s in scen.values()))
+    longest = max(s.num_steps for s in scen.values())
+    # steps rounded up (episodes end at their own length) so suites of similar length share one
+    # compilation; the rollouts are cut back to the longest episode
+    steps = _padded_steps(longest)
     flat = [scen[k] for k in names for _ in range(n_episodes)]
     # pad the batch (repeating the first episode) so suites of similar size share one compilation
     flat = flat + [flat[0]] * (_padded_size(len(flat)) - len(flat))
     stacked = scenarios_lib.stack(flat, steps)
     res = rollout(policy, stacked, cfg, jax.random.PRNGKey(seed), steps, pass_prediction=pass_prediction)
+    res = {k: v[:, : longest + 1] if k in ("robot", "person") else v[:, :longest] for k, v in res.items()}
     out, rolls = {}, {}
     for i, name in enumerate(names):
         sl = slice(i * n_episodes, (i + 1) * n_episodes)
