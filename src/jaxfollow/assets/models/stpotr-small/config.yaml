@@ -76,5 +76,6 @@ model:
   decoder_ffn_residual: false
   query_embedding: broadcast
   traj_residual: mixed_velocity
+  pose_residual: mean_blend
   pose_weight: 1.0
   traj_weight: 2.0
