@@ -243,8 +243,8 @@ def test_report_gathers_fake_results(tmp_path):
 
 
 def test_several_stages_run_each_in_a_child_process_and_a_failure_names_its_stage(tmp_path, capsys):
-    """Two stages: each runs as its own ``python -m jaxfollow.demo --stage`` process (the parent's
-    --set reaches it); the failing second one stops the run with its name and keeps the first one's output."""
+    """Two stages: each runs as its own ``python -m jaxfollow.demo --stage`` process; the failing
+    second one stops the run with its name and keeps the first one's output."""
     _fake_results(tmp_path)
     code = demo.main(["--stage", "report", "--stage", "motion_eval", "--out", str(tmp_path), "--no-progress"])
     assert code == 1

@@ -565,7 +565,7 @@ def _run_stage_process(name: str, args: argparse.Namespace, out: Path) -> int:
 
     Every stage of a full run gets a process of its own: XLA:CPU keeps each
     compiled program's code in memory mappings of its own, and the whole job
-    in one process (over a thousand programs) runs past the kernel's limit
+    in one process runs past the kernel's limit
     on mappings (``vm.max_map_count``, 65530 by default), where compilation
     fails.  The stage reads what the earlier ones saved under ``out``, as a
     stage rerun alone does.

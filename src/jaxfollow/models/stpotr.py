@@ -34,7 +34,8 @@ Architecture (thesis §2.3.1, Fig. 2.14; details of the published code in
   layers; the decoder stack itself passes the raw layer outputs on).
 * Heads ψ: a linear layer to 48 (pose) / 3 (trajectory) plus the
   last-observed-frame residual, so the decoders learn offsets from the last
-  seen frame.  The heads (shared by all layers) run on every decoder layer:
+  seen frame (``pose_residual`` / ``traj_residual`` choose other references:
+  a learned blend towards the mean observed pose, constant velocity).  The heads (shared by all layers) run on every decoder layer:
   deep supervision, loss averaged over layers; inference uses the last layer.
 * Loss: MSE in normalised space, pose + trajectory weighted 1 each.
 * ``query_embedding``: ``"repeat"`` (published) embeds the 20 query copies
