@@ -217,3 +217,32 @@ def test_rounded_episode_length_shares_the_rollout_and_leaves_results_as_they_we
     for name in sc:
         for k, v in want[name].items():
             assert got[name][k] == v or (np.isnan(v) and np.isnan(got[name][k])), (name, k)
+
+
+def test_replays_reuse_the_run_episode_which_equals_the_setting_alone(tmp_path, monkeypatch):
+    """The first episode of a setting in a large batch (80 episodes, padded to 128) is the episode that setting
+    gives alone (padded to 64): each episode's keys do not depend on the batch, observation noise on.  So
+    ``write_replays`` replays a kept rollout without running anything again."""
+    from PIL import Image
+
+    from jaxfollow.eval import follow
+
+    noisy = dict(goal_controller="pursuit")
+    sc = {"a": _straight((1.5, 0.0), steps=12), "b": _straight((1.5, 45.0), steps=9)}
+    pol = _Policy(act=_ahead, init_state=_zero_state, name="policy")
+    _, many = episodes.evaluate(pol, sc, n_episodes=40, seed=5, env_config=noisy, return_rollouts=True)
+    _, alone = episodes.evaluate(pol, {"a": sc["a"]}, n_episodes=1, seed=5, env_config=noisy, return_rollouts=True)
+    for k, v in alone["a"].items():
+        np.testing.assert_array_equal(many["a"][k][:1], v, err_msg=k)
+    assert not np.array_equal(many["a"]["robot"][0], many["a"]["robot"][1])  # the episodes do differ
+
+    def no_run(*a, **kw):
+        raise AssertionError("a kept rollout was evaluated again")
+
+    monkeypatch.setattr(episodes, "evaluate", no_run)
+    gifs = follow.write_replays([pol], {"s": sc}, tmp_path, per_suite=1, rollouts={"policy": {"s": many}})
+    assert [p.relative_to(tmp_path).as_posix() for p in gifs] == ["replays/policy/s__a.gif"]
+    with Image.open(gifs[0]) as im:
+        assert im.n_frames == 12
+    with pytest.raises(AssertionError, match="evaluated again"):  # a setting not kept is run
+        follow.write_replays([pol], {"s": sc}, tmp_path, per_suite=2, rollouts={"policy": {"s": {"a": many["a"]}}})

@@ -39,6 +39,12 @@ def test_motion_and_follow_plots_side_by_side(tmp_path):
     assert open(path, "rb").read(8) == PNG
     with pytest.raises(ValueError, match="no rollouts"):
         vf.plot_rollouts({}, str(tmp_path / "x.png"))
+    from PIL import Image
+
+    many = {f"s{i}": rolls["a"] for i in range(14)}
+    for cap, rows in ((12, 4), (None, 5)):  # 3 columns of 3.2 x 3.0 inch panels at 110 dpi: the first 12, or all 14
+        with Image.open(vf.plot_rollouts(many, str(tmp_path / f"m{cap}.png"), max_panels=cap)) as im:
+            assert im.size == (round(3 * 3.2 * 110), round(rows * 3.0 * 110))
     with pytest.raises(ValueError, match="robot and person"):
         vf.plot_episode(None, robot[:, :2], person)
 

@@ -283,14 +283,16 @@ def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict
     missing = [p for p in cfg["policies"] if p not in policies]
     if missing:
         _log(f"{section}: no trained {missing} under {ctx.out} (run their stages first); evaluating {policies}")
-    run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / section, base_dir=ctx.out)
+    replays = int(cfg.get("replay", 0))
+    run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / section, base_dir=ctx.out,
+                     keep_rollouts=replays > 0)
     ctx.save_json(f"{section}.json", run.results)
     if cfg.get("faults"):  # the same episodes through a faulty person tracker -> <section>/faults.md
         follow.faults_run(policies, suites, dict(cfg["faults"]), n_episodes=int(cfg["n_episodes"]),
                           out_dir=ctx.out / section, base_dir=ctx.out, clean=run.results)
-    if int(cfg.get("replay", 0)) > 0:  # one animated episode per policy of the first suite -> <section>/replays/
+    if replays > 0:  # the first episode of the first settings per policy of the first suite -> <section>/replays/
         first = dict([next(iter(suites.items()))])
-        follow.write_replays(policies, first, ctx.out / section, int(cfg["replay"]), base_dir=ctx.out)
+        follow.write_replays(policies, first, ctx.out / section, replays, base_dir=ctx.out, rollouts=run.rollouts)
     return run.results
 
 

@@ -62,12 +62,15 @@ class FollowRun:
       markdown: the ``results.md`` text (a table per policy and suite, figure links when written).
       seconds: ``{policy: {suite: wall seconds of its evaluation}}``.
       figures: the figure paths written (empty without ``out_dir``).
+      rollouts: ``{policy: {suite: {setting: rollout dict}}}`` (``follow.episodes.evaluate``'s) with
+        ``keep_rollouts``, else empty.
     """
 
     results: dict
     markdown: str
     seconds: dict
     figures: list[str]
+    rollouts: dict = dataclasses.field(default_factory=dict)
 
 
 def load_env_config(path: str | os.PathLike | None) -> dict | None:
@@ -158,7 +161,7 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
 
 def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0, env_config: dict | None = None,
         out_dir: str | os.PathLike | None = None, log: Callable[[str], None] | None = _print,
-        base_dir: str | os.PathLike | None = None) -> FollowRun:
+        base_dir: str | os.PathLike | None = None, keep_rollouts: bool = False) -> FollowRun:
     """Evaluate every policy on every suite; write results and figures into ``out_dir`` when given.
 
     The markdown has a table per policy and suite and, with several policies,
@@ -173,12 +176,13 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
       out_dir: folder for ``results.json``, ``results.md`` and ``<policy>_<suite>.png``; None writes nothing.
       log: called with one line per evaluated suite (None: silent).
       base_dir: where bare names of learned policies are looked up (e.g. the demo's output folder).
+      keep_rollouts: keep every rollout in ``FollowRun.rollouts`` (for :func:`write_replays`).
     """
     from jaxfollow.viz.follow import plot_rollouts
 
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
-    results, seconds, figures = {}, {}, []
+    results, seconds, figures, kept = {}, {}, [], {}
     md = ["# Follow-ahead evaluation", ""]
     labelled = [policy_label(p, base_dir) for p in policies]
     if len({n for n, _ in labelled}) != len(labelled):
@@ -192,6 +196,8 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
                                              return_rollouts=True)
             dt = time.perf_counter() - t0
             results[name][sname], seconds[name][sname] = res, dt
+            if keep_rollouts:
+                kept.setdefault(name, {})[sname] = rolls
             md.append(to_markdown(res, f"{name} — {sname} ({n_episodes} episodes a setting, {dt:.1f} s)"))
             if out_dir is not None:
                 fig = plot_rollouts(rolls, os.path.join(out_dir, f"{name}_{sname}.png"), suptitle=f"{name} on {sname}")
@@ -201,7 +207,7 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
                 log(f"{name} {sname}: {len(res)} settings in {dt:.1f} s")
     if len(results) > 1:  # the policies side by side (Table 3.1 form), one table per suite
         md += [f"\n### All policies — {s}\n\n{comparison_table(results, s)}" for s in suites]
-    out = FollowRun(results=results, markdown="\n".join(md), seconds=seconds, figures=figures)
+    out = FollowRun(results=results, markdown="\n".join(md), seconds=seconds, figures=figures, rollouts=kept)
     if out_dir is not None:
         write(out, out_dir)
     return out
@@ -375,13 +381,16 @@ __all__ = ["to_markdown", "BUILTIN", "DEFAULT_MISMATCH", "FollowRun", "REAL_PATH
 
 def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLike, per_suite: int = 1,
                   seed: int = 0, env_config: dict | None = None, faults: Mapping | None = None,
-                  base_dir: str | os.PathLike | None = None) -> list[Path]:
+                  base_dir: str | os.PathLike | None = None, rollouts: Mapping | None = None) -> list[Path]:
     """Replays of one episode of the first ``per_suite`` settings of every suite, for every policy: an
     animated GIF (:func:`jaxfollow.viz.follow.replay_gif`) and a self-contained HTML page
     (:func:`~jaxfollow.viz.follow.replay_html`), ``out_dir/replays/<policy>/<suite>__<setting>.gif|.html``;
     returns the GIFs' paths.
 
     ``policies``, ``suites`` and ``base_dir`` as :func:`run` takes them; ``faults``: the tracker of the episodes.
+    ``rollouts``: ``FollowRun.rollouts`` of a run of the same suites, episodes of the same seed and tracker
+    (``keep_rollouts``): a setting found there replays its first episode, nothing is run again; any other
+    is evaluated alone (one episode; the same episode, as each episode's keys do not depend on the batch).
     """
     from jaxfollow.viz.follow import replay_gif, replay_html
 
@@ -391,8 +400,10 @@ def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLik
         for suite_name, suite in suites.items():
             scen = episodes.resolve_scenarios(suite)
             for name in list(scen)[: max(int(per_suite), 0)]:
-                _, rolls = episodes.evaluate(policy, {name: scen[name]}, n_episodes=1, seed=seed,
-                                             env_config=env_config, faults=faults, return_rollouts=True)
+                rolls = ((rollouts or {}).get(label) or {}).get(suite_name)
+                if rolls is None or name not in rolls:
+                    _, rolls = episodes.evaluate(policy, {name: scen[name]}, n_episodes=1, seed=seed,
+                                                 env_config=env_config, faults=faults, return_rollouts=True)
                 body = np.asarray(scen[name].joints) if scen[name].has_body else None
                 path = Path(out_dir) / "replays" / label / f"{suite_name}__{name}.gif"
                 written.append(Path(replay_gif(rolls[name], str(path), joints=body, title=f"{label}: {name}")))

@@ -56,14 +56,18 @@ def plot_episode(ax, robot: np.ndarray, person: np.ndarray, n: int | None = None
     ax.tick_params(labelsize=6)
 
 
-def plot_rollouts(rollouts: dict, path: str, episode: int = 0, cols: int = 3, suptitle: str = "") -> str:
+def plot_rollouts(rollouts: dict, path: str, episode: int = 0, cols: int = 3, suptitle: str = "",
+                  max_panels: int | None = 12) -> str:
     """One panel per setting from ``evaluate(..., return_rollouts=True)``'s rollouts; saves ``path`` (PNG).
 
-    Returns the path written.
+    ``max_panels``: at most this many settings, the first ones (the title then says how many of
+    how many); ``None``: all.  Returns the path written.
     """
     if not rollouts:
         raise ValueError("plot_rollouts: no rollouts")
     names = list(rollouts)
+    shown = f"first {max_panels} of {len(names)} settings; " if max_panels is not None and len(names) > max_panels else ""
+    names = names if max_panels is None else names[: max(int(max_panels), 1)]
     cols = min(cols, len(names))
     rows = int(math.ceil(len(names) / cols))
     fig = Figure(figsize=(3.2 * cols, 3.0 * rows))
@@ -77,7 +81,7 @@ def plot_rollouts(rollouts: dict, path: str, episode: int = 0, cols: int = 3, su
         ax.axis("off")
     if suptitle:
         legend = "robot: arrows, person: triangles" + (", predicted: green dashes" if "pred" in rollouts[names[0]] else "")
-        fig.suptitle(f"{suptitle}  ({legend})", fontsize=9)
+        fig.suptitle(f"{suptitle}  ({shown}{legend})", fontsize=9)
     fig.tight_layout()
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     fig.savefig(path, dpi=110)
@@ -99,7 +103,8 @@ def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | 
     Each frame: the person (orange triangle along the heading, the last ``trail`` steps of its path
     and, given ``joints``, the body's bones seen from above), the policy's predicted hip path (green
     dashes, a rollout's ``pred``), the robot (blue arrow and path), its goal (black cross, ``goal``)
-    and the optimiser's planned band (blue dots, ``band``).
+    and the optimiser's planned band (blue dots, ``band``).  The view is the square around the whole
+    episode (:func:`_view`), the same in every frame; one figure is drawn again per frame.
 
     Args:
       rollout: one setting's rollouts from ``follow.evaluate(..., return_rollouts=True)``.
@@ -114,6 +119,7 @@ def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | 
     Returns:
       ``path``; the GIF has one frame per step the episode lasted.
     """
+    from matplotlib.collections import LineCollection
     from PIL import Image
 
     from jaxfollow import skeleton
@@ -126,37 +132,52 @@ def replay_gif(rollout: dict, path: str, episode: int = 0, joints: np.ndarray | 
     goal, band = rollout.get("goal"), rollout.get("band")
     dist = np.asarray(rollout["distance"][episode])
     lo, hi = _view(rollout, episode, n)
+    half = float(np.max(hi - lo)) / 2.0
+    centre = (lo + hi) / 2.0
+    fig = Figure(figsize=(size, size), dpi=80)
+    canvas = FigureCanvasAgg(fig)  # this figure's own raster canvas: no backend switched
+    ax = fig.add_subplot(1, 1, 1)
+    ax.set_xlim(centre[0] - half, centre[0] + half)
+    ax.set_ylim(centre[1] - half, centre[1] + half)
+    ax.set_aspect("equal", adjustable="box")
+    ax.tick_params(labelsize=6)
+    person_path, = ax.plot([], [], "-", color="tab:orange", lw=1, alpha=0.6)
+    robot_path, = ax.plot([], [], "-", color="tab:blue", lw=1, alpha=0.6)
+    bones = ax.add_collection(LineCollection([], colors="tab:orange", linewidths=1.2))
+    person_mark, = ax.plot([], [], ms=7, alpha=0.7, color="tab:orange", ls="none")
+    pred_line, = ax.plot([], [], "--", color="tab:green", lw=1.2)
+    band_dots, = ax.plot([], [], ".", color="tab:blue", ms=4, alpha=0.6)
+    goal_mark, = ax.plot([], [], "x", color="black", ms=8, mew=2)
+    arrow = ax.quiver([robot[0, 0]], [robot[0, 1]], [1.0], [0.0], color="tab:blue", angles="xy",
+                      scale_units="xy", scale=2.5, width=0.012)
+    heading = ax.set_title(title, fontsize=8)
+    fig.tight_layout()  # once: every frame keeps this layout
+    child = [c for c, _ in skeleton.BONES]
+    parent = [q for _, q in skeleton.BONES]
     frames = []
     for t in range(n):
-        fig = Figure(figsize=(size, size), dpi=80)
-        canvas = FigureCanvasAgg(fig)  # this figure's own raster canvas: no backend switched
-        ax = fig.add_subplot(1, 1, 1)
         a = max(0, t - trail)
-        ax.plot(person[a : t + 1, 0], person[a : t + 1, 1], "-", color="tab:orange", lw=1, alpha=0.6)
-        ax.plot(robot[a : t + 1, 0], robot[a : t + 1, 1], "-", color="tab:blue", lw=1, alpha=0.6)
+        person_path.set_data(person[a : t + 1, 0], person[a : t + 1, 1])
+        robot_path.set_data(robot[a : t + 1, 0], robot[a : t + 1, 1])
         if joints is not None and t < len(joints):
-            j = np.asarray(joints[t])
-            for c, par in skeleton.BONES:
-                ax.plot([j[c, 0], j[par, 0]], [j[c, 1], j[par, 1]], "-", color="tab:orange", lw=1.2)
-        ax.plot(person[t, 0], person[t, 1], marker=(3, 0, math.degrees(person[t, 2]) - 90.0), ms=7, alpha=0.7,
-                color="tab:orange", ls="none")
+            j = np.asarray(joints[t])[:, :2]
+            bones.set_segments(np.stack([j[child], j[parent]], 1))
+        else:
+            bones.set_segments([])
+        person_mark.set_data([person[t, 0]], [person[t, 1]])
+        person_mark.set_marker((3, 0, math.degrees(person[t, 2]) - 90.0))
         if pred is not None:
             pr = np.concatenate([person[t : t + 1, :2], np.asarray(pred[episode][t])], 0)
-            ax.plot(pr[:, 0], pr[:, 1], "--", color="tab:green", lw=1.2)
+            pred_line.set_data(pr[:, 0], pr[:, 1])
         if band is not None:
             b = np.asarray(band[episode][t])
-            ax.plot(b[:, 0], b[:, 1], ".", color="tab:blue", ms=4, alpha=0.6)
+            band_dots.set_data(b[:, 0], b[:, 1])
         if goal is not None:
             g = np.asarray(goal[episode][t])
-            ax.plot(g[0], g[1], "x", color="black", ms=8, mew=2)
-        ax.quiver([robot[t, 0]], [robot[t, 1]], [math.cos(robot[t, 2])], [math.sin(robot[t, 2])], color="tab:blue",
-                  angles="xy", scale_units="xy", scale=2.5, width=0.012)
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"{title}  t = {(t + 1) * CONTROL_DT:.1f} s, {dist[t]:.2f} m".strip(), fontsize=8)
-        ax.tick_params(labelsize=6)
-        fig.tight_layout()
+            goal_mark.set_data([g[0]], [g[1]])
+        arrow.set_offsets([[robot[t, 0], robot[t, 1]]])
+        arrow.set_UVC([math.cos(robot[t, 2])], [math.sin(robot[t, 2])])
+        heading.set_text(f"{title}  t = {(t + 1) * CONTROL_DT:.1f} s, {dist[t]:.2f} m".strip())
         canvas.draw()
         frames.append(Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3]).convert("P", palette=Image.ADAPTIVE))
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
