@@ -259,12 +259,95 @@ def test_child_stage_process_gets_the_parents_config_out_and_overrides(tmp_path,
     import sys
 
     seen = []
-    monkeypatch.setattr(subprocess, "run", lambda cmd: seen.append(cmd) or subprocess.CompletedProcess(cmd, 0))
+
+    class Done:
+        def __init__(self, cmd, **kw):
+            seen.append(cmd)
+
+        def poll(self):
+            return 0
+
+    monkeypatch.setattr(subprocess, "Popen", Done)
     assert demo.main(["--stage", "data", "--stage", "report", "--out", str(tmp_path), "--set", "windows.stride=3"]) == 0
     assert seen == [[sys.executable, "-m", "jaxfollow.demo", "--stage", name, "--config", "demo.yaml",
                      "--out", str(tmp_path), "--set", "windows.stride=3"] for name in ("data", "report")]
     assert demo.main(["--stage", "report", "--out", str(tmp_path), "--no-progress"]) == 0  # one stage: in process
     assert len(seen) == 2
+
+
+def test_full_run_jobs_wait_for_what_they_read_and_split_loso_by_source(tmp_path):
+    """A full run's graph: a loso job per source (its override, its own log and timing name), each
+    follow section after the models its policies name (follow_heldout after ``loso:bandai1`` only),
+    the report after every job; the jobs in PRIORITY order."""
+    cfg = demo.load_demo_config()
+    args = SimpleNamespace(config="demo.yaml", set=["windows.stride=3"], no_progress=False)
+    jobs = {j.name: j for j in demo.full_run_jobs(cfg, args, tmp_path)}
+    assert list(jobs) == ["data", "baselines", "loso:bandai1", "loso:cmu", "stpotr", "lbgp", "dmmgan", "follow_heldout",
+                          "predictive", "follow", "motion_eval", "diverse_eval", "report"]
+    assert jobs["follow_heldout"].after == ("lbgp", "loso:bandai1")
+    assert jobs["predictive"].after == ("lbgp", "stpotr", "dmmgan")
+    assert jobs["follow"].after == ("lbgp",) and jobs["motion_eval"].after == ("stpotr",)
+    assert jobs["diverse_eval"].after == ("stpotr", "dmmgan") and jobs["stpotr"].after == ()
+    assert set(jobs["report"].after) == set(jobs) - {"report"}
+    cmd = list(jobs["loso:cmu"].cmd)
+    assert cmd[cmd.index("--stage") + 1] == "loso" and cmd[-2:] == ["--job", "loso:cmu"]
+    assert cmd[cmd.index("windows.stride=3") + 1:][:2] == ["--set", "loso.sources=[cmu]"] and "--no-progress" in cmd
+    assert jobs["loso:cmu"].log == tmp_path / "logs" / "loso_cmu.log"
+    assert cfg["workers"] == 2
+
+
+def test_loso_jobs_add_to_one_result_and_the_report_shows_the_configured_sources(tmp_path, monkeypatch):
+    from jaxfollow.eval import motion
+    from jaxfollow import training
+
+    ctx = _fake_ctx(tmp_path)
+    ctx.config["loso"]["sources"] = ["cmu"]
+    monkeypatch.setattr(training, "load_data", lambda specs, cfg, strict_subjects=True: SimpleNamespace(
+        train=[], val=[], describe=lambda: ""))
+    import jaxfollow.models as models
+
+    monkeypatch.setattr(models, "train", lambda *a, **k: SimpleNamespace(step=5))
+
+    def evaluate_checkpoints(ck, specs, out, **kw):
+        Path(out).mkdir(parents=True, exist_ok=True)
+        (Path(out) / "motion_table.md").write_text(f"| {specs[0]} |\n")
+        return {"sets": {specs[0]: {}}}
+
+    monkeypatch.setattr(motion, "evaluate_checkpoints", evaluate_checkpoints)
+    ctx.save_json("loso.json", {"bandai1": {"trained_on": ["cmu"], "steps": 5}, "old": {"trained_on": []}})
+    demo.stage_loso(ctx)
+    saved = ctx.load_json("loso.json")
+    assert set(saved) == {"bandai1", "old", "cmu"} and saved["cmu"]["trained_on"] == ["synthetic:160", "bandai1"]
+    (tmp_path / "loso" / "bandai1" / "eval").mkdir(parents=True)
+    (tmp_path / "loso" / "bandai1" / "eval" / "motion_table.md").write_text("| bandai1 |\n")
+    ctx.config["loso"]["sources"] = ["bandai1", "cmu"]
+    demo.stage_report(ctx)
+    text = (tmp_path / "report.md").read_text()
+    assert text.index("never trained on: bandai1") < text.index("never trained on: cmu") and "old" not in text
+
+
+def test_jobs_wait_start_in_order_and_stop_after_a_failure(tmp_path):
+    """Two workers: b waits for a; c (free) runs beside a; d waits for the failing e and never starts;
+    after e fails nothing new starts but the running job finishes."""
+    import sys
+
+    from jaxfollow.jobs import Job, run_jobs
+
+    def job(name, code=0, sleep=0.0, after=()):
+        src = f"import time, pathlib; time.sleep({sleep}); pathlib.Path(r'{tmp_path}', '{name}').write_text('x'); raise SystemExit({code})"
+        return Job(name, (sys.executable, "-c", src), tuple(after), log=tmp_path / "logs" / f"{name}.log")
+
+    events = []
+    res = run_jobs([job("a", sleep=0.6), job("b", after=["a"]), job("c")], workers=2,
+                   on_event=lambda kind, j, r: events.append((kind, j.name)), poll_s=0.05)
+    assert {n: r.code for n, r in res.items()} == {"a": 0, "b": 0, "c": 0}
+    assert events.index(("end", "a")) < events.index(("start", "b")) and events[:2] == [("start", "a"), ("start", "c")]
+    res = run_jobs([job("e", code=3, sleep=0.2), job("f", sleep=0.8), job("d", after=["e"]), job("g")], workers=2,
+                   poll_s=0.05)
+    assert {n: r.code for n, r in res.items()} == {"e": 3, "f": 0, "d": None, "g": None}
+    assert (tmp_path / "f").exists() and not (tmp_path / "g").exists() and (tmp_path / "logs" / "e.log").exists()
+    with pytest.raises(ValueError, match="unknown jobs"):
+        run_jobs([job("x", after=["y"])])
 
 
 def test_default_output_is_below_the_working_directory(tmp_path, monkeypatch):

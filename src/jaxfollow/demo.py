@@ -27,6 +27,7 @@ from typing import Callable
 import numpy as np
 
 from jaxfollow.configs import config_path
+from jaxfollow.eval.results_doc import write_results
 from jaxfollow.eval.tables import demote_headings, markdown_table
 
 #: The demo's config: a shipped config name (``jaxfollow.configs``) or a YAML path.
@@ -64,6 +65,14 @@ class Context:
     def load_json(self, name: str):
         p = self.out / "results" / name
         return json.loads(p.read_text()) if p.exists() else None
+
+    def update_json(self, name: str, entries: dict) -> Path:
+        """Add ``entries`` to the mapping saved as ``name`` (stages running side by side: under a file lock)."""
+        import fcntl
+
+        with open(self.path("results", ".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            return self.save_json(name, {**(self.load_json(name) or {}), **entries})
 
     # -- data ---------------------------------------------------------------
     def model_config(self) -> dict:
@@ -257,7 +266,7 @@ def stage_loso(ctx: Context) -> dict:
                                      stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind, faults=FAULTS)
         _log((out / "eval" / "motion_table.md").read_text())
         result[source] = {"trained_on": rest, "steps": res.step, "train_seconds": trained, **table}
-    ctx.save_json("loso.json", result)
+    ctx.update_json("loso.json", result)  # a full run trains each source in a job of its own
     return result
 
 
@@ -370,7 +379,7 @@ def stage_report(ctx: Context) -> dict:
         lines += [demote_headings(motion_md.read_text()), ""]
         lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
     loso = ctx.load_json("loso.json") or {}
-    for source, res in loso.items():
+    for source, res in ((s, loso[s]) for s in (ctx.config.get("loso") or {}).get("sources") or [] if s in loso):
         md = ctx.out / LOSO / source / "eval" / "motion_table.md"
         if md.exists():
             lines += [f"## STPOTR on a source it never trained on: {source}", "",
@@ -410,54 +419,6 @@ def stage_report(ctx: Context) -> dict:
     ctx.path("report.md").write_text("\n".join(lines) + "\n")
     _log(f"wrote {ctx.out / 'report.md'}")
     return {"report": str(ctx.out / "report.md")}
-
-
-def _commit(where: Path) -> str:
-    """The checkout's commit (``git rev-parse``), or ``"unknown"`` outside a git checkout."""
-    import subprocess
-
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=where, capture_output=True, text=True,
-                             timeout=10)
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
-
-
-def write_results(report: Path, path: Path, commit: str | None = None, date: str | None = None) -> Path:
-    """Write ``report`` (a run's ``report.md``) as ``path`` under a header naming the run's date and commit.
-
-    Figures stay with the run: an image line becomes its path under the run folder.
-
-    Raises:
-      ValueError: ``report`` does not exist (run the report stage first).
-    """
-    import datetime
-    import re
-
-    report = Path(report)
-    if not report.is_file():
-        raise ValueError(f"{report} does not exist: run the report stage first (--stage report)")
-    commit = commit or _commit(Path.cwd())
-    date = date or datetime.date.today().isoformat()
-    try:
-        run_dir = report.parent.resolve().relative_to(Path.cwd().resolve())
-    except ValueError:
-        run_dir = report.parent
-    body = re.sub(r"^!\[([^\]]*)\]\(([^)]+)\)$", lambda m: f"(figure: `{run_dir}/{m.group(2)}`)",
-                  report.read_text(), flags=re.M)
-    head = ["# Results", "",
-            "The main job's report (`runs/demo/report.md`), copied from one run by "
-            "`python -m jaxfollow.demo --results docs/results.md`: every table below is written by the report "
-            "code from that run's `results/*.json`.", "",
-            f"- Date of the run: {date}", f"- Commit of the run: {commit}", "",
-            "How each option was chosen, and the measurements behind the settings, are in `docs/experiments.md`.",
-            "", "---", ""]
-    body = re.sub(r"^# jaxfollow demo report\n", "", body)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text("\n".join(head) + body)
-    return path
 
 
 STAGES: dict[str, tuple[Callable[[Context], dict], str]] = {
@@ -507,6 +468,38 @@ def load_demo_config(path: str | Path = DEFAULT_CONFIG, overrides: list[str] | t
     return cfg
 
 
+#: What a stage reads of the others, beyond the models the follow sections' policies name
+#: (``lbgp``, ``stpotr:stpotr``, ``...:loso/<source>``: :func:`full_run_jobs`).
+NEEDS: dict[str, tuple[str, ...]] = {"motion_eval": ("stpotr",), "diverse_eval": ("stpotr", "dmmgan")}
+#: The order in which a full run starts the stages that can start: the longest chains first (the
+#: left-out models before the heldout following, STPOTR and LBGP before what they drive).
+PRIORITY = ("data", "baselines", "loso", "stpotr", "lbgp", "dmmgan", "follow_heldout", "predictive", "follow",
+            "motion_eval", "diverse_eval", "report")
+
+
+def full_run_jobs(config: dict, args: argparse.Namespace, out: Path) -> list:
+    """A full run as :class:`jaxfollow.jobs.Job` s in :data:`PRIORITY` order: a job per stage, the loso stage
+    one per left-out source (``loso:<source>``), each a ``--stage`` child logging to ``out/logs/<job>.log``."""
+    from jaxfollow.jobs import Job
+
+    sources = list((config.get("loso") or {}).get("sources") or [])
+    names = {st: [f"{LOSO}:{x}" for x in sources] if st == LOSO else [st] for st in STAGES}
+    jobs = []
+    for stage in PRIORITY:
+        needs = list(NEEDS.get(stage, ()))
+        for policy in (config.get(stage) or {}).get("policies", []) if stage in ("follow", "predictive", "follow_heldout") else []:
+            parts = Path(_policy_folder(policy)).parts
+            needs.append(f"{LOSO}:{parts[1]}" if parts[0] == LOSO and len(parts) > 1 else "lbgp" if parts[0] == "e2e" else parts[0])
+        if stage == "report":
+            needs = [st for st in STAGES if st != "report"]
+        after = tuple(dict.fromkeys(n for d in needs for n in (names.get(d) or ([d] if d in names[LOSO] else []))))
+        for name in names[stage]:
+            extra = [f"{LOSO}.sources=[{name.split(':', 1)[1]}]"] if stage == LOSO else []
+            jobs.append(Job(name, tuple(_stage_command(stage, args, out, extra, job=name)), after,
+                            log=out / "logs" / f"{name.replace(':', '_')}.log"))
+    return jobs
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxfollow.demo", description=__doc__.split("\n")[0])
     parser.add_argument("--config", default=DEFAULT_CONFIG, help="YAML file or shipped config name (default: demo.yaml)")
@@ -517,6 +510,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-progress", action="store_true")
     parser.add_argument("--in-process", action="store_true",
                         help="run every stage in this process (default: a process per stage when several run)")
+    parser.add_argument("--workers", type=int, default=None,
+                        help="stages side by side in a full run (default: the config's `workers`; 1: one after another)")
+    parser.add_argument("--job", default=None, help=argparse.SUPPRESS)  # a full run's name of this child
     parser.add_argument("--results", type=Path, default=None, metavar="FILE",
                         help="also write the report as FILE (docs/results.md) with the run's date and commit")
     args = parser.parse_args(argv)
@@ -533,55 +529,69 @@ def main(argv: list[str] | None = None) -> int:
     ctx = Context(config=config, out=out, progress=not args.no_progress)
     out.mkdir(parents=True, exist_ok=True)
     stages = args.stage or list(STAGES)
-    from tqdm import tqdm
-
-    separate = len(stages) > 1 and not args.in_process
-    timings = {}
-    bar = tqdm(stages, desc="demo", unit="stage", disable=ctx.progress is False, file=sys.stdout)
-    for name in bar:
-        bar.set_postfix_str(name)
-        if separate:
-            code = _run_stage_process(name, args, out)
-            if code != 0:
-                print(f"error: stage {name} failed (exit status {code}); the earlier stages' outputs are kept in "
-                      f"{out}; rerun it alone with --stage {name}", file=sys.stderr)
-                return code
-            timings[name] = (ctx.load_json("timings.json") or {}).get(name, float("nan"))
-            continue
-        _log(f"\n=== stage {name}: {STAGES[name][1]}")
-        t0 = time.perf_counter()
-        STAGES[name][0](ctx)
-        timings[name] = time.perf_counter() - t0
-        ctx.save_json("timings.json", {**(ctx.load_json("timings.json") or {}), name: timings[name]})
-        _log(f"=== stage {name} done in {timings[name]:.1f} s")
-    if len(timings) > 1:
-        _log("\n" + "\n".join(f"{k:12s} {v:7.1f} s" for k, v in timings.items()))
+    if len(stages) > 1 and not args.in_process:
+        code = _run_children(stages, args, config, out, full=not args.stage)
+        if code != 0:
+            return code
+    else:
+        for name in stages:
+            _log(f"\n=== stage {name}: {STAGES[name][1]}")
+            t0 = time.perf_counter()
+            STAGES[name][0](ctx)
+            seconds = time.perf_counter() - t0
+            ctx.update_json("timings.json", {args.job or name: seconds})
+            _log(f"=== stage {name} done in {seconds:.1f} s")
     if args.results is not None:
         p = write_results(ctx.out / "report.md", args.results)
         _log(f"wrote {p}")
     return 0
 
 
-def _run_stage_process(name: str, args: argparse.Namespace, out: Path) -> int:
-    """Run one stage as ``python -m jaxfollow.demo --stage name`` in a child process; its exit status.
-
-    Every stage of a full run gets a process of its own: XLA:CPU keeps each
-    compiled program's code in memory mappings of its own, and the whole job
-    in one process runs past the kernel's limit
-    on mappings (``vm.max_map_count``, 65530 by default), where compilation
-    fails.  The stage reads what the earlier ones saved under ``out``, as a
-    stage rerun alone does.
-    """
-
-    import subprocess
-
+def _stage_command(name: str, args: argparse.Namespace, out: Path, extra: list[str] = (), job: str | None = None) -> list:
+    """``python -m jaxfollow.demo --stage name`` with the parent's config, output and overrides (then ``extra``)."""
     cmd = [sys.executable, "-m", "jaxfollow.demo", "--stage", name, "--config", str(args.config), "--out", str(out)]
-    for item in args.set:
+    for item in [*args.set, *extra]:
         cmd += ["--set", item]
-    if args.no_progress:
+    if args.no_progress or job is not None:  # side by side, progress bars would only fill the logs
         cmd.append("--no-progress")
+    return cmd + (["--job", job] if job else [])
+
+
+def _run_children(stages: list[str], args: argparse.Namespace, config: dict, out: Path, full: bool) -> int:
+    """Run ``stages``, each in a child process of its own; the exit status (that of the first failed stage).
+
+    Every stage of a run of several gets a process of its own: XLA:CPU keeps each compiled
+    program's code in memory mappings of its own, and the whole job in one process runs past the
+    kernel's limit on mappings (``vm.max_map_count``, 65530 by default), where compilation fails.
+    A stage reads what the earlier ones saved under ``out``, as a stage rerun alone does.  A full
+    run with ``workers`` > 1 runs stages side by side as soon as what they read is there
+    (:func:`full_run_jobs`), each logging to ``out/logs/``; otherwise the stages run one after
+    another in the order given, printing here.  After a failure no stage starts; outputs are kept.
+    """
+    from jaxfollow.jobs import Job, run_with_progress
+
+    workers = int(args.workers if args.workers is not None else config.get("workers", 1))
+    if full and workers > 1:
+        jobs = full_run_jobs(config, args, out)
+    else:
+        workers = 1
+        jobs = [Job(name, tuple(_stage_command(name, args, out))) for name in stages]
     sys.stdout.flush()
-    return subprocess.run(cmd).returncode
+    t0 = time.perf_counter()
+    results = run_with_progress(jobs, workers, progress=not args.no_progress, desc="demo")
+    for job in jobs:
+        code = results[job.name].code
+        if code not in (None, 0):
+            if job.log is not None and Path(job.log).is_file():
+                print("".join(Path(job.log).read_text().splitlines(keepends=True)[-20:]), file=sys.stderr)
+            stage = job.cmd[job.cmd.index("--stage") + 1]
+            print(f"error: stage {job.name} failed (exit status {code}); the other stages' outputs are kept in "
+                  f"{out}; rerun it alone with --stage {stage}", file=sys.stderr)
+            return code
+    times = Context(config=config, out=out).load_json("timings.json") or {}
+    _log("\n" + "\n".join(f"{j.name:14s} {times.get(j.name, float('nan')):7.1f} s" for j in jobs)
+         + f"\n{'total':14s} {time.perf_counter() - t0:7.1f} s (wall, {workers} at a time)")
+    return 0
 
 
 if __name__ == "__main__":

@@ -1,6 +1,7 @@
 # The main job (`make demo` = `python -m jaxfollow.demo`): what it builds, trains and evaluates.
 # Override any key: make demo ARGS="--set stpotr.steps=300 --set data.specs=[synthetic:40,cmu]"
 out: runs/demo
+workers: 2                           # stages run side by side in a full run (as soon as what they read is there); 1: one after another
 data:
   specs: [synthetic:160, cmu, bandai1]   # training.load_data specs: the embedded synthetic set and the two carried real corpora
   set:                               # overrides of the model config's data section, shared by every stage
@@ -42,7 +43,7 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   steps: 250                         # training steps of every variant
   steps_per_variant: {dlow: 400}     # {variant: steps} instead of steps
   dlow_cvae_fraction: 0.5            # DLow: the CVAE for this fraction of its steps, then the mapping
-  budget_s: 150                      # variants not started after this many stage seconds are skipped (named in the report); null: none
+  budget_s: 400                      # variants not started after this many stage seconds are skipped (named in the report); null: none
   set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125,   # overrides of every variant's model config
         data.canonical=facing]       # the facing frame, as STPOTR's (250 steps: docs/experiments.md, frame of the demo's diverse models)
   family_set:                        # {dmmgan | dlow: [overrides]}: settings for a 250-step run
@@ -60,7 +61,7 @@ lbgp:                                # jaxfollow.eval.lbgp_stage: a small LBGP (
   config: lbgp.yaml                  # rl.load_config name or path
   set: []                            # TrainConfig overrides (key=value)
   iterations: 800                    # of the LBGP run (a rerun continues towards it); 400 measured worse on held-out people (docs/experiments.md)
-  max_minutes: 4.0                   # wall-clock cap of one call (checkpointed; a rerun resumes)
+  max_minutes: 8.0                   # wall-clock cap of one call (checkpointed; a rerun resumes); 800 iterations take 2.5-4 min beside another stage
   seeds: 1                           # seeds trained at once (vmap); the best one is exported
   seed: 0
   e2e_minutes: 0.0                   # > 0: also train E2E -> e2e/ (then add e2e to follow.policies)
