@@ -13,6 +13,17 @@ from jaxfollow.eval import motion
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(autouse=True)
+def _restore_compile_cache():
+    """A stage run in this process points JAX's (process-wide) persistent cache below its output folder:
+    set back after each test (the stages run here compile nothing)."""
+    import jax
+
+    before = jax.config.jax_compilation_cache_dir
+    yield
+    jax.config.update("jax_compilation_cache_dir", before)
+
+
 def test_stages_in_run_order_and_listed(capsys):
     assert list(demo.STAGES) == ["data", "baselines", "stpotr", "motion_eval", "loso", "dmmgan", "diverse_eval", "lbgp", "follow",
                                  "predictive", "follow_heldout", "report"]
@@ -348,6 +359,16 @@ def test_jobs_wait_start_in_order_and_stop_after_a_failure(tmp_path):
     assert (tmp_path / "f").exists() and not (tmp_path / "g").exists() and (tmp_path / "logs" / "e.log").exists()
     with pytest.raises(ValueError, match="unknown jobs"):
         run_jobs([job("x", after=["y"])])
+
+
+def test_a_stage_reads_and_writes_compiled_programs_below_the_output_folder(tmp_path):
+    import jax
+
+    before = jax.config.jax_compilation_cache_dir
+    assert demo.main(["--stage", "report", "--out", str(tmp_path / "a"), "--no-progress", "--set", "compile_cache=null"]) == 0
+    assert jax.config.jax_compilation_cache_dir == before
+    assert demo.main(["--stage", "report", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
+    assert jax.config.jax_compilation_cache_dir == str(tmp_path / "b" / "xla_cache") and (tmp_path / "b" / "xla_cache").is_dir()
 
 
 def test_default_output_is_below_the_working_directory(tmp_path, monkeypatch):

@@ -534,6 +534,10 @@ def main(argv: list[str] | None = None) -> int:
         if code != 0:
             return code
     else:
+        if config.get("compile_cache"):  # programs compiled by one stage are read back by the later ones
+            from jaxfollow.predictor import use_compile_cache
+
+            use_compile_cache(out / str(config["compile_cache"]))
         for name in stages:
             _log(f"\n=== stage {name}: {STAGES[name][1]}")
             t0 = time.perf_counter()
@@ -560,13 +564,11 @@ def _stage_command(name: str, args: argparse.Namespace, out: Path, extra: list[s
 def _run_children(stages: list[str], args: argparse.Namespace, config: dict, out: Path, full: bool) -> int:
     """Run ``stages``, each in a child process of its own; the exit status (that of the first failed stage).
 
-    Every stage of a run of several gets a process of its own: XLA:CPU keeps each compiled
-    program's code in memory mappings of its own, and the whole job in one process runs past the
-    kernel's limit on mappings (``vm.max_map_count``, 65530 by default), where compilation fails.
-    A stage reads what the earlier ones saved under ``out``, as a stage rerun alone does.  A full
-    run with ``workers`` > 1 runs stages side by side as soon as what they read is there
-    (:func:`full_run_jobs`), each logging to ``out/logs/``; otherwise the stages run one after
-    another in the order given, printing here.  After a failure no stage starts; outputs are kept.
+    A process each: XLA:CPU keeps each compiled program's code in memory mappings of its own, and the
+    whole job in one process runs past the kernel's limit (``vm.max_map_count``, 65530), where compiling
+    fails.  A full run with ``workers`` > 1 runs stages side by side as soon as what they read is saved
+    (:func:`full_run_jobs`), each logging to ``out/logs/``; otherwise they run in the order given,
+    printing here.  After a failure no stage starts; outputs are kept.
     """
     from jaxfollow.jobs import Job, run_with_progress
 
