@@ -1,7 +1,7 @@
 # The main job (`make demo` = `python -m jaxfollow.demo`): what it builds, trains and evaluates.
 # Override any key: make demo ARGS="--set stpotr.steps=300 --set data.specs=[synthetic:40,cmu]"
 out: runs/demo
-compile_cache: xla_cache             # JAX's persistent compilation cache below `out` (null: off): the three STPOTR trainings compile once
+compile_cache: xla_cache             # JAX's persistent compilation cache below `out` (null: off): `follow` reads back the HC and LBGP rollouts the lbgp stage compiled
 workers: 2                           # stages run side by side in a full run (as soon as what they read is there); 1: one after another
 data:
   specs: [synthetic:160, cmu, bandai1]   # training.load_data specs: the embedded synthetic set and the two carried real corpora
