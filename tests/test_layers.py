@@ -14,7 +14,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 #: Rank of each part: a module may import only parts of equal or lower rank.
 #: Within ``follow`` the sub-packages have their own order (FOLLOW_RANK).
 RANK = {
-    "skeleton": 0, "data": 0, "metrics": 0, "config": 0, "configs": 0, "shipped": 0,
+    "skeleton": 0, "data": 0, "metrics": 0, "config": 0, "configs": 0, "shipped": 0, "jobs": 0,
     "training": 1,
     "models": 2,
     "predictor": 3, "export": 3,

@@ -187,7 +187,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("src/jaxfollow/assets/models"), help="where the models go")
     ap.add_argument("--max-mb", type=float, default=20.0, help="refuse a release larger than this, MB")
     args = ap.parse_args(argv)
-    from jaxfollow.demo import _commit
+    from jaxfollow.eval.results_doc import _commit
 
     try:
         sizes = release(args.run, args.out, commit=_commit(args.run), max_mb=args.max_mb)
