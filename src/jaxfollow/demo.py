@@ -468,8 +468,7 @@ def load_demo_config(path: str | Path = DEFAULT_CONFIG, overrides: list[str] | t
     return cfg
 
 
-#: What a stage reads of the others, beyond the models the follow sections' policies name
-#: (``lbgp``, ``stpotr:stpotr``, ``...:loso/<source>``: :func:`full_run_jobs`).
+#: What a stage reads of the others, beyond the models its policies name (:func:`full_run_jobs`).
 NEEDS: dict[str, tuple[str, ...]] = {"motion_eval": ("stpotr",), "diverse_eval": ("stpotr", "dmmgan")}
 #: The order in which a full run starts the stages that can start: the longest chains first (the
 #: left-out models before the heldout following, STPOTR and LBGP before what they drive).
@@ -484,15 +483,16 @@ def full_run_jobs(config: dict, args: argparse.Namespace, out: Path) -> list:
 
     sources = list((config.get("loso") or {}).get("sources") or [])
     names = {st: [f"{LOSO}:{x}" for x in sources] if st == LOSO else [st] for st in STAGES}
+    # the job a policy's folder below `out` waits for: a stage's own, loso/<source>, e2e/ (the lbgp stage's)
+    maker = {**{st: st for st in STAGES if st != LOSO}, **{f"{LOSO}/{x}": f"{LOSO}:{x}" for x in sources}, "e2e": "lbgp"}
     jobs = []
     for stage in PRIORITY:
-        needs = list(NEEDS.get(stage, ()))
-        for policy in (config.get(stage) or {}).get("policies", []) if stage in ("follow", "predictive", "follow_heldout") else []:
-            parts = Path(_policy_folder(policy)).parts
-            needs.append(f"{LOSO}:{parts[1]}" if parts[0] == LOSO and len(parts) > 1 else "lbgp" if parts[0] == "e2e" else parts[0])
+        needs = [n for d in NEEDS.get(stage, ()) for n in names[d]]
+        if stage in ("follow", "predictive", "follow_heldout"):
+            needs += [maker[f] for f in map(_policy_folder, (config.get(stage) or {}).get("policies", [])) if f in maker]
         if stage == "report":
-            needs = [st for st in STAGES if st != "report"]
-        after = tuple(dict.fromkeys(n for d in needs for n in (names.get(d) or ([d] if d in names[LOSO] else []))))
+            needs = [n for st in STAGES if st != "report" for n in names[st]]
+        after = tuple(dict.fromkeys(needs))
         for name in names[stage]:
             extra = [f"{LOSO}.sources=[{name.split(':', 1)[1]}]"] if stage == LOSO else []
             jobs.append(Job(name, tuple(_stage_command(stage, args, out, extra, job=name)), after,

@@ -108,8 +108,10 @@ def run_with_progress(jobs: Sequence[Job], workers: int = 2, progress: bool = Tr
         if kind == "end":
             bar.update(1)
         if job.log is not None:
-            what = "started (log: %s)" % job.log if kind == "start" else \
-                ("done" if res.code == 0 else "FAILED (exit status %s)" % res.code) + f" in {res.seconds:.0f} s"
+            if kind == "start":
+                what = f"started (log: {job.log})"
+            else:
+                what = ("done" if res.code == 0 else f"FAILED (exit status {res.code})") + f" in {res.seconds:.0f} s"
             bar.write(f"[{time.perf_counter() - t0:6.0f} s] {job.name} {what}", file=sys.stdout)
 
     try:

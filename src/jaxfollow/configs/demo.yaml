@@ -62,7 +62,7 @@ lbgp:                                # jaxfollow.eval.lbgp_stage: a small LBGP (
   config: lbgp.yaml                  # rl.load_config name or path
   set: []                            # TrainConfig overrides (key=value)
   iterations: 800                    # of the LBGP run (a rerun continues towards it); 400 measured worse on held-out people (docs/experiments.md)
-  max_minutes: 8.0                   # wall-clock cap of one call (checkpointed; a rerun resumes); 800 iterations take 2.5-4 min beside another stage
+  max_minutes: 8.0                   # wall-clock cap of one call (checkpointed; a rerun resumes); 800 iterations took 2.4 min alone, 4-5 min beside another stage
   seeds: 1                           # seeds trained at once (vmap); the best one is exported
   seed: 0
   e2e_minutes: 0.0                   # > 0: also train E2E -> e2e/ (then add e2e to follow.policies)

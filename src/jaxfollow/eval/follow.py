@@ -396,12 +396,13 @@ def write_replays(policies: Sequence, suites: Mapping, out_dir: str | os.PathLik
 
     written = []
     for label, pol in (policy_label(p, base_dir) for p in policies):
-        policy = resolve(pol)
+        policy = None  # resolved (a learned one loaded) only if a setting has to run
         for suite_name, suite in suites.items():
             scen = episodes.resolve_scenarios(suite)
             for name in list(scen)[: max(int(per_suite), 0)]:
                 rolls = ((rollouts or {}).get(label) or {}).get(suite_name)
                 if rolls is None or name not in rolls:
+                    policy = resolve(pol) if policy is None else policy
                     _, rolls = episodes.evaluate(policy, {name: scen[name]}, n_episodes=1, seed=seed,
                                                  env_config=env_config, faults=faults, return_rollouts=True)
                 body = np.asarray(scen[name].joints) if scen[name].has_body else None

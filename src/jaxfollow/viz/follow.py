@@ -66,8 +66,9 @@ def plot_rollouts(rollouts: dict, path: str, episode: int = 0, cols: int = 3, su
     if not rollouts:
         raise ValueError("plot_rollouts: no rollouts")
     names = list(rollouts)
-    shown = f"first {max_panels} of {len(names)} settings; " if max_panels is not None and len(names) > max_panels else ""
-    names = names if max_panels is None else names[: max(int(max_panels), 1)]
+    cap = len(names) if max_panels is None else max(int(max_panels), 1)
+    shown = f"first {cap} of {len(names)} settings; " if len(names) > cap else ""
+    names = names[:cap]
     cols = min(cols, len(names))
     rows = int(math.ceil(len(names) / cols))
     fig = Figure(figsize=(3.2 * cols, 3.0 * rows))
