@@ -42,7 +42,7 @@ def test_demo_config_overrides_reach_the_model_config(path):
     # real people never trained on: CMU subjects and Bandai-1 styles
     assert m["data"]["test_subjects"] == ["32", "37", "38", "45", "46", "83", "bandai1/giant", "bandai1/happy", "bandai1/normal"]
     assert m["data"]["val_subjects"] == ["10", "16", "bandai1/old", "bandai1/active"] and m["data"]["test_clips"] == []
-    assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1", "cmu"]
+    assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1"]
     assert m["data"]["body_scale"] == "legs" and m["data"]["synthetic_style"] == 3.0
     assert m["train"]["augment"]["jitter_m"] == 0.01 and m["train"]["augment"]["missing"] == 0.1
     assert m["data"]["synthetic_seconds"] == 20.0
@@ -119,6 +119,7 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
 
     monkeypatch.setattr("jaxfollow.training.load_data", load_data)
     monkeypatch.setattr("jaxfollow.models.train", train_loso)
+    ctx.config["loso"]["sources"] = ["bandai1", "cmu"]  # the shipped config's and CMU: one training each, in order
     res = demo.stage_loso(ctx)
     assert loaded == [(["synthetic:160", "cmu"], {"fake": "model config"}, False),
                       (["synthetic:160", "bandai1"], {"fake": "model config"}, False)]
@@ -292,9 +293,12 @@ def test_full_run_jobs_wait_for_what_they_read_and_split_loso_by_source(tmp_path
     the report after every job; the jobs in PRIORITY order."""
     cfg = demo.load_demo_config()
     args = SimpleNamespace(config="demo.yaml", set=["windows.stride=3"], no_progress=False)
+    shipped = [j.name for j in demo.full_run_jobs(cfg, args, tmp_path)]
+    assert shipped == ["data", "baselines", "loso:bandai1", "stpotr", "lbgp", "dmmgan", "follow_heldout",
+                       "predictive", "follow", "motion_eval", "diverse_eval", "report"]
+    cfg["loso"]["sources"] = ["bandai1", "cmu"]  # CMU left out too: a job of its own beside Bandai-1's
     jobs = {j.name: j for j in demo.full_run_jobs(cfg, args, tmp_path)}
-    assert list(jobs) == ["data", "baselines", "loso:bandai1", "loso:cmu", "stpotr", "lbgp", "dmmgan", "follow_heldout",
-                          "predictive", "follow", "motion_eval", "diverse_eval", "report"]
+    assert list(jobs) == shipped[:3] + ["loso:cmu"] + shipped[3:]
     assert jobs["follow_heldout"].after == ("lbgp", "loso:bandai1")
     assert jobs["predictive"].after == ("lbgp", "stpotr", "dmmgan")
     assert jobs["follow"].after == ("lbgp",) and jobs["motion_eval"].after == ("stpotr",)

@@ -12,7 +12,8 @@ data:
     - 'data.test_subjects=["32", "37", "38", "45", "46", "83", "bandai1/giant", "bandai1/happy", "bandai1/normal"]'
     - 'data.val_subjects=["10", "16", "bandai1/old", "bandai1/active"]'
 loso:                                # leave one source out: STPOTR trained as the stpotr stage without each of these
-  sources: [bandai1, cmu]            # sources, then tested on every clip of it (the generalisation figures)
+  sources: [bandai1]                 # sources, then tested on every clip of it (the generalisation figures);
+                                     # [bandai1, cmu] adds CMU left out (one more training: about 4 min of the main job)
 windows:
   stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:
