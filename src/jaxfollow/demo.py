@@ -379,12 +379,12 @@ def stage_report(ctx: Context) -> dict:
         lines += [demote_headings(motion_md.read_text()), ""]
         lines += [f"![{p.stem}](motion_eval/{p.name})" for p in sorted((ctx.out / "motion_eval").glob("*.png"))] + [""]
     loso = ctx.load_json("loso.json") or {}
-    for source, res in ((s, loso[s]) for s in (ctx.config.get("loso") or {}).get("sources") or [] if s in loso):
+    for source in [s for s in (ctx.config.get("loso") or {}).get("sources") or [] if s in loso]:
         md = ctx.out / LOSO / source / "eval" / "motion_table.md"
         if md.exists():
             lines += [f"## STPOTR on a source it never trained on: {source}", "",
                       f"Every clip of `{source}`; the model (`{LOSO}/{source}/`) trained as `stpotr/` on "
-                      f"{', '.join(f'`{s}`' for s in res['trained_on'])} only.", ""]
+                      f"{', '.join(f'`{s}`' for s in loso[source]['trained_on'])} only.", ""]
             lines += [demote_headings(md.read_text()), ""]
     if ctx.load_json("diverse_eval.json") or ctx.load_json("dmmgan.json"):
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
@@ -530,7 +530,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     stages = args.stage or list(STAGES)
     if len(stages) > 1 and not args.in_process:
-        code = _run_children(stages, args, config, out, full=not args.stage)
+        code = _run_children(stages, args, ctx, full=not args.stage)
         if code != 0:
             return code
     else:
@@ -561,7 +561,7 @@ def _stage_command(name: str, args: argparse.Namespace, out: Path, extra: list[s
     return cmd + (["--job", job] if job else [])
 
 
-def _run_children(stages: list[str], args: argparse.Namespace, config: dict, out: Path, full: bool) -> int:
+def _run_children(stages: list[str], args: argparse.Namespace, ctx: Context, full: bool) -> int:
     """Run ``stages``, each in a child process of its own; the exit status (that of the first failed stage).
 
     A process each: XLA:CPU keeps each compiled program's code in memory mappings of its own, and the
@@ -572,12 +572,12 @@ def _run_children(stages: list[str], args: argparse.Namespace, config: dict, out
     """
     from jaxfollow.jobs import Job, run_with_progress
 
-    workers = int(args.workers if args.workers is not None else config.get("workers", 1))
+    workers = int(args.workers if args.workers is not None else ctx.config.get("workers", 1))
     if full and workers > 1:
-        jobs = full_run_jobs(config, args, out)
+        jobs = full_run_jobs(ctx.config, args, ctx.out)
     else:
         workers = 1
-        jobs = [Job(name, tuple(_stage_command(name, args, out))) for name in stages]
+        jobs = [Job(name, tuple(_stage_command(name, args, ctx.out))) for name in stages]
     sys.stdout.flush()
     t0 = time.perf_counter()
     results = run_with_progress(jobs, workers, progress=not args.no_progress, desc="demo")
@@ -588,9 +588,9 @@ def _run_children(stages: list[str], args: argparse.Namespace, config: dict, out
                 print("".join(Path(job.log).read_text().splitlines(keepends=True)[-20:]), file=sys.stderr)
             stage = job.cmd[job.cmd.index("--stage") + 1]
             print(f"error: stage {job.name} failed (exit status {code}); the other stages' outputs are kept in "
-                  f"{out}; rerun it alone with --stage {stage}", file=sys.stderr)
+                  f"{ctx.out}; rerun it alone with --stage {stage}", file=sys.stderr)
             return code
-    times = Context(config=config, out=out).load_json("timings.json") or {}
+    times = ctx.load_json("timings.json") or {}
     _log("\n" + "\n".join(f"{j.name:14s} {times.get(j.name, float('nan')):7.1f} s" for j in jobs)
          + f"\n{'total':14s} {time.perf_counter() - t0:7.1f} s (wall, {workers} at a time)")
     return 0

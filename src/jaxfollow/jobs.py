@@ -3,8 +3,9 @@
 A :class:`Job` is a command line, the jobs it waits for and a log file.  :func:`run_jobs` starts
 each job, in the order given, as soon as the jobs it waits for have finished well and a worker is
 free; a job that fails stops new starts (the running ones finish, so nothing they save is lost).
-Used by :mod:`jaxfollow.demo` for a full run: on a 2-core machine one stage's XLA compilation
-(one core) or a small model's training (about 1.3 cores) leaves the other core partly idle.
+Used by :mod:`jaxfollow.demo` for a full run: on a 2-core machine one stage's XLA compilation,
+tracing and plotting (one core each) leave the other core to a stage beside it.  Two trainings side
+by side gain nothing over one after the other: one training already keeps both cores busy.
 """
 
 from __future__ import annotations

@@ -62,7 +62,6 @@ import json
 import math
 import os
 import platform
-import subprocess
 import time
 from importlib import metadata as _pkg_metadata
 from pathlib import Path
@@ -352,20 +351,11 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
-def _git_commit() -> str | None:
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parent,
-                             capture_output=True, text=True, timeout=5)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    if out.returncode != 0:
-        return None
-    return out.stdout.strip() or None
-
-
 def metadata() -> dict[str, Any]:
     """The machine, the devices jax sees and the versions: a dict with the keys of :data:`METADATA_KEYS`."""
     import jax
+
+    from jaxfollow.eval.results_doc import git_commit
 
     devs = jax.devices()
     try:
@@ -389,7 +379,7 @@ def metadata() -> dict[str, Any]:
         "device_count": len(devs),
         "device_kind": devs[0].device_kind,
         "devices": [str(d) for d in devs],
-        "git_commit": _git_commit(),
+        "git_commit": git_commit(Path(__file__).resolve().parent, short=False),
     }
 
 

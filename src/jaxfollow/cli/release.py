@@ -187,10 +187,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("src/jaxfollow/assets/models"), help="where the models go")
     ap.add_argument("--max-mb", type=float, default=20.0, help="refuse a release larger than this, MB")
     args = ap.parse_args(argv)
-    from jaxfollow.eval.results_doc import _commit
+    from jaxfollow.eval.results_doc import git_commit
 
     try:
-        sizes = release(args.run, args.out, commit=_commit(args.run), max_mb=args.max_mb)
+        sizes = release(args.run, args.out, commit=git_commit(args.run) or "unknown", max_mb=args.max_mb)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -5,16 +5,17 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def _commit(where: Path) -> str:
-    """The checkout's commit (``git rev-parse``), or ``"unknown"`` outside a git checkout."""
+def git_commit(where: Path, short: bool = True) -> str | None:
+    """The commit of the git checkout holding ``where`` (``git rev-parse [--short] HEAD``); ``None`` outside one."""
     import subprocess
 
     try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=where, capture_output=True, text=True,
-                             timeout=10)
+        out = subprocess.run(["git", "rev-parse", *(["--short"] if short else []), "HEAD"], cwd=where,
+                             capture_output=True, text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
-    return out.stdout.strip() if out.returncode == 0 and out.stdout.strip() else "unknown"
+        return None
+    commit = out.stdout.strip() if out.returncode == 0 else ""
+    return commit or None
 
 
 def write_results(report: Path, path: Path, commit: str | None = None, date: str | None = None) -> Path:
@@ -31,7 +32,7 @@ def write_results(report: Path, path: Path, commit: str | None = None, date: str
     report = Path(report)
     if not report.is_file():
         raise ValueError(f"{report} does not exist: run the report stage first (--stage report)")
-    commit = commit or _commit(Path.cwd())
+    commit = commit or git_commit(Path.cwd()) or "unknown"
     date = date or datetime.date.today().isoformat()
     try:
         run_dir = report.parent.resolve().relative_to(Path.cwd().resolve())
