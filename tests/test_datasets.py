@@ -239,6 +239,31 @@ def test_tracker_jitter_and_missing_joints_on_the_past_only():
         np.testing.assert_array_equal(a, b)
 
 
+def test_rig_offsets_move_each_non_root_joint_by_one_offset_in_past_and_future():
+    import jax
+
+    from jaxfollow.data.windows import augment
+
+    past, future = _walks(2048)
+    key = jax.random.PRNGKey(5)
+    p0, f0 = (np.asarray(x) for x in augment(past, future, key, yaw=False, mirror=False))
+    pj, fj = (np.asarray(x) for x in augment(past, future, key, yaw=False, mirror=False, rig_joint_m=0.04))
+    dp, df = pj - p0, fj - f0
+    np.testing.assert_allclose(dp[:, :, 0], 0.0, atol=1e-6)  # the root, the trajectory, stays
+    np.testing.assert_allclose(df[:, :, 0], 0.0, atol=1e-6)
+    off = dp[:, :1, 1:]  # (B, 1, 16, 3)
+    np.testing.assert_allclose(dp[:, :, 1:], np.broadcast_to(off, dp[:, :, 1:].shape), atol=1e-5)  # every past frame
+    np.testing.assert_allclose(df[:, :, 1:], np.broadcast_to(off, df[:, :, 1:].shape), atol=1e-5)  # and the future
+    assert abs(off.std() / 0.04 - 1) < 0.05  # 2048 * 48 draws
+    corr = np.corrcoef(off[:, 0, 0, 0], off[:, 0, 1, 0])[0, 1]
+    assert abs(corr) < 0.1  # each joint its own offset
+    # the shared part: every joint of a window the same offset
+    _, fr = (np.asarray(x) for x in augment(past, future, key, yaw=False, mirror=False, rig_root_m=0.05))
+    shared = (fr - f0)[:, 0, 1:]  # (B, 16, 3)
+    np.testing.assert_allclose(shared, np.broadcast_to(shared[:, :1], shared.shape), atol=1e-5)
+    assert abs(shared[:, 0].std() / 0.05 - 1) < 0.1
+
+
 def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path):
     import jax
 
@@ -249,7 +274,8 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
     from jaxfollow.training import MotionPipeline, load_config
     from jaxfollow.training.config import DEFAULTS
 
-    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0}
+    assert DEFAULTS["train"]["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.0, "missing": 0.0,
+                                            "rig_joint_m": 0.0, "rig_root_m": 0.0}
     # off by default: the same training batches as with the keys written out at 0
     clips = make_clips(4, 60)
     quiet = {"train.input_noise_std": 0}
@@ -263,18 +289,21 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
         np.testing.assert_array_equal(getattr(b0, name), getattr(b1, name))
     np.testing.assert_array_equal(bf.pose_future, b0.pose_future)
     assert not np.allclose(bf.pose_past, b0.pose_past)
-    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2}
+    assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2,
+                                        "rig_joint_m": 0.0, "rig_root_m": 0.0}
     # every key validated: out of range, wrong type, unknown; one noise knob at a time
     for over, msg in [("train.augment.jitter_m=-0.01", r"train.augment.jitter_m must be >= 0"),
                       ("train.augment.missing=-0.1", r"train.augment.missing must be a probability in \[0, 1\)"),
                       ("train.augment.missing=1.0", r"train.augment.missing must be a probability"),
                       ("train.augment.jitter_m=yes", r"train.augment.jitter_m must be float"),
+                      ("train.augment.rig_joint_m=-0.01", r"train.augment.rig_joint_m must be >= 0"),
+                      ("train.augment.rig_root_m=-0.01", r"train.augment.rig_root_m must be >= 0"),
                       ("train.augment.yaw=1", r"train.augment.yaw must be bool")]:
         with pytest.raises(ValueError, match=msg):
             load_config(CONFIG, [over])
     f = tmp_path / "bad.yaml"
     f.write_text("base: stpotr_small.yaml\ntrain:\n  augment: {jitter: 0.02}\n")
-    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing"):
+    with pytest.raises(ValueError, match=r"train.augment.jitter; keys of train.augment: yaw, mirror, jitter_m, missing, rig_joint_m, rig_root_m"):
         load_config(str(f))
     with pytest.raises(ValueError, match=r"train.augment.jitter_m must be >= 0"):
         MotionPipeline({**tiny_config(), "train": {**tiny_config()["train"], "augment": {"jitter_m": -1.0}}}, clips)

@@ -319,6 +319,22 @@ def test_loss_weights():
     np.testing.assert_allclose(float(m["loss"]), want, rtol=1e-5)
 
 
+def test_euclidean_trajectory_loss_is_the_mean_distance():
+    """Hand-computed: every frame of layer 0 off by (3, 4, 0) -> distance 5 (MSE would be 25/3); layer 1 exact."""
+    tt = np.zeros((1, F, 3))
+    tp = np.zeros((1, 2, F, 3))
+    tp[:, 0] = [3.0, 4.0, 0.0]
+    pp, pt = np.zeros((1, 2, F, 16, 3)), np.zeros((1, F, 16, 3))
+    m = stpotr_loss(jnp.asarray(tp), jnp.asarray(pp), jnp.asarray(tt), jnp.asarray(pt), traj_loss="euclidean")
+    np.testing.assert_allclose(float(m["traj_loss"]), (5.0 + 0.0) / 2, atol=1e-3)
+    np.testing.assert_allclose(float(m["traj_loss_last"]), 0.0, atol=1e-3)
+    grad = jax.grad(lambda x: stpotr_loss(x, jnp.asarray(pp), jnp.asarray(tt), jnp.asarray(pt),
+                                          traj_loss="euclidean")["loss"])(jnp.asarray(tp))
+    assert np.all(np.isfinite(np.asarray(grad)))  # finite where the prediction is exact
+    with pytest.raises(ValueError, match="traj_loss"):
+        stpotr_loss(jnp.asarray(tp), jnp.asarray(pp), jnp.asarray(tt), jnp.asarray(pt), traj_loss="l1")
+
+
 # -- training -------------------------------------------------------------
 
 

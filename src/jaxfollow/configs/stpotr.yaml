@@ -22,3 +22,4 @@ model:
   pose_residual: last         # published: pose offsets from the last observed pose | mean_blend (a learned per-frame blend towards the observed mean pose)
   pose_weight: 1.0
   traj_weight: 1.0
+  traj_loss: mse              # published: per-axis MSE of the hip path | euclidean (mean per-frame distance, a median-like fit)

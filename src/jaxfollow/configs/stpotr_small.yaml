@@ -13,6 +13,7 @@ model:
   traj_residual: mixed_velocity  # offsets from constant velocity at a learned mix of 1-4 frame ground velocities (paper: last)
   pose_residual: mean_blend      # offsets from a learned per-frame blend of the last and the mean observed pose (paper: last)
   traj_weight: 2.0             # paper 1.0; weighs the hip path up in a short run
+  traj_loss: euclidean         # mean per-frame distance of the hip path (paper: per-axis MSE, whose mean fit falls short on steady walkers)
 optim:
   lr: 1.0e-3
   warmup_steps: 200
@@ -23,9 +24,11 @@ train:
   eval_every: 250
   checkpoint_every: 500
   ema: 0.995                   # Polyak average of the weights for validation and inference (0 = off)
-  augment:                     # a body tracker's faults on the observed past (paper: none)
+  augment:                     # a body tracker's faults on the observed past, another rig's joints (paper: none)
     jitter_m: 0.01             # 1 cm Gaussian joint jitter (2 cm: more robust to jitter, 4.6 cm worse clean pose on CMU left out)
     missing: 0.1               # 10 % of the joints lost, filled as predict(valid=) fills them
+    rig_joint_m: 0.03          # another rig: each window's non-root joints moved by one 3 cm offset each (past and future) ...
+    rig_root_m: 0.03           # ... plus one 3 cm offset shared by all of them (where the rig puts the root); 5 cm worse on CMU left out
 data:
   stride: 2
   synthetic_style: 3.0         # synthetic walkers' gait styles three times as spread as the generator's default

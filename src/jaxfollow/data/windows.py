@@ -288,8 +288,13 @@ def from_model_frame(trajectory, pose, origin, yaw=None, scale=None):
 
 
 def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True, reference: str = "last",
-            jitter_m: float = 0.0, missing: float = 0.0):
-    """Random rotation about z and left/right mirroring, about the reference hip; body-tracker faults on the past.
+            jitter_m: float = 0.0, missing: float = 0.0, rig_joint_m: float = 0.0, rig_root_m: float = 0.0):
+    """Rig offsets; random rotation about z and left/right mirroring, about the reference hip; tracker faults.
+
+    First (``rig_joint_m`` / ``rig_root_m`` > 0) each window's 16 non-root
+    joints move by one offset for all frames of past and future: per joint,
+    plus one shared (where a rig puts its root; rigs differ by centimetres,
+    docs/experiments.md), so a rig's resting shape is no cue to speed.
 
     Rotation and mirroring keep the motion physically valid (the published
     STPOTR mirrored; random yaw removes any preferred walking direction in the
@@ -307,12 +312,19 @@ def augment(past, future, key: jax.Array, yaw: bool = True, mirror: bool = True,
       mirror: mirror half the windows (y -> -y with left/right swap).
       jitter_m: std of the joint noise on the past, metres (``train.augment.jitter_m``).
       missing: probability a joint of a past frame is missing (``train.augment.missing``).
+      rig_joint_m, rig_root_m: std of the per-joint / shared offset, metres (``train.augment``).
     Returns:
       (past, future) with the same shapes, jax arrays.
     """
     past = jnp.asarray(past)
     future = jnp.asarray(future)
     b = past.shape[0]
+    if rig_joint_m or rig_root_m:
+        k_joint, k_root = jax.random.split(jax.random.fold_in(key, 2))
+        offset = (rig_joint_m * jax.random.normal(k_joint, (b, 1, past.shape[2] - 1, 3), past.dtype)
+                  + rig_root_m * jax.random.normal(k_root, (b, 1, 1, 3), past.dtype))
+        past = past.at[:, :, 1:].add(offset)  # the root (joint 0) stays: it is the trajectory
+        future = future.at[:, :, 1:].add(offset)
     ref = _reference_index(reference, past.shape[1])
     center = past[:, ref, skeleton.ROOT][:, None, None, :]  # (B, 1, 1, 3)
     k_yaw, k_mir = jax.random.split(key)

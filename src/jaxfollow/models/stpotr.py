@@ -69,6 +69,7 @@ SHARED_ATTENTION = ("both", "pose_only", "none", "bidirectional")
 QUERY_EMBEDDING = ("repeat", "broadcast")
 TRAJ_RESIDUAL = ("last", "velocity", "mean_velocity", "mixed_velocity")
 POSE_RESIDUAL = ("last", "mean_blend")
+TRAJ_LOSS = ("mse", "euclidean")
 
 
 #: Options that left the code, with the value older configs may still hold (dropped on reading).
@@ -110,6 +111,9 @@ class STPOTRConfig:
     pose_residual: str = "last"
     pose_weight: float = 1.0
     traj_weight: float = 1.0
+    # mse (published: mean squared error per axis) | euclidean (mean distance
+    # per frame in normalised units: a median-like fit of the hip path)
+    traj_loss: str = "mse"
     past: int = PAST
     future: int = FUTURE
 
@@ -134,6 +138,8 @@ class STPOTRConfig:
             raise ValueError(f"model.query_embedding must be one of {QUERY_EMBEDDING}, got {self.query_embedding!r}")
         if self.traj_residual not in TRAJ_RESIDUAL:
             raise ValueError(f"model.traj_residual must be one of {TRAJ_RESIDUAL}, got {self.traj_residual!r}")
+        if self.traj_loss not in TRAJ_LOSS:
+            raise ValueError(f"model.traj_loss must be one of {TRAJ_LOSS}, got {self.traj_loss!r}")
         if self.pose_residual not in POSE_RESIDUAL:
             raise ValueError(f"model.pose_residual must be one of {POSE_RESIDUAL}, got {self.pose_residual!r}")
         if self.shared_attention not in SHARED_ATTENTION:
@@ -315,6 +321,7 @@ def stpotr_loss(
     pose_true: jax.Array,
     pose_weight: float = 1.0,
     traj_weight: float = 1.0,
+    traj_loss: str = "mse",
 ) -> dict[str, jax.Array]:
     """Deep-supervised MSE in normalised space (prediction notes).
 
@@ -326,11 +333,20 @@ def stpotr_loss(
       scalars: ``loss`` = mean over layers of ``pose_weight·MSE_pose +
       traj_weight·MSE_traj``; ``pose_loss``/``traj_loss`` (layer means);
       ``pose_loss_last``/``traj_loss_last`` (last layer, what inference uses).
+      ``traj_loss="euclidean"``: the trajectory term is the mean per-frame
+      distance ``||traj_pred - traj_true||_2`` instead of the per-axis MSE.
     """
     if traj_true.shape[-2] != traj_pred.shape[-2]:
         raise ValueError(f"target has {traj_true.shape[-2]} future frames, the model predicts {traj_pred.shape[-2]}")
+    if traj_loss not in TRAJ_LOSS:
+        raise ValueError(f"traj_loss must be one of {TRAJ_LOSS}, got {traj_loss!r}")
     pose_l = jnp.mean((pose_pred - pose_true[:, None]) ** 2, axis=(0, 2, 3, 4))  # (L,)
-    traj_l = jnp.mean((traj_pred - traj_true[:, None]) ** 2, axis=(0, 2, 3))  # (L,)
+    sq = (traj_pred - traj_true[:, None]) ** 2  # (B, L, F, 3)
+    if traj_loss == "euclidean":
+        # sqrt with a floor: finite gradient where a prediction is exact
+        traj_l = jnp.mean(jnp.sqrt(jnp.sum(sq, axis=-1) + 1e-8), axis=(0, 2))  # (L,)
+    else:
+        traj_l = jnp.mean(sq, axis=(0, 2, 3))  # (L,)
     per_layer = pose_weight * pose_l + traj_weight * traj_l
     return {
         "loss": jnp.mean(per_layer),
@@ -403,7 +419,8 @@ class STPOTRTask:
                 rngs={"dropout": drop_key},
                 mutable=["batch_stats"],
             )
-            m = stpotr_loss(traj, pose, batch.traj_future, batch.pose_future, c.pose_weight, c.traj_weight)
+            m = stpotr_loss(traj, pose, batch.traj_future, batch.pose_future, c.pose_weight, c.traj_weight,
+                            c.traj_loss)
             return m["loss"], (m, updates)
 
         (_, (metrics, updates)), grads = jax.value_and_grad(loss_fn, has_aux=True)(state.params)
@@ -416,7 +433,8 @@ class STPOTRTask:
         """Deterministic losses on a normalised batch (``key`` unused)."""
         c = self.model_config
         traj, pose = self.apply(self._eval_params(state), state.batch_stats, batch.traj_past, batch.pose_past)
-        return stpotr_loss(traj, pose, batch.traj_future, batch.pose_future, c.pose_weight, c.traj_weight)
+        return stpotr_loss(traj, pose, batch.traj_future, batch.pose_future, c.pose_weight, c.traj_weight,
+                            c.traj_loss)
 
     def inference_params(self, state: TrainState) -> dict:
         """``{"params", "batch_stats"}``: what :meth:`infer` needs (the

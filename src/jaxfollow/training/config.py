@@ -50,14 +50,23 @@ class AugmentSettings:
     Gaussian std) and ``missing`` (probability per joint and frame) are
     body-tracker faults on the observed past only, the missing joints filled
     by the rule :func:`jaxfollow.predict` uses (:mod:`jaxfollow.data.tracker`).
+    ``rig_joint_m`` / ``rig_root_m`` (metres, Gaussian std) are another rig's
+    joint placement: one constant offset per window for each non-root joint,
+    and one shared by all of them (where the rig puts the root), on past and
+    future alike.
     """
 
     yaw: bool = True
     mirror: bool = True
     jitter_m: float = 0.0
     missing: float = 0.0
+    rig_joint_m: float = 0.0
+    rig_root_m: float = 0.0
 
     def __post_init__(self):
+        for name in ("rig_joint_m", "rig_root_m"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"config key train.augment.{name} must be >= 0 (metres), got {getattr(self, name)!r}")
         if self.jitter_m < 0:
             raise ValueError(f"config key train.augment.jitter_m must be >= 0 (metres), got {self.jitter_m!r}")
         if not 0 <= self.missing < 1:

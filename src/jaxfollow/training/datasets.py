@@ -252,7 +252,8 @@ class MotionPipeline:
 
     Host side: :class:`WindowIterator` batches (deterministic in the step).
     Device side, inside the jitted step (:meth:`prepare`): augmentation
-    (``train.augment``: random yaw, mirroring; body-tracker faults on the
+    (``train.augment``: another rig's joint placement, ``rig_joint_m`` /
+    ``rig_root_m``; random yaw, mirroring; body-tracker faults on the
     observed past, ``jitter_m`` metres of joint noise and joints ``missing``
     with that probability, filled by the rule ``predict(valid=)`` uses), Gaussian noise of
     ``train.input_noise_std`` metres on the observed joints (robustness to
@@ -289,8 +290,10 @@ class MotionPipeline:
         aug = t.get("augment") or {}
         self.yaw, self.mirror = bool(aug.get("yaw", False)), bool(aug.get("mirror", False))
         # tracker faults on the observed past (train.augment.jitter_m / .missing; ranges checked by the schema)
-        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0))
+        faults = AugmentSettings(jitter_m=aug.get("jitter_m", 0.0), missing=aug.get("missing", 0.0),
+                                 rig_joint_m=aug.get("rig_joint_m", 0.0), rig_root_m=aug.get("rig_root_m", 0.0))
         self.jitter_m, self.missing = float(faults.jitter_m), float(faults.missing)
+        self.rig = (float(faults.rig_joint_m), float(faults.rig_root_m))  # another rig's joint placement
         self.noise_std = float(t.get("input_noise_std", 0.0) or 0.0)
         if self.noise_std < 0:
             raise ValueError(f"train.input_noise_std must be >= 0, got {self.noise_std}")
@@ -344,14 +347,14 @@ class MotionPipeline:
         return self._val
 
     def prepare(self, host_batch, key: jax.Array) -> WindowBatch:
-        """Training batch: augment (yaw, mirror, tracker jitter and missing joints on the past), add input
+        """Training batch: augment (rig offsets, yaw, mirror, tracker jitter and missing joints on the past), add input
         noise, model frame, normalise (pure, jittable)."""
         past, future = host_batch
         past, future = jnp.asarray(past), jnp.asarray(future)
         k_aug, k_noise = jax.random.split(key)
-        if self.yaw or self.mirror or self.jitter_m or self.missing:
+        if self.yaw or self.mirror or self.jitter_m or self.missing or any(self.rig):
             past, future = augment(past, future, k_aug, self.yaw, self.mirror, self.reference,
-                                   self.jitter_m, self.missing)
+                                   self.jitter_m, self.missing, *self.rig)
         if self.noise_std > 0:
             past = past + self.noise_std * jax.random.normal(k_noise, past.shape, past.dtype)
         return self.preprocess.to_model(past, future)
@@ -376,6 +379,7 @@ class MotionPipeline:
 
     def describe(self) -> dict[str, Any]:
         return {"train_windows": self.n_train_windows, "val_windows": self.n_val_windows,
-                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing},
+                "augment": {"yaw": self.yaw, "mirror": self.mirror, "jitter_m": self.jitter_m, "missing": self.missing,
+                            "rig_joint_m": self.rig[0], "rig_root_m": self.rig[1]},
                 "input_noise_std": self.noise_std,
                 "canonical": self.canonical}
