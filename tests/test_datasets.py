@@ -291,6 +291,12 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
     assert not np.allclose(bf.pose_past, b0.pose_past)
     assert pf.describe()["augment"] == {"yaw": True, "mirror": True, "jitter_m": 0.03, "missing": 0.2,
                                         "rig_joint_m": 0.0, "rig_root_m": 0.0}
+    # the rig offsets reach the training batch, the future's pose too (it is the same rig)
+    pr = MotionPipeline(tiny_config(**quiet, **{"train.augment.rig_joint_m": 0.03, "train.augment.rig_root_m": 0.02}),
+                        clips, norm_stats=p0.norm_stats)
+    br = jax.jit(pr.prepare)(hb, key)
+    assert not np.allclose(br.pose_future, b0.pose_future) and not np.allclose(br.pose_past, b0.pose_past)
+    assert pr.describe()["augment"]["rig_joint_m"] == 0.03 and pr.describe()["augment"]["rig_root_m"] == 0.02
     # every key validated: out of range, wrong type, unknown; one noise knob at a time
     for over, msg in [("train.augment.jitter_m=-0.01", r"train.augment.jitter_m must be >= 0"),
                       ("train.augment.missing=-0.1", r"train.augment.missing must be a probability in \[0, 1\)"),

@@ -221,7 +221,8 @@ def test_load_config_yaml_and_typed_overrides(tmp_path):
                           "model.hidden=64", "train.early_stop_patience=null", "data.reference=first"])
     assert cfg["train"]["batch_size"] == 32 and isinstance(cfg["train"]["batch_size"], int)
     assert cfg["optim"]["lr"] == pytest.approx(3e-4) and isinstance(cfg["optim"]["lr"], float)
-    assert cfg["train"]["augment"] == {"yaw": False, "mirror": True, "jitter_m": 0.0, "missing": 0.0}
+    assert cfg["train"]["augment"] == {"yaw": False, "mirror": True, "jitter_m": 0.0, "missing": 0.0,
+                                       "rig_joint_m": 0.0, "rig_root_m": 0.0}
     assert cfg["model"] == {"name": "standin", "hidden": 64}
     assert cfg["train"]["early_stop_patience"] is None
     assert cfg["data"]["reference"] == "first"
