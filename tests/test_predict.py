@@ -417,12 +417,18 @@ def test_real_stpotr_train_script_resume_predict_and_evaluate(tmp_path, capsys, 
     run_dir = tmp_path / "run"
     (run_dir / "results").mkdir(parents=True)
     (run_dir / "results" / "data.json").write_text(json.dumps({"rows": [{"source": "synthetic:6", "split": "train"}]}))
+    table = {"STPOTR": {"ade_pose": 0.4, "ade_traj": 0.2}, "zero-velocity": {"ade_pose": 0.5, "ade_traj": 1.0},
+             "constant-velocity": {"ade_pose": 2.0, "ade_traj": 0.4},
+             "smoothed-constant-velocity": {"ade_pose": 0.5, "ade_traj": 0.25}}
+    (run_dir / "results" / "loso.json").write_text(json.dumps({"bandai1": {"sets": {"bandai1": {"windows": 10, "table": table}}}}))
     import shutil
 
     shutil.copytree(out, run_dir / "stpotr")
     assert cli(["release", "--from", str(run_dir), "--out", str(tmp_path / "models")]) == 0
     rel = tmp_path / "models" / "stpotr-small"
     assert not list(rel.rglob("state")) and "Trained on: synthetic." in (rel / "MODEL_CARD.md").read_text()
+    # pose against zero velocity, 0.4 / 0.5; trajectory against the better velocity baseline, 0.2 / 0.25 (not 0.2 / 0.4)
+    assert "| bandai1 | 10 | 0.800 | 0.800 | 0.400 | 0.200 |" in (rel / "MODEL_CARD.md").read_text()
     assert not (tmp_path / "models" / "lbgp").exists()  # the run has no lbgp/: skipped
     shipped_pred = jaxfollow.load_predictor(rel)
     np.testing.assert_allclose(shipped_pred.predict(past).joints, res.joints, atol=1e-5)

@@ -90,9 +90,11 @@ def _card(name: str, kind: str, src: Path, run: Path, step: int | None, commit: 
                                                         "smoothed-constant-velocity")), None)
                 if model is None:
                     continue
+                # the trajectory against the better velocity baseline (the smoothed one, where the table has it)
+                best_traj = min(t[k]["ade_traj"] for k in ("constant-velocity", "smoothed-constant-velocity") if k in t)
                 rows.append({"source left out": left, "windows": s.get("windows"),
                              "pose ADE / zero velocity": t[model]["ade_pose"] / t["zero-velocity"]["ade_pose"],
-                             "trajectory ADE / constant velocity": t[model]["ade_traj"] / t["constant-velocity"]["ade_traj"],
+                             "trajectory ADE / better of constant and smoothed velocity": t[model]["ade_traj"] / best_traj,
                              "pose ADE (m)": t[model]["ade_pose"], "trajectory ADE (m)": t[model]["ade_traj"]})
         if rows and name.startswith("stpotr"):
             lines += ["On people of a source it never saw (the same recipe trained without that source, "

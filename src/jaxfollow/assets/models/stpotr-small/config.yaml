@@ -24,6 +24,8 @@ train:
     mirror: true
     jitter_m: 0.01
     missing: 0.1
+    rig_joint_m: 0.03
+    rig_root_m: 0.03
 data:
   past: 5
   future: 20
@@ -79,3 +81,4 @@ model:
   pose_residual: mean_blend
   pose_weight: 1.0
   traj_weight: 2.0
+  traj_loss: euclidean
