@@ -4,8 +4,9 @@ import pytest
 
 from jaxfollow import skeleton as sk
 from jaxfollow.data import MotionClip, resample
+from jaxfollow.data.splits import split_clips
 from jaxfollow.data.windows import (CANONICAL, NormStats, WindowIterator, augment, canonical_yaw, from_model_frame,
-                                    split_clips, to_model_frame, windows)
+                                    to_model_frame, windows)
 from conftest import walking_joints
 
 

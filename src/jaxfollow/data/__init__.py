@@ -37,6 +37,7 @@ from jaxfollow.data.corpus import (
     real_corpus,
     save_corpus,
 )
+from jaxfollow.data.splits import split_by_subjects, split_clips
 from jaxfollow.data.tracker import STANDING_OFFSETS, fill_missing, tracker_faults
 from jaxfollow.data.windows import (
     NormStats,
@@ -44,8 +45,6 @@ from jaxfollow.data.windows import (
     WindowIterator,
     augment,
     from_model_frame,
-    split_by_subjects,
-    split_clips,
     to_model_frame,
     windows,
 )
