@@ -23,7 +23,7 @@ def _ctx(out: Path, **dmmgan) -> demo.Context:
     cfg = demo.load_demo_config("demo.yaml", ["data.specs=[synthetic:6]", "data.set=[data.synthetic_seconds=4.0]",
                                               "windows.stride=4"])
     cfg["dmmgan"] = {"steps": 2, "set": SETS, "family_set": {"dmmgan": MODEL}, "n_samples": 3, "eval_windows": 8, "eval_batch": 4,
-                     "figure_windows": 2, **dmmgan}
+                     "figure_windows": 2, "base": None, **dmmgan}  # the thesis's generators (refining: test_dmmgan_base.py)
     return demo.Context(config=cfg, out=out, progress=False)
 
 
@@ -44,7 +44,8 @@ def test_settings_and_variant_configs(tmp_path):
     assert d["model"]["name"] == "dlow" and d["train"]["steps"] == 10 and d["model"]["cvae_steps"] == 5
     assert d["train"]["batch_size"] == 4 and m["model"]["n_samples"] == 3 and d["model"]["n_samples"] == 10
     for bad, match in (({"bogus": 1}, "unknown dmmgan option"), ({"variants": ["gan"]}, "unknown"),
-                       ({"steps": 0}, "positive integer"), ({"dlow_cvae_fraction": 1.0}, "cvae_fraction")):
+                       ({"steps": 0}, "positive integer"), ({"dlow_cvae_fraction": 1.0}, "cvae_fraction"),
+                       ({"base": 3}, "dmmgan.base must be")):
         with pytest.raises(ValueError, match=match):
             ds.settings(_ctx(tmp_path, **bad))
 

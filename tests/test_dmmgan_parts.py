@@ -155,6 +155,13 @@ def test_best_of_n_picks_the_closest_pose_sample():
     assert float(relaxed["pose"]) == pytest.approx(float(out["pose"]), rel=1e-6)  # the winner's MSEs, as reported
     with pytest.raises(ValueError, match="best_relax"):
         DMMGANConfig.from_config(tiny_config("model.best_relax=1.0"))
+    # the hip term as the mean distance (model.traj_loss: euclidean): winners 9 and 2 on every axis
+    eu = diverse.best_of_n_mse(pose, traj, pose_true, traj_true, traj_weight=0.5, traj_loss="euclidean")
+    np.testing.assert_array_equal(eu["index"], [1, 2])
+    assert float(eu["traj"]) == pytest.approx(5.5 * np.sqrt(3.0), rel=1e-4)
+    assert float(eu["pose"]) == pytest.approx(float(out["pose"]), rel=1e-6)
+    with pytest.raises(ValueError, match="traj_loss"):
+        DMMGANConfig.from_config(tiny_config("model.traj_loss=l1"))
 
 
 

@@ -469,7 +469,7 @@ def load_demo_config(path: str | Path = DEFAULT_CONFIG, overrides: list[str] | t
 
 
 #: What a stage reads of the others, beyond the models its policies name (:func:`full_run_jobs`).
-NEEDS: dict[str, tuple[str, ...]] = {"motion_eval": ("stpotr",), "diverse_eval": ("stpotr", "dmmgan")}
+NEEDS: dict[str, tuple[str, ...]] = {"motion_eval": ("stpotr",), "dmmgan": ("stpotr",), "diverse_eval": ("stpotr", "dmmgan")}
 #: The order in which a full run starts the stages that can start: the longest chains first (the
 #: left-out models before the heldout following, STPOTR and LBGP before what they drive).
 PRIORITY = ("data", "baselines", "loso", "stpotr", "lbgp", "dmmgan", "follow_heldout", "predictive", "follow",

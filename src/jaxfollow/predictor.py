@@ -38,7 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxfollow import shipped, skeleton
+from jaxfollow import skeleton
 from jaxfollow.data.tracker import fill_missing
 
 #: Coordinates beyond this many metres, or a median bone longer than
@@ -351,30 +351,6 @@ class Predictor:
     __call__ = predict
 
 
-def _read_config(path: Path) -> dict:
-    from jaxfollow.config import read_yaml
-    from jaxfollow.training.config import with_defaults
-
-    cfg_path = path / "config.yaml"
-    if not cfg_path.is_file():
-        raise ValueError(f"{path} is not a jaxfollow checkpoint directory: no config.yaml")
-    try:
-        raw = read_yaml(cfg_path)
-    except ValueError as e:
-        raise ValueError(f"corrupt config {cfg_path}: {e}") from None
-    if not isinstance(raw, dict) or not isinstance(raw.get("model"), dict):
-        raise ValueError(f"corrupt config {cfg_path}: no model section")
-    return with_defaults(raw)
-
-
-def _example_batch(config: Mapping):
-    from jaxfollow.data.windows import WindowBatch
-
-    p, f = int(config["data"]["past"]), int(config["data"]["future"])
-    z = jnp.zeros
-    return WindowBatch(z((1, p, 3)), z((1, p, skeleton.POSE_JOINTS, 3)), z((1, f, 3)), z((1, f, skeleton.POSE_JOINTS, 3)), z((1, 3)))
-
-
 def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Path | None = None,
                    random_init: bool = False, seed: int = 0, which: str | None = None, task: Any = None,
                    options: Mapping | None = None) -> Predictor:
@@ -417,7 +393,9 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
             task = build_task(cfg)
         opts = predictor_options(cfg, options)
         use_compile_cache(opts["compile_cache_dir"])
-        abstract = jax.eval_shape(lambda k: task.inference_params(task.init(k, _example_batch(cfg))), jax.random.PRNGKey(seed))
+        from jaxfollow.models.runs import example_batch
+
+        abstract = jax.eval_shape(lambda k: task.inference_params(task.init(k, example_batch(cfg))), jax.random.PRNGKey(seed))
         variables = random_variables(abstract, seed)
         from jaxfollow.training.preprocess import Preprocessor
 
@@ -425,43 +403,12 @@ def load_predictor(path: str | Path | None = None, *, config: Mapping | str | Pa
 
     if path is None:
         raise ValueError("load_predictor needs a checkpoint directory path (or random_init=True with config=)")
-    path = shipped.resolve(path, "predictor")
-    if not path.is_dir():
-        raise ValueError(f"checkpoint directory {path} does not exist")
-    cfg = _read_config(path)
-    opts = predictor_options(cfg, options)
+    from jaxfollow.models.runs import load_run
+
+    run = load_run(path, which, task)
+    opts = predictor_options(run.config, options)
     use_compile_cache(opts["compile_cache_dir"])
-    from jaxfollow.training.preprocess import Preprocessor
-    from jaxfollow.training.checkpoint import RunCheckpoints, abstract_like
-
-    try:
-        pre = Preprocessor.load(path, cfg)
-    except FileNotFoundError as e:
-        raise ValueError(f"{e}; it is not a complete checkpoint directory") from None
-    if task is None:
-        from jaxfollow.models import build_task
-
-        task = build_task(cfg)
-    # shapes only (eval_shape allocates nothing); the optimiser state is read only from old checkpoints
-    abstract_state = jax.eval_shape(lambda k: task.init(k, _example_batch(cfg)), jax.random.PRNGKey(0))
-    abstract = jax.eval_shape(task.inference_params, abstract_state)
-    ckpts = RunCheckpoints(path, read_only=True)
-    try:
-        if which is None:
-            which = "best" if ckpts.best_step() is not None else "latest"
-        if which not in ("best", "latest"):
-            raise ValueError(f"which must be 'best' or 'latest', got {which!r}")
-        step = ckpts.best_step() if which == "best" else ckpts.latest_step()
-        if step is None:
-            raise ValueError(f"no {which} checkpoint in {path} (looked in {path / ('best' if which == 'best' else 'checkpoints')})")
-        if ckpts.has_inference(step, which):
-            variables, meta = ckpts.restore_inference(abstract_like(abstract), step=step, which=which)
-        else:  # written before checkpoints held the inference item
-            state, meta = ckpts.restore(abstract_like(abstract_state), step=step, which=which)
-            variables = task.inference_params(state)
-    finally:
-        ckpts.close()
-    return Predictor(task, variables, pre, cfg, path, int(meta.get("step", step)), which, opts)
+    return Predictor(run.task, run.variables, run.preprocess, run.config, run.path, run.step, run.which, opts)
 
 
 def predict(history, model: Predictor | str | Path | None = None, n_samples: int | None = None,

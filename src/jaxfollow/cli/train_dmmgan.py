@@ -15,6 +15,11 @@ command), data sources, sharding, logs, progress and the summary line are
 those of ``jaxfollow train stpotr`` (``models.train``); the run goes
 through :func:`jaxfollow.models.train_diverse`, which gives the
 DMMGAN task the training statistics (its joint loss is in metres).
+``--base RUN`` (an STPOTR run folder or ``stpotr-small``): the DMMGAN
+variants' generators refine that model's prediction, in its model frame
+(``model.base``)::
+
+    jaxfollow train dmmgan --config dmmgan_small --base runs/demo/stpotr --out runs/dmmgan_on_stpotr
 """
 
 from __future__ import annotations
@@ -60,6 +65,8 @@ def main(argv=None) -> int:
                     help="model.name to train (default: the config's)")
     ap.add_argument("--config", default=None,
                     help="YAML config or a shipped name (default: dmmgan, or dlow for --variant dlow)")
+    ap.add_argument("--base", default=None,
+                    help="an STPOTR run folder (or shipped name) whose prediction the generators refine")
     add_training_args(ap, "model.n_samples=5")
     args = ap.parse_args(argv)
 
@@ -68,10 +75,13 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    import functools
+
     from jaxfollow.models import train_diverse
     from jaxfollow.training import run_training
 
-    return run_training(train_diverse, config, overrides, args.data or ["synthetic"], args.out, steps=args.steps,
+    train_fn = train_diverse if args.base is None else functools.partial(train_diverse, base=args.base)
+    return run_training(train_fn, config, overrides, args.data or ["synthetic"], args.out, steps=args.steps,
                         progress=not args.no_progress)
 
 if __name__ == "__main__":

@@ -59,6 +59,7 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   figure_windows: 3
   figure_model: dmmgan               # whose samples the figures show
   stpotr: stpotr                     # STPOTR run folder under out (skipped when absent)
+  base: stpotr                       # STPOTR run folder under out whose prediction DMMGAN, MMGAN and HipOnly refine (model.base; null: the thesis's generators)
 lbgp:                                # jaxfollow.eval.lbgp_stage: a small LBGP (D4PG goal policy) -> lbgp/
   config: lbgp.yaml                  # rl.load_config name or path
   set: []                            # TrainConfig overrides (key=value)

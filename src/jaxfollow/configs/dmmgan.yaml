@@ -38,6 +38,8 @@ model:
   sim_cap: null          # clip distPenalize here (a bounded loss, not in the thesis; null: eq. 2.10 as written)
   joint_weight: 0.1      # eqs. 2.12-2.14
   traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
+  traj_loss: mse         # their hip term: mse (eq. 2.5) | euclidean (the mean per-frame distance, STPOTR's option)
+  base: null             # an STPOTR run's config (model + data) whose prediction the generators refine; set by --base / the demo's dmmgan.base
 optim:                   # the rest: the training defaults (jaxfollow.training.config.DEFAULTS)
   warmup_steps: 1000
   clip_norm: 1.0

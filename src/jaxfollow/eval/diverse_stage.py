@@ -28,7 +28,10 @@ and test subjects as STPOTR, so the tables compare like with like), ``train.step
 override does not count) and the overrides ``dmmgan.set`` (every variant),
 ``dmmgan.family_set[family]`` (``dmmgan`` or ``dlow``) and
 ``dmmgan.variant_set[variant]``, in that order.  DLow's CVAE
-stage is ``dmmgan.dlow_cvae_fraction`` of its steps.
+stage is ``dmmgan.dlow_cvae_fraction`` of its steps.  With ``dmmgan.base``
+(an STPOTR run folder under ``ctx.out``, by default the stpotr stage's) the
+DMMGAN variants refine that model's prediction (``model.base``,
+:func:`jaxfollow.models.train_diverse`) in its model frame.
 
 The ``dmmgan:`` keys and their defaults are the ``dmmgan:`` section of the shipped
 ``configs/demo.yaml`` (:data:`DEFAULTS`).
@@ -79,6 +82,8 @@ def settings(ctx) -> dict:
     for k in ("steps", "n_samples", "eval_windows", "eval_batch", "figure_windows"):
         if isinstance(s[k], bool) or not isinstance(s[k], int) or s[k] < 1:
             raise ValueError(f"dmmgan.{k} must be a positive integer, got {s[k]!r}")
+    if s["base"] is not None and not isinstance(s["base"], str):
+        raise ValueError(f"dmmgan.base must be an STPOTR run folder under out, or null; got {s['base']!r}")
     if not 0.0 < float(s["dlow_cvae_fraction"]) < 1.0:
         raise ValueError(f"dmmgan.dlow_cvae_fraction must be in (0, 1), got {s['dlow_cvae_fraction']!r}")
     return s
@@ -103,6 +108,22 @@ def variant_config(ctx, variant: str) -> dict:
     return apply_overrides(cfg, first + user + [f"train.steps={steps}"])  # steps: dmmgan.steps(_per_variant) only
 
 
+def base_run(ctx, s: dict, variant: str):
+    """The STPOTR run folder a DMMGAN variant refines (``dmmgan.base`` under ``ctx.out``), ``None`` for DLow
+    or ``dmmgan.base: null``.
+
+    Raises:
+      RuntimeError: the folder holds no trained run (the stpotr stage has not run).
+    """
+    if s["base"] is None or FAMILY[variant] != "dmmgan":
+        return None
+    run = ctx.out / s["base"]
+    if not (run / "config.yaml").is_file():
+        raise RuntimeError(f"dmmgan.base: no trained STPOTR in {run}; run the stpotr stage first "
+                           "(--stage stpotr) or set dmmgan.base=null (the thesis's generators)")
+    return run
+
+
 def _log(msg: str) -> None:
     print(msg, flush=True)
 
@@ -123,7 +144,8 @@ def stage_dmmgan(ctx) -> dict:
         cfg, steps = variant_config(ctx, variant), variant_steps(s, variant)
         t1 = time.perf_counter()
         try:
-            res = train_diverse(cfg, splits.train, splits.val, ctx.out / variant, steps=steps, progress=ctx.progress)
+            res = train_diverse(cfg, splits.train, splits.val, ctx.out / variant, steps=steps, progress=ctx.progress,
+                                base=base_run(ctx, s, variant))
         except (NonFiniteLossError, ValueError) as e:
             raise RuntimeError(f"{variant} training failed: {e}") from e
         runs[variant] = {"out": variant, "steps": steps, "step": res.step, "resumed_from": res.start_step,

@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 
 from jaxfollow import metrics, skeleton
+from jaxfollow.models.stpotr import trajectory_error
 
 
 def model_options(cls: Any, config: dict, family: str, name_field: str | None = None) -> Any:
@@ -82,23 +83,29 @@ def take_sample(x: jax.Array, index: jax.Array) -> jax.Array:
 
 
 def best_of_n_mse(pose: jax.Array, traj: jax.Array, pose_true: jax.Array, traj_true: jax.Array,
-                  traj_weight: float = 1.0, index: jax.Array | None = None, relax: float = 0.0) -> dict[str, jax.Array]:
+                  traj_weight: float = 1.0, index: jax.Array | None = None, relax: float = 0.0,
+                  traj_loss: str = "mse") -> dict[str, jax.Array]:
     """Best loss (eq. 2.5) on sample Γ (eq. 2.6, chosen by pose; ``index`` overrides it).
 
     Args:
       pose: ``(B, N, F, 16, 3)``; traj: ``(B, N, F, 3)``; pose_true ``(B, F, 16, 3)``; traj_true ``(B, F, 3)``.
       relax: ε of a relaxed winner-takes-all: ``loss = (1 - ε)·loss(Γ) + ε·mean_γ loss(γ)``, so the
         samples that lose a window still learn from it a little (0: eq. 2.5 as written).
+      traj_loss: ``"mse"`` (eq. 2.5) or ``"euclidean"``: the trajectory term is the mean per-frame
+        distance (normalised units), STPOTR's ``model.traj_loss``.
     Returns:
       ``loss = MSE_pose + traj_weight·MSE_traj`` of sample Γ (relaxed by ``relax``), ``pose``/``traj``
       the two MSEs of Γ, ``index`` Γ ``(B,)``.
     """
     idx = best_index(pose, pose_true) if index is None else index
     mse_p = jnp.mean((take_sample(pose, idx) - pose_true) ** 2)
-    mse_t = jnp.mean((take_sample(traj, idx) - traj_true) ** 2)
+    def traj_term(d):
+        return jnp.mean(trajectory_error(d, traj_loss))
+
+    mse_t = traj_term(take_sample(traj, idx) - traj_true)
     loss = mse_p + traj_weight * mse_t
     if relax:
-        every = jnp.mean((pose - pose_true[:, None]) ** 2) + traj_weight * jnp.mean((traj - traj_true[:, None]) ** 2)
+        every = jnp.mean((pose - pose_true[:, None]) ** 2) + traj_weight * traj_term(traj - traj_true[:, None])
         loss = (1.0 - relax) * loss + relax * every
     return {"loss": loss, "pose": mse_p, "traj": mse_t, "index": idx}
 

@@ -6,7 +6,7 @@ loop in one run (stage by step: ``model.cvae_steps``):
 1. **CVAE** (steps ``< cvae_steps``): GRU encoders of the observed and the
    future motion, a Gaussian posterior ``q(z | past, future)`` (MLP), and a
    GRU decoder that rolls out the future from ``[h_past, z]`` and its
-   previous frame (residual, :class:`~jaxfollow.models.dmmgan.Rollout`).
+   previous frame (residual, :class:`~jaxfollow.models.layers.Rollout`).
    Loss per window: ``Σ (ŷ - y)² + beta·KL(q || N(0, I))``.
 2. **DLow mapping** (steps ``>= cvae_steps``; the CVAE is frozen): a GRU
    encoder of the past and an MLP give N affine maps ``z_k = a_k ⊙ ε + b_k``
@@ -35,7 +35,7 @@ from flax import struct
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, PAST, WindowBatch
 from jaxfollow.models import diverse, layers as L
-from jaxfollow.models.dmmgan import Rollout
+from jaxfollow.models.layers import Rollout
 from jaxfollow.models.stpotr import check_inputs
 from jaxfollow.training.optim import make_optimizer
 from jaxfollow.training.task import check_n_samples

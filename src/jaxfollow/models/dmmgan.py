@@ -46,6 +46,11 @@ are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`
   validation and inference read).  Also an option, off in both:
   ``best_relax`` ε, a relaxed ``L_best`` ``(1-ε)·L_best + ε·`` the mean
   over all N samples.
+* **Refining a trained STPOTR** (``model.base``, not in the thesis; the
+  main job's form): the base's prediction (frozen weights in the state)
+  conditions every step of the pose and hip GRUs, which roll out offsets
+  from it, their output layers starting at zero: each sample starts as
+  the base's prediction.
 
 The variant is ``model.name``: ``dmmgan``, ``mmgan`` (no similarity loss) or
 ``hiponly`` (hip module without the predicted-pose input).
@@ -65,7 +70,9 @@ from flax import struct
 from jaxfollow import skeleton
 from jaxfollow.data.windows import FUTURE, NormStats, PAST, WindowBatch
 from jaxfollow.models import diverse, layers as L
-from jaxfollow.models.stpotr import check_inputs
+from jaxfollow.models.layers import Rollout
+from jaxfollow.models.stpotr import check_inputs, STPOTRTask, TRAJ_LOSS
+from jaxfollow.training.config import with_defaults
 from jaxfollow.training.optim import make_optimizer
 from jaxfollow.training.task import check_n_samples, ema_average, ema_decay
 
@@ -116,6 +123,8 @@ class DMMGANConfig:
     sim_cap: float | None = None  # distPenalize clipped here (bounded loss); None: eq. 2.10 as written
     joint_weight: float = 0.1
     traj_weight: float = 1.0
+    traj_loss: str = "mse"  # the best and teacher-forcing losses' hip term: mse (eq. 2.5) | euclidean (mean distance)
+    base: dict | None = None  # the STPOTR config (model + data) whose prediction the generators refine; None: thesis form
     past: int = PAST
     future: int = FUTURE
 
@@ -151,8 +160,17 @@ class DMMGANConfig:
             raise ValueError("model.critic_optim must be a mapping of optimiser settings (like the optim section)")
         if self.norm not in L.NORMS:
             raise ValueError(f"model.norm must be one of {L.NORMS}, got {self.norm!r}")
+        if self.traj_loss not in TRAJ_LOSS:
+            raise ValueError(f"model.traj_loss must be one of {TRAJ_LOSS}, got {self.traj_loss!r}")
         if self.hip_residual not in HIP_RESIDUAL:
             raise ValueError(f"model.hip_residual must be one of {HIP_RESIDUAL}, got {self.hip_residual!r}")
+        if self.base is not None:
+            model, data = (self.base.get(k) or {} for k in ("model", "data")) if isinstance(self.base, dict) else ({}, {})
+            if model.get("name") != "stpotr":
+                raise ValueError("model.base must be an STPOTR run's config (its model and data sections, "
+                                 f"model.name stpotr), got model.name {model.get('name')!r}")
+            if (p := int(data.get("past", PAST)), f := int(data.get("future", FUTURE))) != (self.past, self.future):
+                raise ValueError(f"model.base predicts {p} -> {f} frames, this model {self.past} -> {self.future}")
 
     @property
     def use_similarity(self) -> bool:
@@ -167,67 +185,22 @@ class DMMGANConfig:
 # ----------------------------------------------------------------------------- modules
 
 
-class _Step(nn.Module):
-    """One autoregressive GRU step; carry ``(h, prev)``, inputs ``(cond, gt_prev, tf, drift)``.
-
-    The fed-back frame is ``gt_prev`` where ``tf`` (teacher forcing) else the
-    previous output; output ``frame = fed + drift + Dense(GRU(h, [cond, fed]))``
-    (``cond`` and ``drift`` may be ``None``).
-    """
-
-    hidden: int
-    out: int
-
-    @nn.compact
-    def __call__(self, carry, xs):
-        h, prev = carry
-        cond, gt_prev, tf, drift = xs
-        fed = jnp.where(tf[:, None], gt_prev, prev)
-        inp = fed if cond is None else jnp.concatenate([cond, fed], axis=-1)
-        h, _ = L.gru_cell(self.hidden, name="gru")(h, inp)
-        y = fed + L.dense(self.out, name="out")(h)
-        if drift is not None:
-            y = y + drift
-        return (h, y), y
-
-
-class Rollout(nn.Module):
-    """GRU roll-out with ``nn.scan`` over the future frames.
-
-    ``h0 (B, H)``, ``first (B, D)`` (the last observed frame), ``cond (B, F, C)``
-    or ``None``, ``gt_prev (B, F, D)`` (the ground-truth frame before each
-    step), ``tf (B, F)`` bool, ``drift (B, D)`` or ``None`` (added at every
-    step: a constant velocity the outputs are offsets from) -> ``(B, F, D)``.
-    """
-
-    hidden: int
-    out: int
-
-    @nn.compact
-    def __call__(self, h0, first, cond, gt_prev, tf, drift=None):
-        scan = nn.scan(_Step, variable_broadcast="params", split_rngs={"params": False},
-                       in_axes=1, out_axes=1)
-        if drift is not None:
-            drift = jnp.broadcast_to(drift[:, None], gt_prev.shape)
-        _, ys = scan(self.hidden, self.out, name="step")((h0, first), (cond, gt_prev, tf, drift))
-        return ys
-
-
 class Generator(nn.Module):
     """One pose generator: prior ``z (B, Z)`` -> hidden state -> :class:`Rollout` of ``F`` poses ``(B, F, 48)``."""
 
     hidden: int
+    zero_out: bool = False
 
     @nn.compact
-    def __call__(self, z, first, gt_prev, tf):
+    def __call__(self, z, first, gt_prev, tf, cond=None):
         h0 = jnp.tanh(L.dense(self.hidden, name="init")(z))
-        return Rollout(self.hidden, first.shape[-1], name="rollout")(h0, first, None, gt_prev, tf)
+        return Rollout(self.hidden, first.shape[-1], self.zero_out, name="rollout")(h0, first, cond, gt_prev, tf)
 
 
 #: N generators with separate weights (leading N axis on every parameter), one fused computation:
-#: ``z (N, B, Z)`` and shared ``first``, ``gt_prev``, ``tf`` -> ``(N, B, F, 48)``.
+#: ``z (N, B, Z)`` and shared ``first``, ``gt_prev``, ``tf``, ``cond`` -> ``(N, B, F, 48)``.
 GeneratorBank = nn.vmap(Generator, variable_axes={"params": 0}, split_rngs={"params": True},
-                        in_axes=(0, None, None, None), out_axes=0)
+                        in_axes=(0, None, None, None, None), out_axes=0)
 
 
 def _gt_prev(last: jax.Array, future: jax.Array | None, f: int) -> jax.Array:
@@ -241,7 +214,9 @@ class PoseModule(nn.Module):
     """3D pose module: ``pose_past (B, P, 16, 3)`` -> N pose samples ``(B, N, F, 16, 3)``.
 
     With ``pose_future`` and ``tf (B, F)`` it also returns the teacher-forced
-    roll-out (same encoder pass); else the second output is ``None``.
+    roll-out (same encoder pass); else the second output is ``None``.  With
+    ``base (B, F, 16, 3)`` (a deterministic prediction) the generators roll
+    out offsets from it, each step given the base's frame.
     ``per_layer``: the encoder takes per-layer parameters (:func:`layers.per_layer_params`).
     """
 
@@ -249,7 +224,7 @@ class PoseModule(nn.Module):
     per_layer: bool = False
 
     @nn.compact
-    def __call__(self, pose_past, train: bool, pose_future=None, tf=None):
+    def __call__(self, pose_past, train: bool, pose_future=None, tf=None, base=None):
         c = self.cfg
         b, p = pose_past.shape[:2]
         x = pose_past.reshape(b, p, skeleton.POSE_DIM)
@@ -258,17 +233,23 @@ class PoseModule(nn.Module):
         l_e = jnp.tanh(L.dense(c.latent, name="latent")(mem.reshape(b, p * c.d_model)))
         z = L.dense(c.n_samples * c.z_dim, name="priors")(l_e).reshape(b, c.n_samples, c.z_dim)  # z = f(l_E)
         z = jnp.moveaxis(z, 1, 0)  # (N, B, Z)
-        bank = GeneratorBank(c.gru_hidden, name="generators")
-        last = x[:, -1]
-        mask = jnp.zeros((b, c.future), bool)
+        bank = GeneratorBank(c.gru_hidden, base is not None, name="generators")
+        det = None if base is None else base.reshape(b, c.future, skeleton.POSE_DIM)
+        first = x[:, -1] if det is None else jnp.zeros_like(x[:, -1])  # offsets from the base start at 0
+        last, cond, mask = first, det, jnp.zeros((b, c.future), bool)
         gt_prev = _gt_prev(last, None, c.future)
         if tf is not None:  # free and teacher-forced roll-outs as one batch of 2B windows
             fut = pose_future.reshape(b, c.future, skeleton.POSE_DIM)
+            fut = fut if det is None else fut - det
             z = jnp.concatenate([z, z], axis=1)
             last = jnp.concatenate([last, last])
-            gt_prev = jnp.concatenate([gt_prev, _gt_prev(x[:, -1], fut, c.future)])
+            cond = None if det is None else jnp.concatenate([det, det])
+            gt_prev = jnp.concatenate([gt_prev, _gt_prev(first, fut, c.future)])
             mask = jnp.concatenate([mask, tf])
-        y = _to_samples(bank(z, last, gt_prev, mask), (skeleton.POSE_JOINTS, 3))
+        y = bank(z, last, gt_prev, mask, cond)
+        if cond is not None:
+            y = y + cond
+        y = _to_samples(y, (skeleton.POSE_JOINTS, 3))
         return y[:b], (y[b:] if tf is not None else None)
 
 
@@ -281,14 +262,15 @@ def _to_samples(y: jax.Array, tail: tuple) -> jax.Array:
 class HipModule(nn.Module):
     """Hip prediction module (Fig. 2.10b): ``traj_past (B, P, 3)``, pose samples ``(B, N, F, 16, 3)``
     -> hip samples ``(B, N, F, 3)``; with ``traj_future`` and ``tf`` the hip GRU is teacher-forced.
-    ``use_pose=False`` is HipOnly."""
+    ``use_pose=False`` is HipOnly.  With ``base (B, F, 3)`` the GRU rolls out offsets from the base's
+    hips, each step given the base's hip (``hip_residual`` unused)."""
 
     cfg: DMMGANConfig
     use_pose: bool = True
     per_layer: bool = False  # the encoders take per-layer parameters
 
     @nn.compact
-    def __call__(self, traj_past, pose, train: bool, traj_future=None, tf=None):
+    def __call__(self, traj_past, pose, train: bool, traj_future=None, tf=None, base=None):
         c = self.cfg
         b, n, f = pose.shape[:3]
         p = traj_past.shape[1]
@@ -301,16 +283,23 @@ class HipModule(nn.Module):
                               name="pose_encoder")
             l_p = enc_p(L.dense(c.hip_d, name="pose_embed")(pose.reshape(b * n, f, skeleton.POSE_DIM)), train)
             cond = jnp.concatenate([l_p, cond], axis=-1)  # [l_{P,i}, l_H]
-        last = jnp.broadcast_to(traj_past[:, None, -1], (b, n, 3)).reshape(b * n, 3)
-        fut = None if traj_future is None else jnp.broadcast_to(traj_future[:, None], (b, n, f, 3)).reshape(b * n, f, 3)
+        per_sample = lambda x: jnp.broadcast_to(x[:, None], (b, n) + x.shape[1:]).reshape((b * n,) + x.shape[1:])
+        last = per_sample(traj_past[:, -1])
+        fut = None if traj_future is None else traj_future - (0.0 if base is None else base)
+        fut = None if fut is None else per_sample(fut)
         tf = jnp.zeros((b, f), bool) if tf is None else tf
-        tf = jnp.broadcast_to(tf[:, None], (b, n, f)).reshape(b * n, f)
+        tf = per_sample(tf)
         h0 = jnp.tanh(L.dense(c.hip_gru_hidden, name="init")(l_h))
         drift = None
-        if c.hip_residual == "mixed_velocity":
+        if base is not None:  # offsets from the base's hips
+            last, det = jnp.zeros_like(last), per_sample(base)
+            cond = jnp.concatenate([cond, det], axis=-1)
+        elif c.hip_residual == "mixed_velocity":
             vel = L.mixed_ground_velocity(self, traj_past, "velocity_mix")  # (B, 3)
-            drift = jnp.broadcast_to(vel[:, None], (b, n, 3)).reshape(b * n, 3)
-        out = Rollout(c.hip_gru_hidden, 3, name="rollout")(h0, last, cond, _gt_prev(last, fut, f), tf, drift)
+            drift = per_sample(vel)
+        out = Rollout(c.hip_gru_hidden, 3, base is not None, name="rollout")(h0, last, cond, _gt_prev(last, fut, f), tf, drift)
+        if base is not None:
+            out = out + det
         return out.reshape(b, n, f, 3)
 
 
@@ -318,25 +307,29 @@ class DMMGANGenerator(nn.Module):
     """Pose module then hip module: ``traj_past (B, P, 3)``, ``pose_past (B, P, 16, 3)`` ->
     ``{"traj": (B, N, F, 3), "pose": (B, N, F, 16, 3)}`` plus ``traj_tf``/``pose_tf``
     (teacher-forced roll-out) when ``tf (B, F)`` and the futures are given.  ``per_layer``: the
-    encoders take per-layer parameters (:func:`layers.per_layer_params`; the same numbers)."""
+    encoders take per-layer parameters (:func:`layers.per_layer_params`; the same numbers).
+    ``base``: ``(traj (B, F, 3), pose (B, F, 16, 3))``, a deterministic prediction both modules
+    refine (``model.base``), or ``None``."""
 
     cfg: DMMGANConfig
     per_layer: bool = False
 
     @nn.compact
-    def __call__(self, traj_past, pose_past, train: bool = False, traj_future=None, pose_future=None, tf=None):
+    def __call__(self, traj_past, pose_past, train: bool = False, traj_future=None, pose_future=None, tf=None,
+                 base=None):
         c = self.cfg
         check_inputs(traj_past, pose_past)
-        pose, pose_tf = PoseModule(c, self.per_layer, name="pose")(pose_past, train, pose_future, tf)
+        base_traj, base_pose = (None, None) if base is None else base
+        pose, pose_tf = PoseModule(c, self.per_layer, name="pose")(pose_past, train, pose_future, tf, base_pose)
         hip = HipModule(c, use_pose=c.variant != "hiponly", per_layer=self.per_layer, name="hip")
         detach = jax.lax.stop_gradient if c.hip_detach_pose else (lambda x: x)
         if tf is None:
-            return {"pose": pose, "traj": hip(traj_past, detach(pose), train)}
+            return {"pose": pose, "traj": hip(traj_past, detach(pose), train, base=base_traj)}
         # free and teacher-forced poses through the hip module as one batch of 2B windows
         b = traj_past.shape[0]
         two = lambda u, v: jnp.concatenate([u, v])
         traj = hip(two(traj_past, traj_past), detach(two(pose, pose_tf)), train, two(traj_future, traj_future),
-                   two(jnp.zeros_like(tf), tf))
+                   two(jnp.zeros_like(tf), tf), None if base_traj is None else two(base_traj, base_traj))
         return {"pose": pose, "traj": traj[:b], "pose_tf": pose_tf, "traj_tf": traj[b:]}
 
 
@@ -364,7 +357,8 @@ class GANState(struct.PyTreeNode):
 
     ``step``: generator updates done; ``critic_updates``: critic updates done;
     ``gen_ema``: the Polyak average of ``gen`` when ``train.ema > 0`` (what
-    validation and inference read), else ``None``.
+    validation and inference read), else ``None``; ``base``: the inference
+    variables of the STPOTR that ``model.base`` names (frozen), else ``None``.
     """
 
     step: jax.Array
@@ -376,6 +370,7 @@ class GANState(struct.PyTreeNode):
     gen_tx: optax.GradientTransformation = struct.field(pytree_node=False)
     critic_tx: optax.GradientTransformation = struct.field(pytree_node=False)
     gen_ema: Any = None
+    base: Any = None
 
 
 def _motion(traj_past, pose_past, traj, pose):
@@ -389,7 +384,7 @@ def _flat_samples(x: jax.Array) -> jax.Array:
 
 
 def best_losses(out: dict, pose_true: jax.Array, traj_true: jax.Array, traj_weight: float,
-                relax: float = 0.0) -> tuple[dict, jax.Array | None]:
+                relax: float = 0.0, traj_loss: str = "mse") -> tuple[dict, jax.Array | None]:
     """``L_best`` (eq. 2.5) and ``L_TF``, both on sample Γ of the free roll-out (eq. 2.6).
 
     ``out``: the generator's output (``pose (B, N, F, 16, 3)``, ``traj (B, N, F, 3)``; with teacher
@@ -398,11 +393,12 @@ def best_losses(out: dict, pose_true: jax.Array, traj_true: jax.Array, traj_weig
     and the same MSE of the teacher-forced roll-out's sample Γ, not of its own best (``None``
     without a teacher-forced roll-out).
     """
-    best = diverse.best_of_n_mse(out["pose"], out["traj"], pose_true, traj_true, traj_weight, relax=relax)
+    best = diverse.best_of_n_mse(out["pose"], out["traj"], pose_true, traj_true, traj_weight, relax=relax,
+                                 traj_loss=traj_loss)
     if "pose_tf" not in out:
         return best, None
     return best, diverse.best_of_n_mse(out["pose_tf"], out["traj_tf"], pose_true, traj_true, traj_weight,
-                                       best["index"])["loss"]
+                                       best["index"], traj_loss=traj_loss)["loss"]
 
 
 class DMMGANTask:
@@ -425,13 +421,20 @@ class DMMGANTask:
     ``"ade_n"`` (best-of-N pose + trajectory ADE, normalised units);
     ``max_samples`` is N (``infer`` with ``n_samples < N`` returns the first
     ``n_samples`` generators; the samples do not depend on the key).
+    ``base_variables``: with ``model.base``, the trained STPOTR's inference
+    variables that :meth:`init` puts in the state (else random ones of its shape,
+    what a checkpoint restore fills in).
     """
 
     select_metric = "ade_n"
 
-    def __init__(self, config: dict, norm: NormStats | None = None):
+    def __init__(self, config: dict, norm: NormStats | None = None, base_variables: Any = None):
         self.config = config
         self.model_config = c = DMMGANConfig.from_config(config)
+        self.base_task = None if c.base is None else STPOTRTask(with_defaults(c.base))
+        if base_variables is not None and self.base_task is None:
+            raise ValueError("base_variables given but model.base is null")
+        self.base_variables = base_variables
         self.max_samples = c.n_samples
         self.norm = norm
         self.generator = DMMGANGenerator(c)
@@ -440,7 +443,6 @@ class DMMGANTask:
         self.ema = ema_decay(config)
 
     def _optimizers(self):
-
         steps = (self.config.get("train") or {}).get("steps")
         steps = None if steps is None else int(steps)
         optim = dict(self.config.get("optim") or {})
@@ -449,13 +451,24 @@ class DMMGANTask:
     def init(self, key: jax.Array, example: WindowBatch) -> GANState:
         """Generator and critic parameters from ``example`` (shapes only) and both optimiser states."""
         kg, kc, kd = jax.random.split(key, 3)
-        gen = self.generator.init({"params": kg, "dropout": kd}, example.traj_past, example.pose_past, False)["params"]
+        base = self.base_variables
+        if self.base_task is not None and base is None:
+            base = self.base_task.inference_params(self.base_task.init(jax.random.fold_in(key, 3), example))
+        gen = self.generator.init({"params": kg, "dropout": kd}, example.traj_past, example.pose_past, False,
+                                  base=self._base(base, example.traj_past, example.pose_past))["params"]
         critic = self.critic.init(kc, *_motion(example.traj_past, example.pose_past, example.traj_future,
                                                example.pose_future))["params"]
         gtx, ctx = self._optimizers()
         zero = jnp.zeros((), jnp.int32)
         return GANState(zero, zero, gen, critic, gtx.init(gen), ctx.init(critic), gtx, ctx,
-                        gen_ema=gen if self.ema else None)
+                        gen_ema=gen if self.ema else None, base=base)
+
+    def _base(self, base: Any, traj_past: jax.Array, pose_past: jax.Array):
+        """The base STPOTR's prediction ``(traj (B, F, 3), pose (B, F, 16, 3))``, no gradient; ``None`` without one."""
+        if self.base_task is None:
+            return None
+        traj, pose = self.base_task.infer(base, traj_past, pose_past)
+        return jax.lax.stop_gradient(traj[:, 0]), jax.lax.stop_gradient(pose[:, 0])
 
     def joint_loss(self, pose: jax.Array, pose_true: jax.Array) -> jax.Array:
         """Eqs. 2.12–2.14 on normalised model outputs, in metres² (:func:`diverse.joint_loss` of the denormalised poses).
@@ -491,13 +504,15 @@ class DMMGANTask:
             return _flat_samples(jnp.broadcast_to(x[:, None], (b, c.n_samples) + x.shape[1:]))
 
         tf = jax.random.bernoulli(k_tf, c.tf_prob, (b, c.future)) if c.tf_weight > 0 else None
+        base = self._base(state.base, tp, pp)
         # similarity loss for the first M steps (every step without M)
         sim_on = 1.0 if c.sim_steps is None else (state.step < c.sim_steps).astype(jnp.float32)
 
         def gen_obj(params):
             out = self.generator.apply({"params": params}, tp, pp, True, batch.traj_future, batch.pose_future, tf,
-                                       rngs={"dropout": k_drop})
-            best, tf_loss = best_losses(out, batch.pose_future, batch.traj_future, c.traj_weight, c.best_relax)
+                                       base, rngs={"dropout": k_drop})
+            best, tf_loss = best_losses(out, batch.pose_future, batch.traj_future, c.traj_weight, c.best_relax,
+                                        c.traj_loss)
             m = {"best": best["loss"], "best_pose": best["pose"], "best_traj": best["traj"]}
             fake = _motion(rep(tp), rep(pp), _flat_samples(out["traj"]), _flat_samples(out["pose"]))
             m["adversarial"] = -jnp.mean(self.critic.apply({"params": state.critic}, *fake))  # eq. 2.4
@@ -551,13 +566,15 @@ class DMMGANTask:
 
     def eval_step(self, state: GANState, batch: WindowBatch, key: jax.Array | None = None) -> dict:
         """Best-of-N metrics of :func:`~jaxfollow.models.diverse.sample_metrics` (normalised units)."""
-        out = self.generator.apply({"params": self._eval_params(state)}, batch.traj_past, batch.pose_past, False)
+        out = self.generator.apply({"params": self._eval_params(state)}, batch.traj_past, batch.pose_past, False,
+                                   base=self._base(state.base, batch.traj_past, batch.pose_past))
         return diverse.sample_metrics(out["traj"], out["pose"], batch.traj_future, batch.pose_future)
 
     def inference_params(self, state: GANState) -> dict:
         """``{"gen": params}``: the generator alone (no critic, no optimiser state; the
-        weight average when ``train.ema`` is on)."""
-        return {"gen": self._eval_params(state)}
+        weight average when ``train.ema`` is on); with ``model.base`` also ``"base"``, the STPOTR's."""
+        return {"gen": self._eval_params(state)} if state.base is None else {"gen": self._eval_params(state),
+                                                                              "base": state.base}
 
     def _eval_params(self, state: GANState) -> Any:
         """The generator weights validation and inference use: ``gen_ema`` when ``train.ema > 0``."""
@@ -569,7 +586,8 @@ class DMMGANTask:
         N generators (``n_samples`` default N; ``key`` unused: the priors are learned, not drawn)."""
         n = check_n_samples(self.max_samples if n_samples is None else n_samples, self.max_samples, "DMMGAN")
         gen = self._per_layer_generator if L.is_per_layer(variables["gen"]) else self.generator
-        out = gen.apply({"params": variables["gen"]}, traj_past, pose_past, False)
+        out = gen.apply({"params": variables["gen"]}, traj_past, pose_past, False,
+                        base=self._base(variables.get("base"), traj_past, pose_past))
         return out["traj"][:, :n], out["pose"][:, :n]
 
     def inference_layout(self, variables: dict) -> dict:

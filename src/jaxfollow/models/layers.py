@@ -21,6 +21,8 @@ The blocks follow the published STPOTR / POTR design as recorded in
   stream's memory, projected to the other's width, attended by the other).
 * :class:`EndAttention` — the *end attention* of §2.3.1 (self-attention over
   ``[encoder memory; decoder output]`` keeping the last ``T_out`` tokens).
+* :class:`Rollout` — an autoregressive GRU roll-out (``nn.scan``) with
+  teacher forcing, the decoder of DMMGAN's generators and DLow (thesis §2.2).
 
 Every module is a pure ``flax.linen`` module; dropout uses the ``"dropout"``
 RNG stream and is active only when ``train=True``; batch norm keeps its
@@ -474,6 +476,55 @@ class EndAttention(nn.Module):
         return z[..., -t_out:, :]
 
 
+class _Step(nn.Module):
+    """One autoregressive GRU step; carry ``(h, prev)``, inputs ``(cond, gt_prev, tf, drift)``.
+
+    The fed-back frame is ``gt_prev`` where ``tf`` (teacher forcing) else the
+    previous output; output ``frame = fed + drift + Dense(GRU(h, [cond, fed]))``
+    (``cond`` and ``drift`` may be ``None``); ``zero_out``: that Dense starts at zero.
+    """
+
+    hidden: int
+    out: int
+    zero_out: bool = False
+
+    @nn.compact
+    def __call__(self, carry, xs):
+        h, prev = carry
+        cond, gt_prev, tf, drift = xs
+        fed = jnp.where(tf[:, None], gt_prev, prev)
+        inp = fed if cond is None else jnp.concatenate([cond, fed], axis=-1)
+        h, _ = gru_cell(self.hidden, name="gru")(h, inp)
+        out = nn.Dense(self.out, kernel_init=nn.initializers.zeros, name="out") if self.zero_out else dense(self.out, name="out")
+        y = fed + out(h)
+        if drift is not None:
+            y = y + drift
+        return (h, y), y
+
+
+class Rollout(nn.Module):
+    """GRU roll-out with ``nn.scan`` over the future frames.
+
+    ``h0 (B, H)``, ``first (B, D)`` (the last observed frame), ``cond (B, F, C)``
+    or ``None``, ``gt_prev (B, F, D)`` (the ground-truth frame before each
+    step), ``tf (B, F)`` bool, ``drift (B, D)`` or ``None`` (added at every
+    step: a constant velocity the outputs are offsets from) -> ``(B, F, D)``.
+    """
+
+    hidden: int
+    out: int
+    zero_out: bool = False
+
+    @nn.compact
+    def __call__(self, h0, first, cond, gt_prev, tf, drift=None):
+        scan = nn.scan(_Step, variable_broadcast="params", split_rngs={"params": False},
+                       in_axes=1, out_axes=1)
+        if drift is not None:
+            drift = jnp.broadcast_to(drift[:, None], gt_prev.shape)
+        _, ys = scan(self.hidden, self.out, self.zero_out, name="step")((h0, first), (cond, gt_prev, tf, drift))
+        return ys
+
+
 __all__: list[str] = [
     "sinusoid_encoding",
     "dense",
@@ -489,4 +540,5 @@ __all__: list[str] = [
     "EndAttention",
     "per_layer_params",
     "is_per_layer",
+    "Rollout",
 ]

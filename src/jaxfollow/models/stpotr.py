@@ -314,6 +314,17 @@ def check_inputs(traj_past: Any, pose_past: Any) -> None:
         raise ValueError("need at least one observed frame")
 
 
+def trajectory_error(diff: jax.Array, traj_loss: str) -> jax.Array:
+    """Per-frame hip error of ``diff (..., 3)`` (prediction − truth) -> ``(...)``: the per-axis squared
+    error's mean (``"mse"``) or the distance (``"euclidean"``; a floored sqrt: a finite gradient where a
+    prediction is exact)."""
+    if traj_loss not in TRAJ_LOSS:
+        raise ValueError(f"traj_loss must be one of {TRAJ_LOSS}, got {traj_loss!r}")
+    if traj_loss == "euclidean":
+        return jnp.sqrt(jnp.sum(diff**2, axis=-1) + 1e-8)
+    return jnp.mean(diff**2, axis=-1)
+
+
 def stpotr_loss(
     traj_pred: jax.Array,
     pose_pred: jax.Array,
@@ -341,12 +352,7 @@ def stpotr_loss(
     if traj_loss not in TRAJ_LOSS:
         raise ValueError(f"traj_loss must be one of {TRAJ_LOSS}, got {traj_loss!r}")
     pose_l = jnp.mean((pose_pred - pose_true[:, None]) ** 2, axis=(0, 2, 3, 4))  # (L,)
-    sq = (traj_pred - traj_true[:, None]) ** 2  # (B, L, F, 3)
-    if traj_loss == "euclidean":
-        # sqrt with a floor: finite gradient where a prediction is exact
-        traj_l = jnp.mean(jnp.sqrt(jnp.sum(sq, axis=-1) + 1e-8), axis=(0, 2))  # (L,)
-    else:
-        traj_l = jnp.mean(sq, axis=(0, 2, 3))  # (L,)
+    traj_l = jnp.mean(trajectory_error(traj_pred - traj_true[:, None], traj_loss), axis=(0, 2))  # (L,)
     per_layer = pose_weight * pose_l + traj_weight * traj_l
     return {
         "loss": jnp.mean(per_layer),

@@ -14,6 +14,7 @@ from typing import Mapping
 from jaxfollow.config import read_yaml
 from jaxfollow.models.dmmgan import VARIANTS, DMMGANTask
 from jaxfollow.models.registry import build_task
+from jaxfollow.models.runs import load_run
 from jaxfollow.training.checkpoint import CHECKPOINTS, CONFIG
 from jaxfollow.training.config import CONFIG_DEFAULT_EXCLUDE, diff_configs, to_plain, with_defaults
 from jaxfollow.training.datasets import MotionPipeline
@@ -36,7 +37,8 @@ def _with_steps(config: dict, steps: int | None) -> dict:
 
 
 def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: int | None = None,
-          progress: bool = True, task: Task | None = None, resume: bool = True) -> TrainResult:
+          progress: bool = True, task: Task | None = None, resume: bool = True,
+          preprocess: Preprocessor | None = None) -> TrainResult:
     """Train a motion model from its config on clips; the entry point scripts call.
 
     Builds the task with :func:`~jaxfollow.models.registry.build_task` (``config["model"]["name"]``) (or uses
@@ -55,10 +57,12 @@ def train(config: Mapping, clips_train, clips_val, out_dir: str | Path, steps: i
       task: a Task instead of the registry's (its optimiser is its own:
         built from its config, whatever ``steps`` says).
       resume: continue from the latest checkpoint in ``out_dir``.
+      preprocess: the model frame and statistics of a new run (default: fitted on ``clips_train``); a run
+        that resumes keeps its own.
     """
     config = with_defaults(config)
     out = Path(out_dir)
-    pre = None
+    pre = preprocess
     if _has_checkpoints(out, resume):
         saved_path = out / CONFIG
         if saved_path.exists():
@@ -97,7 +101,7 @@ def training_norm(config: dict, clips_train, out_dir, resume: bool = True):
 
 
 def train_diverse(config: dict, clips_train, clips_val, out_dir, steps: int | None = None, progress: bool = True,
-                  resume: bool = True):
+                  resume: bool = True, base: str | Path | None = None):
     """Train DMMGAN / MMGAN / HipOnly or the adapted DLow with :func:`train`.
 
     The DMMGAN variants get their task built with the training statistics
@@ -105,11 +109,38 @@ def train_diverse(config: dict, clips_train, clips_val, out_dir, steps: int | No
     lengths in metres; DLow (no joint loss) goes through the registry.
     Checkpoints, resume, logs and the returned ``TrainResult`` are ``train``'s.
 
+    ``base``: a trained STPOTR run (directory or shipped name) whose prediction a DMMGAN
+    variant's generators refine: its model and data sections become ``model.base``, its
+    inference weights (frozen) part of the state, and its model frame and statistics
+    (``preprocess.json``) this run's (``data.reference``, ``canonical`` and ``body_scale``
+    are set to the base's).
+
     Raises:
-      ValueError: as ``train`` (bad config, a different config in ``out_dir``, ...).
+      ValueError: as ``train`` (bad config, a different config in ``out_dir``, ...); a base
+        that is not an STPOTR run or predicts other window lengths; a base with DLow.
     """
     full = with_defaults(config)
-    task = None
+    task, pre = None, None
+    if base is not None:
+        config, pre, base_variables = _with_base(full, base)
+        full = config
     if (full.get("model") or {}).get("name") in VARIANTS:
-        task = DMMGANTask(_with_steps(full, steps), norm=training_norm(full, clips_train, out_dir, resume))
-    return train(config, clips_train, clips_val, out_dir, steps=steps, progress=progress, task=task, resume=resume)
+        norm = pre.norm if pre is not None else training_norm(full, clips_train, out_dir, resume)
+        task = DMMGANTask(_with_steps(full, steps), norm=norm,
+                          base_variables=None if base is None else base_variables)
+    return train(config, clips_train, clips_val, out_dir, steps=steps, progress=progress, task=task, resume=resume,
+                 preprocess=pre)
+
+
+def _with_base(config: dict, base: str | Path):
+    """``(config with model.base and the base's frame keys, the base's Preprocessor, its inference variables)``."""
+    if config["model"].get("name") not in VARIANTS:
+        raise ValueError(f"a base model is for the DMMGAN variants {VARIANTS}, not {config['model'].get('name')!r}")
+    pred = load_run(base)
+    if pred.config["model"].get("name") != "stpotr":
+        raise ValueError(f"the base {base} is a {pred.config['model'].get('name')!r} run; it must be an STPOTR run")
+    data = {**config["data"], **{k: pred.config["data"][k] for k in ("reference", "canonical", "body_scale")}}
+    model = {**config["model"], "base": {"model": to_plain(pred.config["model"]), "data": to_plain(pred.config["data"])}}
+    out = {**config, "model": model, "data": data}
+    pred.preprocess.check_config(out, f"this model (base {base})")
+    return out, pred.preprocess, pred.variables
