@@ -117,10 +117,19 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
         trained.append((train, out_dir, steps))
         return SimpleNamespace(step=steps)
 
+    refined = []
+
+    def loso_dmmgan(ctx_, splits, run, source):  # a DMMGAN on each left-out model (loso.dmmgan of demo.yaml)
+        refined.append((splits.train, run, source))
+        return {"steps": 7}
+
     monkeypatch.setattr("jaxfollow.training.load_data", load_data)
     monkeypatch.setattr("jaxfollow.models.train", train_loso)
+    monkeypatch.setattr(demo.diverse_stage, "loso_dmmgan", loso_dmmgan)
     ctx.config["loso"]["sources"] = ["bandai1", "cmu"]  # the shipped config's and CMU: one training each, in order
     res = demo.stage_loso(ctx)
+    assert refined == [(["t-cmu"], tmp_path / "loso" / "bandai1", "bandai1"), (["t-bandai1"], tmp_path / "loso" / "cmu", "cmu")]
+    assert res["bandai1"]["dmmgan"] == {"steps": 7}
     assert loaded == [(["synthetic:160", "cmu"], {"fake": "model config"}, False),
                       (["synthetic:160", "bandai1"], {"fake": "model config"}, False)]
     assert trained == [(["t-cmu"], tmp_path / "loso" / "bandai1", 2000), (["t-bandai1"], tmp_path / "loso" / "cmu", 2000)]
@@ -227,6 +236,8 @@ def _fake_results(out: Path) -> None:
     (out / "motion_eval").mkdir(parents=True)
     (out / "motion_eval" / "motion_table.md").write_text("# Motion prediction\n\n### cmu: 3 windows\n")
     (out / "loso" / "bandai1" / "eval" / "motion_table.md").write_text("# Motion prediction\n\n### bandai1: 9 windows\n")
+    (out / "loso" / "bandai1" / "diverse_eval").mkdir(parents=True)
+    (out / "loso" / "bandai1" / "diverse_eval" / "diverse_tables.md").write_text("# Diverse\n\n### bandai1: 5 windows\n")
     (out / "motion_eval" / "horizon_cmu.png").write_bytes(b"png")
     (out / "results" / "follow.json").write_text(json.dumps({"hc": {}}))
     (out / "follow").mkdir()
@@ -249,6 +260,8 @@ def test_report_gathers_fake_results(tmp_path):
     held = text.index("## STPOTR on a source it never trained on: bandai1")  # after the trained sources' section
     assert held > text.index("##### cmu: 3 windows") and "\n##### bandai1: 9 windows\n" in text[held:]
     assert "trained as `stpotr/` on `synthetic:8`, `cmu` only" in text[held:]
+    refined = text.index("DMMGAN refining this model (`bandai1/dmmgan/`)")  # loso.dmmgan's tables follow
+    assert refined > held and "\n### Diverse\n\n##### bandai1: 5 windows\n" in text[refined:]
     assert "### Follow-ahead evaluation" in text and "![hc t](follow/hc_t.png)" in text  # links into follow/
     assert "![hc](follow/replays/hc/table3_1__a.gif)" in text  # one replay per policy found in the section
     assert text.endswith("Stages with results: baselines, data, follow, loso, motion_eval.\n")
@@ -316,7 +329,7 @@ def test_loso_jobs_add_to_one_result_and_the_report_shows_the_configured_sources
     from jaxfollow import training
 
     ctx = _fake_ctx(tmp_path)
-    ctx.config["loso"]["sources"] = ["cmu"]
+    ctx.config["loso"].update(sources=["cmu"], dmmgan=False)  # STPOTR alone (the DMMGAN on it: test above)
     monkeypatch.setattr(training, "load_data", lambda specs, cfg, strict_subjects=True: SimpleNamespace(
         train=[], val=[], describe=lambda: ""))
     import jaxfollow.models as models

@@ -27,6 +27,7 @@ from typing import Callable
 import numpy as np
 
 from jaxfollow.configs import config_path
+from jaxfollow.eval import diverse_stage
 from jaxfollow.eval.results_doc import write_results
 from jaxfollow.eval.tables import demote_headings, markdown_table
 
@@ -266,6 +267,8 @@ def stage_loso(ctx: Context) -> dict:
                                      stride=int(ctx.config["windows"]["stride"]), kind_fn=motion_kind, faults=FAULTS)
         _log((out / "eval" / "motion_table.md").read_text())
         result[source] = {"trained_on": rest, "steps": res.step, "train_seconds": trained, **table}
+        if (ctx.config.get(LOSO) or {}).get("dmmgan"):  # DMMGAN on this model, against it on the same source
+            result[source]["dmmgan"] = diverse_stage.loso_dmmgan(ctx, splits, out, source)
     ctx.update_json("loso.json", result)  # a full run trains each source in a job of its own
     return result
 
@@ -324,19 +327,13 @@ def stage_follow_heldout(ctx: Context) -> dict:
 
 def stage_dmmgan(ctx: Context) -> dict:
     """Train the small diverse predictors (DMMGAN; MMGAN, HipOnly, DLow as configured) -> ``dmmgan/`` ...
-
     (:func:`jaxfollow.eval.diverse_stage.stage_dmmgan`)."""
-    from jaxfollow.eval import diverse_stage
-
     return diverse_stage.stage_dmmgan(ctx)
 
 
 def stage_diverse_eval(ctx: Context) -> dict:
-    """Tables 2.1/2.2 of the diverse predictors against STPOTR and the baselines -> ``diverse_eval/``.
-
+    """Tables 2.1/2.2 of the diverse predictors against STPOTR and the baselines -> ``diverse_eval/``
     (:func:`jaxfollow.eval.diverse_stage.stage_diverse_eval`)."""
-    from jaxfollow.eval import diverse_stage
-
     return diverse_stage.stage_diverse_eval(ctx)
 
 
@@ -385,7 +382,7 @@ def stage_report(ctx: Context) -> dict:
             lines += [f"## STPOTR on a source it never trained on: {source}", "",
                       f"Every clip of `{source}`; the model (`{LOSO}/{source}/`) trained as `stpotr/` on "
                       f"{', '.join(f'`{s}`' for s in loso[source]['trained_on'])} only.", ""]
-            lines += [demote_headings(md.read_text()), ""]
+            lines += [demote_headings(md.read_text()), ""] + diverse_stage.loso_report(ctx, ctx.out / LOSO / source)
     if ctx.load_json("diverse_eval.json") or ctx.load_json("dmmgan.json"):
         lines += _section("jaxfollow.eval.diverse_stage", ctx)
     if ctx.load_json("lbgp.json"):

@@ -14,6 +14,8 @@ data:
 loso:                                # leave one source out: STPOTR trained as the stpotr stage without each of these
   sources: [bandai1]                 # sources, then tested on every clip of it (the generalisation figures);
                                      # [bandai1, cmu] adds CMU left out (one more training: about 4 min of the main job)
+  dmmgan: true                       # also a DMMGAN (the dmmgan: settings) refining each left-out model, on the same clips,
+                                     # against it on the source -> loso/<source>/dmmgan/, loso/<source>/diverse_eval/
 windows:
   stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:
@@ -45,12 +47,12 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   steps: 250                         # training steps of every variant
   steps_per_variant: {dlow: 400}     # {variant: steps} instead of steps
   dlow_cvae_fraction: 0.5            # DLow: the CVAE for this fraction of its steps, then the mapping
-  budget_s: 400                      # variants not started after this many stage seconds are skipped (named in the report); null: none
+  budget_s: 600                      # variants not started after this many stage seconds are skipped (named in the report); null: none
   set: [train.batch_size=16, train.eval_every=125, train.checkpoint_every=125,   # overrides of every variant's model config
         data.canonical=facing]       # the facing frame, as STPOTR's (250 steps: docs/experiments.md, frame of the demo's diverse models)
   family_set:                        # {dmmgan | dlow: [overrides]}: settings for a 250-step run
-    dmmgan: [model.hip_residual=last, model.best_relax=0.0, train.ema=0.0, optim.schedule=constant,
-             model.hip_d=8, model.hip_heads=2, model.hip_ffn=16, model.hip_gru_hidden=32,   # a hip module a quarter as wide
+    dmmgan: [model.best_relax=0.0, model.traj_loss=euclidean,   # refining the stpotr stage's model (base:)
+             train.ema=0.99, optim.schedule=cosine, optim.lr=5.0e-4,   # small, averaged, decaying steps from its prediction
              model.sim_weight=1.0e-3, model.sim_steps=80, model.sim_threshold=0.5, model.sim_cap=null]   # the thesis's M steps
   variant_set: {}                    # {variant: [overrides]}
   n_samples: 10                      # N of the tables

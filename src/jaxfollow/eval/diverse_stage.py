@@ -208,6 +208,37 @@ def stage_diverse_eval(ctx) -> dict:
     return result
 
 
+def loso_dmmgan(ctx, splits, stpotr_run, source: str) -> dict:
+    """DMMGAN (the ``dmmgan:`` settings) on the STPOTR that never saw ``source`` (``stpotr_run``, its base),
+    trained on the same clips, then both on every clip of ``source`` (``dmmgan.eval_windows`` evenly spaced)
+    -> ``stpotr_run/dmmgan/``, ``stpotr_run/diverse_eval/`` (Tables 2.1/2.2 form); returns its summary."""
+    from jaxfollow.eval.diverse import evaluate_diverse_checkpoints
+
+    s = settings(ctx)
+    run, t0 = stpotr_run / "dmmgan", time.perf_counter()
+    try:
+        res = train_diverse(variant_config(ctx, "dmmgan"), splits.train, splits.val, run,
+                            steps=variant_steps(s, "dmmgan"), progress=ctx.progress, base=stpotr_run)
+    except (NonFiniteLossError, ValueError) as e:
+        raise RuntimeError(f"DMMGAN training without {source} failed: {e}") from e
+    seconds = time.perf_counter() - t0
+    table = evaluate_diverse_checkpoints([(str(run), "DMMGAN"), (str(stpotr_run), "STPOTR")], [source],
+                                         stpotr_run / OUT, split="all", stride=int(ctx.config["windows"]["stride"]),
+                                         max_windows=s["eval_windows"], batch=s["eval_batch"],
+                                         n_samples=s["n_samples"], figures=False)
+    _log((stpotr_run / OUT / "diverse_tables.md").read_text())
+    return {"steps": res.step, "train_seconds": seconds, "sets": table["sets"]}
+
+
+def loso_report(ctx, stpotr_run) -> list[str]:
+    """The report's lines for :func:`loso_dmmgan`'s tables in ``stpotr_run`` (none when absent)."""
+    md = stpotr_run / OUT / "diverse_tables.md"
+    if not md.exists():
+        return []
+    return [f"DMMGAN refining this model (`{stpotr_run.name}/dmmgan/`), trained on the same clips, best of "
+            f"{settings(ctx)['n_samples']}:", "", demote_headings(md.read_text()), ""]
+
+
 def findings(result: dict) -> list[str]:
     """The thesis's four claims (§2.2.3.2) checked on each set of a :func:`stage_diverse_eval` result."""
     lines = []
@@ -257,5 +288,5 @@ def report_section(ctx) -> list[str]:
     return lines
 
 
-__all__ = ["DEFAULTS", "findings", "report_section", "settings", "stage_diverse_eval", "stage_dmmgan",
-           "variant_config"]
+__all__ = ["DEFAULTS", "base_run", "findings", "loso_dmmgan", "loso_report", "report_section", "settings",
+           "stage_diverse_eval", "stage_dmmgan", "variant_config"]
