@@ -119,14 +119,14 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
 
     refined = []
 
-    def loso_dmmgan(ctx_, splits, run, source):  # a DMMGAN on each left-out model (loso.dmmgan of demo.yaml)
+    def loso_dmmgan(ctx_, splits, run, source):  # a DMMGAN on each left-out model (loso.dmmgan)
         refined.append((splits.train, run, source))
         return {"steps": 7}
 
     monkeypatch.setattr("jaxfollow.training.load_data", load_data)
     monkeypatch.setattr("jaxfollow.models.train", train_loso)
     monkeypatch.setattr(demo.diverse_stage, "loso_dmmgan", loso_dmmgan)
-    ctx.config["loso"]["sources"] = ["bandai1", "cmu"]  # the shipped config's and CMU: one training each, in order
+    ctx.config["loso"].update(sources=["bandai1", "cmu"], dmmgan=True)  # the shipped config's and CMU, in order
     res = demo.stage_loso(ctx)
     assert refined == [(["t-cmu"], tmp_path / "loso" / "bandai1", "bandai1"), (["t-bandai1"], tmp_path / "loso" / "cmu", "cmu")]
     assert res["bandai1"]["dmmgan"] == {"steps": 7}
@@ -316,6 +316,7 @@ def test_full_run_jobs_wait_for_what_they_read_and_split_loso_by_source(tmp_path
     assert jobs["predictive"].after == ("lbgp", "stpotr", "dmmgan")
     assert jobs["follow"].after == ("lbgp",) and jobs["motion_eval"].after == ("stpotr",)
     assert jobs["diverse_eval"].after == ("stpotr", "dmmgan") and jobs["stpotr"].after == ()
+    assert jobs["dmmgan"].after == ("stpotr",)  # its variants refine the stpotr stage's model (dmmgan.base)
     assert set(jobs["report"].after) == set(jobs) - {"report"}
     cmd = list(jobs["loso:cmu"].cmd)
     assert cmd[cmd.index("--stage") + 1] == "loso" and cmd[-2:] == ["--job", "loso:cmu"]
@@ -329,7 +330,7 @@ def test_loso_jobs_add_to_one_result_and_the_report_shows_the_configured_sources
     from jaxfollow import training
 
     ctx = _fake_ctx(tmp_path)
-    ctx.config["loso"].update(sources=["cmu"], dmmgan=False)  # STPOTR alone (the DMMGAN on it: test above)
+    ctx.config["loso"]["sources"] = ["cmu"]  # STPOTR alone (loso.dmmgan false, as shipped; with it: test above)
     monkeypatch.setattr(training, "load_data", lambda specs, cfg, strict_subjects=True: SimpleNamespace(
         train=[], val=[], describe=lambda: ""))
     import jaxfollow.models as models

@@ -14,8 +14,8 @@ data:
 loso:                                # leave one source out: STPOTR trained as the stpotr stage without each of these
   sources: [bandai1]                 # sources, then tested on every clip of it (the generalisation figures);
                                      # [bandai1, cmu] adds CMU left out (one more training: about 4 min of the main job)
-  dmmgan: true                       # also a DMMGAN (the dmmgan: settings) refining each left-out model, on the same clips,
-                                     # against it on the source -> loso/<source>/dmmgan/, loso/<source>/diverse_eval/
+  dmmgan: false                      # true: also a DMMGAN (the dmmgan: settings) refining each left-out model, on the same
+                                     # clips, against it on the source -> loso/<source>/dmmgan/, diverse_eval/ (about 4 min more)
 windows:
   stride: 1                          # frames between evaluation windows (capped at 2000 per set)
 stpotr:
