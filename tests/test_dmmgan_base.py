@@ -11,7 +11,6 @@ from __future__ import annotations
 import types
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -27,7 +26,7 @@ from jaxfollow.training.datasets import load_data
 from jaxfollow.training.preprocess import Preprocessor
 from jaxfollow import shipped
 
-from test_dmmgan import N, TINY, _batch, _flat, _history, _infer, tiny_config
+from test_dmmgan import N, _batch, _flat, _history, _infer, tiny_config
 
 STPOTR_TINY = ["model.d_pose=16", "model.d_traj=8", "model.gcn_hidden=8", "model.layers=1", "model.heads=2",
                "model.ffn=16"]

@@ -94,20 +94,18 @@ def best_of_n_mse(pose: jax.Array, traj: jax.Array, pose_true: jax.Array, traj_t
       traj_loss: ``"mse"`` (eq. 2.5) or ``"euclidean"``: the trajectory term is the mean per-frame
         distance (normalised units), STPOTR's ``model.traj_loss``.
     Returns:
-      ``loss = MSE_pose + traj_weight·MSE_traj`` of sample Γ (relaxed by ``relax``), ``pose``/``traj``
-      the two MSEs of Γ, ``index`` Γ ``(B,)``.
+      ``loss = MSE_pose + traj_weight·traj_term`` of sample Γ (relaxed by ``relax``), ``pose``/``traj``
+      those two terms of Γ, ``index`` Γ ``(B,)``.
     """
     idx = best_index(pose, pose_true) if index is None else index
     mse_p = jnp.mean((take_sample(pose, idx) - pose_true) ** 2)
-    def traj_term(d):
-        return jnp.mean(trajectory_error(d, traj_loss))
-
-    mse_t = traj_term(take_sample(traj, idx) - traj_true)
-    loss = mse_p + traj_weight * mse_t
+    term_t = jnp.mean(trajectory_error(take_sample(traj, idx) - traj_true, traj_loss))
+    loss = mse_p + traj_weight * term_t
     if relax:
-        every = jnp.mean((pose - pose_true[:, None]) ** 2) + traj_weight * traj_term(traj - traj_true[:, None])
+        every = (jnp.mean((pose - pose_true[:, None]) ** 2)
+                 + traj_weight * jnp.mean(trajectory_error(traj - traj_true[:, None], traj_loss)))
         loss = (1.0 - relax) * loss + relax * every
-    return {"loss": loss, "pose": mse_p, "traj": mse_t, "index": idx}
+    return {"loss": loss, "pose": mse_p, "traj": term_t, "index": idx}
 
 
 def similarity_loss(pose: jax.Array, threshold: float, cap: float | None = None) -> jax.Array:

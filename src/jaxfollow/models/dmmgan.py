@@ -573,8 +573,8 @@ class DMMGANTask:
     def inference_params(self, state: GANState) -> dict:
         """``{"gen": params}``: the generator alone (no critic, no optimiser state; the
         weight average when ``train.ema`` is on); with ``model.base`` also ``"base"``, the STPOTR's."""
-        return {"gen": self._eval_params(state)} if state.base is None else {"gen": self._eval_params(state),
-                                                                              "base": state.base}
+        gen = {"gen": self._eval_params(state)}
+        return gen if state.base is None else {**gen, "base": state.base}
 
     def _eval_params(self, state: GANState) -> Any:
         """The generator weights validation and inference use: ``gen_ema`` when ``train.ema > 0``."""

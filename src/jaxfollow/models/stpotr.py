@@ -349,8 +349,6 @@ def stpotr_loss(
     """
     if traj_true.shape[-2] != traj_pred.shape[-2]:
         raise ValueError(f"target has {traj_true.shape[-2]} future frames, the model predicts {traj_pred.shape[-2]}")
-    if traj_loss not in TRAJ_LOSS:
-        raise ValueError(f"traj_loss must be one of {TRAJ_LOSS}, got {traj_loss!r}")
     pose_l = jnp.mean((pose_pred - pose_true[:, None]) ** 2, axis=(0, 2, 3, 4))  # (L,)
     traj_l = jnp.mean(trajectory_error(traj_pred - traj_true[:, None], traj_loss), axis=(0, 2))  # (L,)
     per_layer = pose_weight * pose_l + traj_weight * traj_l

@@ -119,15 +119,13 @@ def train_diverse(config: dict, clips_train, clips_val, out_dir, steps: int | No
       ValueError: as ``train`` (bad config, a different config in ``out_dir``, ...); a base
         that is not an STPOTR run or predicts other window lengths; a base with DLow.
     """
-    full = with_defaults(config)
-    task, pre = None, None
+    config = with_defaults(config)
+    task, pre, base_variables = None, None, None
     if base is not None:
-        config, pre, base_variables = _with_base(full, base)
-        full = config
-    if (full.get("model") or {}).get("name") in VARIANTS:
-        norm = pre.norm if pre is not None else training_norm(full, clips_train, out_dir, resume)
-        task = DMMGANTask(_with_steps(full, steps), norm=norm,
-                          base_variables=None if base is None else base_variables)
+        config, pre, base_variables = _with_base(config, base)
+    if (config.get("model") or {}).get("name") in VARIANTS:
+        norm = pre.norm if pre is not None else training_norm(config, clips_train, out_dir, resume)
+        task = DMMGANTask(_with_steps(config, steps), norm=norm, base_variables=base_variables)
     return train(config, clips_train, clips_val, out_dir, steps=steps, progress=progress, task=task, resume=resume,
                  preprocess=pre)
 
@@ -136,11 +134,11 @@ def _with_base(config: dict, base: str | Path):
     """``(config with model.base and the base's frame keys, the base's Preprocessor, its inference variables)``."""
     if config["model"].get("name") not in VARIANTS:
         raise ValueError(f"a base model is for the DMMGAN variants {VARIANTS}, not {config['model'].get('name')!r}")
-    pred = load_run(base)
-    if pred.config["model"].get("name") != "stpotr":
-        raise ValueError(f"the base {base} is a {pred.config['model'].get('name')!r} run; it must be an STPOTR run")
-    data = {**config["data"], **{k: pred.config["data"][k] for k in ("reference", "canonical", "body_scale")}}
-    model = {**config["model"], "base": {"model": to_plain(pred.config["model"]), "data": to_plain(pred.config["data"])}}
+    run = load_run(base)
+    if run.config["model"].get("name") != "stpotr":
+        raise ValueError(f"the base {base} is a {run.config['model'].get('name')!r} run; it must be an STPOTR run")
+    data = {**config["data"], **{k: run.config["data"][k] for k in ("reference", "canonical", "body_scale")}}
+    model = {**config["model"], "base": {"model": to_plain(run.config["model"]), "data": to_plain(run.config["data"])}}
     out = {**config, "model": model, "data": data}
-    pred.preprocess.check_config(out, f"this model (base {base})")
-    return out, pred.preprocess, pred.variables
+    run.preprocess.check_config(out, f"this model (base {base})")
+    return out, run.preprocess, run.variables
