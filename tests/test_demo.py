@@ -43,7 +43,7 @@ def test_demo_config_overrides_reach_the_model_config(path):
     assert m["data"]["test_subjects"] == ["32", "37", "38", "45", "46", "83", "bandai1/giant", "bandai1/happy", "bandai1/normal"]
     assert m["data"]["val_subjects"] == ["10", "16", "bandai1/old", "bandai1/active"] and m["data"]["test_clips"] == []
     assert cfg["data"]["specs"] == ["synthetic:160", "cmu", "bandai1"] and cfg["loso"]["sources"] == ["bandai1"]
-    assert m["data"]["body_scale"] == "legs" and m["data"]["synthetic_style"] == 3.0
+    assert m["data"]["body_scale"] == "legs" and m["data"]["synthetic_style"] == 3.0 and m["data"]["synthetic_off_axis"] == 0.5
     assert m["train"]["augment"]["jitter_m"] == 0.01 and m["train"]["augment"]["missing"] == 0.1
     assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"

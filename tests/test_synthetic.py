@@ -336,3 +336,52 @@ def test_style_widens_the_gait_style_draws_about_their_centres_and_1_is_the_defa
     c = synthetic(n_clips=2, seconds=3.0, seed=1, style=3.0)
     assert all(np.array_equal(x.joints, y.joints) for x, y in zip(a, b))
     assert not np.array_equal(a[0].joints, c[0].joints)
+
+
+def test_off_axis_episode_turns_the_body_not_the_path_and_0_changes_nothing():
+    """synthetic(off_axis=p): a walking clip drawn for an episode moves at its drawn direction in the body frame
+    (the hip's ground velocity against the facing direction, mid-episode), its ground path the one of the clip
+    without the turn but slower; p = 0 gives the default clips bit for bit, and clips without an episode stay
+    as they are when p changes; stand and sit kinds never get one; p outside [0, 1] is an error."""
+    from jaxfollow.data.procedural import synthetic_with_info
+
+    kw = dict(n_clips=6, seconds=12.0, seed=2, kinds=["straight"])
+    plain, _ = synthetic_with_info(**kw)
+    assert all(np.array_equal(a.joints, b.joints) for a, b in zip(plain, synthetic_with_info(**kw, off_axis=0.0)[0]))
+    side, info = synthetic_with_info(**kw, off_axis=1.0)
+    half, half_info = synthetic_with_info(**kw, off_axis=0.5)
+    assert all(i["off_axis"] is not None for i in info)
+    kept = [k for k, i in enumerate(half_info) if i["off_axis"] is None]
+    assert kept and all(np.array_equal(half[k].joints, plain[k].joints) for k in kept)
+    for clip, i, ref in zip(side, info, plain):
+        j = clip.joints
+        face = sk.facing_yaw(j)
+        vel = np.diff(j[:, sk.ROOT, :2], axis=0) * clip.fps  # (T-1, 2) m/s
+        smooth = np.stack([np.convolve(vel[:, d], np.ones(10) / 10, "valid") for d in range(2)], -1)  # 1 s means
+        rel = np.angle(np.exp(1j * (np.arctan2(smooth[:, 1], smooth[:, 0]) - face[5:5 + smooth.shape[0]])))
+        # mid-episode the walking direction in the body frame is the drawn one (the steps' sway averaged out)
+        err = np.abs(np.angle(np.exp(1j * (rel - i["off_axis"]))))
+        assert err.min() < np.radians(8), (np.degrees(i["off_axis"]), np.degrees(rel).round())
+        # the path: the same heading as the clip without the episode, slower over the episode
+        d_side = j[-1, sk.ROOT, :2] - j[0, sk.ROOT, :2]
+        d_ref = ref.joints[-1, sk.ROOT, :2] - ref.joints[0, sk.ROOT, :2]
+        assert np.linalg.norm(d_side) < np.linalg.norm(d_ref)
+        assert abs(np.angle(np.exp(1j * (np.arctan2(*d_side[::-1]) - np.arctan2(*d_ref[::-1]))))) < np.radians(15)
+    standing = synthetic_with_info(n_clips=3, seconds=4.0, seed=2, kinds=["stand", "sit_to_stand"], off_axis=1.0)[1]
+    assert all(i["off_axis"] is None for i in standing)
+    with pytest.raises(ValueError, match="off_axis"):
+        synthetic_with_info(n_clips=1, seconds=2.0, off_axis=1.5)
+
+
+def test_the_data_config_reaches_the_off_axis_walkers():
+    """``data.synthetic_off_axis`` of a training config reaches the generator through ``training.load_data``."""
+    from jaxfollow.data.procedural import synthetic_with_info
+    from jaxfollow.training import load_data
+
+    cfg = {"data": {"synthetic_seconds": 6.0, "synthetic_off_axis": 1.0, "val_fraction": 0.0, "test_fraction": 0.0}}
+    got = load_data(["synthetic:2"], cfg).train
+    want, info = synthetic_with_info(n_clips=2, seconds=6.0, off_axis=1.0)
+    assert [i["off_axis"] is not None for i in info] == [True, True]
+    assert sorted(c.name for c in got) == sorted(c.name for c in want)
+    by_name = {c.name: c for c in want}
+    assert all(np.array_equal(c.joints, by_name[c.name].joints) for c in got)

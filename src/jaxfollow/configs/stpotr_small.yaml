@@ -32,6 +32,7 @@ train:
 data:
   stride: 2
   synthetic_style: 3.0         # synthetic walkers' gait styles three times as spread as the generator's default
+  synthetic_off_axis: 0.5      # half the synthetic walkers step sideways, diagonally or backwards for a while (paper: none)
   body_scale: legs             # model frame divided by the observed leg length: a smaller or larger body doing the same motion gets the same prediction, scaled (paper: none, metres)
   canonical: facing            # model-frame heading: none (world axes, paper) | facing (each window turned so the hip line's normal at the reference frame is +x; defined at rest) | velocity (observed hip motion along +x)
   # recorded sources (cmu = the carried real corpus, bvh:DIR) are split by subject: these never train;

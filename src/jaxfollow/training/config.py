@@ -112,6 +112,7 @@ class DataSettings:
     synthetic_clips: int = 32
     synthetic_seconds: float = 20.0
     synthetic_style: float = 1.0  # spread of the synthetic walkers' gait styles (data.procedural.body.draw_body)
+    synthetic_off_axis: float = 0.0  # share of synthetic walking clips with an episode off the body's axis (sideways, backwards)
     canonical: str = "none"  # model frame yaw: none | facing | velocity (data.windows.canonical_yaw)
     body_scale: str = "none"  # model frame size: none (metres) | legs (over the observed leg length, data.windows.body_scale)
     oversample: dict = dataclasses.field(default_factory=dict)  # {source kind: k}: repeat its training clips k times
@@ -185,7 +186,8 @@ def check_sections(config: Mapping) -> None:
 #: shape a model's windows.
 SPLIT_KEYS: tuple[str, ...] = (
     "val_fraction", "test_fraction", "split_by", "split_seed", "test_clips", "val_clips", "test_subjects",
-    "val_subjects", "synthetic_seed", "synthetic_clips", "synthetic_seconds", "synthetic_style", "oversample",
+    "val_subjects", "synthetic_seed", "synthetic_clips", "synthetic_seconds", "synthetic_style", "synthetic_off_axis",
+    "oversample",
 )
 
 

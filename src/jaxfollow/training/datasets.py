@@ -137,7 +137,8 @@ def _load_clips(kind: str, arg: str | None, data_cfg: Mapping) -> list[MotionCli
     if kind == "synthetic":
         n = int(arg) if arg else int(data_cfg.get("synthetic_clips", 32))
         clips = jdata.synthetic(n_clips=n, seconds=float(data_cfg.get("synthetic_seconds", 20.0)),
-                                seed=int(data_cfg.get("synthetic_seed", 0)), style=float(data_cfg.get("synthetic_style", 1.0)))
+                                seed=int(data_cfg.get("synthetic_seed", 0)), style=float(data_cfg.get("synthetic_style", 1.0)),
+                                off_axis=float(data_cfg.get("synthetic_off_axis", 0.0)))
     elif kind in CARRIED_KINDS:
         clips = jdata.real_corpus(source=kind)
     else:  # bvh; files of a carried source's naming get its labels (Bandai-Namco styles as subjects)

@@ -50,6 +50,11 @@ world and its curriculum (§3.2.2.4), the prediction-driven following of §3.3
   the legs with amplitude growing with speed; the trunk leans forward slightly
   with speed.  When the speed goes to zero the current step is completed and
   the gait fades into standing.
+* **Off the body's axis (``off_axis``, 0 by default).**  A share of the
+  walking clips get one episode in which the body turns away from the path
+  (any direction: sideways, diagonally, backwards) for 3-8 s at 0.5-0.85 of
+  the speed, then back; the feet land along the path at the body's step width
+  and the steps shorten by up to half sideways (fast sidesteps cross over).
 * **Standing (``stand``).**  Small smooth movements: postural sway, lateral
   weight shifts, trunk twist, head turns, arm movements.  The same signals,
   weighted by how slowly the person moves, play when a walker stops.

@@ -5,8 +5,9 @@ Each control function ``(rng, t, duration) -> dict`` returns arrays over
 ``v`` (m/s), ``omega`` (yaw rate, rad/s), ``sx``/``sz`` (1 = seated:
 horizontal and vertical hip blend), ``lean`` (extra trunk pitch, rad),
 ``reach`` (arm reach during a transfer, 0..1), and ``speed_req`` (float, the
-requested walking speed).  :func:`path_controls` gives the same signals for a
-given ground path.
+requested walking speed); :func:`off_axis_episode` adds ``delta`` (the walking
+direction in the body frame, rad: 0 forward, pi backward, +pi/2 to the left).
+:func:`path_controls` gives the same signals for a given ground path.
 """
 
 from __future__ import annotations
@@ -181,6 +182,26 @@ CONTROLS = {
     "sit_to_stand": lambda rng, t, d: _transfer(rng, t, d, True),
     "stand_to_sit": lambda rng, t, d: _transfer(rng, t, d, False),
 }
+
+
+def off_axis_episode(rng, c: dict, t, duration) -> float:
+    """Turn the body away from the walking direction for one episode of a walking clip, in place: ``c["delta"]``.
+
+    Real people step aside, walk diagonally and back up; the generator's walkers otherwise always move the way
+    they face.  One episode: the body turns (0.5-1.2 s) until the walking direction is ``delta0`` in the body
+    frame (uniform over all directions), holds it 3-8 s and turns back; meanwhile the speed falls to 0.5-0.85 of
+    the clip's (people step slower off their axis).  The ground path is unchanged, the body rotates about it.
+
+    Returns:
+      ``delta0`` (rad).
+    """
+    delta0 = rng.uniform(-np.pi, np.pi)
+    ramp, hold = rng.uniform(0.5, 1.2), rng.uniform(3.0, 8.0)
+    t0 = rng.uniform(0.0, max(duration - 2 * ramp - hold, 0.0) + 1e-9) - 0.5 * ramp
+    env = smoothstep((t - t0) / ramp) * (1.0 - smoothstep((t - t0 - ramp - hold) / ramp))
+    c["delta"] = delta0 * env
+    c["v"] = c["v"] * (1.0 - (1.0 - rng.uniform(0.5, 0.85)) * env)
+    return float(delta0)
 
 
 def path_controls(piece: np.ndarray, path_fps: float, t: np.ndarray, smooth_s: float) -> dict:

@@ -5,7 +5,11 @@ internal rate.  The gait phase advances with cadence ``v / L(v)`` (step
 length :func:`step_length`); a step that has begun completes even when the
 walker stops.  Each foot is fixed in the world during stance (planted at
 touchdown a little ahead of the body), then swings to its next touchdown with
-a smooth profile and a lift; the heel rises in late stance.  The body model
+a smooth profile and a lift; the heel rises in late stance.  A walker whose
+walking direction in the body frame ``delta`` is not 0 (a control signal, 0
+when absent) faces ``psi - delta``: the feet land ahead along the path at the
+body's step width, and steps shorten to ``1 - 0.5 |sin delta|`` of their
+length (sidesteps are short).  The body model
 (:func:`~jaxfollow.data.procedural.body.body_model`) runs only at the output
 frames.
 """
@@ -45,6 +49,8 @@ def simulate(controls, fidgets, body, dt, n_pre, out_idx) -> np.ndarray:
     # heading and ground point, integrated at the internal rate, 0 at the first frame
     psi = np.cumsum(omega, axis=1) * dt
     psi = psi - psi[:, n_pre : n_pre + 1] + np.array([c["start_heading"] for c in controls])[:, None]
+    delta = np.stack([c.get("delta", np.zeros_like(c["v"])) for c in controls])  # (N, Ti) walking dir. in the body
+    psi_body = psi - delta  # where the body faces
     step = v * dt
     gx = np.cumsum(step * np.cos(psi), axis=1)
     gy = np.cumsum(step * np.sin(psi), axis=1)
@@ -55,7 +61,7 @@ def simulate(controls, fidgets, body, dt, n_pre, out_idx) -> np.ndarray:
     # gait phase (strides): rate = cadence / 2 = v / (2 L(v)); a step that has
     # begun is completed even when the walker stops (minimum swing rate)
     H = col("H")
-    L = step_length(v, col("step_scale"), H)
+    L = step_length(v, col("step_scale"), H) * (1.0 - 0.5 * np.abs(np.sin(delta)))
     rate = np.where(v > 1e-6, v / np.maximum(2.0 * L, 1e-9), 0.0)
     beta_int = _stance_fraction(v)
     phase = np.empty_like(v)
@@ -95,9 +101,9 @@ def simulate(controls, fidgets, body, dt, n_pre, out_idx) -> np.ndarray:
             rows = np.arange(n)[:, None]
             fwd = x_td[rows, idx] + body[stag][:, None] * (1.0 - a_int[rows, idx])
             lat = sign * body["foot_w"][:, None] * np.ones_like(fwd)
-            ps = psi[rows, idx]
-            x = gx[rows, idx] + np.cos(ps) * fwd - np.sin(ps) * lat
-            y = gy[rows, idx] + np.sin(ps) * fwd + np.cos(ps) * lat
+            ps, pb = psi[rows, idx], psi_body[rows, idx]  # ahead along the path, the step width across the body
+            x = gx[rows, idx] + np.cos(ps) * fwd - np.sin(pb) * lat
+            y = gy[rows, idx] + np.sin(ps) * fwd + np.cos(pb) * lat
             return x, y
 
         x0, y0 = touchdown(idx0)
@@ -121,7 +127,7 @@ def simulate(controls, fidgets, body, dt, n_pre, out_idx) -> np.ndarray:
         sig[key] = np.stack([np.broadcast_to(f[key], ph.shape[1:]) for f in fidgets])
     return body_model(
         body=body,
-        gx=gx[:, o], gy=gy[:, o], psi=psi[:, o], phase=ph, v=v[:, o], D=D[:, o], beta=beta,
+        gx=gx[:, o], gy=gy[:, o], psi=psi_body[:, o], phase=ph, v=v[:, o], D=D[:, o], beta=beta,
         a=a_int[:, o], feet=feet, sig=sig,
     )
 

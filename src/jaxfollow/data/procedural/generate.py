@@ -11,7 +11,7 @@ import numpy as np
 from jaxfollow import skeleton as sk
 from jaxfollow.data.clip import TARGET_FPS, MotionClip
 from jaxfollow.data.procedural.body import draw_body
-from jaxfollow.data.procedural.controls import CONTROLS, KINDS, path_controls
+from jaxfollow.data.procedural.controls import CONTROLS, KINDS, WALKING_KINDS, off_axis_episode, path_controls
 from jaxfollow.data.procedural.gait import simulate
 from jaxfollow.data.procedural.signals import fidget_signals
 
@@ -27,6 +27,7 @@ def synthetic(
     kinds: Sequence[str] | str | None = None,
     fps: float = TARGET_FPS,
     style: float = 1.0,
+    off_axis: float = 0.0,
 ) -> list[MotionClip]:
     """Generate ``n_clips`` procedural motion clips (the embedded default dataset).
 
@@ -43,13 +44,19 @@ def synthetic(
       style: spread of the gait styles about their centres (``draw_body``): 1
         the default bodies; larger, step length, step width, sway, arm swing
         and lean vary more from walker to walker at a given speed.
+      off_axis: the probability, per clip of a walking kind, of one episode of
+        walking off the body's axis (sideways, diagonally, backwards:
+        ``controls.off_axis_episode``); its draws come from a generator of
+        their own, so 0 (the default) gives the clips of before bit for bit,
+        and the other clips do not change with it.
 
     Returns:
       ``list[MotionClip]``: joints ``(T, 17, 3)`` float32 metres z-up, ``fps``,
       ``name=f"synthetic_{i:04d}_{kind}"``, ``subject=f"synthetic_{i:04d}"``,
       ``action=kind``.
     """
-    clips, _ = synthetic_with_info(n_clips=n_clips, seconds=seconds, seed=seed, kinds=kinds, fps=fps, style=style)
+    clips, _ = synthetic_with_info(n_clips=n_clips, seconds=seconds, seed=seed, kinds=kinds, fps=fps, style=style,
+                                   off_axis=off_axis)
     return clips
 
 
@@ -60,6 +67,7 @@ def synthetic_with_info(
     kinds: Sequence[str] | str | None = None,
     fps: float = TARGET_FPS,
     style: float = 1.0,
+    off_axis: float = 0.0,
 ) -> tuple[list[MotionClip], list[dict]]:
     """:func:`synthetic`, also returning what was drawn for each clip.
 
@@ -67,9 +75,13 @@ def synthetic_with_info(
       ``(clips, info)``; ``info[i]`` is a dict with ``kind``, ``height`` (m,
       stature), ``speed`` (the requested walking speed in m/s; for
       ``speed_change`` the centre of its oscillation; 0 for stand/sit kinds),
-      ``chair_height`` (m), ``start_xy`` (m) and ``start_heading`` (rad).
+      ``chair_height`` (m), ``start_xy`` (m), ``start_heading`` (rad) and
+      ``off_axis`` (the episode's walking direction in the body frame, rad;
+      None without one).
     """
     n_clips, n_frames, seed, kind_list, fps = _validate(n_clips, seconds, seed, kinds, fps)
+    if not (0.0 <= float(off_axis) <= 1.0):
+        raise ValueError(f"off_axis must be a probability in [0, 1], got {off_axis!r}")
     grid = _time_grid(n_frames, fps)
 
     clip_kinds = [kind_list[i % len(kind_list)] for i in range(n_clips)]
@@ -82,6 +94,10 @@ def synthetic_with_info(
         ctrl["start_xy"] = rng.uniform(-5.0, 5.0, size=2)
         ctrl["start_heading"] = rng.uniform(-np.pi, np.pi)
         ctrl["phase0"] = rng.uniform(0.0, 1.0)
+        side = np.random.default_rng([seed, i, KINDS.index(kind), 1])  # the off-axis draws, apart from the rest
+        delta0 = None
+        if kind in WALKING_KINDS and side.uniform() < off_axis:
+            delta0 = off_axis_episode(side, ctrl, grid.t, grid.duration)
         controls.append(ctrl)
         fidgets.append(fidget)
         bodies.append(body)
@@ -93,6 +109,7 @@ def synthetic_with_info(
                 chair_height=float(body["chair_h"]),
                 start_xy=tuple(float(x) for x in ctrl["start_xy"]),
                 start_heading=float(ctrl["start_heading"]),
+                off_axis=delta0,
             )
         )
 
