@@ -320,7 +320,7 @@ def test_load_data_splits(monkeypatch):
         for c in make_clips(2, 30, seed=hash(s) % 100, prefix=s):
             h36m.append(c.replace(subject=s, name=f"{s}/{c.name}"))
     monkeypatch.setattr(ds.jdata, "load_h36m", lambda path, subjects: [c for c in h36m if c.subject in subjects])
-    monkeypatch.setattr(ds.jdata, "synthetic", lambda n_clips, seconds, seed, style: make_clips(n_clips, 40, seed, "syn"))
+    monkeypatch.setattr(ds.jdata, "synthetic", lambda n_clips, seconds, seed, style, off_axis: make_clips(n_clips, 40, seed, "syn"))
     cfg = with_defaults({})
     splits = load_data(["h36m:/fake.npz", "synthetic:10"], cfg)
     htr, hva, hte = splits.sources["h36m:/fake.npz"]
