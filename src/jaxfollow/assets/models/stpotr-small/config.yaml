@@ -56,6 +56,7 @@ data:
   synthetic_clips: 32
   synthetic_seconds: 20.0
   synthetic_style: 3.0
+  synthetic_off_axis: 0.5
   canonical: facing
   body_scale: legs
   oversample:
