@@ -47,8 +47,8 @@ def synthetic(
       off_axis: the probability, per clip of a walking kind, of one episode of
         walking off the body's axis (sideways, diagonally, backwards:
         ``controls.off_axis_episode``); its draws come from a generator of
-        their own, so 0 (the default) gives the clips of before bit for bit,
-        and the other clips do not change with it.
+        their own, so a clip without an episode is the same for every
+        ``off_axis`` (0, the default: none has one).
 
     Returns:
       ``list[MotionClip]``: joints ``(T, 17, 3)`` float32 metres z-up, ``fps``,
