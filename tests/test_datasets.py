@@ -304,7 +304,8 @@ def test_tracker_fault_keys_off_by_default_validated_and_never_restated(tmp_path
                       ("train.augment.jitter_m=yes", r"train.augment.jitter_m must be float"),
                       ("train.augment.rig_joint_m=-0.01", r"train.augment.rig_joint_m must be >= 0"),
                       ("train.augment.rig_root_m=-0.01", r"train.augment.rig_root_m must be >= 0"),
-                      ("train.augment.yaw=1", r"train.augment.yaw must be bool")]:
+                      ("train.augment.yaw=1", r"train.augment.yaw must be bool"),
+                      ("data.synthetic_off_axis=1.5", r"data.synthetic_off_axis must be a probability in \[0, 1\]")]:
         with pytest.raises(ValueError, match=msg):
             load_config(CONFIG, [over])
     f = tmp_path / "bad.yaml"

@@ -117,6 +117,11 @@ class DataSettings:
     body_scale: str = "none"  # model frame size: none (metres) | legs (over the observed leg length, data.windows.body_scale)
     oversample: dict = dataclasses.field(default_factory=dict)  # {source kind: k}: repeat its training clips k times
 
+    def __post_init__(self):
+        if not (0.0 <= float(self.synthetic_off_axis) <= 1.0):
+            raise ValueError(f"config key data.synthetic_off_axis must be a probability in [0, 1], "
+                             f"got {self.synthetic_off_axis!r}")
+
 
 #: The typed schema of each section the training infrastructure owns (the model section is its Task's).
 SCHEMAS: dict[str, type] = {"optim": OptimSettings, "train": TrainSettings, "data": DataSettings}
@@ -151,8 +156,8 @@ def check_sections(config: Mapping) -> None:
 
     Raises:
       ValueError: a key the schema does not have (the valid ones listed), a
-        value of the wrong type (e.g. ``optim.lr: fast``), or a ``train.augment``
-        value out of range (:class:`AugmentSettings`).
+        value of the wrong type (e.g. ``optim.lr: fast``), or a value out of
+        range (:class:`AugmentSettings`, ``data.synthetic_off_axis``).
     """
     for name, cls in SCHEMAS.items():
         section = config.get(name)
@@ -179,6 +184,7 @@ def check_sections(config: Mapping) -> None:
                     if not _type_ok(v, sub[k]):
                         raise ValueError(f"config key {name}.{key}.{k} must be {sub[k]}, got {v!r}")
                 sub_cls(**value)  # the value ranges (ValueError naming the key)
+        cls(**{k: v for k, v in section.items() if (name, k) not in _NESTED})  # the section's own value ranges
 
 
 #: The ``data`` keys that define the clips and their train/val/test split (read by
