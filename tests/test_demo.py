@@ -147,13 +147,10 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     CLEAN = {k: 1.0 for k in follow.FAULT_KEYS}
 
     def run(policies, suites, n_episodes, out_dir, base_dir, **kw):
-        if kw.get("env_config"):  # faults_run's faulty-tracker condition: the clean one is not run again
-            calls["faulted"] = (policies, kw["env_config"]["faults"].drop, out_dir)
-            return follow.FollowRun(results={"hc": {"table3_1": {"s": dict(CLEAN, reward=0.5)}}}, markdown="",
-                                    seconds={}, figures=[])
-        calls.setdefault("clean_runs", []).append(out_dir)
+        calls.setdefault("runs", []).append((out_dir, kw["faults"]))
         calls["follow"] = (policies, suites, n_episodes, out_dir, base_dir)
-        return follow.FollowRun(results={"hc": {"table3_1": {"s": CLEAN}}}, markdown="", seconds={}, figures=[])
+        return follow.FollowRun(results={"hc": {"table3_1": {"s": CLEAN}}}, markdown="", seconds={}, figures=[],
+                                faulty={"hc": {"table3_1": {"s": dict(CLEAN, reward=0.5)}}})
 
     def suites_with_paths(suites, paths, paths_per_file, bodies=False):
         calls["suites"] = (suites, [Path(p).name for p in paths], paths_per_file)
@@ -168,8 +165,9 @@ def test_stages_call_the_library_not_scripts_by_path(tmp_path, monkeypatch):
     assert calls["follow"] == (["hc", "heuristic"], {"table3_1": "table3_1", "table3_2_4": "table3_2_4"}, 4,
                                tmp_path / "follow", tmp_path)
     assert ctx.load_json("follow.json") == {"hc": {"table3_1": {"s": CLEAN}}}
-    # the same episodes through the configured faulty tracker, the clean results reused: faults.md
-    assert calls["faulted"] == (["hc", "heuristic"], 0.2, None) and calls["clean_runs"] == [tmp_path / "follow"]
+    # the same episodes through the configured faulty tracker in the same run: faults.md
+    assert calls["runs"] == [(tmp_path / "follow", ctx.config["follow"]["faults"])]
+    assert ctx.config["follow"]["faults"]["drop"] == 0.2
     assert "| hc | table3_1 | faults | 0.50 |" in (tmp_path / "follow" / "faults.md").read_text()
     (tmp_path / "lbgp").mkdir()
     demo.stage_follow(ctx)
@@ -183,10 +181,10 @@ def test_predictive_stage_gives_bodies_and_waits_for_the_trained_models(tmp_path
     calls = {}
 
     def run(policies, suites, n_episodes, out_dir, base_dir, **kw):
-        if not kw.get("env_config"):
-            calls["run"] = (policies, out_dir)
-        return follow.FollowRun(results={p: {s: {"x": {k: 1.0 for k in follow.FAULT_KEYS}} for s in suites}
-                                         for p in policies}, markdown="", seconds={}, figures=[])
+        assert kw["faults"] == ctx.config[out_dir.name]["faults"]  # clean and faulty in one run
+        calls["run"] = (policies, out_dir)
+        res = {p: {s: {"x": {k: 1.0 for k in follow.FAULT_KEYS}} for s in suites} for p in policies}
+        return follow.FollowRun(results=res, markdown="", seconds={}, figures=[], faulty=res)
 
     def suites_with_paths(suites, paths, paths_per_file, bodies=False):
         calls["suites"] = (suites, bodies, len(paths))

@@ -169,18 +169,33 @@ def test_mismatch_run_evaluates_both_conditions_and_writes_the_table(tmp_path, m
 def test_faults_run_compares_a_clean_and_a_faulty_tracker(tmp_path, monkeypatch):
     calls = []
     extra = lambda hurt: {"intimate": 0.0, "blind_steps": 8.0 if hurt else 0.0, "blind_max_s": 1.0 if hurt else 0.0}
-    monkeypatch.setattr(episodes, "evaluate", _conditioned_evaluate(calls, "faults", 0.3, extra))
+    one = _conditioned_evaluate([], "faults", 0.3, extra)
+
+    def evaluate_tracked(policy, suite, faults, n_episodes, seed, env_config, return_rollouts):
+        calls.append((policy, suite, faults, env_config))
+        both = {c: one(policy, suite, n_episodes, seed, cfg, True) for c, cfg in
+                (("clean", env_config), ("faults", {**env_config, "faults": faults}))}
+        return {c: r[0] for c, r in both.items()}, {c: r[1] for c, r in both.items()}
+
+    monkeypatch.setattr(episodes, "evaluate", lambda *a, **k: pytest.fail("the conditions run apart"))
+    monkeypatch.setattr(episodes, "evaluate_tracked", evaluate_tracked)
     monkeypatch.setattr(follow, "resolve", lambda p: p)
     out = follow.faults_run(["hc"], {"t": "t"}, {"drop": 0.2, "delay": 0.2}, n_episodes=1, out_dir=tmp_path,
                             env_config={"dt": 0.2}, log=None)
-    assert calls[0][4] == {"dt": 0.2} and calls[1][4]["dt"] == 0.2
-    assert calls[1][4]["faults"].drop == 0.2 and calls[1][4]["faults"].delay == 0.2 and calls[1][4]["faults"].jump == 0
+    # one evaluation of both conditions (one compiled rollout), the world config and the faults handed on
+    assert len(calls) == 1 and calls[0][3] == {"dt": 0.2}
+    assert calls[0][2].drop == 0.2 and calls[0][2].delay == 0.2 and calls[0][2].jump == 0
     assert [(r["condition"], r["blind_steps"], r["reward_change"]) for r in out["summary"]] == [
         ("clean", 0.0, 0.0), ("faults", 8.0, pytest.approx(-0.3))]
     md = (tmp_path / "faults.md").read_text()
     assert md.startswith("### Tracker faults (drop 0.2, delay 0.2, max_burst 1.0;") and "| hc | t | faults | 0.60 |" in md
     saved = json.loads((tmp_path / "faults.json").read_text())
     assert saved["faults"]["drop"] == 0.2 and set(saved["results"]) == {"clean", "faults"}
+    # both conditions known: nothing runs again
+    monkeypatch.setattr(episodes, "evaluate_tracked", lambda *a, **k: pytest.fail("evaluated again"))
+    again = follow.faults_run(["hc"], {"t": "t"}, {"drop": 0.2}, n_episodes=1, log=None, clean=out["results"]["clean"],
+                              faulty=out["results"]["faults"])
+    assert again["summary"] == out["summary"]
 
 
 def test_evaluate_follow_script_fault_flags(tmp_path, monkeypatch, capsys):

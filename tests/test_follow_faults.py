@@ -116,6 +116,35 @@ def test_randomized_levels_are_drawn_per_episode_within_the_given_ones():
     np.testing.assert_allclose(fixed, [0.3, 0.0, 3.0, 0.0], atol=1e-6)
 
 
+def test_an_episodes_tracker_scale_multiplies_the_levels_and_zero_is_a_perfect_tracker():
+    f = faults_lib.Faults(drop=0.2, jitter=0.04, delay=0.4, jump=0.1)
+    lv = faults_lib.track_init(jax.random.PRNGKey(0), f, DT, scale=0.5).levels
+    np.testing.assert_allclose(np.asarray(lv), [0.1, 0.02, 1.0, 0.05], rtol=1e-6)  # a 2-step delay -> 1
+    assert float(faults_lib.track_init(jax.random.PRNGKey(0), f, DT).levels[2]) == 2.0
+    noisy = dict(action="velocity", episode_steps=10_000)  # the world's own observation noise on
+    faulty_cfg, clean_cfg = world.EnvConfig(**noisy, faults=f), world.EnvConfig(**noisy)
+    reset, step = jax.jit(world.reset, static_argnums=2), jax.jit(world.step, static_argnums=2)
+    sc = _line(20)
+
+    def walk(scen, cfg):
+        st = reset(jax.random.PRNGKey(3), scen, cfg)
+        out = [st]
+        for _ in range(12):
+            st = step(st, jnp.zeros(2), cfg)
+            out.append(st)
+        return out
+
+    perfect, clean = walk(sc.replace(tracker=jnp.asarray(0.0)), faulty_cfg), walk(sc, clean_cfg)
+    scaled, faulty = walk(sc.replace(tracker=jnp.asarray(1.0)), faulty_cfg), walk(sc, faulty_cfg)
+    for a, b in [*zip(perfect, clean), *zip(scaled, faulty)]:  # every draw as in the run it stands for
+        np.testing.assert_array_equal(np.asarray(a.key), np.asarray(b.key))
+        np.testing.assert_array_equal(np.asarray(a.obs.vector), np.asarray(b.obs.vector))
+    assert all(float(p.obs.person_lost) == 0.0 and float(p.obs.person_age) == 0.0 for p in perfect)
+    assert not all(np.array_equal(np.asarray(a.obs.vector), np.asarray(c.obs.vector)) for a, c in zip(faulty, clean))
+    with pytest.raises(ValueError, match="no tracker faults"):
+        follow.episodes.evaluate_tracked("hc", {"walk": sc}, None, n_episodes=1)
+
+
 def test_bad_fault_settings_are_named():
     with pytest.raises(ValueError, match="unknown keys"):
         faults_lib.Faults.from_dict({"dropout": 0.2})
@@ -160,13 +189,22 @@ def test_prediction_policy_rolls_its_forecast_on_through_a_lost_detection():
 def test_policies_keep_following_through_every_fault_and_say_how_long_they_were_blind(policy):
     suite = {"walk": _line(40, speed=0.8)}
     faults = {"drop": 0.2, "jitter": 0.03, "delay": 0.2, "jump": 0.05}
-    clean = follow.evaluate(policy, suite, n_episodes=8)["walk"]
-    hurt = follow.evaluate(policy, suite, n_episodes=8, faults=faults)["walk"]
+    compiled = follow.episodes._run_cached._cache_size()
+    both = follow.episodes.evaluate_tracked(policy, suite, faults, n_episodes=8)
+    assert follow.episodes._run_cached._cache_size() == compiled + 1  # both conditions, one compiled rollout
+    clean, hurt = both["clean"]["walk"], both["faults"]["walk"]
     assert clean["blind_steps"] == 0.0 and clean["blind_max_s"] == 0.0
     assert 2.0 < hurt["blind_steps"] < 14.0  # about 20 % of 40 steps
     assert 0.2 <= hurt["blind_max_s"] <= 1.0 + 1e-6
     assert all(np.isfinite(v) for v in hurt.values())
     assert hurt["collisions"] == 0.0
+
+
+def test_the_clean_half_of_one_rollout_is_the_clean_rollout():
+    suite = {"walk": _line(40, speed=0.8)}
+    faults = {"drop": 0.2, "jitter": 0.03, "delay": 0.2, "jump": 0.05}
+    both = follow.episodes.evaluate_tracked("hc", suite, faults, n_episodes=8)
+    assert both["clean"] == follow.evaluate("hc", suite, n_episodes=8)  # draw for draw (the faulty half: the test above)
 
 
 def test_guarded_policy_hands_the_goal_to_the_tracker_when_the_model_errs():

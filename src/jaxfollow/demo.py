@@ -296,12 +296,13 @@ def _evaluate_policies(ctx: Context, section: str, bodies: bool = False) -> dict
     if missing:
         _log(f"{section}: no trained {missing} under {ctx.out} (run their stages first); evaluating {policies}")
     replays = int(cfg.get("replay", 0))
+    faults = dict(cfg["faults"]) if cfg.get("faults") else None  # the same episodes through a faulty tracker too
     run = follow.run(policies, suites, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / section, base_dir=ctx.out,
-                     keep_rollouts=replays > 0)
+                     keep_rollouts=replays > 0, faults=faults)
     ctx.save_json(f"{section}.json", run.results)
-    if cfg.get("faults"):  # the same episodes through a faulty person tracker -> <section>/faults.md
-        follow.faults_run(policies, suites, dict(cfg["faults"]), n_episodes=int(cfg["n_episodes"]),
-                          out_dir=ctx.out / section, base_dir=ctx.out, clean=run.results)
+    if faults:  # -> <section>/faults.md
+        follow.faults_run(policies, suites, faults, n_episodes=int(cfg["n_episodes"]), out_dir=ctx.out / section,
+                          base_dir=ctx.out, clean=run.results, faulty=run.faulty)
     if replays > 0:  # the first episode of the first settings per policy of the first suite -> <section>/replays/
         first = dict([next(iter(suites.items()))])
         follow.write_replays(policies, first, ctx.out / section, replays, base_dir=ctx.out, rollouts=run.rollouts)

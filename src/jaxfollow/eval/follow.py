@@ -17,7 +17,8 @@ form); :func:`mismatch_run` evaluates them with and without a robot
 dynamics mismatch (actuation delay, acceleration limits, velocity noise;
 thesis §3.2.4's sim-to-real finding) and :func:`faults_run` with and without
 person-tracker faults (:mod:`jaxfollow.follow.world.faults`), both through
-:func:`conditions_run`.
+:func:`conditions_run`; the clean and the faulty tracker share one compiled
+rollout a policy (:func:`run`'s ``faults``, ``follow.episodes.evaluate_tracked``).
 """
 
 from __future__ import annotations
@@ -64,6 +65,7 @@ class FollowRun:
       figures: the figure paths written (empty without ``out_dir``).
       rollouts: ``{policy: {suite: {setting: rollout dict}}}`` (``follow.episodes.evaluate``'s) with
         ``keep_rollouts``, else empty.
+      faulty: with :func:`run`'s ``faults``: the same as ``results`` through the faulty tracker, else empty.
     """
 
     results: dict
@@ -71,6 +73,7 @@ class FollowRun:
     seconds: dict
     figures: list[str]
     rollouts: dict = dataclasses.field(default_factory=dict)
+    faulty: dict = dataclasses.field(default_factory=dict)
 
 
 def load_env_config(path: str | os.PathLike | None) -> dict | None:
@@ -161,7 +164,7 @@ def policy_label(policy, base_dir: str | os.PathLike | None = None):
 
 def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0, env_config: dict | None = None,
         out_dir: str | os.PathLike | None = None, log: Callable[[str], None] | None = _print,
-        base_dir: str | os.PathLike | None = None, keep_rollouts: bool = False) -> FollowRun:
+        base_dir: str | os.PathLike | None = None, keep_rollouts: bool = False, faults=None) -> FollowRun:
     """Evaluate every policy on every suite; write results and figures into ``out_dir`` when given.
 
     The markdown has a table per policy and suite and, with several policies,
@@ -177,12 +180,15 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
       log: called with one line per evaluated suite (None: silent).
       base_dir: where bare names of learned policies are looked up (e.g. the demo's output folder).
       keep_rollouts: keep every rollout in ``FollowRun.rollouts`` (for :func:`write_replays`).
+      faults: tracker faults (``Faults`` fields): every evaluation also through this faulty tracker, in
+        the same compiled rollout (``follow.episodes.evaluate_tracked``) -> ``FollowRun.faulty``; the
+        markdown, figures and rollouts stay the clean ones.
     """
     from jaxfollow.viz.follow import plot_rollouts
 
     if out_dir is not None:
         os.makedirs(out_dir, exist_ok=True)
-    results, seconds, figures, kept = {}, {}, [], {}
+    results, seconds, figures, kept, faulty = {}, {}, [], {}, {}
     md = ["# Follow-ahead evaluation", ""]
     labelled = [policy_label(p, base_dir) for p in policies]
     if len({n for n, _ in labelled}) != len(labelled):
@@ -192,8 +198,14 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
         policy = resolve(pol)  # one object: suites of one padded size share the compiled rollout
         for sname, suite in suites.items():
             t0 = time.perf_counter()
-            res, rolls = episodes.evaluate(policy, suite, n_episodes=n_episodes, seed=seed, env_config=env_config,
-                                             return_rollouts=True)
+            if faults is None:
+                res, rolls = episodes.evaluate(policy, suite, n_episodes=n_episodes, seed=seed, env_config=env_config,
+                                                 return_rollouts=True)
+            else:
+                both, rolls = episodes.evaluate_tracked(policy, suite, faults, n_episodes=n_episodes, seed=seed,
+                                                        env_config=env_config, return_rollouts=True)
+                res, rolls = both["clean"], rolls["clean"]
+                faulty.setdefault(name, {})[sname] = both["faults"]
             dt = time.perf_counter() - t0
             results[name][sname], seconds[name][sname] = res, dt
             if keep_rollouts:
@@ -204,10 +216,11 @@ def run(policies: Sequence, suites: Mapping, n_episodes: int = 4, seed: int = 0,
                 figures.append(fig)
                 md.append(f"![{name} {sname}]({os.path.basename(fig)})\n")
             if log is not None:
-                log(f"{name} {sname}: {len(res)} settings in {dt:.1f} s")
+                log(f"{name} {sname}: {len(res)} settings{'' if faults is None else ', clean and faulty'} in {dt:.1f} s")
     if len(results) > 1:  # the policies side by side (Table 3.1 form), one table per suite
         md += [f"\n### All policies — {s}\n\n{comparison_table(results, s)}" for s in suites]
-    out = FollowRun(results=results, markdown="\n".join(md), seconds=seconds, figures=figures, rollouts=kept)
+    out = FollowRun(results=results, markdown="\n".join(md), seconds=seconds, figures=figures, rollouts=kept,
+                    faulty=faulty)
     if out_dir is not None:
         write(out, out_dir)
     return out
@@ -345,14 +358,15 @@ FAULT_KEYS = ("reward", "in_band", "collisions", "min_distance", "intimate", "bl
 def faults_run(policies: Sequence, suites: Mapping, faults: Mapping | None = None, n_episodes: int = 4,
                seed: int = 0, env_config: dict | None = None, out_dir: str | os.PathLike | None = None,
                log: Callable[[str], None] | None = _print, base_dir: str | os.PathLike | None = None,
-               stem: str = "faults", clean: Mapping | None = None) -> dict:
+               stem: str = "faults", clean: Mapping | None = None, faulty: Mapping | None = None) -> dict:
     """Every policy on every suite with a clean tracker and with ``faults`` (:data:`DEFAULT_FAULTS` when None).
 
     :func:`conditions_run` with the conditions ``clean`` and ``faults`` (:data:`FAULT_KEYS`: reward,
     in band, collisions, min distance, intimate share, steps without a fresh detection and the
     longest such stretch), plus ``"faults"``: the fields; with ``out_dir``: ``<stem>.json`` / ``<stem>.md``.
-    ``clean``: the clean condition's ``FollowRun.results`` when already evaluated (same policies,
-    suites, episodes and seed).
+    ``clean`` / ``faulty``: the two conditions' results when already evaluated (same policies, suites,
+    episodes and seed; ``FollowRun.results`` / ``FollowRun.faulty`` of :func:`run` with ``faults``).
+    Evaluated here, both conditions come from one :func:`run` with ``faults`` (a compilation a policy).
     """
     from jaxfollow.follow.world.faults import Faults
 
@@ -360,9 +374,14 @@ def faults_run(policies: Sequence, suites: Mapping, faults: Mapping | None = Non
     conds = {"clean": env_config, "faults": {**dict(env_config or {}), "faults": ft}}
     title = ("Tracker faults (" + ", ".join(f"{k} {v}" for k, v in ft.as_dict().items() if v) +
              "; `blind`: steps without a fresh detection)")
+    known = {c: r for c, r in (("clean", clean), ("faults", faulty)) if r is not None}
+    if len(known) < 2:
+        both = run(policies, suites, n_episodes=n_episodes, seed=seed, env_config=env_config, log=log,
+                   base_dir=base_dir, faults=ft)
+        known = {"clean": both.results, "faults": both.faulty, **known}
     return conditions_run(policies, suites, conds, title, keys=FAULT_KEYS, n_episodes=n_episodes, seed=seed,
                           out_dir=out_dir, stem=stem, log=log, base_dir=base_dir, extra={"faults": ft.as_dict()},
-                          known=None if clean is None else {"clean": clean})
+                          known=known)
 
 
 def write(run_: FollowRun, out_dir: str | os.PathLike) -> list[Path]:

@@ -4,7 +4,8 @@
 ``n_episodes`` times in one jitted, vmapped rollout through
 :class:`~jaxfollow.follow.world.env.FollowAheadEnv` (its ``reset_to`` and
 ``step``: the same step as RL training) and returns
-``{setting_name: {metric: value}}``.  Metrics (over the steps before an
+``{setting_name: {metric: value}}``; ``evaluate_tracked`` gives it with a
+perfect and with a faulty tracker from one compiled rollout.  Metrics (over the steps before an
 episode ended; angles in degrees, distances in m):
 
 * ``distance_mean``, ``distance_std``, ``angle_mean``, ``angle_std`` — over all
@@ -352,6 +353,46 @@ def evaluate(
     """
     if suite is not None:
         suite_or_scenarios = suite
+    policy, cfg, names, stacked, steps, longest = _batch(policy, suite_or_scenarios, n_episodes, env_config,
+                                                         pass_prediction, faults)
+    res = rollout(policy, stacked, cfg, jax.random.PRNGKey(seed), steps, pass_prediction=pass_prediction)
+    out, rolls = _per_setting(res, names, n_episodes, longest, cfg)
+    return (out, rolls) if return_rollouts else out
+
+
+def evaluate_tracked(policy, suite_or_scenarios: Any = "table3_1", faults=None, n_episodes: int = 4, seed: int = 0,
+                     env_config=None, return_rollouts: bool = False, pass_prediction: bool | None = None):
+    """:func:`evaluate` with a perfect tracker and with ``faults``, through one compiled rollout.
+
+    The batch runs twice through the program of the faulty tracker, once with every episode's
+    ``Scenario.tracker`` scale at 0 and once at 1: the first is :func:`evaluate` without faults (the
+    same draws; the same numbers up to the float rounding of another compiled program, which a learned
+    predictor's closed loop can carry into its metrics), the second :func:`evaluate` with ``faults``, for
+    one compilation instead of two.
+
+    Args:
+      faults: the tracker faults (:class:`~jaxfollow.follow.world.faults.Faults` or dict; None:
+        ``env_config``'s, which then must have some).
+      the others: as :func:`evaluate`.
+
+    Returns:
+      ``{"clean": {setting: metrics}, "faults": {setting: metrics}}``, and
+      ``{"clean": rollouts, "faults": rollouts}`` with ``return_rollouts``.
+    """
+    policy, cfg, names, stacked, steps, longest = _batch(policy, suite_or_scenarios, n_episodes, env_config,
+                                                         pass_prediction, faults)
+    if not cfg.faults.active:
+        raise ValueError("evaluate_tracked: no tracker faults given (faults= or env_config's faults)")
+    out, rolls = {}, {}
+    for name, scale in (("clean", 0.0), ("faults", 1.0)):
+        scen = stacked.replace(tracker=jnp.full(stacked.length.shape, scale, jnp.float32))
+        res = rollout(policy, scen, cfg, jax.random.PRNGKey(seed), steps, pass_prediction=pass_prediction)
+        out[name], rolls[name] = _per_setting(res, names, n_episodes, longest, cfg)
+    return (out, rolls) if return_rollouts else out
+
+
+def _batch(policy, suite_or_scenarios, n_episodes, env_config, pass_prediction, faults):
+    """The resolved policy, the config, the setting names and the padded batch of their episodes."""
     if int(n_episodes) < 1:
         raise ValueError(f"n_episodes must be >= 1, got {n_episodes}")
     policy = policies.resolve(policy, share_prediction=bool(pass_prediction))
@@ -367,8 +408,11 @@ def evaluate(
     flat = [scen[k] for k in names for _ in range(n_episodes)]
     # pad the batch (repeating the first episode) so suites of similar size share one compilation
     flat = flat + [flat[0]] * (_padded_size(len(flat)) - len(flat))
-    stacked = scenarios_lib.stack(flat, steps)
-    res = rollout(policy, stacked, cfg, jax.random.PRNGKey(seed), steps, pass_prediction=pass_prediction)
+    return policy, cfg, names, scenarios_lib.stack(flat, steps), steps, longest
+
+
+def _per_setting(res, names, n_episodes, longest, cfg):
+    """``({setting: metrics}, {setting: rollout})`` from a batch's rollout, cut to the longest episode."""
     res = {k: v[:, : longest + 1] if k in ("robot", "person") else v[:, :longest] for k, v in res.items()}
     out, rolls = {}, {}
     for i, name in enumerate(names):
@@ -376,4 +420,4 @@ def evaluate(
         part = {k: v[sl] for k, v in res.items()}
         out[name] = summarize(part, cfg.dt, config=cfg)
         rolls[name] = part
-    return (out, rolls) if return_rollouts else out
+    return out, rolls

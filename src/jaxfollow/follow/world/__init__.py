@@ -302,6 +302,21 @@ def _measure(key, robot: RobotState, person, config: EnvConfig):
 
 # ----------------------------------------------------------------------------- reset / step
 
+def _tracker_scale(scenario: Scenario):
+    """The episode's scale of the fault levels (``Scenario.tracker``), or None (the config's levels)."""
+    return None if isinstance(scenario.tracker, tuple) else scenario.tracker
+
+
+def _tracker_key(scenario: Scenario, after: jax.Array, before: jax.Array) -> jax.Array:
+    """The episode's key after the tracker's draws: ``after`` (the split that made them), or ``before`` for
+    an episode whose ``Scenario.tracker`` scale is 0, so that a perfect tracker leaves every other draw as
+    it is without faults."""
+    scale = _tracker_scale(scenario)
+    if scale is None:
+        return after
+    return jax.lax.select(jnp.asarray(scale) > 0, after, before)  # raw or typed keys alike
+
+
 def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     """Start an episode of ``scenario`` (single, unbatched); the robot at its relative start pose."""
     key, k_obs = jax.random.split(key)
@@ -314,10 +329,11 @@ def reset(key: jax.Array, scenario: Scenario, config: EnvConfig) -> WorldState:
     t = jnp.zeros((), jnp.int32)
     track, tracked, seen = (), None, person0
     if config.faults.active:  # the first detection is fresh (no burst yet), with jitter and jumps
-        key, k_tr, k_f = jax.random.split(key, 3)
+        k_next, k_tr, k_f = jax.random.split(key, 3)
+        key = _tracker_key(scenario, k_next, key)
         first = dataclasses.replace(config.faults, drop=0.0)
-        track, seen, joints, _ = track_step(k_f, track_init(k_tr, config.faults, config.dt), scenario.person,
-                                            scenario.joints, t, config.dt, first)
+        track, seen, joints, _ = track_step(k_f, track_init(k_tr, config.faults, config.dt, _tracker_scale(scenario)),
+                                            scenario.person, scenario.joints, t, config.dt, first)
         tracked = (joints, jnp.asarray(False), track.age + track.levels[2] * config.dt)
     row = _measure(k_obs, robot, seen, config)
     hist = jnp.broadcast_to(row, (HISTORY, row.shape[0]))
@@ -378,7 +394,8 @@ def step(state: WorldState, action, config: EnvConfig, person_pred=None) -> Worl
     person = state.scenario.person[jnp.minimum(t, T)]
     track, tracked, seen = state.track, None, person
     if config.faults.active:
-        key, k_f = jax.random.split(key)
+        k_next, k_f = jax.random.split(key)
+        key = _tracker_key(state.scenario, k_next, key)
         track, seen, joints, lost = track_step(k_f, state.track, state.scenario.person, state.scenario.joints,
                                                t, config.dt, config.faults)
         tracked = (joints, lost, track.age + track.levels[2] * config.dt)  # lost time + latency

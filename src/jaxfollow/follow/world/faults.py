@@ -109,11 +109,14 @@ class TrackState:
     age: jax.Array
 
 
-def track_init(key: jax.Array, faults: Faults, dt: float) -> TrackState:
-    """The tracker at reset: fresh, no burst; the episode's levels (drawn with ``randomize``)."""
+def track_init(key: jax.Array, faults: Faults, dt: float, scale=None) -> TrackState:
+    """The tracker at reset: fresh, no burst; the episode's levels (drawn with ``randomize``), times
+    ``scale`` (``()``, traced) when given (``Scenario.tracker``)."""
     base = jnp.array([faults.drop, faults.jitter, faults.delay / dt, faults.jump], jnp.float32)
     if faults.randomize:
         base = base * jax.random.uniform(key, (4,))
+    if scale is not None:
+        base = base * jnp.asarray(scale, jnp.float32)
     levels = base.at[2].set(jnp.round(base[2]))
     z = jnp.zeros((), jnp.int32)
     return TrackState(levels=levels, drop_left=z, jump_left=z, offset=jnp.zeros(2, jnp.float32),

@@ -39,6 +39,10 @@ class Scenario:
       length: ``()`` int32, number of control steps the person data covers;
         the episode is truncated there.
       name: label (static; :func:`stack` clears it).
+      tracker: ``()`` (the default: the tracker ``EnvConfig.faults`` describes), or a ``()`` float32 scale of
+        those fault levels for this episode (0: a perfect tracker, 1: the faults as configured).  With a
+        scale, episodes with a perfect and a faulty tracker share one compiled rollout, and an episode at
+        scale 0 sees what it sees without faults, draw for draw (``follow.episodes.evaluate_tracked``).
     """
 
     person: jax.Array
@@ -46,6 +50,7 @@ class Scenario:
     robot_start: jax.Array
     length: jax.Array
     name: str = struct.field(pytree_node=False, default="")
+    tracker: jax.Array | tuple = ()
 
     @property
     def num_steps(self) -> int:
