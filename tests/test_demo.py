@@ -48,6 +48,9 @@ def test_demo_config_overrides_reach_the_model_config(path):
     assert m["data"]["synthetic_seconds"] == 20.0
     assert m["model"]["traj_residual"] == "mixed_velocity"
     assert m["model"]["layers"] == 2  # stpotr_small.yaml, the shipped config demo.yaml names
+    from jaxfollow.eval import diverse_stage  # the DMMGAN family refines the base, centred on its prediction
+    assert diverse_stage.variant_config(ctx, "dmmgan")["model"]["centre"] is True
+    assert diverse_stage.variant_config(ctx, "mmgan")["model"]["centre"] is True
 
 
 def test_bad_config_is_a_clear_error(tmp_path, capsys):

@@ -91,6 +91,22 @@ def test_inference_params_carry_the_base_and_the_per_layer_layout_agrees(refine)
         np.testing.assert_allclose(np.asarray(x), np.asarray(y), atol=1e-5)
 
 
+def test_centred_samples_have_the_base_prediction_as_their_mean(refine):
+    """``model.centre``: the trained generators' N samples shifted so that their mean is the base's
+    prediction, the pose samples' spread about their mean unchanged (no parameters of its own)."""
+    task, base_task, base_vars, batch, _, trained, infer = refine
+    centred = DMMGANTask(_refine_config(load_config("stpotr_small", STPOTR_TINY), "model.centre=true"),
+                         base_variables=base_vars)
+    v = task.inference_params(trained)
+    traj, pose = (np.asarray(x) for x in infer(v, batch.traj_past, batch.pose_past, None, N))
+    ct, cp = (np.asarray(x) for x in _infer(centred)(v, batch.traj_past, batch.pose_past, None, N))
+    bt, bp = _base_prediction(base_task, base_vars, batch)
+    assert np.abs(traj.mean(1) - bt).max() > 1e-4 and np.abs(pose.mean(1) - bp).max() > 1e-4  # not so uncentred
+    np.testing.assert_allclose(ct.mean(1), bt, atol=1e-5)
+    np.testing.assert_allclose(cp.mean(1), bp, atol=1e-5)
+    np.testing.assert_allclose(cp - cp.mean(1, keepdims=True), pose - pose.mean(1, keepdims=True), atol=1e-5)
+
+
 def test_base_config_is_checked():
     base_cfg = load_config("stpotr_small", STPOTR_TINY)
     DMMGANConfig.from_config(_refine_config(base_cfg))

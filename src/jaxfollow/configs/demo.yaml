@@ -53,7 +53,8 @@ dmmgan:                              # DMMGAN / adapted DLow / MMGAN / HipOnly (
   family_set:                        # {dmmgan | dlow: [overrides]}: settings for a 250-step run
     dmmgan: [model.best_relax=0.0, model.traj_loss=euclidean,   # refining the stpotr stage's model (base:)
              train.ema=0.99, optim.schedule=cosine, optim.lr=5.0e-4,   # small, averaged, decaying steps from its prediction
-             model.sim_weight=1.0e-3, model.sim_steps=80, model.sim_threshold=0.5, model.sim_cap=null]   # the thesis's M steps
+             model.sim_weight=1.0e-3, model.sim_steps=80, model.sim_threshold=0.5, model.sim_cap=null,   # the thesis's M steps
+             model.centre=true]          # the samples' mean is the base's prediction (better on a source never seen)
   variant_set: {}                    # {variant: [overrides]}
   n_samples: 10                      # N of the tables
   eval_windows: 300                  # test windows per set (evenly spaced)

@@ -40,6 +40,7 @@ model:
   traj_weight: 1.0       # hip MSE relative to pose MSE in the best and teacher-forcing losses
   traj_loss: mse         # their hip term: mse (eq. 2.5) | euclidean (the mean per-frame distance, STPOTR's option)
   base: null             # an STPOTR run's config (model + data) whose prediction the generators refine; set by --base / the demo's dmmgan.base
+  centre: false          # with base: each window's samples shifted so that their mean is the base's prediction
 optim:                   # the rest: the training defaults (jaxfollow.training.config.DEFAULTS)
   warmup_steps: 1000
   clip_norm: 1.0

@@ -1,59 +1,46 @@
 """DMMGAN, MMGAN and HipOnly: diverse multi-motion prediction with a WGAN-GP (thesis §2.2).
 
-There is no public DMMGAN code; thesis §2.2.2 is the specification.  Inputs
-are normalised model-frame windows (:class:`~jaxfollow.data.windows.WindowBatch`).
+There is no public DMMGAN code; thesis §2.2.2 is the specification.  Inputs are normalised model-frame windows
+(:class:`~jaxfollow.data.windows.WindowBatch`).
 
-* **3D pose module** (§2.2.2.1.1, Fig. 2.9): each observed pose (48-D) is
-  embedded linearly and a transformer encoder (:class:`~.layers.Encoder`)
-  runs over the ``P`` frames; its flattened memory maps to the latent
-  ``l_E``; a learned mapping gives the N priors ``z = f(l_E)`` (no noise:
-  the samples differ because the generators do).  N GRU generators with
-  separate weights are one ``nn.vmap``-ed module (parameters with a leading
-  N axis); each rolls out the ``F`` future poses with ``nn.scan``, feeding
-  back its previous output (residual: pose_t = input_t + Dense(h_t)), or
-  the ground-truth previous frame at the steps marked for teacher forcing.
-* **Hip prediction module** (§2.2.2.1.2, Fig. 2.10b): a transformer encoder
-  over the observed hips gives ``l_H`` (``P·σ`` values), another over a
-  predicted pose sequence gives ``l_{P,i}`` per future frame; a GRU takes
-  ``[l_{P,i}, l_H, previous hip]`` and outputs the hip at frame ``i``
-  (residual on the previous hip; with ``hip_residual: mixed_velocity`` on
-  the previous hip plus a constant ground-plane velocity, a learned mix of
-  the observed ones, as STPOTR's ``traj_residual``).  Run on each of the N
-  pose samples.
-  HipOnly (Table 2.2): without the pose encoder (input ``[l_H, previous hip]``),
-  so its N trajectories coincide.
-* **Critic** (§2.2.2.1.3): a transformer encoder over the whole motion,
-  observed and predicted frames (hip 3 + pose 48 per frame), mean-pooled to
-  one score; WGAN-GP (eqs. 2.2–2.4).
-* **Training** (§2.2.2.2): per train step one generator update (``optim``
-  section) against the current critic, then ``critic_steps`` critic updates
-  (own optimiser, ``model.critic_optim`` over ``optim``) on that forward
-  pass's detached samples; both in one :class:`GANState`.  Generator loss:
-  ``adv_weight·L_g + best_weight·L_best + tf_weight·L_TF + sim_weight·L_sim
-  + joint_weight·L_joint`` (``L_joint`` on bone lengths in metres: the task
-  needs the training statistics, see :class:`DMMGANTask`); ``L_best`` (eq. 2.5) and ``L_TF`` act on sample
-  Γ (eq. 2.6) — ``L_TF`` is the same MSE on a second roll-out in which each
-  step feeds the ground truth with probability ``tf_prob`` (pose and hip
-  GRUs); ``L_sim`` (eqs. 2.8–2.11) only for steps ``< sim_steps`` (M; ``None``: every step);
-  MMGAN has no ``L_sim``.  Losses in :mod:`jaxfollow.models.diverse`.
-  Beyond the thesis, off in ``configs/dmmgan.yaml`` and on in
-  ``configs/dmmgan_small.yaml`` (``docs/experiments.md``): ``sim_cap``, a
-  bound on eq. 2.11's ``distPenalize`` so that ``L_sim`` is bounded below
-  and can stay on for the whole run (``sim_steps: null``; unbounded it
-  diverged, and off after M steps the samples fall back to MMGAN's
-  diversity), and, where they measured better, ``hip_residual:
-  mixed_velocity`` and ``train.ema`` (a Polyak average of the generator that
-  validation and inference read).  Also an option, off in both:
-  ``best_relax`` ε, a relaxed ``L_best`` ``(1-ε)·L_best + ε·`` the mean
-  over all N samples.
-* **Refining a trained STPOTR** (``model.base``, not in the thesis; the
-  main job's form): the base's prediction (frozen weights in the state)
-  conditions every step of the pose and hip GRUs, which roll out offsets
-  from it, their output layers starting at zero: each sample starts as
-  the base's prediction.
+* **3D pose module** (§2.2.2.1.1, Fig. 2.9): each observed pose (48-D) is embedded linearly and a transformer
+  encoder (:class:`~.layers.Encoder`) runs over the ``P`` frames; its flattened memory maps to the latent
+  ``l_E``; a learned mapping gives the N priors ``z = f(l_E)`` (no noise: the samples differ because the
+  generators do).  N GRU generators with separate weights are one ``nn.vmap``-ed module (parameters with a
+  leading N axis); each rolls out the ``F`` future poses with ``nn.scan``, feeding back its previous output
+  (residual: pose_t = input_t + Dense(h_t)), or the ground-truth previous frame at the steps marked for
+  teacher forcing.
+* **Hip prediction module** (§2.2.2.1.2, Fig. 2.10b): a transformer encoder over the observed hips gives
+  ``l_H`` (``P·σ`` values), another over a predicted pose sequence gives ``l_{P,i}`` per future frame; a GRU
+  takes ``[l_{P,i}, l_H, previous hip]`` and outputs the hip at frame ``i`` (residual on the previous hip;
+  with ``hip_residual: mixed_velocity`` on the previous hip plus a constant ground-plane velocity, a learned
+  mix of the observed ones, as STPOTR's ``traj_residual``).  Run on each of the N pose samples. HipOnly (Table
+  2.2): without the pose encoder (input ``[l_H, previous hip]``), so its N trajectories coincide.
+* **Critic** (§2.2.2.1.3): a transformer encoder over the whole motion, observed and predicted frames (hip 3 +
+  pose 48 per frame), mean-pooled to one score; WGAN-GP (eqs. 2.2–2.4).
+* **Training** (§2.2.2.2): per train step one generator update (``optim`` section) against the current critic,
+  then ``critic_steps`` critic updates (own optimiser, ``model.critic_optim`` over ``optim``) on that forward
+  pass's detached samples; both in one :class:`GANState`.  Generator loss: ``adv_weight·L_g +
+  best_weight·L_best + tf_weight·L_TF + sim_weight·L_sim + joint_weight·L_joint`` (``L_joint`` on bone lengths
+  in metres: the task needs the training statistics, see :class:`DMMGANTask`); ``L_best`` (eq. 2.5) and
+  ``L_TF`` act on sample Γ (eq. 2.6) — ``L_TF`` is the same MSE on a second roll-out in which each step feeds
+  the ground truth with probability ``tf_prob`` (pose and hip GRUs); ``L_sim`` (eqs. 2.8–2.11) only for steps
+  ``< sim_steps`` (M; ``None``: every step); MMGAN has no ``L_sim``.  Losses in
+  :mod:`jaxfollow.models.diverse`. Beyond the thesis, off in ``configs/dmmgan.yaml`` and on in
+  ``configs/dmmgan_small.yaml`` (``docs/experiments.md``): ``sim_cap``, a bound on eq. 2.11's ``distPenalize``
+  so that ``L_sim`` is bounded below and can stay on for the whole run (``sim_steps: null``; unbounded it
+  diverged, and off after M steps the samples fall back to MMGAN's diversity), and, where they measured
+  better, ``hip_residual: mixed_velocity`` and ``train.ema`` (a Polyak average of the generator that
+  validation and inference read).  Also an option, off in both: ``best_relax`` ε, a relaxed ``L_best``
+  ``(1-ε)·L_best + ε·`` the mean over all N samples.
+* **Refining a trained STPOTR** (``model.base``, not in the thesis; the main job's form): the base's
+  prediction (frozen weights in the state) conditions every step of the pose and hip GRUs, which roll out
+  offsets from it, their output layers starting at zero: each sample starts as the base's prediction.
+  ``centre``: each window's N samples shifted so that their mean is the base's prediction (the spread learned,
+  the centre the base's).
 
-The variant is ``model.name``: ``dmmgan``, ``mmgan`` (no similarity loss) or
-``hiponly`` (hip module without the predicted-pose input).
+The variant is ``model.name``: ``dmmgan``, ``mmgan`` (no similarity loss) or ``hiponly`` (hip module without
+the predicted-pose input).
 """
 
 from __future__ import annotations
@@ -125,6 +112,7 @@ class DMMGANConfig:
     traj_weight: float = 1.0
     traj_loss: str = "mse"  # the best and teacher-forcing losses' hip term: mse (eq. 2.5) | euclidean (mean distance)
     base: dict | None = None  # the STPOTR config (model + data) whose prediction the generators refine; None: thesis form
+    centre: bool = False  # with base: the samples' mean is the base's prediction (no base: no effect)
     past: int = PAST
     future: int = FUTURE
 
@@ -321,16 +309,20 @@ class DMMGANGenerator(nn.Module):
         check_inputs(traj_past, pose_past)
         base_traj, base_pose = (None, None) if base is None else base
         pose, pose_tf = PoseModule(c, self.per_layer, name="pose")(pose_past, train, pose_future, tf, base_pose)
+        # (B, N, F, ...) samples about a (B, F, ...) base: shifted so that their mean is the base (model.centre)
+        centred = ((lambda s, d: s - s.mean(1, keepdims=True) + d[:, None]) if c.centre and base is not None
+                   else (lambda s, d: s))
+        pose = centred(pose, base_pose)
         hip = HipModule(c, use_pose=c.variant != "hiponly", per_layer=self.per_layer, name="hip")
         detach = jax.lax.stop_gradient if c.hip_detach_pose else (lambda x: x)
         if tf is None:
-            return {"pose": pose, "traj": hip(traj_past, detach(pose), train, base=base_traj)}
+            return {"pose": pose, "traj": centred(hip(traj_past, detach(pose), train, base=base_traj), base_traj)}
         # free and teacher-forced poses through the hip module as one batch of 2B windows
         b = traj_past.shape[0]
         two = lambda u, v: jnp.concatenate([u, v])
         traj = hip(two(traj_past, traj_past), detach(two(pose, pose_tf)), train, two(traj_future, traj_future),
                    two(jnp.zeros_like(tf), tf), None if base_traj is None else two(base_traj, base_traj))
-        return {"pose": pose, "traj": traj[:b], "pose_tf": pose_tf, "traj_tf": traj[b:]}
+        return {"pose": pose, "traj": centred(traj[:b], base_traj), "pose_tf": pose_tf, "traj_tf": traj[b:]}
 
 
 class Critic(nn.Module):
