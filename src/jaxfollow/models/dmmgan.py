@@ -14,8 +14,9 @@ There is no public DMMGAN code; thesis §2.2.2 is the specification.  Inputs are
   ``l_H`` (``P·σ`` values), another over a predicted pose sequence gives ``l_{P,i}`` per future frame; a GRU
   takes ``[l_{P,i}, l_H, previous hip]`` and outputs the hip at frame ``i`` (residual on the previous hip;
   with ``hip_residual: mixed_velocity`` on the previous hip plus a constant ground-plane velocity, a learned
-  mix of the observed ones, as STPOTR's ``traj_residual``).  Run on each of the N pose samples. HipOnly (Table
-  2.2): without the pose encoder (input ``[l_H, previous hip]``), so its N trajectories coincide.
+  mix of the observed ones, as STPOTR's ``traj_residual``).  Run on each of the N pose samples.
+  HipOnly (Table 2.2): without the pose encoder (input ``[l_H, previous hip]``), so its N trajectories coincide
+  (centred, they are the base's).
 * **Critic** (§2.2.2.1.3): a transformer encoder over the whole motion, observed and predicted frames (hip 3 +
   pose 48 per frame), mean-pooled to one score; WGAN-GP (eqs. 2.2–2.4).
 * **Training** (§2.2.2.2): per train step one generator update (``optim`` section) against the current critic,
