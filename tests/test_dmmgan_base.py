@@ -44,9 +44,9 @@ def refine():
     base_cfg = load_config("stpotr_small", STPOTR_TINY)
     base_task = STPOTRTask(base_cfg)
     batch = _batch(b=4, seed=3)
-    base_vars = base_task.inference_params(base_task.init(jax.random.PRNGKey(1), batch))
+    base_vars = jax.jit(lambda k: base_task.inference_params(base_task.init(k, batch)))(jax.random.PRNGKey(1))
     task = DMMGANTask(_refine_config(base_cfg), base_variables=base_vars)
-    state = task.init(jax.random.PRNGKey(0), batch)
+    state = jax.jit(task.init)(jax.random.PRNGKey(0), batch)  # one program, not an eager dispatch per operation
     step = jax.jit(task.train_step)
     s = state
     for i in range(2):
