@@ -310,7 +310,8 @@ class DMMGANGenerator(nn.Module):
         check_inputs(traj_past, pose_past)
         base_traj, base_pose = (None, None) if base is None else base
         pose, pose_tf = PoseModule(c, self.per_layer, name="pose")(pose_past, train, pose_future, tf, base_pose)
-        # (B, N, F, ...) samples about a (B, F, ...) base: shifted so that their mean is the base (model.centre)
+        # (B, N, F, ...) samples about a (B, F, ...) base: shifted so that their mean is the base (model.centre);
+        # the teacher-forced roll-out of training (pose_tf, traj_tf) is not shifted
         centred = ((lambda s, d: s - s.mean(1, keepdims=True) + d[:, None]) if c.centre and base is not None
                    else (lambda s, d: s))
         pose = centred(pose, base_pose)
