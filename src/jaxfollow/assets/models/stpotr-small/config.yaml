@@ -71,7 +71,7 @@ model:
   layers: 2
   heads: 4
   ffn: 256
-  dropout: 0.1
+  dropout: 0.0
   norm: pre
   decoder_norm: post
   shared_attention: both
